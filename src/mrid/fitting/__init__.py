@@ -1,0 +1,1 @@
+"""Identification: residuals, variable projection, per-record and global fits."""

@@ -1,0 +1,212 @@
+"""Loop records: one continuous test at one coil current, in SI.
+
+A :class:`LoopRecord` holds time [s], displacement [rad for a rotary device, m for
+a linear one], the measured load [N*m torque or N force], optionally the measured
+velocity [rad/s or m/s], and the test conditions.  A :class:`RecordSet` is an
+ordered, immutable collection of records of one kind (all rotary or all linear).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from ..exceptions import LoopFormatError
+
+Kind = Literal["rotary", "linear"]
+
+#: SI units of each field, by kind
+UNITS: dict[str, dict[str, str]] = {
+    "rotary": {"time": "s", "displacement": "rad", "velocity": "rad/s", "load": "N*m",
+               "current": "A", "frequency": "Hz", "amplitude": "rad"},
+    "linear": {"time": "s", "displacement": "m", "velocity": "m/s", "load": "N",
+               "current": "A", "frequency": "Hz", "amplitude": "m"},
+}
+
+#: name of the load column by kind
+LOAD_NAME: dict[str, str] = {"rotary": "torque", "linear": "force"}
+
+
+def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:
+    arr = np.ascontiguousarray(values, dtype=float)
+    if arr.ndim != 1:
+        raise LoopFormatError(f"{source}: {name} must be one-dimensional, got shape {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise LoopFormatError(f"{source}: {name} has {arr.shape[0]} samples, time has {n}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise LoopFormatError(f"{source}: {name} is not finite ({arr[i]!r}) at sample {i}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class LoopRecord:
+    """One continuous test at one coil current.
+
+    Parameters
+    ----------
+    time : array_like
+        Sample times, strictly increasing [s].
+    displacement : array_like
+        Displacement [rad] (rotary) or [m] (linear).
+    load : array_like
+        Measured torque [N*m] (rotary) or force [N] (linear).
+    current : float
+        Coil current [A].
+    kind : {"rotary", "linear"}
+        Rotary (torque-angle) or linear (force-displacement) device.
+    velocity : array_like, optional
+        Measured velocity [rad/s] or [m/s]; None when not measured.
+    test : str
+        Test identifier, unique within a record set.
+    frequency : float, optional
+        Excitation frequency [Hz] when known from the file; else estimated.
+    amplitude : float, optional
+        Displacement amplitude [rad] or [m] when known from the file; else estimated.
+    metadata : dict
+        Anything else the reader found (source file, original units, ...).
+    """
+
+    time: np.ndarray
+    displacement: np.ndarray
+    load: np.ndarray
+    current: float
+    kind: Kind = "rotary"
+    velocity: np.ndarray | None = None
+    test: str = ""
+    frequency: float | None = None
+    amplitude: float | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        source = self.metadata.get("source", self.test or "record")
+        if self.kind not in UNITS:
+            raise LoopFormatError(f"{source}: kind must be 'rotary' or 'linear', got {self.kind!r}")
+        t = _as_1d("time", self.time, None, source)
+        n = t.shape[0]
+        if n < 2:
+            raise LoopFormatError(f"{source}: a record needs at least 2 samples, got {n}")
+        dt = np.diff(t)
+        if (dt <= 0).any():
+            i = int(np.flatnonzero(dt <= 0)[0]) + 1
+            what = "duplicated" if dt[i - 1] == 0 else "decreasing"
+            raise LoopFormatError(f"{source}: time is {what} at sample {i} (t = {t[i]!r} s)")
+        object.__setattr__(self, "time", t)
+        object.__setattr__(self, "displacement", _as_1d("displacement", self.displacement, n, source))
+        object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
+        if self.velocity is not None:
+            object.__setattr__(self, "velocity", _as_1d("velocity", self.velocity, n, source))
+        cur = float(self.current)
+        if not np.isfinite(cur):
+            raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
+        object.__setattr__(self, "current", cur)
+        for name in ("frequency", "amplitude"):
+            value = getattr(self, name)
+            if value is not None:
+                value = float(value)
+                if not (np.isfinite(value) and value > 0):
+                    raise LoopFormatError(f"{source}: {name} must be positive and finite, got {value!r}")
+                object.__setattr__(self, name, value)
+        for arr in (self.time, self.displacement, self.load, self.velocity):
+            if arr is not None:
+                arr.setflags(write=False)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.time.shape[0])
+
+    @property
+    def units(self) -> dict[str, str]:
+        """SI units of every field of this record's kind."""
+        return UNITS[self.kind]
+
+    @property
+    def load_name(self) -> str:
+        """``"torque"`` for a rotary record, ``"force"`` for a linear one."""
+        return LOAD_NAME[self.kind]
+
+    @property
+    def source(self) -> str:
+        """Where the record came from (file and group/test), for messages."""
+        return str(self.metadata.get("source", self.test or "record"))
+
+    def with_(self, **changes: Any) -> LoopRecord:
+        """A copy with some fields replaced."""
+        return replace(self, **changes)
+
+    def __repr__(self) -> str:
+        return (f"LoopRecord(test={self.test!r}, current={self.current:g} A, kind={self.kind!r}, "
+                f"n_samples={self.n_samples})")
+
+
+class RecordSet(Sequence[LoopRecord]):
+    """An ordered, immutable set of loop records of one kind.
+
+    Parameters
+    ----------
+    records : sequence of LoopRecord
+        Records, all of the same kind, with unique test ids.
+    metadata : dict, optional
+        Where the set came from (file, checksum, reader options).
+    """
+
+    def __init__(self, records: Sequence[LoopRecord], metadata: dict[str, Any] | None = None):
+        records = list(records)
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        source = self.metadata.get("source", "record set")
+        if not records:
+            raise LoopFormatError(f"{source}: holds no records")
+        kinds = {r.kind for r in records}
+        if len(kinds) > 1:
+            raise LoopFormatError(f"{source}: mixes rotary (torque) and linear (force) records")
+        seen: set[str] = set()
+        for i, r in enumerate(records):
+            if not r.test:
+                records[i] = r = r.with_(test=f"record{i}")
+            if r.test in seen:
+                raise LoopFormatError(f"{source}: test id {r.test!r} appears twice")
+            seen.add(r.test)
+        self._records = tuple(records)
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return RecordSet(self._records[index], self.metadata)
+        return self._records[index]
+
+    def __len__(self) -> int:
+        return len(self._records)
+
+    def __iter__(self) -> Iterator[LoopRecord]:
+        return iter(self._records)
+
+    @property
+    def kind(self) -> Kind:
+        """``"rotary"`` or ``"linear"``."""
+        return self._records[0].kind
+
+    @property
+    def currents(self) -> np.ndarray:
+        """Sorted unique coil currents [A]."""
+        return np.unique([r.current for r in self._records])
+
+    def by_test(self, test: str) -> LoopRecord:
+        """The record with test id ``test``."""
+        for r in self._records:
+            if r.test == test:
+                return r
+        raise KeyError(test)
+
+    def select(self, *, current: float | None = None, tests: Sequence[str] | None = None) -> RecordSet:
+        """Records at one current [A] and/or with the given test ids."""
+        out = [r for r in self._records
+               if (current is None or np.isclose(r.current, current, rtol=0, atol=1e-9))
+               and (tests is None or r.test in tests)]
+        return RecordSet(out, self.metadata)
+
+    def __repr__(self) -> str:
+        return f"RecordSet({len(self)} records, kind={self.kind!r}, currents={self.currents.tolist()} A)"

@@ -1,0 +1,1 @@
+"""Hysteresis models of MR devices; parameters declared once as data."""

@@ -1,0 +1,116 @@
+"""Numba kernels for the Bouc-Wen hysteretic variable with n = 2, stepped exactly.
+
+With the seed's Eq. 3, ``dz/dt = -gamma*|v|*z*|z| - beta*v*z**2 + A*v``, z depends only
+on the displacement path.  Along a step of displacement ``dx`` with sign ``s`` put
+``w = s*z`` and ``xi = |dx|``; then
+
+    dw/dxi = A - b(w) * w**2,   b = beta + gamma  (w >= 0),  b = beta - gamma  (w < 0)
+
+a Riccati equation with constant coefficients on each side of w = 0.  Its solution
+over a length h, written so that one formula covers the tanh (A*b > 0), tan
+(A*b < 0) and linear (b = 0) branches, is
+
+    w(h) = (w0 + A*f) / (1 + b*w0*f),   f = tanh(k*h)/k,  tan(k*h)/k  or  h,  k = sqrt(|A*b|)
+
+When w0 < 0 the step is split where w reaches 0 (it always moves towards the
+loading branch there) and continued with the other b.  This is exact for a
+displacement that is linear between samples, whatever the sampling rate or the
+stiffness (beta up to 1e6 and beyond), and costs one tanh per sample.
+
+Conditions: A > 0 and beta + gamma > 0 (otherwise z is unbounded on loading).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
+
+
+@njit(cache=True, inline="always")
+def _riccati_gain(k2: float, h: float) -> float:
+    """tanh(k h)/k for k2 = k^2 > 0, tan(|k| h)/|k| for k2 < 0, h for k2 = 0."""
+    x2 = k2 * h * h
+    if abs(x2) < _SERIES:
+        # tanh(x)/x and tan(x)/x share one series in the signed x2
+        return h * (1.0 - x2 / 3.0 + 2.0 * x2 * x2 / 15.0 - 17.0 * x2 * x2 * x2 / 315.0)
+    if k2 > 0.0:
+        k = math.sqrt(k2)
+        return math.tanh(k * h) / k
+    k = math.sqrt(-k2)
+    return math.tan(k * h) / k
+
+
+@njit(cache=True, inline="always")
+def _distance_to_zero(w: float, A: float, b: float) -> float:
+    """Path length after which w < 0 reaches 0 under dw/dxi = A - b w^2 (inf if never)."""
+    if A <= 0.0:
+        return math.inf
+    q = -w / A
+    y2 = A * b * q * q
+    if y2 >= 1.0:
+        return math.inf  # at or beyond the unstable fixed point -sqrt(A/b)
+    if abs(y2) < _SERIES:
+        return q * (1.0 + y2 / 3.0 + y2 * y2 / 5.0 + y2 * y2 * y2 / 7.0)
+    if y2 > 0.0:
+        y = math.sqrt(y2)
+        return q * math.atanh(y) / y
+    y = math.sqrt(-y2)
+    return q * math.atan(y) / y
+
+
+@njit(cache=True)
+def advance_w(w: float, h: float, A: float, b_load: float, b_unload: float) -> float:
+    """Advance w = sign(dx)*z exactly over a path length h >= 0.
+
+    ``b_load = beta + gamma`` applies for w >= 0, ``b_unload = beta - gamma`` for w < 0.
+    """
+    if w < 0.0:
+        xi = _distance_to_zero(w, A, b_unload)
+        if xi >= h:
+            f = _riccati_gain(A * b_unload, h)
+            return (w + A * f) / (1.0 + b_unload * w * f)
+        h -= xi
+        w = 0.0
+    f = _riccati_gain(A * b_load, h)
+    return (w + A * f) / (1.0 + b_load * w * f)
+
+
+@njit(cache=True)
+def step_z(z: float, dx: float, A: float, beta: float, gamma: float) -> float:
+    """Exact new z after a displacement increment dx (n = 2, seed Eq. 3)."""
+    if dx > 0.0:
+        return advance_w(z, dx, A, beta + gamma, beta - gamma)
+    if dx < 0.0:
+        return -advance_w(-z, -dx, A, beta + gamma, beta - gamma)
+    return z
+
+
+@njit(cache=True)
+def z_path_into(out: np.ndarray, x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> None:
+    """Fill ``out`` with z at every sample of the displacement path ``x`` (z[0] = z0)."""
+    n = x.shape[0]
+    if n == 0:
+        return
+    z = z0
+    out[0] = z
+    b_load = beta + gamma
+    b_unload = beta - gamma
+    for i in range(1, n):
+        dx = x[i] - x[i - 1]
+        if dx > 0.0:
+            z = advance_w(z, dx, A, b_load, b_unload)
+        elif dx < 0.0:
+            z = -advance_w(-z, -dx, A, b_load, b_unload)
+        out[i] = z
+
+
+@njit(cache=True)
+def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.ndarray:
+    """z at every sample of the displacement path ``x`` [m or rad]; z[0] = z0."""
+    out = np.empty(x.shape[0])
+    z_path_into(out, x, A, beta, gamma, z0)
+    return out

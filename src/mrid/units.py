@@ -1,0 +1,112 @@
+"""Unit strings at the input/output boundary; everything inside mrid is SI.
+
+Column headers may carry a unit in square brackets, ``displacement[deg]``,
+``force[kN]``, ``torque[N*mm]``.  :func:`split_header` separates name and unit and
+:func:`to_si` gives the factor that converts a value in that unit to SI
+(s, A, m or rad, m/s or rad/s, N, N*m).
+
+Units are grouped by dimension so that a unit that does not fit its quantity
+(``force[deg]``) is rejected rather than silently scaled.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from .exceptions import UnitError
+
+_DEG = math.pi / 180.0
+
+#: dimension -> {normalised unit: factor to SI}
+UNITS: dict[str, dict[str, float]] = {
+    "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0},
+    "current": {"a": 1.0, "ma": 1e-3},
+    "length": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "um": 1e-6, "in": 0.0254},
+    "angle": {"rad": 1.0, "mrad": 1e-3, "deg": _DEG, "°": _DEG, "rev": 2 * math.pi},
+    "linear_velocity": {"m/s": 1.0, "mm/s": 1e-3, "cm/s": 1e-2, "in/s": 0.0254},
+    "angular_velocity": {
+        "rad/s": 1.0,
+        "deg/s": _DEG,
+        "rpm": 2 * math.pi / 60.0,
+        "rev/s": 2 * math.pi,
+    },
+    "force": {"n": 1.0, "kn": 1e3, "mn": 1e-3, "kgf": 9.80665, "lbf": 4.4482216152605},
+    "torque": {"n*m": 1.0, "n*mm": 1e-3, "kn*m": 1e3, "n*cm": 1e-2, "mn*m": 1e-3},
+    "frequency": {"hz": 1.0, "khz": 1e3},
+}
+
+#: canonical SI unit string of each dimension, as written into exported files
+SI_UNIT = {
+    "time": "s",
+    "current": "A",
+    "length": "m",
+    "angle": "rad",
+    "linear_velocity": "m/s",
+    "angular_velocity": "rad/s",
+    "force": "N",
+    "torque": "N*m",
+    "frequency": "Hz",
+}
+
+_HEADER = re.compile(r"^\s*([^\[\]]*?)\s*(?:\[\s*([^\[\]]*?)\s*\])?\s*$")
+
+
+def normalise_unit(unit: str) -> str:
+    """Lower-case a unit and write products as ``*`` (``N.m``, ``N m``, ``Nm`` -> ``n*m``)."""
+    u = unit.strip().lower().replace("·", "*").replace(" ", "*").replace("⋅", "*")
+    u = u.replace("µ", "u")
+    u = re.sub(r"(?<=[a-z])\.(?=[a-z])", "*", u)
+    aliases = {"nm": "n*m", "nmm": "n*mm", "knm": "kn*m", "degree": "deg", "degrees": "deg",
+               "radian": "rad", "radians": "rad", "sec": "s", "amp": "a", "amps": "a",
+               "n*m/rad": "n*m", "hertz": "hz"}
+    return aliases.get(u, u)
+
+
+def split_header(header: str) -> tuple[str, str | None]:
+    """Split ``"name[unit]"`` into ``("name", "unit")``; the unit is None when absent."""
+    m = _HEADER.match(str(header))
+    if m is None:
+        raise UnitError(f"column header {header!r}: cannot parse 'name[unit]'")
+    name, unit = m.group(1).strip().lower(), m.group(2)
+    return name, (unit if unit else None)
+
+
+def dimension_of(unit: str) -> str:
+    """The dimension (key of :data:`UNITS`) a unit string belongs to."""
+    u = normalise_unit(unit)
+    for dim, table in UNITS.items():
+        if u in table:
+            return dim
+    raise UnitError(f"unknown unit {unit!r}")
+
+
+def to_si(unit: str, dimensions: tuple[str, ...] | str) -> float:
+    """Factor converting a value in ``unit`` to SI.
+
+    Parameters
+    ----------
+    unit : str
+        Unit string as written by the user, e.g. ``"mm"``, ``"deg"``, ``"N*mm"``.
+    dimensions : str or tuple of str
+        Dimension(s) the quantity may have, e.g. ``("length", "angle")`` for a
+        displacement.
+
+    Returns
+    -------
+    float
+        Multiply a value in ``unit`` by this to get SI.
+
+    Raises
+    ------
+    UnitError
+        If the unit is unknown or does not fit any of ``dimensions``.
+    """
+    if isinstance(dimensions, str):
+        dimensions = (dimensions,)
+    u = normalise_unit(unit)
+    for dim in dimensions:
+        if u in UNITS[dim]:
+            return UNITS[dim][u]
+    allowed = sorted({k for d in dimensions for k in UNITS[d]})
+    raise UnitError(f"unit {unit!r} does not fit a {'/'.join(dimensions)} (expected one of {', '.join(allowed)})")
