@@ -1,0 +1,136 @@
+"""The one rename map from raw column names to mrid's canonical fields, and unit factors.
+
+Every reader (CSV, HDF5, directory importer) maps raw names through
+:data:`ALIASES` and converts units through :func:`si_factor`, so a name or unit
+accepted by one format is accepted by all.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+
+from ..exceptions import LoopFormatError, UnitError
+from ..units import normalise_unit, to_si
+
+#: canonical fields of a loop file
+FIELDS = ("time", "current", "displacement", "torque", "force", "velocity",
+          "test", "frequency", "amplitude")
+
+#: raw (normalised) name -> canonical field: THE rename map of every loop reader
+ALIASES: dict[str, str] = {
+    # time [s]
+    "time": "time", "t": "time", "times": "time", "time_s": "time", "timestamp": "time",
+    # coil current [A]
+    "current": "current", "i": "current", "coil_current": "current", "curr": "current",
+    "amps": "current",
+    # displacement [rad] or [m]
+    "displacement": "displacement", "disp": "displacement", "angle": "displacement",
+    "position": "displacement", "pos": "displacement", "x": "displacement",
+    "theta": "displacement", "phi": "displacement", "rotation": "displacement",
+    "stroke": "displacement",
+    # load
+    "torque": "torque", "moment": "torque", "tq": "torque",
+    "force": "force", "load_force": "force",
+    # velocity [rad/s] or [m/s]
+    "velocity": "velocity", "vel": "velocity", "v": "velocity", "speed": "velocity",
+    "angular_velocity": "velocity", "omega": "velocity",
+    # test conditions
+    "test": "test", "test_id": "test", "run": "test", "record": "test",
+    "frequency": "frequency", "freq": "frequency",
+    "amplitude": "amplitude", "amp": "amplitude",
+    # mrid's own HDF5 name of the load dataset
+    "load": "load",
+}
+
+#: the fields whose column name says the record's kind
+LOAD_FIELD_KIND = {"torque": "rotary", "force": "linear"}
+
+
+def normalise_name(raw: str) -> str:
+    """Lower-case, trim, and write spaces/hyphens/dots as underscores."""
+    return re.sub(r"[\s\-.]+", "_", str(raw).strip().lower()).strip("_")
+
+
+def canonical_field(raw: str) -> str | None:
+    """Canonical field of a raw column name (without its ``[unit]``), None if unknown."""
+    return ALIASES.get(normalise_name(raw))
+
+
+def dimensions(field: str, kind: str) -> tuple[str, ...]:
+    """Dimensions (keys of :data:`mrid.units.UNITS`) a field may have for a record kind."""
+    rotary = kind == "rotary"
+    return {
+        "time": ("time",),
+        "current": ("current",),
+        "displacement": ("angle",) if rotary else ("length",),
+        "amplitude": ("angle",) if rotary else ("length",),
+        "velocity": ("angular_velocity",) if rotary else ("linear_velocity",),
+        "torque": ("torque",),
+        "force": ("force",),
+        "load": ("torque",) if rotary else ("force",),
+        "frequency": ("frequency",),
+    }[field]
+
+
+def si_factor(field: str, unit: str | None, kind: str, where: str) -> float:
+    """Factor converting ``field`` given in ``unit`` to SI, with a message naming ``where``.
+
+    Parameters
+    ----------
+    field : str
+        Canonical field (``"displacement"``, ``"torque"``, ...).
+    unit : str or None
+        Unit as written (``"deg"``, ``"mm/s"``); None means SI.
+    kind : {"rotary", "linear"}
+        Record kind, which fixes whether displacements are angles or lengths.
+    where : str
+        File and column, for the error message.
+
+    Raises
+    ------
+    LoopFormatError
+        If the unit is unknown or belongs to the other kind (mixed units).
+    """
+    if unit is None:
+        return 1.0
+    try:
+        return to_si(unit, dimensions(field, kind))
+    except UnitError:
+        other = "linear" if kind == "rotary" else "rotary"
+        try:
+            to_si(unit, dimensions(field, other))
+        except (UnitError, KeyError):
+            pass
+        else:
+            load = "torque" if kind == "rotary" else "force"
+            raise LoopFormatError(
+                f"{where}: mixed units: {field} in {unit!r} is a {other} unit but the load is "
+                f"{load} (a {kind} record)") from None
+        raise LoopFormatError(
+            f"{where}: unit {unit!r} does not fit {field} of a {kind} record") from None
+
+
+def parse_units_option(units: str | Mapping[str, str] | None, where: str) -> dict[str, str]:
+    """Parse ``"displacement=mm,velocity=mm/s,force=N"`` (or a mapping) into field -> unit."""
+    if units is None:
+        return {}
+    if isinstance(units, str):
+        items: list[tuple[str, str]] = []
+        for part in units.split(","):
+            if not part.strip():
+                continue
+            if "=" not in part:
+                raise LoopFormatError(f"{where}: units option {part!r} is not 'column=unit'")
+            name, unit = part.split("=", 1)
+            items.append((name, unit.strip()))
+    else:
+        items = list(units.items())
+    out: dict[str, str] = {}
+    for name, unit in items:
+        field = canonical_field(name)
+        if field is None or field == "test":
+            raise LoopFormatError(f"{where}: units option names unknown column {name!r}")
+        normalise_unit(unit)
+        out[field] = unit
+    return out

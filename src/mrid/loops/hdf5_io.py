@@ -1,0 +1,223 @@
+"""HDF5 loop files (h5py): one group per record, SI, exact round trip.
+
+Layout (documented in ``docs/formats.md``)::
+
+    /                       attrs: format="mrid-loops", format_version=1, mrid_version, kind
+    /<test>/                one group per record (name = test id, '/' replaced by '_')
+        attrs: test, current [A], kind, order, units (JSON: field -> unit),
+               frequency [Hz] and amplitude [rad|m] when known, metadata (JSON)
+        time          float64 [s]                     attr units
+        displacement  float64 [rad] or [m]            attr units
+        load          float64 [N*m] or [N]            attr units
+        velocity      float64 [rad/s] or [m/s]        attr units (only when measured)
+
+Readers accept ``torque``/``force`` (or any alias of the CSV reader) for ``load``
+and convert a dataset's ``units`` attribute to SI, so files written by other tools
+in this layout load too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._atomic import atomic_path
+from ..exceptions import LoopFormatError
+from ._columns import canonical_field, si_factor
+from .record import UNITS, LoopRecord, RecordSet
+
+FORMAT_NAME = "mrid-loops"
+FORMAT_VERSION = 1
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def is_hdf5(path: str | os.PathLike[str]) -> bool:
+    """True when the file starts with the HDF5 signature."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    return str(value)
+
+
+def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike[str], *,
+               compression: str | None = None, compression_opts: int | None = None) -> None:
+    """Write records to an HDF5 file in mrid's layout, atomically.
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        Records of one kind.
+    path : path-like
+        Output file; replaced only once it is completely written.
+    compression : {"gzip", "lzf", None}
+        Dataset compression (with the shuffle filter); None for none.
+    compression_opts : int, optional
+        gzip level 0-9.
+    """
+    import h5py
+
+    from .. import __version__
+
+    records = records if isinstance(records, RecordSet) else RecordSet(records)
+    kind = records.kind
+    units = UNITS[kind]
+    dkw: dict[str, Any] = {}
+    if compression is not None:
+        dkw = {"compression": compression, "shuffle": True}
+        if compression_opts is not None:
+            dkw["compression_opts"] = compression_opts
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", track_order=True) as fh:
+        fh.attrs["format"] = FORMAT_NAME
+        fh.attrs["format_version"] = FORMAT_VERSION
+        fh.attrs["mrid_version"] = __version__
+        fh.attrs["kind"] = kind
+        names: set[str] = set()
+        for order, r in enumerate(records):
+            name = r.test.replace("/", "_") or f"record{order}"
+            if name in names or name == ".":
+                name = f"{name}_{order}"
+            names.add(name)
+            g = fh.create_group(name, track_order=True)
+            g.attrs["test"] = r.test
+            g.attrs["current"] = r.current
+            g.attrs["kind"] = r.kind
+            g.attrs["order"] = order
+            if r.frequency is not None:
+                g.attrs["frequency"] = r.frequency
+            if r.amplitude is not None:
+                g.attrs["amplitude"] = r.amplitude
+            g.attrs["units"] = json.dumps(units)
+            meta = {k: v for k, v in r.metadata.items() if k not in ("source", "file")}
+            g.attrs["metadata"] = json.dumps(_json_safe(meta))
+            for field in ("time", "displacement", "load", "velocity"):
+                arr = getattr(r, field)
+                if arr is None:
+                    continue
+                d = g.create_dataset(field, data=np.asarray(arr, dtype="<f8"), **dkw)
+                d.attrs["units"] = units[field]
+
+
+def _attr_str(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> RecordSet:
+    """Read an HDF5 loop file written by :func:`write_hdf5` (or in its layout).
+
+    Parameters
+    ----------
+    path : path-like
+        The HDF5 file.
+    kind : {"rotary", "linear"}, optional
+        Expected kind; an error if the file holds the other.
+
+    Returns
+    -------
+    RecordSet
+        The records in the order they were written, SI units.
+
+    Raises
+    ------
+    LoopFormatError
+        Missing, empty or unreadable file, a group without time/displacement/load,
+        datasets of different lengths, NaN/inf values, bad units.
+    """
+    import h5py
+
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise LoopFormatError(f"{where}: no such file")
+    if path.stat().st_size == 0:
+        raise LoopFormatError(f"{where}: empty file")
+    try:
+        fh = h5py.File(path, "r")
+    except OSError as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
+    records = []
+    with fh:
+        file_kind = _attr_str(fh.attrs.get("kind", "")) or None
+        groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
+        if not groups:
+            raise LoopFormatError(f"{where}: holds no record groups")
+        groups.sort(key=lambda item: int(item[1].attrs.get("order", 0)))
+        for name, g in groups:
+            gwhere = f"{where}:/{name}"
+            rkind = _attr_str(g.attrs.get("kind", file_kind or ""))
+            datasets: dict[str, Any] = {}
+            for dname, d in g.items():
+                if not isinstance(d, h5py.Dataset):
+                    continue
+                field = canonical_field(dname)
+                if field in ("torque", "force"):
+                    rkind = rkind or ("rotary" if field == "torque" else "linear")
+                    field = "load"
+                if field not in ("time", "displacement", "load", "velocity"):
+                    continue
+                datasets[field] = d
+            if not rkind:
+                raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
+                                      "torque/force dataset)")
+            if rkind not in UNITS:
+                raise LoopFormatError(f"{gwhere}: kind must be 'rotary' or 'linear', got {rkind!r}")
+            if kind is not None and rkind != kind:
+                raise LoopFormatError(f"{gwhere}: kind {kind!r} asked for, file holds {rkind!r}")
+            missing = [f for f in ("time", "displacement", "load") if f not in datasets]
+            if missing:
+                raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
+            arrays: dict[str, np.ndarray] = {}
+            for field, d in datasets.items():
+                try:
+                    arr = np.asarray(d[()], dtype=float)
+                except (OSError, TypeError, ValueError) as exc:
+                    raise LoopFormatError(f"{gwhere}/{field}: cannot read ({exc})") from None
+                unit = d.attrs.get("units")
+                factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
+                                   f"{gwhere}/{field}")
+                arrays[field] = arr * factor if factor != 1.0 else arr
+            test = _attr_str(g.attrs.get("test", name))
+            meta: dict[str, Any] = {}
+            if "metadata" in g.attrs:
+                try:
+                    meta = dict(json.loads(_attr_str(g.attrs["metadata"])))
+                except (ValueError, TypeError):
+                    raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not JSON") from None
+            meta.update(source=gwhere, file=where)
+            if "current" not in g.attrs:
+                raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
+            opt = {}
+            for a in ("frequency", "amplitude"):
+                if a in g.attrs:
+                    opt[a] = float(g.attrs[a])
+            if "amplitude" in opt and "units" in g.attrs:
+                try:
+                    unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
+                except (ValueError, AttributeError):
+                    raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
+                opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
+            records.append(LoopRecord(
+                time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
+                velocity=arrays.get("velocity"), current=float(g.attrs["current"]),
+                kind=rkind,  # type: ignore[arg-type]
+                test=test, metadata=meta, **opt))
+    return RecordSet(records, metadata={"source": where, "format": "hdf5",
+                                        "units": dict(UNITS[records[0].kind])})
