@@ -1,0 +1,155 @@
+"""Sweeps: many cases of one trajectory in one parallel kernel call.
+
+>>> from mrid.validation import sweep
+>>> df = sweep(None, "step", "PID+IVD", grid={"kp": [1, 2, 3], "current_large": [0.5, 1.0]})
+
+Each case is a set of :func:`~mrid.validation.simulate` options (gains, currents,
+inertia, conventions, even ``table`` or ``mode``); the grid is expanded as a
+Cartesian product and appended to ``cases``.  No time series are kept, only the
+metrics, so 1000 cases of 5 s run in about a second on two cores.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import InputError, SimulationError
+from . import _kernel as K
+from .controllers import Controller
+from .response import ArmMetrics
+from .simulate import make_case
+from .trajectories import Trajectory, build
+
+_DEG = 180.0 / math.pi
+
+
+def expand_grid(grid: Mapping[str, Sequence[Any]] | None) -> list[dict[str, Any]]:
+    """Cartesian product of option values: ``{"kp": [1, 2], "mode": ["PID"]}`` -> 2 cases."""
+    if not grid:
+        return []
+    keys = list(grid)
+    return [dict(zip(keys, values, strict=True)) for values in itertools.product(*grid.values())]
+
+
+def sweep(
+    table_or_model: Any,
+    trajectory: Trajectory | str,
+    controller: Controller | str = "PID+IVD",
+    *,
+    grid: Mapping[str, Sequence[Any]] | None = None,
+    cases: Sequence[Mapping[str, Any]] | None = None,
+    errors: str = "raise",
+    **options: Any,
+):
+    """Run many variants of one scenario in parallel and tabulate their metrics.
+
+    Parameters
+    ----------
+    table_or_model : ParameterTable, model or None
+        Default gearbox (``None``: the seed's Table 1); a case may override it with
+        the key ``"table"``.
+    trajectory : Trajectory or str
+        The trajectory shared by all cases.
+    controller : Controller or str
+        Default controller; a case may override its fields or ``"mode"``.
+    grid : mapping of str to sequence, optional
+        Option values to combine (Cartesian product).
+    cases : sequence of mapping, optional
+        Explicit cases (option overrides), run before the grid's.
+    errors : {"raise", "flag"}
+        On a diverged case: raise :class:`~mrid.exceptions.SimulationError`, or keep
+        it with ``status = "diverged"`` and NaN metrics (flagged, never silent).
+    **options
+        Options common to every case (as for :func:`~mrid.validation.simulate`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per case: the case's options, ``overshoot_deg``, ``settling_s``,
+        ``settled``, ``energy_j``, ``coil_energy_j``, ``rms_error_deg``, ``status``,
+        and per-event ``overshoot_deg_<i>`` / ``settling_s_<i>``.
+    """
+    import pandas as pd
+
+    if errors not in ("raise", "flag"):
+        raise InputError(f"errors must be 'raise' or 'flag', got {errors!r}")
+    all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
+    if not all_cases:
+        all_cases = [{}]
+    traj = build(trajectory) if isinstance(trajectory, str) else trajectory
+    resolved = []
+    for case in all_cases:
+        opts = {**options, **case}
+        table = opts.pop("table", table_or_model)
+        mode = opts.pop("mode", None)
+        ctl = controller
+        if mode is not None:
+            ctl = (
+                Controller(mode=mode)
+                if isinstance(controller, str)
+                else Controller(**{**controller.__dict__, "mode": mode})
+            )
+        resolved.append(make_case(table, traj, ctl, **opts))
+    dts = {c.dt for c in resolved}
+    if len(dts) != 1:
+        raise InputError("all cases of a sweep must share one dt")
+    n_grid = max(c.grid.values.shape[1] for c in resolved)
+    n_cases = len(resolved)
+    P = np.empty((n_cases, K.NP))
+    G = np.empty((n_cases, 5, n_grid))
+    for i, c in enumerate(resolved):
+        P[i] = c.parameter_vector()
+        vals = c.grid.values
+        if vals.shape[1] == n_grid:
+            G[i] = vals
+        elif vals.shape[1] == 1:
+            G[i] = vals  # broadcast a constant (model) grid
+        else:
+            raise InputError("cases of a sweep must use the same grid_points")
+    ev = traj.event_array(resolved[0].dt)
+    ev_out = np.empty((n_cases, ev.shape[0], 2))
+    scal = np.empty((n_cases, K.NS))
+    K.run_batch(P, ev, G, ev_out, scal)
+
+    rows = []
+    for i, (case, c) in enumerate(zip(all_cases, resolved, strict=True)):
+        row: dict[str, Any] = {
+            k: (v if np.isscalar(v) or v is None else repr(v)) for k, v in case.items()
+        }
+        row["mode"] = c.controller.mode
+        if scal[i, K.S_STATUS] != 0.0:
+            if errors == "raise":
+                raise SimulationError(
+                    f"case {i} ({case}) of the {traj.name} sweep diverged at "
+                    f"t = {scal[i, K.S_TFAIL]:.4g} s"
+                )
+            row.update(
+                status="diverged",
+                overshoot_deg=math.nan,
+                settling_s=math.nan,
+                settled=False,
+                energy_j=math.nan,
+                coil_energy_j=math.nan,
+                rms_error_deg=math.nan,
+            )
+        else:
+            m = ArmMetrics.from_kernel(traj, ev_out[i], scal[i])
+            row.update(
+                status="ok",
+                overshoot_deg=m.overshoot_deg,
+                settling_s=m.settling_s,
+                settled=m.settled,
+                energy_j=m.motor_energy,
+                coil_energy_j=m.coil_energy,
+                rms_error_deg=m.rms_error * _DEG,
+            )
+            for j in range(ev.shape[0]):
+                row[f"overshoot_deg_{j}"] = ev_out[i, j, 0] * _DEG
+                row[f"settling_s_{j}"] = ev_out[i, j, 1]
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,337 @@
+"""The seed's four cases under the three modes, the Table 2 layout and the comparison with the seed.
+
+:func:`run_scenarios` runs scenario x mode; :meth:`ScenarioResults.table2` formats the
+seed's Table 2 (values and reduction proportions against PID);
+:func:`compare_paper` sets mrid's numbers beside the seed's, with deviations and the
+seed's three qualitative claims checked.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from .. import seed
+from ..exceptions import InputError
+from .controllers import MODES, Controller, normalise_mode
+from .conventions import preset_options
+from .response import ArmResponse
+from .simulate import simulate
+from .trajectories import SCENARIOS, build
+
+#: trajectory settings per preset and scenario (the choices the seed leaves open)
+SCENARIO_SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
+    "si": {},
+    "seed": {},
+}
+
+
+def scenario_names(scenarios: str | Iterable[str]) -> list[str]:
+    """``"all"`` -> every scenario; checks names (InputError for an unknown one)."""
+    names = (
+        list(SCENARIOS)
+        if scenarios == "all"
+        else ([scenarios] if isinstance(scenarios, str) else list(scenarios))
+    )
+    for name in names:
+        if name not in SCENARIOS:
+            raise InputError(
+                f"unknown scenario {name!r} (expected one of {', '.join(SCENARIOS)}, all)"
+            )
+    return names
+
+
+def _reduction(base: float, value: float) -> float:
+    """Reduction proportion ``(base - value)/base`` (NaN if undefined)."""
+    if not (math.isfinite(base) and math.isfinite(value)) or base == 0.0:
+        return math.nan
+    return (base - value) / base
+
+
+@dataclass
+class ScenarioResults:
+    """Responses of scenario x mode, with the settings they were run under.
+
+    Attributes
+    ----------
+    responses : dict
+        (scenario, mode) -> ArmResponse.
+    preset : str or None
+    options : dict
+        The options after applying the preset.
+    """
+
+    responses: dict[tuple[str, str], ArmResponse]
+    preset: str | None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def scenarios(self) -> list[str]:
+        return list(dict.fromkeys(s for s, _ in self.responses))
+
+    @property
+    def modes(self) -> list[str]:
+        return list(dict.fromkeys(m for _, m in self.responses))
+
+    def records(self) -> list[dict[str, Any]]:
+        """One JSON-safe record per (scenario, mode), with reductions against PID."""
+        out = []
+        for (scen, _mode), resp in self.responses.items():
+            rec = resp.summary()
+            rec["preset"] = self.preset
+            base = self.responses.get((scen, "PID"))
+            if base is not None:
+                rec["overshoot_reduction"] = _none(
+                    _reduction(base.metrics.overshoot_deg, resp.metrics.overshoot_deg)
+                )
+                rec["settling_reduction"] = _none(
+                    _reduction(base.metrics.settling_s, resp.metrics.settling_s)
+                )
+                rec["energy_reduction"] = _none(
+                    _reduction(base.metrics.motor_energy, resp.metrics.motor_energy)
+                )
+            out.append(rec)
+        return out
+
+    def table2(self) -> str:
+        """The seed's Table 2 layout for mrid's numbers (values and reduction proportions)."""
+        modes = [m for m in MODES if m in self.modes]
+        lines = [f"{'':16s}{'':24s}" + "".join(f"{m:>12s}" for m in modes)]
+        for scen in self.scenarios:
+            rows = [
+                ("overshoot [deg]", lambda r: r.metrics.overshoot_deg),
+                ("settling time [s]", lambda r: r.metrics.settling_s),
+                ("motor energy [J]", lambda r: r.metrics.motor_energy),
+            ]
+            first = True
+            for label, get in rows:
+                vals = [get(self.responses[(scen, m)]) for m in modes]
+                lines.append(
+                    f"{scen if first else '':16s}{label:24s}"
+                    + "".join(f"{_fmt(v):>12s}" for v in vals)
+                )
+                first = False
+                if "PID" in modes:
+                    base = vals[modes.index("PID")]
+                    red = [
+                        "NA" if m == "PID" else _pct(_reduction(base, v))
+                        for m, v in zip(modes, vals, strict=True)
+                    ]
+                    lines.append(f"{'':16s}{'  reduction':24s}" + "".join(f"{x:>12s}" for x in red))
+        return "\n".join(lines)
+
+
+def _fmt(x: float) -> str:
+    return "not settled" if not math.isfinite(x) else f"{x:.3f}"
+
+
+def _pct(x: float) -> str:
+    return "NA" if not math.isfinite(x) else f"{100 * x:.2f}%"
+
+
+def _none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def run_scenarios(
+    table_or_model: Any = None,
+    scenarios: str | Iterable[str] = "all",
+    modes: Sequence[str] = MODES,
+    *,
+    preset: str | None = "seed",
+    controller: Controller | None = None,
+    scenario_settings: Mapping[str, Mapping[str, Any]] | None = None,
+    **options: Any,
+) -> ScenarioResults:
+    """Run the seed's scenarios under the given modes.
+
+    Parameters
+    ----------
+    table_or_model : ParameterTable, model or None
+        The gearbox; ``None`` for the seed's Table 1 under the preset's reading.
+    scenarios : "all", str or sequence of str
+        Scenario names ("step", "pick-and-place", "stair", "disturbance").
+    modes : sequence of str
+        Controller modes.
+    preset : str or None
+        Named set of conventions and scenario settings (``"seed"``: the reading
+        closest to the seed's Table 2; ``"si"``: every unit in rad); ``None``: the
+        defaults of :func:`~mrid.validation.simulate`.
+    controller : Controller, optional
+        Base controller (its mode is replaced by each of ``modes``).
+    scenario_settings : mapping, optional
+        Per-scenario trajectory arguments, overriding the preset's.
+    **options
+        Options of :func:`~mrid.validation.simulate`, overriding the preset's.
+    """
+    opts = {**preset_options(preset), **options}
+    if table_or_model is not None:
+        opts.pop("reading", None)
+    settings = {k: dict(v) for k, v in SCENARIO_SETTINGS.get(preset or "", {}).items()}
+    for k, v in (scenario_settings or {}).items():
+        settings.setdefault(k, {}).update(v)
+    base = controller or Controller()
+    responses = {}
+    mode_names = [normalise_mode(m) for m in modes]
+    for scen in scenario_names(scenarios):
+        traj = build(scen, **settings.get(scen, {}))
+        for mode in mode_names:
+            ctl = Controller(**{**base.__dict__, "mode": mode})
+            responses[(scen, mode)] = simulate(table_or_model, traj, ctl, **opts)
+    return ScenarioResults(responses, preset, opts)
+
+
+# --- comparison with the seed ----------------------------------------------------------
+
+
+@dataclass
+class PaperComparison:
+    """mrid's numbers beside the seed's Table 2.
+
+    Attributes
+    ----------
+    rows : list of dict
+        scenario, mode, metric ("overshoot_deg" or "settling_s"), paper, mrid,
+        deviation (relative, mrid/paper - 1).
+    claims : list of dict
+        scenario, claim, holds (bool or None when undecidable), detail.
+    """
+
+    rows: list[dict[str, Any]]
+    claims: list[dict[str, Any]]
+    preset: str | None
+
+    @property
+    def mean_abs_deviation(self) -> float:
+        """Mean |relative deviation| over the comparable entries (unsettled entries count 1)."""
+        devs = [
+            min(abs(r["deviation"]), 1.0) if r["deviation"] is not None else 1.0
+            for r in self.rows
+            if r["paper"] is not None
+        ]
+        return sum(devs) / len(devs) if devs else math.nan
+
+    def to_text(self) -> str:
+        lines = [
+            f"Seed Table 2 vs mrid (preset: {self.preset})",
+            f"{'scenario':16s}{'mode':9s}{'metric':16s}{'seed':>9s}{'mrid':>12s}{'deviation':>11s}",
+        ]
+        for r in self.rows:
+            paper = "-" if r["paper"] is None else f"{r['paper']:.3f}"
+            mrid = "not settled" if r["mrid"] is None else f"{r['mrid']:.3f}"
+            dev = "-" if r["deviation"] is None else f"{100 * r['deviation']:+.1f}%"
+            lines.append(
+                f"{r['scenario']:16s}{r['mode']:9s}{r['metric']:16s}{paper:>9s}{mrid:>12s}{dev:>11s}"
+            )
+        lines.append(
+            f"mean |deviation|: {100 * self.mean_abs_deviation:.1f}% "
+            "(unsettled or missing entries count as 100%)"
+        )
+        lines.append("Claims of the seed:")
+        for c in self.claims:
+            mark = {True: "holds", False: "fails", None: "undecided"}[c["holds"]]
+            lines.append(f"  [{mark:9s}] {c['scenario']:16s}{c['claim']}: {c['detail']}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "preset": self.preset,
+            "rows": self.rows,
+            "claims": self.claims,
+            "mean_abs_deviation": self.mean_abs_deviation,
+        }
+
+
+def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, Any]]:
+    out = []
+    for scen in results.scenarios:
+        r = {m: results.responses.get((scen, m)) for m in MODES}
+        if any(v is None for v in r.values()):
+            continue
+        m = {k: v.metrics for k, v in r.items()}
+        os_pid, os_vd, os_ivd = (m[k].overshoot_deg for k in MODES)
+        if scen != "disturbance":
+            equal = abs(os_vd - os_ivd) <= rel_tol * max(abs(os_vd), 1e-12) and os_vd < os_pid
+            out.append(
+                {
+                    "scenario": scen,
+                    "claim": "VD and IVD reduce overshoot equally",
+                    "holds": bool(equal),
+                    "detail": f"PID {os_pid:.3f}, VD {os_vd:.3f}, IVD {os_ivd:.3f} deg",
+                }
+            )
+            ts = [m[k].settling_s for k in MODES]
+            if all(math.isfinite(x) for x in ts):
+                holds: bool | None = ts[2] < ts[1] and ts[2] < ts[0]
+            elif math.isfinite(ts[2]):
+                holds = True
+            else:
+                holds = False
+            out.append(
+                {
+                    "scenario": scen,
+                    "claim": "IVD settles fastest",
+                    "holds": holds,
+                    "detail": "PID {}, VD {}, IVD {} s".format(*(_fmt(x) for x in ts)),
+                }
+            )
+        else:
+            out.append(
+                {
+                    "scenario": scen,
+                    "claim": "IVD resists the disturbance best",
+                    "holds": bool(os_ivd < os_vd and os_ivd < os_pid),
+                    "detail": f"PID {os_pid:.3f}, VD {os_vd:.3f}, IVD {os_ivd:.3f} deg",
+                }
+            )
+        e = [m[k].motor_energy for k in MODES]
+        out.append(
+            {
+                "scenario": scen,
+                "claim": "IVD uses less motor energy than VD",
+                "holds": bool(e[2] < e[1]),
+                "detail": "PID {:.3f}, VD {:.3f}, IVD {:.3f} J".format(*e),
+            }
+        )
+    return out
+
+
+def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> PaperComparison:
+    """Set mrid's results beside the seed's Table 2 and check the seed's claims.
+
+    Parameters
+    ----------
+    results : ScenarioResults, optional
+        From :func:`run_scenarios`; run with ``**kwargs`` (all scenarios, all modes)
+        when omitted.
+    """
+    if results is None:
+        results = run_scenarios(**kwargs)
+    rows = []
+    for scen in results.scenarios:
+        for mode in MODES:
+            resp = results.responses.get((scen, mode))
+            if resp is None:
+                continue
+            paper_os, paper_ts = seed.TABLE2[scen][mode]
+            ours = {
+                "overshoot_deg": resp.metrics.overshoot_deg,
+                "settling_s": resp.metrics.settling_s,
+            }
+            for metric, paper in (("overshoot_deg", paper_os), ("settling_s", paper_ts)):
+                val = ours[metric]
+                mrid = val if math.isfinite(val) else None
+                dev = (val / paper - 1.0) if (paper is not None and mrid is not None) else None
+                rows.append(
+                    {
+                        "scenario": scen,
+                        "mode": mode,
+                        "metric": metric,
+                        "paper": paper,
+                        "mrid": mrid,
+                        "deviation": dev,
+                    }
+                )
+    return PaperComparison(rows, _claims(results), results.preset)
