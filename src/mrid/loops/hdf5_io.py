@@ -58,7 +58,8 @@ def _json_safe(value: Any) -> Any:
 
 
 def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike[str], *,
-               compression: str | None = None, compression_opts: int | None = None) -> None:
+               compression: str | None = None, compression_opts: int | None = None,
+               attrs: dict[str, Any] | None = None) -> None:
     """Write records to an HDF5 file in mrid's layout, atomically.
 
     Parameters
@@ -71,6 +72,8 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
         Dataset compression (with the shuffle filter); None for none.
     compression_opts : int, optional
         gzip level 0-9.
+    attrs : dict, optional
+        Extra file attributes (provenance, licence ...): str, int or float values.
     """
     import h5py
 
@@ -89,6 +92,8 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
         fh.attrs["format_version"] = FORMAT_VERSION
         fh.attrs["mrid_version"] = __version__
         fh.attrs["kind"] = kind
+        for key, value in (attrs or {}).items():
+            fh.attrs[key] = value
         names: set[str] = set()
         for order, r in enumerate(records):
             name = r.test.replace("/", "_") or f"record{order}"
