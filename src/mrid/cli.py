@@ -60,3 +60,100 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 
 
 # Commands are defined in the sections below, one per stage of the data flow.
+
+
+# --- mrid ceq ---
+# Shared loop-input options (every command that reads loops reuses them) and the
+# ``ceq`` command: the damping table of seed Eq. 1.
+
+_LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark")
+
+
+def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the loop-reading options to a command; it receives them as ``loop_options``.
+
+    ``loop_options`` is a dict for :func:`mrid.loops.read_loops` (options not given
+    are left out): ``read_loops(loops, **loop_options)``.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        kwargs["loop_options"] = {name: kwargs.pop(name) for name in _LOOP_OPTION_NAMES
+                                  if kwargs.get(name) is not None}
+        for name in _LOOP_OPTION_NAMES:
+            kwargs.pop(name, None)
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--pattern", metavar="REGEX",
+                     help="Directory input: regex matched against each file name, with named "
+                          "groups current, amplitude, frequency, test."),
+        click.option("--columns", metavar="LIST",
+                     help="Directory input: the files' columns in order, e.g. "
+                          "'time,displacement,velocity,force' ('skip' ignores one)."),
+        click.option("--units", metavar="LIST",
+                     help="Units of columns without [unit], e.g. "
+                          "'displacement=mm,velocity=mm/s,force=N' (default SI)."),
+        click.option("--kind", type=click.Choice(["rotary", "linear"]),
+                     help="Expected device kind (default: from the torque/force column)."),
+        click.option("--decimal-mark", "decimal_mark", metavar="CHARS",
+                     help="Directory input: stands for '.' in numbers of file names "
+                          "(e.g. 'x' for 0x25 = 0.25)."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> None:
+    """Fail early (exit 2) on an output path with a bad suffix or a missing folder."""
+    if path is None:
+        return
+    from pathlib import Path
+
+    from .exceptions import InputError
+
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise InputError(f"{path}: {what} must end in {', '.join(suffixes)}")
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise InputError(f"{path}: folder {p.parent} does not exist")
+    if p.is_dir():
+        raise InputError(f"{path}: is a directory")
+
+
+@main.command("ceq", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("-o", "--output", metavar="OUT", help="Write the table (.csv, .json or .h5).")
+@click.option("--json", "as_json", is_flag=True, help="Print the table as a JSON list of records.")
+@click.option("--plot", metavar="FIG",
+              help="Draw the loops and C_eq versus current (.png, .pdf or .svg).")
+@handle_errors
+def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as_json: bool,
+                plot: str | None) -> None:
+    """Energy dissipated per cycle and equivalent damping C_eq (seed Eq. 1) of every record.
+
+    LOOPS is a CSV or HDF5 loop file, or a folder of text files read with
+    --pattern/--columns/--units/--decimal-mark.  C_eq = EDC / (2 pi^2 f A^2) in
+    N*m*s/rad (rotary) or N*s/m (linear); A is the measured displacement amplitude.
+    """
+    import json
+
+    from .energy import damping_table
+    from .loops import read_loops
+
+    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output")
+    _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
+    records = read_loops(loops, **loop_options)
+    table = damping_table(records)
+    if output is not None:
+        table.write(output)
+    if plot is not None:
+        from .plotting import plot_damping
+
+        plot_damping(table, plot)
+    if as_json:
+        click.echo(json.dumps(table.to_records(), indent=2))
+    else:
+        click.echo(table.report())
