@@ -157,3 +157,64 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
         click.echo(json.dumps(table.to_records(), indent=2))
     else:
         click.echo(table.report())
+
+
+# --- mrid validate ---
+
+_VALIDATE_SCENARIOS = ("step", "pick-and-place", "stair", "disturbance", "all")
+_VALIDATE_PRESETS = ("seed", "si")
+
+
+@main.command("validate")
+@click.argument("params", required=False, type=click.Path(dir_okay=False))
+@click.option("--scenario", type=click.Choice(_VALIDATE_SCENARIOS), default="all",
+              show_default=True, help="Which of the seed's cases to run.")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
+              help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad).")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
+              help="Write one figure per scenario (position and currents) into this folder.")
+@click.option("--compare-paper", is_flag=True,
+              help="Print the seed's Table 2 beside mrid's numbers.")
+@click.option("--clamp", is_flag=True,
+              help="Clamp controller currents outside the table's range instead of failing.")
+@handle_errors
+def validate_command(params: str | None, scenario: str, preset: str, as_json: bool,
+                     plot_dir: str | None, compare_paper: bool, clamp: bool) -> None:
+    """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
+
+    PARAMS is a parameter table file (mrid table); without it the seed's Table 1 is
+    used under the preset's reading.  Prints overshoot [deg], settling time [s] and
+    motor energy [J] in the layout of the seed's Table 2.
+    """
+    import json
+
+    from .validation import compare_paper as _compare
+    from .validation import run_scenarios
+
+    table = None
+    if params is not None:
+        from .tables import read_table
+
+        table = read_table(params)
+    results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+    comparison = _compare(results) if compare_paper else None
+    if plot_dir is not None:
+        from .validation.plots import save_scenario_figures
+
+        for path in save_scenario_figures(results, plot_dir):
+            log.info("wrote %s", path)
+    if as_json:
+        records = results.records()
+        if comparison is not None:
+            paper = {(r["scenario"], r["mode"], r["metric"]): r["paper"] for r in comparison.rows}
+            for rec in records:
+                key = (rec["scenario"], rec["mode"])
+                rec["paper_overshoot_deg"] = paper.get((*key, "overshoot_deg"))
+                rec["paper_settling_s"] = paper.get((*key, "settling_s"))
+        click.echo(json.dumps(records, indent=2))
+        return
+    click.echo(results.table2())
+    if comparison is not None:
+        click.echo("")
+        click.echo(comparison.to_text())

@@ -1,1 +1,25 @@
-"""Closed-loop validator: the seed robotic arm with the MR gearbox under PID, VD and IVD control."""
+"""Closed-loop validator: the seed robotic arm with the MR gearbox under PID, VD and IVD control.
+
+Modules, one job each: :mod:`.plant` (arm, gearbox parameters from a table),
+:mod:`.controllers` (PID, friction compensation, current laws), :mod:`.trajectories`,
+:mod:`.conventions` (unstated units and forms, presets), :mod:`._kernel` (the numba
+integrator with online metrics), :mod:`.response` (metrics and the response object),
+:mod:`.simulate`, :mod:`.batch` (sweeps), :mod:`.scenarios` (Table 2, comparison with
+the seed), :mod:`.plots`.  See ``docs/validation.md``.
+"""
+
+from .batch import expand_grid, sweep
+from .controllers import MODES, Controller
+from .conventions import PRESETS, Conventions
+from .plant import Arm, Table1Gearbox, gearbox_grid
+from .response import ArmMetrics, ArmResponse
+from .scenarios import PaperComparison, ScenarioResults, compare_paper, run_scenarios
+from .simulate import simulate
+from .trajectories import SCENARIOS, Trajectory, build, disturbance, pick_and_place, stair, step
+
+__all__ = [
+    "MODES", "PRESETS", "SCENARIOS", "Arm", "ArmMetrics", "ArmResponse", "Controller",
+    "Conventions", "PaperComparison", "ScenarioResults", "Table1Gearbox", "Trajectory", "build",
+    "compare_paper", "disturbance", "expand_grid", "gearbox_grid", "pick_and_place",
+    "run_scenarios", "simulate", "stair", "step", "sweep",
+]

@@ -105,11 +105,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eq4": "dissipative",
     },
     "seed": {
-        "reading": "text-order",
+        "reading": "swapped",
         "pid_units": "deg",
-        "fc_units": None,
-        "gearbox_units": "rad",
+        "fc_units": "deg",
+        "gearbox_units": "deg",
         "eq4": "dissipative",
+        "settle_reference": "target",
     },
 }
 

@@ -24,7 +24,12 @@ from .trajectories import SCENARIOS, build
 #: trajectory settings per preset and scenario (the choices the seed leaves open)
 SCENARIO_SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
     "si": {},
-    "seed": {},
+    "seed": {
+        # every move 20 deg, like the stair default (see docs/reproduction.md)
+        "pick-and-place": {"start_deg": -10.0},
+        # the seed gives no pulse size: calibrated on Table 2's PID value (2.145 deg)
+        "disturbance": {"pulse_torque": (20.0, -20.0), "pulse_duration": 0.05},
+    },
 }
 
 
