@@ -25,9 +25,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
+_HALF_PI_SQ = (0.5 * math.pi) ** 2  # (k h)^2 limit of the tan branch before its pole
 
 
 @njit(cache=True, inline="always")
@@ -62,6 +63,32 @@ def _distance_to_zero(w: float, A: float, b: float) -> float:
     return q * math.atan(y) / y
 
 
+@njit(cache=True, inline="always")
+def _advance_unloading(w: float, h: float, A: float, b_load: float, b_unload: float) -> float:
+    """Advance w < 0 exactly over h >= 0, crossing to the loading branch if it reaches 0.
+
+    The common case, a step that stays on the unloading side, costs one gain: the
+    unloading formula is evaluated first and accepted when it is still negative
+    (the unloading solution is monotone, so a negative end value means no crossing).
+    On the tan branch this test is only valid while |k| h < pi/2 (before the pole).
+    Otherwise the crossing point is computed (one atanh/atan) and the rest of the
+    step continues on the loading branch from w = 0.
+    """
+    k2 = A * b_unload
+    if k2 * h * h > -_HALF_PI_SQ:
+        f = _riccati_gain(k2, h)
+        den = 1.0 + b_unload * w * f
+        if den > 0.0:
+            wn = (w + A * f) / den
+            if wn < 0.0:
+                return wn
+    xi = _distance_to_zero(w, A, b_unload)
+    if xi >= h:
+        f = _riccati_gain(k2, h)
+        return (w + A * f) / (1.0 + b_unload * w * f)
+    return A * _riccati_gain(A * b_load, h - xi)
+
+
 @njit(cache=True)
 def advance_w(w: float, h: float, A: float, b_load: float, b_unload: float) -> float:
     """Advance w = sign(dx)*z exactly over a path length h >= 0.
@@ -69,12 +96,7 @@ def advance_w(w: float, h: float, A: float, b_load: float, b_unload: float) -> f
     ``b_load = beta + gamma`` applies for w >= 0, ``b_unload = beta - gamma`` for w < 0.
     """
     if w < 0.0:
-        xi = _distance_to_zero(w, A, b_unload)
-        if xi >= h:
-            f = _riccati_gain(A * b_unload, h)
-            return (w + A * f) / (1.0 + b_unload * w * f)
-        h -= xi
-        w = 0.0
+        return _advance_unloading(w, h, A, b_load, b_unload)
     f = _riccati_gain(A * b_load, h)
     return (w + A * f) / (1.0 + b_load * w * f)
 
@@ -90,22 +112,61 @@ def step_z(z: float, dx: float, A: float, beta: float, gamma: float) -> float:
 
 
 @njit(cache=True)
-def z_path_into(out: np.ndarray, x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> None:
-    """Fill ``out`` with z at every sample of the displacement path ``x`` (z[0] = z0)."""
+def z_path_into(
+    out: np.ndarray, x: np.ndarray, A: float, beta: float, gamma: float, z0: float
+) -> None:
+    """Fill ``out`` with z at every sample of the displacement path ``x`` (z[0] = z0).
+
+    Two passes over ``out`` (which must not be ``x``): the loading-branch gains
+    ``f_i``, which do not depend on z, are computed first into ``out`` (independent
+    iterations, so the transcendental calls pipeline), then the z recurrence, a
+    Moebius map per sample, overwrites them.  No allocation.
+    """
+    _z_recurrence(out, x, A, beta, gamma, z0, out, 0.0, 0.0, False)
+
+
+@njit(cache=True, inline="always")
+def _z_recurrence(out, x, A, beta, gamma, z0, v, alpha, c, torque):
+    """z path into ``out``; with ``torque`` true write c*v + alpha*z instead."""
     n = x.shape[0]
     if n == 0:
         return
-    z = z0
-    out[0] = z
     b_load = beta + gamma
     b_unload = beta - gamma
+    k2 = A * b_load
+    for i in range(1, n):
+        out[i] = _riccati_gain(k2, abs(x[i] - x[i - 1]))
+    z = z0
+    out[0] = c * v[0] + alpha * z if torque else z
     for i in range(1, n):
         dx = x[i] - x[i - 1]
         if dx > 0.0:
-            z = advance_w(z, dx, A, b_load, b_unload)
+            if z >= 0.0:
+                f = out[i]
+                z = (z + A * f) / (1.0 + b_load * z * f)
+            else:
+                z = _advance_unloading(z, dx, A, b_load, b_unload)
         elif dx < 0.0:
-            z = -advance_w(-z, -dx, A, b_load, b_unload)
-        out[i] = z
+            w = -z
+            if w >= 0.0:
+                f = out[i]
+                w = (w + A * f) / (1.0 + b_load * w * f)
+            else:
+                w = _advance_unloading(w, -dx, A, b_load, b_unload)
+            z = -w
+        out[i] = c * v[i] + alpha * z if torque else z
+
+
+@njit(cache=True)
+def torque_path_into(
+    out: np.ndarray, x: np.ndarray, v: np.ndarray, alpha: float, c: float, A: float,
+    beta: float, gamma: float, z0: float,
+) -> None:
+    """Fill ``out`` with the seed's Eq. 2 torque c*v + alpha*z along the path ``x``.
+
+    ``out`` must not alias ``x`` or ``v``.  Same exact step as :func:`z_path_into`.
+    """
+    _z_recurrence(out, x, A, beta, gamma, z0, v, alpha, c, True)
 
 
 @njit(cache=True)
@@ -114,3 +175,21 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
     out = np.empty(x.shape[0])
     z_path_into(out, x, A, beta, gamma, z0)
     return out
+
+
+@njit(cache=True, parallel=True)
+def torque_batch_into(
+    out: np.ndarray, x: np.ndarray, v: np.ndarray, params: np.ndarray, z0: np.ndarray
+) -> None:
+    """Eq. 2 torque for K parameter sets, in parallel over the sets.
+
+    ``out`` is [K, N]; ``x`` and ``v`` are [K, N] (one record per set) or [1, N] (one
+    record shared by all sets); ``params`` is [K, 5] with columns
+    (alpha, c, A, beta, gamma); ``z0`` is [K].
+    """
+    K = params.shape[0]
+    shared = x.shape[0] == 1
+    for k in prange(K):
+        r = 0 if shared else k
+        _z_recurrence(out[k], x[r], params[k, 2], params[k, 3], params[k, 4], z0[k], v[r],
+                      params[k, 0], params[k, 1], True)

@@ -1,0 +1,30 @@
+"""Numba kernel of the Dahl model's internal variable, stepped exactly.
+
+``dz/dt = sigma*(v - |v|*z)`` gives, along a displacement step of sign s with
+``w = s*z`` and path length ``xi``, ``dw/dxi = sigma*(1 - w)``: linear, so
+``w(h) = 1 - (1 - w0)*exp(-sigma*h)`` exactly for a displacement linear between
+samples, on both sides of w = 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def dahl_z_path_into(out: np.ndarray, x: np.ndarray, sigma: float, z0: float) -> None:
+    """Fill ``out`` with z at the samples of the displacement path ``x`` (z[0] = z0)."""
+    z = z0
+    for i in range(x.shape[0]):
+        if i > 0:
+            dx = x[i] - x[i - 1]
+            if dx != 0.0:
+                s = 1.0 if dx > 0.0 else -1.0
+                # w = s*z; 1 - w_new = (1 - w)*exp(-sigma*|dx|); expm1 keeps small steps exact
+                w = s * z
+                w = w - (1.0 - w) * math.expm1(-sigma * abs(dx))
+                z = s * w
+        out[i] = z

@@ -1,0 +1,354 @@
+"""The common interface of mrid's hysteresis models: parameters declared once, as data.
+
+A model class declares
+
+* ``parameters``: a tuple of :class:`ParameterSpec` (name, unit, default, bounds,
+  typical scale, whether it usually varies with current, description);
+* ``linear``: the names of the parameters the output is linear in, given the others;
+* ``design(time, displacement, velocity, **nonlinear_params) -> (offset, basis)``
+  with ``output = offset + basis @ [linear parameters in declared order]``, the
+  contract the variable-projection fits of :mod:`mrid.fitting` rely on;
+* ``_evaluate(time, displacement, velocity, state0, params)``: the output itself.
+
+Instances validate their parameters on construction (unknown names and values
+outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
+and are immutable: :meth:`HysteresisModel.with_params` returns a new one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from numba import njit
+
+from ..exceptions import ModelError
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """Declaration of one model parameter.
+
+    Parameters
+    ----------
+    name : str
+        Canonical name, the keyword of the model's constructor.
+    unit : str
+        SI unit of the value, e.g. ``"N*m*s/rad"``; ``"1"`` for dimensionless.
+        Rotary devices use the rotary unit, linear ones the linear one; the unit
+        string names the rotary reading first where the two differ.
+    default : float
+        Value used when the parameter is not given.
+    lower, upper : float
+        Inclusive bounds; ``-inf``/``inf`` when unbounded.
+    scale : float
+        Typical magnitude, for scaling the fit variables [same unit as the value].
+    per_current : bool
+        True when the parameter usually varies with the coil current (fitted per
+        current), False when it is usually shared across currents.
+    description : str
+        One line saying what the parameter is.
+    """
+
+    name: str
+    unit: str
+    default: float
+    lower: float
+    upper: float
+    scale: float
+    per_current: bool
+    description: str
+
+    def check(self, value: Any, model: str) -> float:
+        """Return ``value`` as a float, or raise ModelError if it is not finite or out of bounds."""
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ModelError(
+                f"{model}: parameter {self.name!r} must be a number, got {value!r}"
+            ) from None
+        if not math.isfinite(v):
+            raise ModelError(f"{model}: parameter {self.name!r} must be finite, got {v!r}")
+        if v < self.lower or v > self.upper:
+            raise ModelError(
+                f"{model}: parameter {self.name!r} = {v!r} is outside its bounds "
+                f"[{self.lower!r}, {self.upper!r}] [{self.unit}]"
+            )
+        return v
+
+
+@njit(cache=True)
+def _gradient_into(out: np.ndarray, t: np.ndarray, x: np.ndarray) -> None:
+    """Second-order finite differences on a non-uniform grid (np.gradient, edge_order=2)."""
+    n = x.shape[0]
+    if n == 2:
+        d = (x[1] - x[0]) / (t[1] - t[0])
+        out[0] = d
+        out[1] = d
+        return
+    for i in range(1, n - 1):
+        h1 = t[i] - t[i - 1]
+        h2 = t[i + 1] - t[i]
+        out[i] = (h1 * h1 * x[i + 1] - h2 * h2 * x[i - 1] + (h2 * h2 - h1 * h1) * x[i]) / (
+            h1 * h2 * (h1 + h2)
+        )
+    h1 = t[1] - t[0]
+    h2 = t[2] - t[1]
+    out[0] = (
+        -(2.0 * h1 + h2) / (h1 * (h1 + h2)) * x[0]
+        + (h1 + h2) / (h1 * h2) * x[1]
+        - h1 / (h2 * (h1 + h2)) * x[2]
+    )
+    h1 = t[n - 2] - t[n - 3]
+    h2 = t[n - 1] - t[n - 2]
+    out[n - 1] = (
+        h2 / (h1 * (h1 + h2)) * x[n - 3]
+        - (h1 + h2) / (h1 * h2) * x[n - 2]
+        + (2.0 * h2 + h1) / (h2 * (h1 + h2)) * x[n - 1]
+    )
+
+
+@njit(cache=True)
+def _strictly_increasing(t: np.ndarray) -> bool:
+    for i in range(1, t.shape[0]):
+        if not t[i] > t[i - 1]:
+            return False
+    return True
+
+
+def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
+    arr = np.ascontiguousarray(values, dtype=float)
+    if arr.ndim != 1:
+        raise ModelError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise ModelError(f"{name} has {arr.shape[0]} samples, displacement has {n}")
+    if not np.isfinite(arr).all():
+        i = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ModelError(f"{name} is not finite ({arr[i]!r}) at sample {i}")
+    return arr
+
+
+def velocity_from_displacement(time: Any, displacement: Any) -> np.ndarray:
+    """Velocity from sampled displacement by second-order finite differences.
+
+    Parameters
+    ----------
+    time : array_like
+        Sample times, strictly increasing, possibly non-uniform [s].
+    displacement : array_like
+        Displacement at the samples [rad] or [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        Velocity at the samples [rad/s] or [m/s].
+
+    Notes
+    -----
+    The same values as ``numpy.gradient(displacement, time, edge_order=2)``:
+    central three-point differences weighted for the non-uniform spacing inside,
+    one-sided second-order differences at both ends (first order when there are
+    only two samples).  Computed by a compiled loop that allocates only the result,
+    so it fits the memory budget of long records.
+    """
+    x = _as_series("displacement", displacement)
+    t = _as_series("time", time, x.shape[0])
+    if x.shape[0] < 2:
+        raise ModelError(f"need at least 2 samples to differentiate, got {x.shape[0]}")
+    if not _strictly_increasing(t):
+        raise ModelError("time must be strictly increasing")
+    out = np.empty_like(x)
+    _gradient_into(out, t, x)
+    return out
+
+
+class HysteresisModel:
+    """Base class of mrid's hysteresis models (see the module docstring).
+
+    Parameters
+    ----------
+    **params : float
+        Parameter values by name; missing ones take their declared default.
+
+    Raises
+    ------
+    ModelError
+        For an unknown parameter name, a non-finite value or one outside its bounds,
+        or a combination the model does not admit.
+    """
+
+    #: registry name, e.g. ``"bouc-wen"``
+    name: ClassVar[str] = ""
+    #: the parameters, declared once
+    parameters: ClassVar[tuple[ParameterSpec, ...]] = ()
+    #: the parameters the output is linear in (given the others), in basis order
+    linear: ClassVar[tuple[str, ...]] = ()
+    #: names of the internal state variables, in ``state0`` order
+    state_names: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, **params: float) -> None:
+        self._params = self._validated(params)
+
+    # -- declaration helpers -------------------------------------------------------
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        """Names of the parameters in declared order."""
+        return tuple(p.name for p in cls.parameters)
+
+    @classmethod
+    def spec(cls, name: str) -> ParameterSpec:
+        """The :class:`ParameterSpec` of parameter ``name``."""
+        for p in cls.parameters:
+            if p.name == name:
+                return p
+        raise ModelError(
+            f"{cls.__name__}: unknown parameter {name!r} "
+            f"(expected one of {', '.join(cls.parameter_names())})"
+        )
+
+    @classmethod
+    def nonlinear(cls) -> tuple[str, ...]:
+        """Names of the parameters that are not in :attr:`linear`, in declared order."""
+        return tuple(n for n in cls.parameter_names() if n not in cls.linear)
+
+    @classmethod
+    def _validated(cls, params: Mapping[str, Any], *, only: tuple[str, ...] | None = None) -> dict:
+        allowed = cls.parameter_names() if only is None else only
+        for key in params:
+            if key not in allowed:
+                cls.spec(key)  # raises for an unknown name
+                raise ModelError(
+                    f"{cls.__name__}: parameter {key!r} is linear and not an argument here"
+                )
+        out: dict[str, float] = {}
+        for p in cls.parameters:
+            if p.name in allowed:
+                out[p.name] = p.check(params.get(p.name, p.default), cls.__name__)
+        cls._check_admissible(out)
+        return out
+
+    @classmethod
+    def _check_admissible(cls, params: dict[str, float]) -> None:
+        """Raise ModelError for a combination of values the model does not admit."""
+
+    # -- instance API --------------------------------------------------------------
+    @property
+    def params(self) -> dict[str, float]:
+        """The parameter values by name (a copy)."""
+        return dict(self._params)
+
+    def with_params(self, **changes: float) -> HysteresisModel:
+        """A new model of the same class with some parameters changed."""
+        return type(self)(**{**self._params, **changes})
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe description: ``{"model": name, "params": {...}}``."""
+        return {"model": self.name, "params": dict(self._params)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> HysteresisModel:
+        """Inverse of :meth:`to_dict`; on the base class the ``"model"`` key picks the class."""
+        try:
+            name = data["model"]
+            params = data["params"]
+        except (KeyError, TypeError):
+            raise ModelError("model description needs the keys 'model' and 'params'") from None
+        from .registry import get_model
+
+        model_cls = get_model(name)
+        if cls is not HysteresisModel and not issubclass(model_cls, cls):
+            raise ModelError(f"description is of model {name!r}, not {cls.name!r}")
+        return model_cls(**params)
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self._params.items())
+        return f"{type(self).__name__}({args})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other._params == self._params  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), tuple(self._params.items())))
+
+    def torque(
+        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None
+    ) -> np.ndarray:
+        """Torque [N*m] (or force [N]) along a displacement history.
+
+        Parameters
+        ----------
+        time : array_like
+            Sample times, strictly increasing [s].
+        displacement : array_like
+            Displacement at the samples [rad] or [m]; linear between samples.
+        velocity : array_like, optional
+            Velocity at the samples [rad/s] or [m/s]; when None it is computed by
+            :func:`velocity_from_displacement`.
+        state0 : sequence of float, optional
+            Initial internal state, in :attr:`state_names` order; zeros when None.
+
+        Returns
+        -------
+        numpy.ndarray
+            The output at every sample [N*m] or [N].
+        """
+        t, x, v = self._inputs(time, displacement, velocity)
+        s0 = self._state0(state0)
+        return self._evaluate(t, x, v, s0, self._params)
+
+    def force(
+        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None
+    ) -> np.ndarray:
+        """Alias of :meth:`torque` for linear devices: force [N]."""
+        return self.torque(time, displacement, velocity, state0)
+
+    # -- helpers for subclasses ----------------------------------------------------
+    @classmethod
+    def _inputs(cls, time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, ...]:
+        x = _as_series("displacement", displacement)
+        t = _as_series("time", time, x.shape[0])
+        if not _strictly_increasing(t):
+            raise ModelError("time must be strictly increasing")
+        if velocity is None:
+            v = velocity_from_displacement(t, x) if x.shape[0] >= 2 else np.zeros_like(x)
+        else:
+            v = _as_series("velocity", velocity, x.shape[0])
+        return t, x, v
+
+    @classmethod
+    def _state0(cls, state0: Any) -> np.ndarray:
+        k = len(cls.state_names)
+        if state0 is None:
+            return np.zeros(k)
+        s = np.atleast_1d(np.asarray(state0, dtype=float))
+        if s.shape != (k,) or not np.isfinite(s).all():
+            raise ModelError(
+                f"{cls.__name__}: state0 must be {k} finite value(s) "
+                f"({', '.join(cls.state_names) or 'none'}), got {state0!r}"
+            )
+        return s
+
+    @classmethod
+    def _design_params(cls, nonlinear_params: Mapping[str, Any]) -> dict[str, float]:
+        """Validate the keyword arguments of ``design``: nonlinear parameters only."""
+        return cls._validated(nonlinear_params, only=cls.nonlinear())
+
+    @classmethod
+    def _evaluate(
+        cls, t: np.ndarray, x: np.ndarray, v: np.ndarray, state0: np.ndarray, p: dict
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+    @classmethod
+    def design(
+        cls, time: Any, displacement: Any, velocity: Any = None, **nonlinear_params: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Offset [N*m] and basis of the output's linear parameters, given the others.
+
+        ``output = offset + basis @ [params[name] for name in cls.linear]``.
+        Missing nonlinear parameters take their defaults; passing a linear one raises.
+        """
+        raise NotImplementedError

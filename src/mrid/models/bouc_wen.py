@@ -1,0 +1,300 @@
+"""The Bouc-Wen model exactly as the seed writes it (Eq. 2-3), with gauge and invariants."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..exceptions import ModelError
+from ._bouc_wen_general import torque_path_general_into
+from ._bouc_wen_kernels import torque_batch_into, torque_path_into, z_path_into
+from .base import HysteresisModel, ParameterSpec, _as_series
+
+#: relative tolerance of the general-n integrator (per piece, on transformed variables)
+GENERAL_N_TOL = 1e-12
+
+_INF = math.inf
+
+
+class BoucWen(HysteresisModel):
+    r"""Bouc-Wen hysteresis, the seed's Eq. 2-3 as printed.
+
+    Parameters
+    ----------
+    alpha : float
+        Scaling factor of the hysteretic variable z [N*m/rad] (linear: [N/m]).
+    c : float
+        Viscous coefficient [N*m*s/rad] (linear: [N*s/m]).
+    A : float
+        Slope dz/dx of z at z = 0 [1]; fixes the gauge (default 1, see Notes).
+    beta : float
+        Coefficient of ``v*|z|**n`` [rad^-n] (linear: [m^-n]).
+    gamma : float
+        Coefficient of ``|v|*z*|z|**(n-1)`` [rad^-n] (linear: [m^-n]).
+    n : float
+        Exponent of the transition from pre-yield to post-yield [1]; n = 2 in the seed.
+
+    Notes
+    -----
+    Torque and hysteretic variable (seed Eq. 2 and Eq. 3, general exponent n):
+
+    .. math::
+
+        T = c\,\dot\varphi + \alpha z \qquad (2)
+
+        \dot z = -\gamma|\dot\varphi|\,z|z|^{n-1} - \beta\dot\varphi|z|^n
+                 + A\dot\varphi \qquad (3)
+
+    **Convention.** In the seed (as in Spencer et al. 1997) gamma multiplies
+    ``|v|`` and beta multiplies ``v``.  Wen's (1976) and OpenSees' ``BoucWen``
+    material write ``dz/dx = A - |z|^n (gamma + beta*sign(dx*z))``, i.e. *their*
+    beta multiplies ``|v|``: mrid's ``(beta, gamma)`` is OpenSees' ``(gamma, beta)``.
+    OpenSees also normalises z (``F = alpha*ko*x + (1-alpha)*ko*z``); mrid's alpha is
+    the force per unit z and mrid has no separate elastic term.
+
+    **Evaluation.** z depends only on the displacement path: dividing Eq. 3 by v,
+    ``dw/dxi = A - |w|^n (beta + gamma*sign w)`` with ``w = sign(dx)*z`` along a
+    step of length ``xi``.  For n = 2 this Riccati equation is stepped exactly
+    (:mod:`mrid.models._bouc_wen_kernels`) with the displacement linear between
+    samples, so z does not depend on the sampling rate or on the velocity array.
+    For other n an adaptive Dormand-Prince integrator in non-stiff variables
+    (:mod:`mrid.models._bouc_wen_general`, tolerance :data:`GENERAL_N_TOL`) is used.
+    The velocity only enters Eq. 2.
+
+    **Admissible parameters**: A > 0, gamma >= 0, beta >= 0, beta + gamma > 0, n >= 1.
+    (With gamma < 0 and beta - gamma > 0, a reversal from saturation lands beyond
+    the unloading branch's unstable fixed point and z diverges.)  The initial state
+    must satisfy ``|z0| < (A/(beta - gamma))**(1/n)`` when beta > gamma.
+
+    **Gauge** (Ma et al., "Parameter analysis of the differential model of
+    hysteresis", J. Appl. Mech. 71(3):342-349, 2004, doi:10.1115/1.1668082):
+    scaling z by s > 0 maps ``(A, beta, gamma, alpha)`` to
+    ``(s*A, beta*s**(1-n), gamma*s**(1-n), alpha/s)`` with identical torque (for
+    n = 2: ``(s*A, beta/s, gamma/s, alpha/s)``).  mrid fits in the gauge A = 1 and
+    compares fits through :meth:`invariants`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0.0, 2.0, 2001)
+    >>> x = 0.1 * np.sin(2 * np.pi * t)
+    >>> T = BoucWen(alpha=100.0, c=0.1, A=4.9999, beta=26882.807, gamma=1.0).torque(t, x)
+    """
+
+    name: ClassVar[str] = "bouc-wen"
+    parameters: ClassVar[tuple[ParameterSpec, ...]] = (
+        ParameterSpec("alpha", "N*m/rad", 100.0, 0.0, 1e9, 100.0, True,
+                      "scaling factor of the hysteretic variable z (Eq. 2)"),
+        ParameterSpec("c", "N*m*s/rad", 0.1, 0.0, 1e9, 0.1, True,
+                      "viscous coefficient (Eq. 2)"),
+        ParameterSpec("A", "1", 1.0, 1e-9, 1e9, 1.0, False,
+                      "slope of z at z = 0; the gauge (Eq. 3)"),
+        ParameterSpec("beta", "rad^-n", 1e4, 0.0, 1e9, 1e4, False,
+                      "coefficient of v*|z|^n (Eq. 3, seed convention)"),
+        ParameterSpec("gamma", "rad^-n", 1e3, 0.0, 1e9, 1e3, False,
+                      "coefficient of |v|*z*|z|^(n-1) (Eq. 3, seed convention)"),
+        ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False,
+                      "exponent of the pre-/post-yield transition (Eq. 3: n = 2)"),
+    )
+    linear: ClassVar[tuple[str, ...]] = ("c", "alpha")
+    state_names: ClassVar[tuple[str, ...]] = ("z",)
+
+    @classmethod
+    def _check_admissible(cls, p: dict[str, float]) -> None:
+        if "beta" in p and "gamma" in p and not p["beta"] + p["gamma"] > 0.0:
+            raise ModelError(
+                f"BoucWen: parameters 'beta' + 'gamma' must be > 0 (z unbounded on loading), "
+                f"got beta={p['beta']!r}, gamma={p['gamma']!r}"
+            )
+
+    # -- evaluation ----------------------------------------------------------------
+    def torque(
+        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None,
+        *, z0: float | None = None,
+    ) -> np.ndarray:
+        """Torque [N*m] of Eq. 2 along a displacement history.
+
+        Parameters
+        ----------
+        time : array_like
+            Sample times, strictly increasing [s].
+        displacement : array_like
+            Shaft angle [rad] (or displacement [m]); linear between samples.
+        velocity : array_like, optional
+            Angular velocity [rad/s] (or [m/s]) used in Eq. 2; when None it is
+            :func:`~mrid.models.base.velocity_from_displacement`.
+        state0 : sequence of one float, optional
+            Initial z [rad]; same as ``z0``.
+        z0 : float, optional
+            Initial hysteretic variable [rad]; 0 when not given.
+
+        Returns
+        -------
+        numpy.ndarray
+            Torque at every sample [N*m] (or force [N]).
+        """
+        if z0 is not None:
+            if state0 is not None:
+                raise ModelError("BoucWen.torque: give z0 or state0, not both")
+            state0 = (z0,)
+        return super().torque(time, displacement, velocity, state0)
+
+    def z(self, displacement: Any, z0: float = 0.0) -> np.ndarray:
+        """The hysteretic variable z [rad] at every sample of a displacement path [rad]."""
+        x = _as_series("displacement", displacement)
+        return self._path(x, x, 0.0, 0.0, float(z0), self._params, torque=False)
+
+    @classmethod
+    def _check_z0(cls, z0: float, p: dict[str, float]) -> None:
+        b_u = p["beta"] - p["gamma"]
+        if b_u > 0.0 and abs(z0) >= (p["A"] / b_u) ** (1.0 / p["n"]):
+            raise ModelError(
+                f"BoucWen: initial z0 = {z0!r} is at or beyond the unstable fixed point "
+                f"(A/(beta - gamma))^(1/n) = {(p['A'] / b_u) ** (1.0 / p['n'])!r}; z would diverge"
+            )
+
+    @classmethod
+    def _path(cls, x: np.ndarray, v: np.ndarray, alpha: float, c: float, z0: float,
+              p: dict[str, float], *, torque: bool) -> np.ndarray:
+        cls._check_z0(z0, p)
+        out = np.empty_like(x)
+        if p["n"] == 2.0:
+            if torque:
+                torque_path_into(out, x, v, alpha, c, p["A"], p["beta"], p["gamma"], z0)
+            else:
+                z_path_into(out, x, p["A"], p["beta"], p["gamma"], z0)
+        else:
+            torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"], p["gamma"],
+                                     p["n"], z0, GENERAL_N_TOL, torque)
+        return out
+
+    @classmethod
+    def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206
+        return cls._path(x, v, p["alpha"], p["c"], float(state0[0]), p, torque=True)
+
+    @classmethod
+    def design(
+        cls, time: Any, displacement: Any, velocity: Any = None, *, state0: Any = None,
+        **nonlinear_params: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Offset (zeros) and basis ``[v, z]`` of the linear parameters ``(c, alpha)``.
+
+        Parameters
+        ----------
+        time, displacement, velocity : array_like
+            As in :meth:`torque` [s], [rad], [rad/s].
+        state0 : sequence of one float, optional
+            Initial z [rad].
+        **nonlinear_params : float
+            ``A``, ``beta``, ``gamma``, ``n``; missing ones take their defaults.
+
+        Returns
+        -------
+        offset : numpy.ndarray
+            Zeros, shape (N,) [N*m].
+        basis : numpy.ndarray
+            Shape (N, 2): velocity [rad/s] and z [rad], so that
+            ``torque = basis @ [c, alpha]``.
+        """
+        p = cls._design_params(nonlinear_params)
+        t, x, v = cls._inputs(time, displacement, velocity)
+        s0 = cls._state0(state0)
+        basis = np.empty((x.shape[0], 2))
+        basis[:, 0] = v
+        basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
+        return np.zeros(x.shape[0]), basis
+
+    # -- gauge and invariants ------------------------------------------------------
+    def to_gauge(self, A: float = 1.0) -> BoucWen:
+        """The same torque in the gauge with the given A [1].
+
+        ``z -> s*z`` with ``s = A_new/A`` maps ``(A, beta, gamma, alpha)`` to
+        ``(s*A, beta*s**(1-n), gamma*s**(1-n), alpha/s)``.
+        """
+        p = self._params
+        if not A > 0.0:
+            raise ModelError(f"BoucWen.to_gauge: parameter 'A' must be > 0, got {A!r}")
+        s = A / p["A"]
+        k = s ** (1.0 - p["n"])
+        return self.with_params(A=A, beta=p["beta"] * k, gamma=p["gamma"] * k,
+                                alpha=p["alpha"] / s)  # type: ignore[return-value]
+
+    def invariants(self) -> dict[str, float]:
+        """Gauge-invariant quantities of the model.
+
+        Returns
+        -------
+        dict
+            ``yield_torque``: ``alpha*(A/(beta+gamma))**(1/n)``, the saturation torque
+            of the hysteretic part [N*m] (``alpha*sqrt(A/(beta+gamma))`` for n = 2);
+            ``pre_yield_stiffness``: ``alpha*A``, the slope dT/dx at z = 0 [N*m/rad];
+            ``shape_ratio``: ``gamma/beta`` [1] (inf when beta = 0);
+            ``c`` [N*m*s/rad] and ``n`` [1], unchanged by the gauge.
+        """
+        p = self._params
+        return {
+            "yield_torque": p["alpha"] * (p["A"] / (p["beta"] + p["gamma"])) ** (1.0 / p["n"]),
+            "pre_yield_stiffness": p["alpha"] * p["A"],
+            "shape_ratio": p["gamma"] / p["beta"] if p["beta"] > 0.0 else _INF,
+            "c": p["c"],
+            "n": p["n"],
+        }
+
+
+def bouc_wen_torque_batch(
+    displacement: Any, velocity: Any, params: Any, z0: Any = None
+) -> np.ndarray:
+    """Eq. 2 torque (n = 2, exact step) for several parameter sets in one call.
+
+    Parameters
+    ----------
+    displacement : array_like
+        Shape (N,) for one record shared by all sets, or (K, N) for one record per
+        set [rad].
+    velocity : array_like
+        Same shape as ``displacement`` [rad/s].
+    params : array_like
+        Shape (K, 5), columns ``(alpha, c, A, beta, gamma)`` in
+        [N*m/rad, N*m*s/rad, 1, rad^-2, rad^-2].
+    z0 : array_like, optional
+        Shape (K,), initial z per set [rad]; zeros when None.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (K, N), torque [N*m].
+
+    Notes
+    -----
+    Parallel over the parameter sets (numba ``prange``); each set costs the same
+    as :meth:`BoucWen.torque`.  Parameter sets are validated like
+    ``BoucWen(**row)``.
+    """
+    P = np.ascontiguousarray(params, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 5:
+        raise ModelError(f"params must have shape (K, 5), got {P.shape}")
+    x = np.ascontiguousarray(displacement, dtype=float)
+    v = np.ascontiguousarray(velocity, dtype=float)
+    if x.ndim == 1:
+        x = x[None, :]
+    if v.ndim == 1:
+        v = v[None, :]
+    if x.ndim != 2 or x.shape != v.shape or x.shape[0] not in (1, P.shape[0]):
+        raise ModelError(
+            f"displacement {x.shape} and velocity {v.shape} must both be (N,) or (K, N) "
+            f"with K = {P.shape[0]}"
+        )
+    if not (np.isfinite(x).all() and np.isfinite(v).all()):
+        raise ModelError("displacement and velocity must be finite")
+    Z0 = np.zeros(P.shape[0]) if z0 is None else np.ascontiguousarray(z0, dtype=float)
+    if Z0.shape != (P.shape[0],):
+        raise ModelError(f"z0 must have shape ({P.shape[0]},), got {Z0.shape}")
+    names = ("alpha", "c", "A", "beta", "gamma")
+    for k in range(P.shape[0]):
+        p = BoucWen._validated(dict(zip(names, P[k], strict=True)))
+        BoucWen._check_z0(float(Z0[k]), p)
+    out = np.empty((P.shape[0], x.shape[1]))
+    torque_batch_into(out, x, v, P, Z0)
+    return out

@@ -1,0 +1,228 @@
+"""Spencer et al.'s (1997) modified Bouc-Wen model of an MR damper."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..exceptions import ModelError
+from ._spencer_kernels import spencer_path_into
+from .base import HysteresisModel, ParameterSpec
+
+#: relative tolerance of the Rosenbrock integrator
+SPENCER_TOL = 1e-10
+
+#: Spencer et al. (1997) Table 1 converted to SI: the current-law coefficients
+#: (per volt of the filtered command u) and the constant parameters.  Spencer's
+#: table is in N/cm, N*s/cm and cm^-2: multiply by 100 for N/m and N*s/m, by 1e4 for
+#: m^-2, by 0.01 for m.
+SPENCER_1997_SI: dict[str, float] = {
+    "c0a": 2100.0,  # 21.0 N*s/cm [N*s/m]
+    "c0b": 350.0,  # 3.50 N*s/(cm*V) [N*s/(m*V)]
+    "k0": 4690.0,  # 46.9 N/cm [N/m]
+    "c1a": 28300.0,  # 283 N*s/cm [N*s/m]
+    "c1b": 295.0,  # 2.95 N*s/(cm*V) [N*s/(m*V)]
+    "k1": 500.0,  # 5.00 N/cm [N/m]
+    "x0": 0.143,  # 14.3 cm [m]
+    "alpha_a": 14000.0,  # 140 N/cm [N/m]
+    "alpha_b": 69500.0,  # 695 N/(cm*V) [N/(m*V)]
+    "gamma": 3.63e6,  # 363 cm^-2 [m^-2]
+    "beta": 3.63e6,  # 363 cm^-2 [m^-2]
+    "A": 301.0,  # [1]
+    "n": 2.0,  # [1]
+    "eta": 190.0,  # first-order filter of the command voltage [1/s]
+}
+
+
+def spencer_current_law(
+    u: float, alpha_a: float, alpha_b: float, c0a: float, c0b: float, c1a: float,
+    c1b: float,
+) -> dict[str, float]:
+    """The current-dependent parameters of Spencer's model at command ``u``.
+
+    Parameters
+    ----------
+    u : float
+        Command (filtered voltage [V] in Spencer et al.; mrid also uses a coil
+        current [A], with the ``*_b`` coefficients per ampere).
+    alpha_a, alpha_b : float
+        ``alpha = alpha_a + alpha_b*u`` [N/m], [N/(m*V)].
+    c0a, c0b : float
+        ``c0 = c0a + c0b*u`` [N*s/m], [N*s/(m*V)].
+    c1a, c1b : float
+        ``c1 = c1a + c1b*u`` [N*s/m], [N*s/(m*V)].
+
+    Returns
+    -------
+    dict
+        ``{"alpha": ..., "c0": ..., "c1": ...}`` in [N/m], [N*s/m], [N*s/m].
+
+    Notes
+    -----
+    Spencer et al. (1997), the linear current laws of the proposed model; the
+    command is filtered there by ``du/dt = -eta (u - v)`` (not part of this helper).
+    """
+    return {"alpha": alpha_a + alpha_b * u, "c0": c0a + c0b * u, "c1": c1a + c1b * u}
+
+
+def spencer_1997_params(u: float = 0.0) -> dict[str, float]:
+    """Parameters of :class:`Spencer` (SI) from Spencer et al.'s Table 1 at command u [V]."""
+    t = SPENCER_1997_SI
+    p = spencer_current_law(u, t["alpha_a"], t["alpha_b"], t["c0a"], t["c0b"], t["c1a"],
+                            t["c1b"])
+    p.update({k: t[k] for k in ("k0", "k1", "x0", "A", "beta", "gamma", "n")})
+    return p
+
+
+class Spencer(HysteresisModel):
+    r"""Modified Bouc-Wen model of Spencer, Dyke, Sain & Carlson (1997).
+
+    Parameters
+    ----------
+    alpha : float
+        Scaling factor of z [N/m] (rotary: [N*m/rad]).
+    c0 : float
+        Viscous damping at large velocities [N*s/m] (rotary: [N*m*s/rad]).
+    c1 : float
+        Dashpot producing the roll-off at low velocities [N*s/m].
+    k0 : float
+        Stiffness at large velocities [N/m].
+    k1 : float
+        Accumulator stiffness [N/m].
+    x0 : float
+        Initial displacement of the spring k1 [m].
+    A : float
+        Bouc-Wen A [1].
+    beta, gamma : float
+        Bouc-Wen shape parameters, seed/Spencer convention (gamma multiplies the
+        absolute velocity) [m^-n].
+    n : float
+        Bouc-Wen exponent [1].
+
+    Notes
+    -----
+    B.F. Spencer Jr., S.J. Dyke, M.K. Sain, J.D. Carlson, "Phenomenological model for
+    magnetorheological dampers", J. Eng. Mech. 123(3):230-238, 1997,
+    doi:10.1061/(ASCE)0733-9399(1997)123:3(230), the "proposed model" (its
+    equations for F, z and y; their numbers were not checked against the journal
+    pagination here):
+
+    .. math::
+
+        F = c_1\dot y + k_1(x - x_0)
+
+        \dot z = -\gamma|\dot x - \dot y|z|z|^{n-1} - \beta(\dot x - \dot y)|z|^n
+                 + A(\dot x - \dot y)
+
+        \dot y = \frac{1}{c_0 + c_1}\left[\alpha z + c_0\dot x + k_0(x - y)\right]
+
+    Spencer writes the same Bouc-Wen convention as the seed's Eq. 3 (gamma with
+    ``|v|``); OpenSees and Wen swap beta and gamma.  Spencer's Table 1 is in N/cm,
+    N*s/cm and cm^-2; mrid is SI (:data:`SPENCER_1997_SI`, :func:`spencer_1997_params`;
+    current laws :func:`spencer_current_law`).  Because z has the dimension of
+    length here, beta and gamma are in m^-2 (n = 2).
+
+    **Evaluation**: the displacement is linear between samples; (y, z) are
+    integrated by an adaptive Rosenbrock method (:mod:`mrid.models._spencer_kernels`,
+    tolerance :data:`SPENCER_TOL`).  The output at a sample uses the velocity
+    array given (or derived) there.  Default initial state: ``y0 = x[0]``, ``z0 = 0``
+    (relaxed spring k0).
+
+    **Linear parameters**: only ``k1`` (``x0`` fixed): offset ``c1*ydot``, basis
+    ``[x - x0]``.  ``c1`` also enters ydot, so it is not linear.
+    """
+
+    name: ClassVar[str] = "spencer"
+    parameters: ClassVar[tuple[ParameterSpec, ...]] = (
+        ParameterSpec("alpha", "N/m", 14000.0, 0.0, 1e12, 1e4, True, "scaling factor of z"),
+        ParameterSpec("c0", "N*s/m", 2100.0, 0.0, 1e12, 1e3, True,
+                      "viscous damping at large velocities"),
+        ParameterSpec("c1", "N*s/m", 28300.0, 0.0, 1e12, 1e4, True,
+                      "dashpot for the low-velocity roll-off"),
+        ParameterSpec("k0", "N/m", 4690.0, 0.0, 1e12, 1e3, False,
+                      "stiffness at large velocities"),
+        ParameterSpec("k1", "N/m", 500.0, 0.0, 1e12, 1e3, False, "accumulator stiffness"),
+        ParameterSpec("x0", "m", 0.143, -1e3, 1e3, 0.1, False,
+                      "initial displacement of spring k1"),
+        ParameterSpec("A", "1", 301.0, 1e-9, 1e9, 100.0, False, "Bouc-Wen A"),
+        ParameterSpec("beta", "m^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+                      "Bouc-Wen beta (coefficient of v|z|^n)"),
+        ParameterSpec("gamma", "m^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+                      "Bouc-Wen gamma (coefficient of |v| z|z|^(n-1))"),
+        ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False, "Bouc-Wen exponent"),
+    )
+    linear: ClassVar[tuple[str, ...]] = ("k1",)
+    state_names: ClassVar[tuple[str, ...]] = ("y", "z")
+
+    @classmethod
+    def _check_admissible(cls, p: dict[str, float]) -> None:
+        if "beta" in p and "gamma" in p and not p["beta"] + p["gamma"] > 0.0:
+            raise ModelError("Spencer: parameters 'beta' + 'gamma' must be > 0")
+        if "c0" in p and "c1" in p and not p["c0"] + p["c1"] > 0.0:
+            raise ModelError("Spencer: parameters 'c0' + 'c1' must be > 0")
+
+    def torque(
+        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None
+    ) -> np.ndarray:
+        """Force [N] (or torque [N*m]) along a displacement history.
+
+        Parameters
+        ----------
+        time : array_like
+            Sample times, strictly increasing [s].
+        displacement : array_like
+            Piston displacement [m] (or angle [rad]); linear between samples.
+        velocity : array_like, optional
+            Velocity used in the output at each sample [m/s]; derived when None.
+        state0 : sequence of two floats, optional
+            Initial (y [m], z [m]); ``(x[0], 0)`` when None.
+
+        Returns
+        -------
+        numpy.ndarray
+            Force at every sample [N].
+        """
+        t, x, v = self._inputs(time, displacement, velocity)
+        return self._run(t, x, v, state0, self._params, self._params["k1"])
+
+    @classmethod
+    def _run(cls, t: np.ndarray, x: np.ndarray, v: np.ndarray, state0: Any,
+             p: dict[str, float], k1: float) -> np.ndarray:
+        if state0 is None:
+            y0, z0 = (float(x[0]) if x.shape[0] else 0.0), 0.0
+        else:
+            y0, z0 = (float(s) for s in cls._state0(state0))
+        out = np.empty_like(x)
+        if x.shape[0] == 0:
+            return out
+        state = np.empty(2)
+        spencer_path_into(out, t, x, v, p["alpha"], p["c0"], p["c1"], p["k0"], k1, p["x0"],
+                          p["A"], p["beta"], p["gamma"], p["n"], y0, z0, SPENCER_TOL, state)
+        return out
+
+    @classmethod
+    def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206
+        return cls._run(t, x, v, state0, p, p["k1"])
+
+    @classmethod
+    def design(
+        cls, time: Any, displacement: Any, velocity: Any = None, *, state0: Any = None,
+        **nonlinear_params: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Offset ``c1*ydot`` [N] and basis ``[x - x0]`` [m] of the linear parameter ``k1``.
+
+        Parameters
+        ----------
+        time, displacement, velocity : array_like
+            [s], [m], [m/s] as in :meth:`torque`.
+        state0 : sequence of two floats, optional
+            Initial (y, z) [m].
+        **nonlinear_params : float
+            Every parameter but ``k1``.
+        """
+        p = cls._design_params(nonlinear_params)
+        t, x, v = cls._inputs(time, displacement, velocity)
+        offset = cls._run(t, x, v, state0, p, 0.0)
+        basis = (x - p["x0"])[:, None]
+        return offset, basis
