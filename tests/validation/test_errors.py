@@ -1,0 +1,66 @@
+"""Bad input: unknown options, scenarios, presets, out-of-range currents, divergence."""
+
+from __future__ import annotations
+
+import pytest
+
+from mrid.exceptions import ExtrapolationError, InputError, SimulationError
+from mrid.validation import Controller, run_scenarios, simulate, sweep
+from mrid.validation.plant import gearbox_grid
+
+
+def test_unknown_keyword_is_rejected(table_text):
+    with pytest.raises(TypeError, match="unrecognised keyword argument.*kpp"):
+        simulate(table_text, "step", "PID", kpp=3.0)
+
+
+def test_unknown_scenario_mode_preset():
+    with pytest.raises(InputError, match="unknown scenario 'ramp'"):
+        simulate(None, "ramp", "PID")
+    with pytest.raises(InputError, match="unknown controller mode"):
+        Controller("PID+XYZ")
+    with pytest.raises(InputError, match="unknown preset 'paper'"):
+        run_scenarios(None, "step", preset="paper")
+    with pytest.raises(InputError, match="unknown scenario"):
+        run_scenarios(None, ["step", "zigzag"])
+
+
+@pytest.mark.parametrize(("name", "value"), [("pid_units", "grad"), ("eq4", "printed"),
+                                             ("dt", 1e-3), ("settle_band", 0.0)])
+def test_bad_options(table_text, name, value):
+    with pytest.raises(InputError, match=name):
+        simulate(table_text, "step", "PID", **{name: value})
+
+
+def test_current_outside_the_table_range(table_text):
+    with pytest.raises(ExtrapolationError, match=r"outside the table's range"):
+        simulate(table_text, "step", "PID+IVD", current_large=1.5)
+    r = simulate(table_text, "step", "PID+IVD", current_large=1.5, clamp=True)
+    assert r.current.max() == 1.5  # the coil current is as commanded ...
+    grid = gearbox_grid(table_text, (0.0, 1.5), clamp=True)
+    hi = table_text.parameters_at([1.0])
+    assert grid.values[0, -1] == pytest.approx(float(hi["alpha"][0]))  # ... the model clamped
+
+
+def test_divergence_raises_and_sweep_flags_it(table_text):
+    opts = {"kp": 0.0, "ki": 0.0, "kd": 0.0, "friction_comp_gain": 0.0, "eq4": "literal",
+            "max_position": 2.0, "initial_velocity": -1.0}
+    with pytest.raises(SimulationError, match="diverged at t = "):
+        simulate(table_text, "step", "PID", **opts)
+    with pytest.raises(SimulationError, match="diverged"):
+        sweep(table_text, "step", "PID", **opts)
+    df = sweep(table_text, "step", "PID", errors="flag", grid={"eq4": ["literal", "dissipative"]},
+               **{k: v for k, v in opts.items() if k != "eq4"})
+    assert list(df["status"]) == ["diverged", "ok"]
+    assert df["overshoot_deg"].isna().tolist() == [True, False]
+
+
+def test_model_without_current_dependence(table_text):
+    """One model (a mapping of parameters here) is used at every current."""
+    params = {k: float(v[0]) for k, v in table_text.parameters_at([1.0]).items()}
+    r_model = simulate(params, "step", "PID", pid_units="deg")
+    r_table = simulate(table_text, "step", "PID", pid_units="deg", current_small=1.0,
+                       current_large=1.0)
+    assert r_model.metrics.overshoot_deg == pytest.approx(r_table.metrics.overshoot_deg, rel=1e-12)
+    with pytest.raises(InputError, match="cannot read Bouc-Wen parameter"):
+        simulate(object(), "step", "PID")
