@@ -103,6 +103,9 @@ def numeric_column(values: pd.Series, where: str, column: str, line_offset: int)
 
 def _groups(keys: list[np.ndarray]) -> tuple[np.ndarray, int]:
     """Group codes in order of first appearance for the combined keys."""
+    if len(keys) == 1:
+        codes, uniq = pd.factorize(keys[0])
+        return codes, len(uniq)
     code = np.zeros(keys[0].shape[0], dtype=np.int64)
     for k in keys:
         c, uniq = pd.factorize(k)
