@@ -218,3 +218,186 @@ def validate_command(params: str | None, scenario: str, preset: str, as_json: bo
     if comparison is not None:
         click.echo("")
         click.echo(comparison.to_text())
+
+
+# --- mrid fit / predict / table ---
+
+def _progress(quiet: bool) -> Callable[[str], None]:
+    """Stage messages on stderr once an operation has run for more than a second."""
+    import time
+
+    t0 = time.perf_counter()
+
+    def say(message: str) -> None:
+        if not quiet and time.perf_counter() - t0 > 1.0:
+            click.echo(f"mrid: {message}", err=True)
+        log.info(message)
+
+    return say
+
+
+def _name_list(value: str | None) -> list[str] | None:
+    return None if value is None else [v.strip() for v in value.split(",") if v.strip()]
+
+
+def _fixed_values(value: str | None) -> dict[str, float | None] | None:
+    """``"A=1,n=2"`` -> {"A": 1.0, "n": 2.0}; ``"A=free"`` frees a gauge default."""
+    if value is None:
+        return None
+    out: dict[str, float | None] = {}
+    for item in value.split(","):
+        name, sep, number = item.partition("=")
+        if not sep:
+            raise click.BadParameter(f"{item!r} is not NAME=VALUE", param_hint="--fix")
+        if number.strip().lower() == "free":
+            out[name.strip()] = None
+            continue
+        try:
+            out[name.strip()] = float(number)
+        except ValueError:
+            raise click.BadParameter(f"{number!r} is not a number", param_hint="--fix") from None
+    return out
+
+
+def _policy(clamp: bool, extrapolate: bool) -> str | None:
+    if clamp and extrapolate:
+        raise click.BadParameter("give --clamp or --extrapolate, not both")
+    return "clamp" if clamp else ("extrapolate" if extrapolate else None)
+
+
+_LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
+
+
+@main.command("fit", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--model", default="bouc-wen", show_default=True,
+              help="bouc-wen, spencer, bingham, dahl or tanh.")
+@click.option("--shared", metavar="NAMES",
+              help="Parameters shared by all currents, comma-separated (default: the model's; "
+                   "Bouc-Wen: A,beta,gamma,n).")
+@click.option("--fix", "fix", metavar="NAME=VALUE,...",
+              help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
+                   "NAME=free frees a default.")
+@click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+              show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
+@click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
+              help="Cycles of travel left out of the residual at the start of each record.")
+@click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Local trust-region searches from the best points of the start grid.")
+@click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
+              help="Current law written into the table.")
+@click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
+@click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
+@click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
+@click.pass_context
+@handle_errors
+def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
+                shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
+                method: str, output: str | None, as_json: bool, plot: str | None) -> None:
+    """Fit a model to the loops of all currents at once (trust-region least squares).
+
+    Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
+    and writes the current-interpolated parameter table with -o.
+    """
+    import json
+
+    from .fitting import fit_global
+    from .loops import read_loops
+
+    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table")
+    _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
+    records = read_loops(loops, **loop_options)
+    result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
+                        velocity=velocity, burn_in=burn_in, n_starts=n_starts,
+                        progress=_progress(ctx.obj.get("quiet", False) or as_json))
+    table = result.table(method=method)
+    if output is not None:
+        table.write(output)
+    if plot is not None:
+        from .plotting import plot_fit
+
+        plot_fit(result, plot)
+    if as_json:
+        click.echo(json.dumps(result.summary(), indent=2, allow_nan=False))
+    else:
+        click.echo(result.fit_report())
+        click.echo("")
+        click.echo(table.report())
+
+
+@main.command("predict", context_settings=CONTEXT_SETTINGS)
+@click.argument("params", type=click.Path(path_type=str))
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--method", type=click.Choice(_LAWS), help="Current law (default: the table's).")
+@click.option("--clamp", is_flag=True, help="Hold the end values outside the table's currents.")
+@click.option("--extrapolate", is_flag=True, help="Continue the current law outside the table.")
+@click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+              show_default=True)
+@click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True)
+@click.option("-o", "--output", metavar="OUT.csv",
+              help="Write measured and predicted load per sample (long CSV, SI with units).")
+@click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
+@handle_errors
+def predict_command(params: str, loops: str, loop_options: dict[str, Any], method: str | None,
+                    clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
+                    output: str | None, as_json: bool) -> None:
+    """Run a parameter table's model on each record's displacement and score the match.
+
+    Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
+    """
+    import json
+
+    from .fitting import predict
+    from .loops import read_loops
+    from .tables import read_table
+
+    _check_output(output, (".csv",), "the prediction output")
+    policy = _policy(clamp, extrapolate)
+    table = read_table(params)
+    records = read_loops(loops, **loop_options)
+    if records.kind != table.kind:
+        from .exceptions import InputError
+
+        raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
+    result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+    if output is not None:
+        result.write_csv(output, kind=table.kind)
+    if as_json:
+        click.echo(json.dumps(result.summary(), indent=2))
+    else:
+        click.echo(result.report())
+
+
+@main.command("table", context_settings=CONTEXT_SETTINGS)
+@click.argument("params", type=click.Path(path_type=str))
+@click.option("--current", "currents", type=float, multiple=True, required=True,
+              help="Coil current [A]; repeat for several.")
+@click.option("--method", type=click.Choice(_LAWS), help="Current law (default: the table's).")
+@click.option("--clamp", is_flag=True, help="Hold the end values outside the table's currents.")
+@click.option("--extrapolate", is_flag=True, help="Continue the current law outside the table.")
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list of rows.")
+@handle_errors
+def table_command(params: str, currents: tuple[float, ...], method: str | None, clamp: bool,
+                  extrapolate: bool, as_json: bool) -> None:
+    """Model parameters at any current(s) [A] from a parameter table."""
+    import json
+
+    from .tables import read_table
+
+    table = read_table(params)
+    values = table.parameters_at(list(currents), method=method, out_of_range=_policy(clamp, extrapolate))
+    rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()}} for k, i in enumerate(currents)]
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    units = table.units
+    names = list(values)
+    head = ["current[A]"] + [f"{n}[{units[n]}]" for n in names]
+    cells = [[f"{r['current']:g}"] + [f"{r[n]:.8g}" for n in names] for r in rows]
+    widths = [max(len(h), *(len(c[j]) for c in cells)) for j, h in enumerate(head)]
+    click.echo(f"{table.model_name} ({table.kind}), law: {method or table.method}")
+    click.echo("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+    for c in cells:
+        click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)))

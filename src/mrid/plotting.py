@@ -83,3 +83,56 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
     finally:
         plt.close(fig)
     return None
+
+
+def _finish(fig: Any, path: str | os.PathLike[str] | None) -> Any:
+    """Return the figure, or save it atomically (format from the suffix) and close it."""
+    if path is None:
+        return fig
+    plt = _pyplot()
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=120)
+    finally:
+        plt.close(fig)
+    return None
+
+
+def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_columns: int = 4) -> Any:
+    """Measured and fitted loops, one panel per current.
+
+    Parameters
+    ----------
+    result : mrid.fitting.FitResult or mrid.fitting.Prediction
+        Anything with ``records`` of :class:`mrid.fitting.RecordFit`.
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    max_columns : int
+        Panels per row.
+    """
+    import numpy as np
+
+    plt = _pyplot()
+    records = result.records
+    currents = sorted({r.current for r in records})
+    ncol = min(max_columns, len(currents))
+    nrow = -(-len(currents) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 3.0 * nrow), squeeze=False,
+                             layout="constrained")
+    rotary = getattr(result, "kind", "rotary") == "rotary"
+    for ax, cur in zip(axes.flat, currents, strict=False):
+        for k, r in enumerate(rec for rec in records if np.isclose(rec.current, cur)):
+            f = int(np.argmax(r.mask))
+            ax.plot(r.displacement[f:], r.measured[f:], color="0.6", lw=0.6,
+                    label="measured" if k == 0 else None)
+            ax.plot(r.displacement[f:], r.predicted[f:], color="C3", lw=1.0,
+                    label=f"model (NRMSE {r.nrmse:.2%})" if k == 0 else None)
+        ax.set_title(f"{cur:g} A", fontsize="medium")
+        ax.set_xlabel("displacement [rad]" if rotary else "displacement [m]")
+        ax.set_ylabel("torque [N*m]" if rotary else "force [N]")
+        ax.legend(fontsize="x-small", loc="upper left")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(currents):]:
+        ax.set_visible(False)
+    return _finish(fig, path)

@@ -1,0 +1,198 @@
+"""Global and per-record fits: trust-region least squares around the variable projection."""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time as _time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import FitError, InputError
+from ..loops import LoopRecord, RecordSet
+from .problem import Layout, VarProProblem, prepare_records
+from .result import FitResult, RecordFit
+from .starts import Coordinates, candidate_starts
+
+log = logging.getLogger("mrid.fit")
+
+#: trust-region reflective settings passed to scipy through lmfit (visible and overridable)
+DEFAULT_SOLVER: dict[str, Any] = {"method": "least_squares", "ftol": 1e-10, "xtol": 1e-10,
+                                  "gtol": 1e-10, "max_nfev": 400, "x_scale": "jac"}
+
+
+def _checksum(records: Sequence[LoopRecord]) -> str:
+    h = hashlib.sha256()
+    for r in records:
+        h.update(np.float64(r.current).tobytes())
+        for a in (r.time, r.displacement, r.load):
+            h.update(np.ascontiguousarray(a).tobytes())
+    return "sha256:" + h.hexdigest()
+
+
+#: samples per record kept for the start grid
+SKETCH_SAMPLES = 600
+
+
+def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
+    """The same problem on a decimated path, to rank the start grid cheaply."""
+    step = max(1, max(r.time.size for r in prepared) // SKETCH_SAMPLES)
+    return VarProProblem(layout, [r.decimated(step) for r in prepared]) if step > 1 else problem
+
+
+def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.ndarray) -> dict[str, float]:
+    """Slot values keyed ``name`` (shared) or ``name@<current>A``, JSON-safe."""
+    return {(n if g is None else f"{n}@{currents[g]:g}A"): float(v) for (n, g), v in values.items()}
+
+
+def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any]):
+    """One trust-region reflective search (lmfit -> scipy.optimize.least_squares) from u0."""
+    import lmfit
+
+    params = lmfit.Parameters()
+    for name, x, (lo, hi) in zip(coords.names, u0, coords.bounds, strict=True):
+        params.add(name, value=float(np.clip(x, lo, hi)), min=lo, max=hi)
+
+    def residual(p):
+        u = np.array([p[n].value for n in coords.names])
+        return problem.residual(coords.to_values(u))
+
+    kws = {k: v for k, v in solver.items() if k != "method"}
+    if not coords.names:
+        return None, np.zeros(0)
+    result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
+    u = np.array([result.params[n].value for n in coords.names])
+    return result, u
+
+
+def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *,
+               shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
+               velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto", n_starts: int = 3,
+               starts: Mapping[str, float] | None = None, solver: Mapping[str, Any] | None = None,
+               progress: Callable[[str], None] | None = None) -> FitResult:
+    """Fit one model to loops at several currents at once (the seed's identification).
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        Measured loops; several records may share a current.
+    model : str
+        Model name (:func:`mrid.models.get_model`), e.g. ``"bouc-wen"`` or ``"spencer"``.
+    shared : sequence of str, optional
+        Parameters with one value for all currents; default: those the model declares
+        as not varying with current (Bouc-Wen: A, beta, gamma, n).  The others get one
+        value per current.
+    fixed : mapping, optional
+        Parameters held at a value [SI].  The Bouc-Wen gauge ``A = 1`` and ``n = 2`` are
+        fixed by default; pass ``{"A": None}`` to free one (it is then unidentifiable).
+    velocity : {"auto", "measured", "savgol"}
+        Velocity used by the model: measured when present (``auto``), else a
+        Savitzky-Golay derivative of the displacement.
+    burn_in : float
+        Cycles of travel at the start of each record left out of the residual while
+        the model's internal state forgets its initial value.
+    smooth : {"auto", "never", "always"}
+        Savitzky-Golay smoothing of the displacement driving the model; ``auto``
+        smooths quantised encoder signals only.
+    n_starts : int
+        Local trust-region searches started from the best points of the start grid.
+    starts : mapping, optional
+        Starting values of nonlinear parameters overriding the model defaults [SI].
+    solver : mapping, optional
+        Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
+        (defaults: :data:`DEFAULT_SOLVER`).
+    progress : callable, optional
+        Called with a short message at each stage (the CLI shows it on stderr).
+
+    Returns
+    -------
+    FitResult
+        Parameters with standard errors, per-record quality, the parameter table.
+
+    Raises
+    ------
+    FitError
+        When no start converges to finite residuals.
+    """
+    from threadpoolctl import threadpool_limits
+
+    # the fit's matrices are tall and thin (samples x a few parameters): threaded BLAS
+    # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit_global(records, model, shared=shared, fixed=fixed, velocity=velocity,
+                           burn_in=burn_in, smooth=smooth, n_starts=n_starts, starts=starts,
+                           solver=solver, progress=progress)
+
+
+def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, n_starts, starts, solver,
+                progress) -> FitResult:
+    from ..models import get_model
+
+    t0 = _time.perf_counter()
+    model_class = get_model(model)
+    if n_starts < 1:
+        raise InputError(f"n_starts must be at least 1, got {n_starts}")
+    if not isinstance(records, RecordSet):
+        records = RecordSet(list(records))
+    solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
+    prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
+    layout = Layout.build(model_class, currents.size, shared, fixed)
+    problem = VarProProblem(layout, prepared)
+    coords = Coordinates(layout, problem.theta_slots, prepared)
+    say = progress or (lambda msg: None)
+
+    # coarse grid, then local trust-region searches from the best distinct points
+    grid = candidate_starts(coords, prepared, starts)
+    say(f"start grid: {len(grid)} points")
+    sketch = _sketch(problem, prepared, layout) if len(grid) > 1 else problem
+    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
+    problem.n_evaluations += sketch.n_evaluations if sketch is not problem else 0
+    order = np.argsort(costs)
+    chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
+    if not chosen:
+        raise FitError(f"model {model!r}: the model output is not finite at any start")
+    best = None
+    attempts = []
+    for k, u0 in enumerate(chosen):
+        say(f"local search {k + 1}/{len(chosen)}")
+        res, u = _local_fit(problem, coords, u0, solver_opts)
+        cost = problem.cost(coords.to_values(u))
+        attempts.append({"start": _slots_json(coords.to_values(u0), currents), "cost": cost,
+                         "success": bool(res.success) if res is not None else True,
+                         "message": str(res.message) if res is not None else "linear model"})
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            confirmed = best is not None and abs(best[0] - cost) <= 1e-9 * cost
+            best = (cost, u, res)
+        else:
+            confirmed = best is not None and abs(best[0] - cost) <= 1e-9 * best[0]
+        if confirmed:
+            break  # two starts agree on the optimum: further starts add nothing
+    if best is None:
+        msgs = "; ".join(a["message"] for a in attempts)
+        raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
+    cost, u, res = best
+    if res is not None and not res.success:
+        raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
+                       f"(after {problem.n_evaluations} evaluations; raise solver max_nfev or check the data)")
+    theta = coords.to_values(u)
+    lam, preds = problem.predictions(theta)
+    elapsed = _time.perf_counter() - t0
+    say(f"done in {elapsed:.2f} s")
+    record_fits = [RecordFit.from_arrays(r, p) for r, p in zip(prepared, preds, strict=True)]
+    return FitResult.build(
+        model=model, layout=layout, problem=problem, currents=currents, theta=theta, lam=lam,
+        records=record_fits, kind=records.kind, lmfit_result=res, attempts=attempts,
+        elapsed=elapsed, solver={k: v for k, v in solver_opts.items()},
+        options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth, "n_starts": n_starts,
+                 "shared": sorted(layout.shared), "fixed": layout.fixed},
+        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+
+
+def fit_records(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen",
+                **options: Any) -> list[FitResult]:
+    """Fit every record on its own (all parameters per record); options as :func:`fit_global`."""
+    if not isinstance(records, RecordSet):
+        records = RecordSet(list(records))
+    return [fit_global(RecordSet([r], records.metadata), model, **options) for r in records]

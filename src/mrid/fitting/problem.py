@@ -1,0 +1,300 @@
+"""The identification problem: records, parameter layout and the variable-projection residual.
+
+Every model declares which of its parameters the output is linear in (Bouc-Wen:
+``c`` and ``alpha``) through ``design(time, displacement, velocity, **nonlinear)``,
+which returns ``(offset, basis)`` with ``output = offset + basis @ linear``.  Given
+the nonlinear parameters, the linear ones are solved exactly by weighted least
+squares (variable projection; Golub & Pereyra, SIAM J. Numer. Anal. 10 (1973) 413,
+doi:10.1137/0710036), so the outer trust-region search sees only the nonlinear
+parameters (Bouc-Wen: beta and gamma).
+
+Residuals are scaled per record by ``1 / (peak-to-peak(load) * sqrt(n_used))``: the
+objective is the sum over records of NRMSE^2, so high-current loops and long
+records do not dominate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..exceptions import InputError, ModelError, SegmentationError
+from ..loops import LoopRecord, RecordSet
+from .velocity import is_quantised, savgol_displacement, savgol_velocity
+
+#: parameters held fixed unless freed: the Bouc-Wen gauge (Ma et al. 2004) and its exponent
+GAUGE_DEFAULTS: dict[str, float] = {"A": 1.0, "n": 2.0}
+
+
+@dataclass
+class PreparedRecord:
+    """A record ready for the residual: arrays in SI, the residual mask and weight."""
+
+    test: str
+    current: float
+    group: int
+    time: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    load: np.ndarray
+    first: int
+    weight: float
+    ptp: float
+    amplitude: float
+    frequency: float | None
+
+    @property
+    def mask(self) -> np.ndarray:
+        """True for the samples in the residual (all after the burn-in)."""
+        m = np.zeros(self.time.shape, dtype=bool)
+        m[self.first:] = True
+        return m
+
+    @property
+    def n_used(self) -> int:
+        """Samples in the residual."""
+        return int(self.time.size - self.first)
+
+    def decimated(self, step: int) -> PreparedRecord:
+        """Every ``step``-th sample (z depends only on the path, so a coarse path is a
+        faithful sketch of the loop for a start grid)."""
+        if step <= 1:
+            return self
+        first = -(-self.first // step)
+        n_used = self.time[::step].size - first
+        return PreparedRecord(self.test, self.current, self.group, self.time[::step],
+                              self.displacement[::step], self.velocity[::step], self.load[::step],
+                              first, 1.0 / (self.ptp * np.sqrt(max(n_used, 1))), self.ptp,
+                              self.amplitude, self.frequency)
+
+
+def _burn_in_start(x: np.ndarray, cycles: float) -> int:
+    """First sample after the displacement path has covered ``2 * cycles`` peak-to-peak.
+
+    z starts at 0, which a record that begins mid-motion does not match; after a
+    reversal and half a stroke the Bouc-Wen state has forgotten its start, so the
+    residual skips the samples before ``2 * cycles`` peak-to-peak of travel.
+    """
+    if cycles <= 0:
+        return 0
+    path = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(x)))))
+    return int(np.searchsorted(path, 2.0 * cycles * float(np.ptp(x))))
+
+
+def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str = "auto",
+                    burn_in: float = 0.75, smooth: str = "auto",
+                    current_decimals: int = 9) -> tuple[list[PreparedRecord], np.ndarray]:
+    """Arrays, masks and weights for every record; and the sorted unique currents [A].
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        Measured loops.
+    velocity : {"auto", "measured", "savgol"}
+        Measured velocity when the record has one (``"auto"``) or always
+        (``"measured"``), else a Savitzky-Golay derivative of the displacement.
+    burn_in : float
+        Path length excluded from the residual at the start of each record, in
+        cycles (2 peak-to-peak strokes each).
+    smooth : {"auto", "never", "always"}
+        Savitzky-Golay smoothing of the displacement before it drives the model:
+        ``auto`` smooths quantised (encoder) signals only.
+    """
+    if smooth not in ("auto", "never", "always"):
+        raise InputError(f"smooth must be 'auto', 'never' or 'always', got {smooth!r}")
+    if velocity not in ("auto", "measured", "savgol"):
+        raise InputError(f"velocity must be 'auto', 'measured' or 'savgol', got {velocity!r}")
+    records = list(records)
+    currents = np.unique(np.round([r.current for r in records], current_decimals))
+    out = []
+    for r in records:
+        x = r.displacement
+        ptp_x = float(np.ptp(x))
+        if ptp_x <= 0:
+            raise SegmentationError(f"{r.source}: zero displacement amplitude")
+        if velocity == "measured" and r.velocity is None:
+            raise InputError(f"{r.source}: velocity='measured' but the record has no velocity")
+        if smooth == "always" or (smooth == "auto" and is_quantised(x)):
+            x = savgol_displacement(r.time, x, r.frequency)
+        if r.velocity is not None and velocity != "savgol":
+            v = np.asarray(r.velocity)
+        else:
+            v = savgol_velocity(r.time, x, r.frequency)
+        first = _burn_in_start(x, burn_in)
+        n_used = x.size - first
+        if n_used < 10:
+            raise SegmentationError(f"{r.source}: no full cycle left after the burn-in "
+                                    f"({burn_in:g} cycle) for the fit")
+        y = r.load
+        ptp = float(np.ptp(y[first:])) or 1.0
+        group = int(np.searchsorted(currents, round(r.current, current_decimals)))
+        out.append(PreparedRecord(r.test, r.current, group, r.time, x, v, y, first,
+                                  1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, r.frequency))
+    return out, currents
+
+
+@dataclass
+class Layout:
+    """Which parameters are fixed, shared across currents or per current; linear or not."""
+
+    model_class: type
+    n_groups: int
+    fixed: dict[str, float]
+    shared: set[str]
+    linear: list[str]
+    nonlinear: list[str]
+    specs: dict[str, object] = field(default_factory=dict)
+
+    @classmethod
+    def build(cls, model_class: type, n_groups: int, shared: Sequence[str] | None,
+              fixed: Mapping[str, float] | None) -> Layout:
+        specs = {p.name: p for p in model_class.parameters}
+        names = list(specs)
+        fixed_d = {k: float(v) for k, v in GAUGE_DEFAULTS.items() if k in specs}
+        for k, v in (fixed or {}).items():
+            if k not in specs:
+                raise InputError(f"fixed: {k!r} is not a parameter of model {model_class.name!r} "
+                                 f"(its parameters: {', '.join(names)})")
+            if v is None:
+                fixed_d.pop(k, None)  # None frees a gauge default
+            else:
+                fixed_d[k] = float(v)
+        if shared is None:
+            shared_s = {n for n, p in specs.items() if not p.per_current}
+        else:
+            unknown = sorted(set(shared) - set(names))
+            if unknown:
+                raise InputError(f"shared: {', '.join(map(repr, unknown))} is not a parameter of model "
+                                 f"{model_class.name!r} (its parameters: {', '.join(names)})")
+            shared_s = set(shared)
+        if n_groups == 1:
+            shared_s = set(names)
+        linear = [n for n in model_class.linear if n not in fixed_d]
+        nonlinear = [n for n in names if n not in fixed_d and n not in model_class.linear]
+        return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs)
+
+    # --- the nonlinear vector theta -------------------------------------------------------
+    def theta_slots(self) -> list[tuple[str, int | None]]:
+        """(name, group or None if shared) for every entry of theta, in order."""
+        slots: list[tuple[str, int | None]] = []
+        for n in self.nonlinear:
+            if n in self.shared:
+                slots.append((n, None))
+            else:
+                slots += [(n, g) for g in range(self.n_groups)]
+        return slots
+
+    def lambda_slots(self) -> list[tuple[str, int | None]]:
+        """(name, group or None if shared) for every linear coefficient, in order."""
+        slots: list[tuple[str, int | None]] = []
+        for n in self.linear:
+            if n in self.shared:
+                slots.append((n, None))
+            else:
+                slots += [(n, g) for g in range(self.n_groups)]
+        return slots
+
+    def nonlinear_for_group(self, theta_values: Mapping[tuple[str, int | None], float], group: int) -> dict[str, float]:
+        """Fixed and nonlinear parameter values that apply to one current group."""
+        out = dict(self.fixed)
+        for n in self.nonlinear:
+            out[n] = theta_values[(n, None)] if n in self.shared else theta_values[(n, group)]
+        return out
+
+
+class VarProProblem:
+    """The variable-projection residual for a model over a set of prepared records."""
+
+    def __init__(self, layout: Layout, records: list[PreparedRecord]):
+        self.layout = layout
+        self.records = records
+        self.theta_slots = layout.theta_slots()
+        self.lambda_slots = layout.lambda_slots()
+        self._lam_index = {s: k for k, s in enumerate(self.lambda_slots)}
+        # which global column each record's basis columns go to
+        self._cols = []
+        for r in records:
+            cols = [self._lam_index[(n, None) if n in layout.shared else (n, r.group)] for n in layout.linear]
+            self._cols.append(np.array(cols, dtype=int))
+        self.n_residuals = int(sum(r.n_used for r in records))
+        self.n_evaluations = 0
+
+    def _designs(self, theta: Mapping[tuple[str, int | None], float]):
+        model = self.layout.model_class
+        linear_names = list(model.linear)
+        keep = [linear_names.index(n) for n in self.layout.linear]
+        for r in self.records:
+            nl = self.layout.nonlinear_for_group(theta, r.group)
+            nl_only = {k: v for k, v in nl.items() if k not in linear_names}
+            n = r.time.size
+            try:
+                offset, basis = model.design(r.time, r.displacement, r.velocity, **nl_only)
+            except ModelError:  # outside the model's admissible set: a wall for the search
+                offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
+            basis = np.asarray(basis, dtype=float).reshape(n, -1)
+            offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
+            # fixed linear parameters move into the offset
+            for j, n in enumerate(linear_names):
+                if n in self.layout.fixed:
+                    offset = offset + basis[:, j] * self.layout.fixed[n]
+            yield r, offset, basis[:, keep]
+
+    def solve(self, theta: Mapping[tuple[str, int | None], float]):
+        """Linear coefficients and the per-record (offset, basis) at given nonlinear values."""
+        m = len(self.lambda_slots)
+        normal = np.zeros((m, m))
+        rhs = np.zeros(m)
+        designs = []
+        for k, (r, offset, basis) in enumerate(self._designs(theta)):
+            if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(basis))):
+                return None, None
+            w2 = r.weight * r.weight
+            b = basis[r.first:]
+            res = r.load[r.first:] - offset[r.first:]
+            cols = self._cols[k]
+            normal[np.ix_(cols, cols)] += w2 * (b.T @ b)
+            rhs[cols] += w2 * (b.T @ res)
+            designs.append((offset, basis))
+        if m == 0:
+            return np.zeros(0), designs
+        # column scaling keeps the normal equations well conditioned
+        scale = np.sqrt(np.diag(normal))
+        scale[scale == 0] = 1.0
+        lam_s, *_ = np.linalg.lstsq(normal / np.outer(scale, scale), rhs / scale, rcond=1e-13)
+        return lam_s / scale, designs
+
+    def residual_from(self, lam: np.ndarray, designs) -> np.ndarray:
+        """Weighted residual vector (measured - model) over the masked samples."""
+        parts = []
+        for k, r in enumerate(self.records):
+            offset, basis = designs[k]
+            f = r.first
+            pred = offset[f:] + basis[f:] @ lam[self._cols[k]] if lam.size else offset[f:]
+            parts.append(r.weight * (r.load[f:] - pred))
+        return np.concatenate(parts)
+
+    def residual(self, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
+        """The projected residual: linear parameters solved exactly at these nonlinear values."""
+        self.n_evaluations += 1
+        lam, designs = self.solve(theta)
+        if lam is None:
+            return np.full(self.n_residuals, 1e3)  # non-finite model output: a wall, not NaN
+        return self.residual_from(lam, designs)
+
+    def cost(self, theta: Mapping[tuple[str, int | None], float]) -> float:
+        """Sum over records of NRMSE^2 (half the squared norm of the residual x 2)."""
+        r = self.residual(theta)
+        return float(r @ r)
+
+    def predictions(self, theta: Mapping[tuple[str, int | None], float]):
+        """Linear coefficients and the model output of every record (full length)."""
+        lam, designs = self.solve(theta)
+        if lam is None:
+            raise FloatingPointError("model output is not finite")
+        preds = []
+        for k, _r in enumerate(self.records):
+            offset, basis = designs[k]
+            preds.append(offset + basis @ lam[self._cols[k]] if lam.size else offset)
+        return lam, preds

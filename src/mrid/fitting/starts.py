@@ -1,0 +1,111 @@
+"""Internal coordinates and starting values for the outer (nonlinear) search.
+
+Bouc-Wen-type models (any model with ``beta`` and ``gamma``) are searched in
+``log(beta + gamma)`` and ``gamma / (beta + gamma)``: the first sets the yield
+displacement sqrt(A/(beta+gamma)) and spans decades, the second the loop shape,
+bounded in [0, 1] (gamma >= 0 and beta >= 0).  Starting values come from a coarse
+grid over both, scaled by the measured amplitude X, so no hand-tuned start is
+needed: the yield displacement is tried from 3 X down to X/1000.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .problem import Layout, PreparedRecord
+
+Slot = tuple[str, int | None]
+
+
+class Coordinates:
+    """Map between the nonlinear parameter values (by slot) and the search vector u."""
+
+    def __init__(self, layout: Layout, slots: list[Slot], records: list[PreparedRecord]):
+        self.layout = layout
+        self.slots = slots
+        self.pair = "beta" in layout.nonlinear and "gamma" in layout.nonlinear
+        amps = np.array([r.amplitude for r in records])
+        self.x_scale = float(np.median(amps))
+        self.names: list[str] = []
+        self.bounds: list[tuple[float, float]] = []
+        self.scales: list[float] = []
+        for name, g in slots:
+            tag = "" if g is None else f"_{g}"
+            spec = layout.specs[name]
+            if self.pair and name == "beta":
+                # log of (beta+gamma)*X^2: yield displacement from 1000 X to X/1e5
+                self.names.append(f"log_bsum{tag}")
+                top = min(float(spec.upper) + float(layout.specs["gamma"].upper), 1e12 / self.x_scale**2)
+                self.bounds.append((math.log(1e-6), math.log(top * self.x_scale**2 * (1 - 1e-12))))
+                self.scales.append(1.0)
+            elif self.pair and name == "gamma":
+                self.names.append(f"gamma_ratio{tag}")
+                self.bounds.append((0.0, 1.0))
+                self.scales.append(0.1)
+            else:
+                self.names.append(f"{name}{tag}")
+                lo = -np.inf if spec.lower is None else float(spec.lower)
+                hi = np.inf if spec.upper is None else float(spec.upper)
+                self.bounds.append((lo, hi))
+                self.scales.append(float(spec.scale) if spec.scale else 1.0)
+
+    def to_values(self, u: np.ndarray) -> dict[Slot, float]:
+        """Nonlinear parameter values (natural units) from the search vector."""
+        vals: dict[Slot, float] = {}
+        for (name, g), x in zip(self.slots, u, strict=True):
+            vals[(name, g)] = float(x)
+        if self.pair:
+            for name, g in self.slots:
+                if name == "beta":
+                    bsum = math.exp(vals[("beta", g)]) / self.x_scale**2
+                    ratio = vals[("gamma", g)]
+                    vals[("beta", g)] = bsum * (1.0 - ratio)
+                    vals[("gamma", g)] = bsum * ratio
+        return vals
+
+    def from_values(self, vals: Mapping[Slot, float]) -> np.ndarray:
+        """Search vector from natural values (inverse of :meth:`to_values`)."""
+        u = []
+        for name, g in self.slots:
+            if self.pair and name == "beta":
+                bsum = vals[("beta", g)] + vals[("gamma", g)]
+                u.append(math.log(max(bsum, 1e-300) * self.x_scale**2))
+            elif self.pair and name == "gamma":
+                bsum = vals[("beta", g)] + vals[("gamma", g)]
+                u.append(min(max(vals[("gamma", g)] / bsum, 0.0), 1.0))
+            else:
+                u.append(float(vals[(name, g)]))
+        return np.array(u)
+
+
+def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
+                     overrides: Mapping[str, float] | None = None) -> list[np.ndarray]:
+    """Starting vectors: a grid over the Bouc-Wen pair (if any), other parameters at their defaults."""
+    layout = coords.layout
+    base: dict[Slot, float] = {}
+    for name, g in coords.slots:
+        spec = layout.specs[name]
+        base[(name, g)] = float((overrides or {}).get(name, spec.default))
+    if not coords.pair:
+        return [coords.from_values(base)]
+    starts = []
+    for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
+        for ratio in (0.0, 0.25, 0.5, 0.75, 1.0):
+            u = []
+            for (name, g), value in zip(coords.slots, coords.from_values(_with_pair(base, coords)), strict=True):
+                del g
+                u.append(log_bx2 if name == "beta" else ratio if name == "gamma" else value)
+            starts.append(np.array(u))
+    return starts
+
+
+def _with_pair(base: dict[Slot, float], coords: Coordinates) -> dict[Slot, float]:
+    """Defaults with a valid (positive-sum) beta/gamma pair for the inverse map."""
+    out = dict(base)
+    for name, g in coords.slots:
+        if name == "beta" and out[("beta", g)] + out[("gamma", g)] <= 0:
+            out[("beta", g)] = 1.0
+    return out

@@ -1,0 +1,470 @@
+"""Parameter tables: one row per current, current laws, import/export with metadata.
+
+A :class:`ParameterTable` is what control studies load: ``table.model(0.35)``
+returns a ready model at 0.35 A, whether the table came from a fit a second ago or
+from a file written last year.
+
+File formats (all round-trip exactly; see ``docs/formats.md``):
+
+* JSON — ``{"format": "mrid-parameter-table", "format_version": 1, ..., "rows": [...]}``
+  with one object per current holding ``current`` and every parameter in the
+  model's own names (Bouc-Wen: ``alpha, c, A, beta, gamma``), their standard
+  errors ``<name>_stderr`` and fit quality (``nrmse``).
+* CSV — ``# key: <json>`` metadata lines, then a header whose columns carry their
+  units in brackets (``alpha[N*m/rad]``); floats written with 17 significant digits.
+* HDF5 — one dataset per column, metadata as JSON in the root attributes.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from ._atomic import atomic_path, write_text_atomic
+from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
+from .exceptions import InputError, TableError
+
+FORMAT = "mrid-parameter-table"
+FORMAT_VERSION = 1
+QUALITY_COLUMNS = ("nrmse", "r2", "rmse", "n_records")
+
+
+def _model_class(name: str):
+    from .models import get_model
+
+    return get_model(name)
+
+
+def concrete_unit(unit: str, kind: str) -> str:
+    """A parameter unit for a device kind: rotary units (N*m, rad) become N, m for linear."""
+    if kind == "linear":
+        return unit.replace("N*m", "N").replace("rad", "m")
+    return unit
+
+
+class ParameterTable:
+    """Model parameters tabulated against coil current.
+
+    Parameters
+    ----------
+    model : str
+        Model name as known to :func:`mrid.models.get_model` (e.g. ``"bouc-wen"``).
+    currents : array_like
+        Coil currents, strictly increasing [A].
+    values : mapping of str to array_like
+        Every model parameter at every current, in SI (parameters shared across
+        currents repeat their value).
+    stderr : mapping, optional
+        Standard errors of the values, same units; NaN where unknown.
+    quality : mapping, optional
+        Fit quality per current: ``nrmse`` [-], ``r2`` [-], ``rmse`` [N*m or N].
+    kind : {"rotary", "linear"}
+        Device kind; fixes the units of displacement (rad or m) and load (N*m or N).
+    method : str
+        Default current law, one of :data:`mrid.current_laws.METHODS`.
+    out_of_range : {"refuse", "clamp", "extrapolate"}
+        Default policy for currents outside the table.
+    metadata : mapping, optional
+        Provenance: gauge, source checksum, solver settings, ... (JSON-safe).
+    """
+
+    def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
+                 values: Mapping[str, Sequence[float] | np.ndarray], *,
+                 stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+                 quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+                 kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
+                 metadata: Mapping[str, Any] | None = None):
+        cls = _model_class(model)
+        self.model_name = model
+        self.model_class = cls
+        self.kind = kind
+        if kind not in ("rotary", "linear"):
+            raise TableError(f"table kind must be 'rotary' or 'linear', got {kind!r}")
+        if method not in METHODS:
+            raise TableError(f"unknown interpolation {method!r} (expected one of {', '.join(METHODS)})")
+        if out_of_range not in OUT_OF_RANGE:
+            raise TableError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
+        self.method = method
+        self.out_of_range = out_of_range
+        cur = np.asarray(currents, dtype=float).ravel()
+        if cur.size == 0:
+            raise TableError("parameter table has no rows")
+        if not np.all(np.isfinite(cur)):
+            raise TableError("parameter table: current is not finite")
+        if cur.size > 1 and np.any(np.diff(cur) <= 0):
+            raise TableError("parameter table: currents must be strictly increasing and unique")
+        self.currents = cur
+        names = [p.name for p in cls.parameters]
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise TableError(f"parameter table: {', '.join(unknown)} is not a parameter of model "
+                             f"{model!r} (its parameters: {', '.join(names)})")
+        self.values: dict[str, np.ndarray] = {}
+        for name in names:
+            if name not in values:
+                raise TableError(f"parameter table: column {name!r} of model {model!r} is missing")
+            v = np.asarray(values[name], dtype=float).ravel()
+            if v.shape != cur.shape:
+                raise TableError(f"parameter table: column {name!r} has {v.size} values for {cur.size} currents")
+            if not np.all(np.isfinite(v)):
+                row = int(np.flatnonzero(~np.isfinite(v))[0])
+                raise TableError(f"parameter table: {name} is not finite ({v[row]!r}) at current {cur[row]:g} A")
+            self.values[name] = v
+        self.stderr = {n: np.full(cur.shape, np.nan) for n in names}
+        for n, v in (stderr or {}).items():
+            if n in self.stderr:
+                self.stderr[n] = np.asarray(v, dtype=float).ravel()
+        self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        # a table whose every row is admissible gives admissible models
+        for k in range(cur.size):
+            cls(**{n: float(self.values[n][k]) for n in names})
+        self._laws: dict[tuple[str, str], CurrentLaw] = {}
+
+    # ---- access -------------------------------------------------------------------------
+    @property
+    def parameter_names(self) -> list[str]:
+        """The model's parameter names, in declaration order."""
+        return list(self.values)
+
+    @property
+    def shared(self) -> list[str]:
+        """Parameters with one value at every current."""
+        return [n for n, v in self.values.items() if np.all(v == v[0])]
+
+    @property
+    def current_range(self) -> tuple[float, float]:
+        """(lowest, highest) tabulated current [A]."""
+        return float(self.currents[0]), float(self.currents[-1])
+
+    @property
+    def units(self) -> dict[str, str]:
+        """SI unit of every parameter for this table's kind."""
+        return {p.name: concrete_unit(p.unit, self.kind) for p in self.model_class.parameters}
+
+    def law(self, name: str, method: str | None = None) -> CurrentLaw:
+        """The current law of parameter ``name`` (``method`` defaults to the table's)."""
+        method = method or self.method
+        key = (name, method)
+        if key not in self._laws:
+            if name not in self.values:
+                raise InputError(f"{name!r} is not a parameter of this {self.model_name} table")
+            self._laws[key] = CurrentLaw(name, self.currents, self.values[name], method)
+        return self._laws[key]
+
+    def parameters_at(self, currents: float | Sequence[float] | np.ndarray, *, method: str | None = None,
+                      out_of_range: str | None = None, clamp: bool = False) -> dict[str, np.ndarray]:
+        """Every parameter at the given current(s) [A], in SI.
+
+        Parameters
+        ----------
+        currents : float or array_like
+            Coil current(s) [A].
+        method : str, optional
+            Current law; the table's default when omitted.
+        out_of_range : {"refuse", "clamp", "extrapolate"}, optional
+            Policy outside the tabulated range; the table's default when omitted.
+        clamp : bool
+            Shorthand for ``out_of_range="clamp"``.
+
+        Returns
+        -------
+        dict of str to ndarray
+            One array per parameter, one value per requested current.
+
+        Raises
+        ------
+        ExtrapolationError
+            A current outside the range when the policy is ``"refuse"``.
+        """
+        policy = "clamp" if clamp else (out_of_range or self.out_of_range)
+        i = np.atleast_1d(np.asarray(currents, dtype=float))
+        if not np.all(np.isfinite(i)):
+            raise InputError("current must be finite")
+        if self.currents.size == 1:
+            if policy == "refuse" and not np.allclose(i, self.currents[0], rtol=0, atol=1e-12):
+                raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
+                                 "fit at least two currents")
+            return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
+        return {n: self.law(n, method)(i, policy) for n in self.values}
+
+    def at(self, current: float, **kwargs: Any) -> dict[str, float]:
+        """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
+        return {n: float(v[0]) for n, v in self.parameters_at(current, **kwargs).items()}
+
+    def model(self, current: float, **kwargs: Any):
+        """A ready model instance at ``current`` [A] (keyword arguments as :meth:`parameters_at`)."""
+        return self.model_class(**self.at(current, **kwargs))
+
+    def with_options(self, *, method: str | None = None, out_of_range: str | None = None) -> ParameterTable:
+        """A copy with another default current law and/or out-of-range policy."""
+        d = self.to_dict()
+        if method is not None:
+            d["interpolation"] = method
+        if out_of_range is not None:
+            d["out_of_range"] = out_of_range
+        return ParameterTable.from_dict(d)
+
+    def to_gauge(self, A: float = 1.0) -> ParameterTable:
+        """The same device in another Bouc-Wen gauge (torque unchanged; Ma et al. 2004)."""
+        if "A" not in self.values:
+            raise InputError(f"model {self.model_name!r} has no Bouc-Wen gauge parameter A")
+        rows = []
+        for k in range(self.currents.size):
+            m = self.model_class(**{n: float(v[k]) for n, v in self.values.items()}).to_gauge(A)
+            rows.append(m.params)
+        values = {n: np.array([r[n] for r in rows]) for n in self.values}
+        meta = dict(self.metadata, gauge=f"A = {A:g}")
+        return ParameterTable(self.model_name, self.currents, values, quality=self.quality, kind=self.kind,
+                              method=self.method, out_of_range=self.out_of_range, metadata=meta)
+
+    # ---- serialisation ------------------------------------------------------------------
+    def _header(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "mrid_version": __version__,
+            "model": self.model_name,
+            "model_equations": getattr(self.model_class, "equations", ""),
+            "kind": self.kind,
+            "units": {"current": "A", **self.units, **self._quality_units()},
+            "shared": self.shared,
+            "interpolation": self.method,
+            "out_of_range": self.out_of_range,
+            "metadata": self.metadata,
+        }
+
+    def _quality_units(self) -> dict[str, str]:
+        load = "N*m" if self.kind == "rotary" else "N"
+        return {"nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
+
+    def _columns(self) -> list[tuple[str, np.ndarray]]:
+        cols = [("current", self.currents)]
+        cols += list(self.values.items())
+        cols += [(f"{n}_stderr", v) for n, v in self.stderr.items() if np.any(np.isfinite(v))]
+        cols += [(n, v) for n, v in self.quality.items()]
+        return cols
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dictionary (NaN written as null); rows under ``"rows"``."""
+        d = self._header()
+        cols = self._columns()
+        d["rows"] = [{n: (float(v[k]) if math.isfinite(v[k]) else None) for n, v in cols}
+                     for k in range(self.currents.size)]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], source: str = "parameter table") -> ParameterTable:
+        """Inverse of :meth:`to_dict`; checks format, version and model."""
+        if d.get("format") != FORMAT:
+            raise TableError(f"{source}: not an mrid parameter table (format {d.get('format')!r})")
+        version = d.get("format_version")
+        if not isinstance(version, int) or version > FORMAT_VERSION:
+            raise TableError(f"{source}: table format version {version!r} is newer than this mrid "
+                             f"({__version__}) reads (up to {FORMAT_VERSION})")
+        rows = d.get("rows")
+        if not isinstance(rows, list) or not rows:
+            raise TableError(f"{source}: no rows")
+        model = d.get("model")
+        try:
+            mcls = _model_class(model)
+        except InputError as exc:
+            raise TableError(f"{source}: {exc}") from None
+        names = [p.name for p in mcls.parameters]
+
+        def column(name: str) -> np.ndarray:
+            out = []
+            for k, row in enumerate(rows):
+                if name not in row:
+                    raise TableError(f"{source}: row {k} has no {name!r}")
+                v = row[name]
+                out.append(np.nan if v is None else v)
+            try:
+                return np.asarray(out, dtype=float)
+            except (TypeError, ValueError):
+                raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
+
+        missing = [n for n in ("current", *names) if n not in rows[0]]
+        if missing:
+            raise TableError(f"{source}: column(s) {', '.join(missing)} of model {model!r} are missing "
+                             f"(the file has {', '.join(map(str, rows[0]))})")
+        for k, row in enumerate(rows):
+            for n in ("current", *names):
+                if n in row and row[n] is None:
+                    raise TableError(f"{source}: {n} is NaN or missing in row {k}")
+        values = {n: column(n) for n in names}
+        stderr = {n: column(f"{n}_stderr") for n in names if f"{n}_stderr" in rows[0]}
+        quality = {n: column(n) for n in QUALITY_COLUMNS if n in rows[0]}
+        try:
+            return cls(model, column("current"), values, stderr=stderr, quality=quality,
+                       kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+        except TableError as exc:
+            raise TableError(f"{source}: {exc}") from None
+
+    def to_pandas(self):
+        """The rows as a pandas DataFrame (columns: current and parameters, SI)."""
+        import pandas as pd
+
+        return pd.DataFrame({n: v for n, v in self._columns()})
+
+    def write(self, path: str | Path) -> Path:
+        """Write atomically as JSON, CSV or HDF5, chosen by the suffix."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix == ".json":
+            write_text_atomic(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+        elif suffix == ".csv":
+            write_text_atomic(path, self._to_csv())
+        elif suffix in (".h5", ".hdf5"):
+            self._to_hdf5(path)
+        else:
+            raise InputError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
+        return path
+
+    def _to_csv(self) -> str:
+        buf = io.StringIO()
+        for key, value in self._header().items():
+            buf.write(f"# {key}: {json.dumps(value)}\n")
+        units = {"current": "A", **self.units, **self._quality_units()}
+        cols = self._columns()
+        head = []
+        for n, _ in cols:
+            base = n[: -len("_stderr")] if n.endswith("_stderr") else n
+            head.append(f"{n}[{units.get(base, '1')}]")
+        buf.write(",".join(head) + "\n")
+        for k in range(self.currents.size):
+            buf.write(",".join(repr(float(v[k])) if math.isfinite(v[k]) else "nan" for _, v in cols) + "\n")
+        return buf.getvalue()
+
+    def _to_hdf5(self, path: Path) -> None:
+        import h5py
+
+        with atomic_path(path) as tmp:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["header"] = json.dumps(self._header())
+                for n, v in self._columns():
+                    f.create_dataset(n, data=v)
+
+    # ---- reporting ------------------------------------------------------------------------
+    def report(self) -> str:
+        """Aligned text: one row per current, units in the header."""
+        units = {"current": "A", **self.units, **self._quality_units()}
+        cols = [(n, v) for n, v in self._columns() if not n.endswith("_stderr")]
+        head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
+        cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
+        widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
+        lines = [f"model: {self.model_name} ({self.kind}); interpolation: {self.method}; "
+                 f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
+        lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+        lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (f"ParameterTable(model={self.model_name!r}, kind={self.kind!r}, "
+                f"currents={self.currents.tolist()} A, method={self.method!r})")
+
+
+def read_table(path: str | Path) -> ParameterTable:
+    """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
+    path = Path(path)
+    if not path.exists():
+        raise TableError(f"{path}: no such file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".json":
+            try:
+                d = json.loads(path.read_text(encoding="utf-8"))
+            except json.JSONDecodeError as exc:
+                raise TableError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+            return ParameterTable.from_dict(d, source=str(path))
+        if suffix == ".csv":
+            return _read_csv(path)
+        if suffix in (".h5", ".hdf5"):
+            return _read_hdf5(path)
+    except UnicodeDecodeError:
+        raise TableError(f"{path}: not a text file") from None
+    raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
+
+
+def _read_csv(path: Path) -> ParameterTable:
+    header: dict[str, Any] = {}
+    lines = path.read_text(encoding="utf-8").splitlines()
+    body = []
+    for line in lines:
+        if line.startswith("# "):
+            key, _, value = line[2:].partition(": ")
+            try:
+                header[key] = json.loads(value)
+            except json.JSONDecodeError:
+                raise TableError(f"{path}: metadata line {key!r} is not valid JSON") from None
+        elif line.strip():
+            body.append(line)
+    if not body:
+        raise TableError(f"{path}: no column header")
+    names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive
+    rows = []
+    for k, line in enumerate(body[1:], start=2):
+        cells = line.split(",")
+        if len(cells) != len(names):
+            raise TableError(f"{path}: data row {k - 1} has {len(cells)} cells, the header {len(names)}")
+        row = {}
+        for n, c in zip(names, cells, strict=True):
+            try:
+                v = float(c)
+            except ValueError:
+                raise TableError(f"{path}: column {n!r}, data row {k - 1}: {c!r} is not a number") from None
+            row[n] = None if math.isnan(v) else v
+        rows.append(row)
+    header["rows"] = rows
+    return ParameterTable.from_dict(header, source=str(path))
+
+
+def _read_hdf5(path: Path) -> ParameterTable:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            if "header" not in f.attrs:
+                raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
+            header = json.loads(f.attrs["header"])
+            cols = {n: np.asarray(f[n][()], dtype=float) for n in f}
+    except OSError as exc:
+        raise TableError(f"{path}: unreadable HDF5 file ({exc})") from None
+    n_rows = len(cols.get("current", []))
+    header["rows"] = [{n: (None if math.isnan(v[k]) else float(v[k])) for n, v in cols.items()}
+                      for k in range(n_rows)]
+    return ParameterTable.from_dict(header, source=str(path))
+
+
+def seed_table(reading: str = "text-order", gauge_A: float | None = None) -> ParameterTable:
+    """The seed's Table 1 as a Bouc-Wen parameter table (rotary, rad, N*m).
+
+    Parameters
+    ----------
+    reading : {"text-order", "swapped"}
+        Which number of Table 1's unlabelled row is A, beta, gamma (see :mod:`mrid.seed`).
+    gauge_A : float, optional
+        Re-express in the gauge with this A (torque unchanged); as printed when omitted.
+    """
+    from . import seed
+
+    A, beta, gamma = seed.table1_constants(reading)
+    n = seed.TABLE1_CURRENT.size
+    values = {"alpha": seed.TABLE1_ALPHA, "c": seed.TABLE1_C, "A": np.full(n, A),
+              "beta": np.full(n, beta), "gamma": np.full(n, gamma)}
+    names = [p.name for p in _model_class("bouc-wen").parameters]
+    if "n" in names:
+        values["n"] = np.full(n, 2.0)
+    table = ParameterTable("bouc-wen", seed.TABLE1_CURRENT, values, kind="rotary", method="pchip",
+                           metadata={"source": "seed paper, Table 1", "reading": reading,
+                                     "gauge": f"A = {A:g} (as printed)",
+                                     "displacement_unit_assumed": "rad"})
+    return table if gauge_A is None else table.to_gauge(gauge_A)

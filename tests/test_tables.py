@@ -1,0 +1,135 @@
+import json
+
+import numpy as np
+import pytest
+
+from mrid import seed
+from mrid.current_laws import CurrentLaw
+from mrid.exceptions import ExtrapolationError, InputError, TableError
+from mrid.tables import ParameterTable, read_table, seed_table
+
+
+def test_seed_table_holds_table1():
+    t = seed_table()
+    np.testing.assert_array_equal(t.currents, seed.TABLE1_CURRENT)
+    np.testing.assert_array_equal(t.values["alpha"], seed.TABLE1_ALPHA)
+    assert t.at(0.5)["alpha"] == seed.TABLE1_ALPHA[3]
+    assert t.at(0.5)["A"] == 4.9999 and t.at(0.5)["gamma"] == 1.0
+    assert seed_table("swapped").at(0.0)["gamma"] == 4.9999
+    assert set(t.shared) >= {"A", "beta", "gamma"}
+
+
+@pytest.mark.parametrize("method", ["linear", "pchip", "poly1", "poly2", "poly3", "exp-sat"])
+def test_laws_pass_near_or_through_the_table(method):
+    t = seed_table()
+    a = t.parameters_at(t.currents, method=method)["alpha"]
+    tol = 0 if method in ("linear", "pchip") else 0.03
+    np.testing.assert_allclose(a, seed.TABLE1_ALPHA, rtol=tol, atol=1e-12)
+
+
+def test_pchip_is_monotone_between_currents():
+    t = seed_table()
+    i = np.linspace(0, 1, 501)
+    assert np.all(np.diff(t.parameters_at(i)["alpha"]) > 0)
+    assert np.all(np.diff(t.parameters_at(i)["c"]) >= 0)
+
+
+def test_poly1_recovers_a_linear_law_exactly():
+    law = CurrentLaw("x", np.array([0.0, 0.5, 1.0]), np.array([1.0, 2.0, 3.0]), "poly1")
+    np.testing.assert_allclose(law(np.array([0.25, 0.8])), [1.5, 2.6], rtol=1e-12)
+
+
+def test_refuses_to_extrapolate_unless_asked():
+    t = seed_table()
+    with pytest.raises(ExtrapolationError, match=r"1.2 A is outside the table's range \[0, 1\] A"):
+        t.at(1.2)
+    assert t.at(1.2, clamp=True)["alpha"] == seed.TABLE1_ALPHA[-1]
+    assert t.at(1.2, out_of_range="extrapolate", method="linear")["alpha"] > seed.TABLE1_ALPHA[-1]
+    assert t.with_options(out_of_range="clamp").at(-1.0)["c"] == seed.TABLE1_C[0]
+
+
+def test_model_at_a_current_and_gauge_change_keep_the_torque():
+    t = seed_table()
+    time = np.linspace(0, 2, 2001)
+    x = 0.2 * np.sin(2 * np.pi * time)
+    m = t.model(0.35)
+    g = t.to_gauge(1.0)
+    assert g.at(0.35)["A"] == 1.0
+    np.testing.assert_allclose(g.model(0.35).torque(time, x), m.torque(time, x), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("suffix", [".json", ".csv", ".h5"])
+def test_round_trip_is_exact(tmp_path, suffix):
+    t = seed_table()
+    stderr = {n: v * 1e-3 for n, v in t.values.items()}
+    t = ParameterTable("bouc-wen", t.currents, t.values, stderr=stderr, quality={"nrmse": t.currents * 0 + 0.005},
+                       metadata={"source_checksum": "sha256:abc", "solver": {"ftol": 1e-10}})
+    path = t.write(tmp_path / f"p{suffix}")
+    back = read_table(path)
+    for n in t.values:
+        np.testing.assert_array_equal(back.values[n], t.values[n])
+        np.testing.assert_array_equal(back.stderr[n], t.stderr[n])
+    np.testing.assert_array_equal(back.currents, t.currents)
+    np.testing.assert_array_equal(back.quality["nrmse"], t.quality["nrmse"])
+    assert back.metadata == t.metadata
+    assert back.model_name == "bouc-wen" and back.method == t.method
+
+
+def test_json_has_rows_with_paper_names(tmp_path):
+    p = seed_table().write(tmp_path / "p.json")
+    d = json.loads(p.read_text())
+    assert set(d["rows"][0]) >= {"current", "alpha", "c", "A", "beta", "gamma"}
+    assert d["units"]["c"] == "N*m*s/rad" and d["units"]["current"] == "A"
+    assert d["mrid_version"] and d["format_version"] == 1
+
+
+def test_csv_header_carries_units(tmp_path):
+    p = seed_table().write(tmp_path / "p.csv")
+    header = [ln for ln in p.read_text().splitlines() if not ln.startswith("#")][0]
+    assert header.startswith("current[A],alpha[") and "c[N*m*s/rad]" in header
+
+
+def _write_json(tmp_path, **changes):
+    d = seed_table().to_dict()
+    d.update(changes)
+    p = tmp_path / "t.json"
+    p.write_text(json.dumps(d))
+    return p
+
+
+def test_bad_tables(tmp_path):
+    with pytest.raises(TableError, match="newer than this mrid"):
+        read_table(_write_json(tmp_path, format_version=99))
+    with pytest.raises(TableError, match="not an mrid parameter table"):
+        read_table(_write_json(tmp_path, format="something"))
+    with pytest.raises(TableError, match="unknown model 'nope'"):
+        read_table(_write_json(tmp_path, model="nope"))
+    d = seed_table().to_dict()
+    d["rows"][2]["alpha"] = None
+    (tmp_path / "nan.json").write_text(json.dumps(d))
+    with pytest.raises(TableError, match="alpha is NaN or missing in row 2"):
+        read_table(tmp_path / "nan.json")
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(TableError, match="not valid JSON"):
+        read_table(tmp_path / "bad.json")
+    with pytest.raises(TableError, match="no such file"):
+        read_table(tmp_path / "missing.json")
+    with pytest.raises(TableError, match="unknown table format"):
+        read_table(_write_json(tmp_path).rename(tmp_path / "t.txt"))
+
+
+def test_table_from_another_model_is_refused(tmp_path):
+    d = seed_table().to_dict()
+    d["model"] = "bingham"
+    (tmp_path / "b.json").write_text(json.dumps(d))
+    with pytest.raises(TableError, match="of model 'bingham' are missing"):
+        read_table(tmp_path / "b.json")
+
+
+def test_a_current_law_needs_two_currents():
+    t = ParameterTable("bouc-wen", [0.5], {k: v[:1] for k, v in seed_table().values.items()})
+    assert t.at(0.5)["alpha"] == seed.TABLE1_ALPHA[0]
+    with pytest.raises(InputError, match="one-current table"):
+        t.at(0.7)
+    with pytest.raises(InputError, match="'poly2' needs at least 3 currents"):
+        CurrentLaw("alpha", np.array([0.0, 1.0]), np.array([1.0, 2.0]), "poly2")
