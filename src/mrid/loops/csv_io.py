@@ -189,6 +189,10 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
         raise LoopFormatError(f"{where}: cannot parse as CSV: {msg}") from None
     if len(df) == 0:
         raise LoopFormatError(f"{where}: no data rows below the header")
+    absent = [raw for raw, _ in columns.values() if raw not in df.columns]
+    if absent:
+        raise LoopFormatError(f"{where}: the CSV parser did not find column(s) "
+                              f"{', '.join(map(repr, absent))} of the header line")
     line0 = 2  # header is line 1
     data: dict[str, np.ndarray] = {}
     for field in _NUMERIC:

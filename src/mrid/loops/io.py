@@ -69,9 +69,9 @@ def read_loops(path: str | os.PathLike[str], **options: Any) -> RecordSet:
     fmt = loop_format(p)
     wrong = set(options) - _OPTIONS[fmt]
     if wrong:
+        what = {"csv": "a CSV file", "hdf5": "an HDF5 file", "directory": "a directory"}[fmt]
         raise LoopFormatError(f"{p}: option(s) {', '.join(sorted(wrong))} do not apply to "
-                              f"a {'CSV file' if fmt == 'csv' else fmt}"
-                              + (" (they are for directories)" if fmt != "directory" else ""))
+                              f"{what} (accepted: {', '.join(sorted(_OPTIONS[fmt]))})")
     if fmt == "directory":
         return read_directory(p, **options)
     if fmt == "hdf5":
