@@ -45,7 +45,7 @@ def test_fft_estimate():
 
 
 @pytest.mark.parametrize("kw", [
-    {"noise": 0.05}, {"offset": 5.0}, {"quantum": 0.2 / 200}, {"noise": 0.02, "quantum": 1e-3,
+    {"noise": 0.05}, {"noise": 0.2}, {"offset": 5.0}, {"quantum": 0.2 / 200}, {"noise": 0.02, "quantum": 1e-3,
                                                                 "offset": -0.3}])
 def test_robust_to_noise_offset_quantisation(kw):
     seg = segment_cycles(sine_record(**kw))

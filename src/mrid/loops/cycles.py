@@ -307,7 +307,9 @@ def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
     transient_cycles : int
         Number of leading full cycles excluded as transient (default 1).
     hysteresis : float
-        Half-width of the trigger band as a fraction of the robust amplitude.
+        Half-width of the trigger band as a fraction of the robust amplitude; widened
+        to 3 standard deviations of the sample noise when that is larger (at most
+        half the amplitude).
     ramp_tolerance : float
         Cycles with an amplitude below ``(1 - ramp_tolerance)`` times the median
         cycle amplitude are excluded as ramp-in/ramp-out.
@@ -333,7 +335,11 @@ def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
     robust_amp = 0.5 * (hi - lo)
     if not robust_amp > 1e-12 * max(1.0, abs(hi), abs(lo)):
         raise SegmentationError(f"{name}: zero displacement amplitude (no cycles to analyse)")
-    h = hysteresis * robust_amp
+    # trigger band: the larger of the asked fraction and 3 sigma of the sample noise
+    # (robust sigma from second differences), at most half the amplitude
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    sigma = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size else 0.0
+    h = min(max(hysteresis * robust_amp, 3.0 * sigma), 0.5 * robust_amp)
     level = 0.5 * (hi + lo)
     ks = _upward_crossings(x, level, h)
     if len(ks) >= 2:
