@@ -137,6 +137,7 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     LOOPS is a CSV or HDF5 loop file, or a folder of text files read with
     --pattern/--columns/--units/--decimal-mark.  C_eq = EDC / (2 pi^2 f A^2) in
     N*m*s/rad (rotary) or N*s/m (linear); A is the measured displacement amplitude.
+    The first (transient), incomplete and ramp cycles are left out; -v lists them.
     """
     import json
 
@@ -147,6 +148,8 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     records = read_loops(loops, **loop_options)
     table = damping_table(records)
+    for seg in table.segmentations:
+        log.info(seg.report())
     if output is not None:
         table.write(output)
     if plot is not None:

@@ -35,6 +35,10 @@ from ._atomic import atomic_path, write_text_atomic
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
 
+__all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table",
+           "energy_dissipated_per_cycle", "equivalent_damping", "loop_energy", "record_damping",
+           "shoelace_area"]
+
 #: units of the damping table's columns, by kind
 TABLE_UNITS: dict[str, dict[str, str]] = {
     "rotary": {"current": "A", "frequency": "Hz", "amplitude": "rad",
