@@ -157,3 +157,15 @@ def test_segmentation_reused():
     rec = _sine()
     seg = segment_cycles(rec)
     assert record_damping(seg) == record_damping(rec)
+
+
+def test_frequency_from_cycles(caplog):
+    # the record claims 1.4 Hz, the cycles say 1.37 Hz
+    rec = _sine(load=lambda x, v: 2.0 * v).with_(frequency=1.4)
+    given_row = record_damping(rec)
+    assert given_row.frequency == 1.4 and "given frequency 1.4 Hz" in caplog.text
+    cyc = record_damping(rec, frequency_from="cycles")
+    assert cyc.frequency == pytest.approx(1.37, rel=1e-6) == cyc.measured_frequency
+    assert cyc.ceq == pytest.approx(2.0, rel=1e-4)
+    with pytest.raises(ValueError, match="frequency_from"):
+        record_damping(rec, frequency_from="nominal")

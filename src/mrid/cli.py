@@ -127,11 +127,14 @@ def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> Non
 @loop_input_options
 @click.option("-o", "--output", metavar="OUT", help="Write the table (.csv, .json or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as a JSON list of records.")
+@click.option("--frequency-from", "frequency_from", type=click.Choice(["given", "cycles"]),
+              default="given", show_default=True,
+              help="Frequency in Eq. 1: the file's (when it gives one) or the measured cycles'.")
 @click.option("--plot", metavar="FIG",
               help="Draw the loops and C_eq versus current (.png, .pdf or .svg).")
 @handle_errors
 def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as_json: bool,
-                plot: str | None) -> None:
+                frequency_from: str, plot: str | None) -> None:
     """Energy dissipated per cycle and equivalent damping C_eq (seed Eq. 1) of every record.
 
     LOOPS is a CSV or HDF5 loop file, or a folder of text files read with
@@ -147,7 +150,7 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output")
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     records = read_loops(loops, **loop_options)
-    table = damping_table(records)
+    table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
     if output is not None:

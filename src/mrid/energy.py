@@ -23,10 +23,11 @@ C_eq in N*m*s/rad (rotary) or N*s/m (linear).
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -35,16 +36,18 @@ from ._atomic import atomic_path, write_text_atomic
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
 
+log = logging.getLogger("mrid")
+
 __all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table",
            "energy_dissipated_per_cycle", "equivalent_damping", "loop_energy", "record_damping",
            "shoelace_area"]
 
 #: units of the damping table's columns, by kind
 TABLE_UNITS: dict[str, dict[str, str]] = {
-    "rotary": {"current": "A", "frequency": "Hz", "amplitude": "rad",
+    "rotary": {"current": "A", "frequency": "Hz", "measured_frequency": "Hz", "amplitude": "rad",
                "nominal_amplitude": "rad", "edc": "J", "edc_std": "J",
                "ceq": "N*m*s/rad", "ceq_std": "N*m*s/rad"},
-    "linear": {"current": "A", "frequency": "Hz", "amplitude": "m",
+    "linear": {"current": "A", "frequency": "Hz", "measured_frequency": "Hz", "amplitude": "m",
                "nominal_amplitude": "m", "edc": "J", "edc_std": "J",
                "ceq": "N*s/m", "ceq_std": "N*s/m"},
 }
@@ -151,6 +154,7 @@ class DampingRow:
     current: float
     frequency: float
     frequency_source: str
+    measured_frequency: float
     amplitude: float
     nominal_amplitude: float | None
     cycles_used: int
@@ -161,15 +165,21 @@ class DampingRow:
     ceq_std: float
 
 
-def record_damping(record: LoopRecord | Segmentation, **segment_options: Any) -> DampingRow:
+def record_damping(record: LoopRecord | Segmentation, *, frequency_from: str = "given",
+                   **segment_options: Any) -> DampingRow:
     """EDC and C_eq of one record over its steady cycles.
 
     ``amplitude`` is the measured mean half peak-to-peak displacement of the steady
     cycles; the record's own (nominal) amplitude, when the file gives one, is
-    reported as ``nominal_amplitude``.  ``frequency`` is the record's when given,
-    else 1 / mean steady-cycle duration.  ``edc_std`` and ``ceq_std`` are the
-    sample standard deviations over the steady cycles (0 with one cycle).
+    reported as ``nominal_amplitude``.  ``frequency`` (used in Eq. 1) is the record's
+    when given, else 1 / mean steady-cycle duration; ``measured_frequency`` is always
+    the latter (a given frequency more than 1% away from it is logged as a warning).
+    ``edc_std`` and ``ceq_std`` are the sample standard deviations over the steady
+    cycles (0 with one cycle).  ``frequency_from="cycles"`` uses the measured
+    frequency in Eq. 1 even when the record gives one.
     """
+    if frequency_from not in ("given", "cycles"):
+        raise ValueError(f"frequency_from must be 'given' or 'cycles', got {frequency_from!r}")
     seg = record if isinstance(record, Segmentation) else segment_cycles(record, **segment_options)
     r = seg.record
     edc = energy_dissipated_per_cycle(seg)
@@ -177,11 +187,19 @@ def record_damping(record: LoopRecord | Segmentation, **segment_options: Any) ->
     amps = np.array([c.amplitude for c in steady])
     ceqs = equivalent_damping(edc, seg.frequency, amps)
     ddof = 1 if edc.shape[0] > 1 else 0
+    if frequency_from == "cycles" and seg.frequency_source == "given":
+        seg = replace(seg, frequency=seg.measured_frequency, frequency_source="estimated")
+    if abs(seg.measured_frequency / seg.frequency - 1.0) > 0.01:
+        log.warning("%s: given frequency %.6g Hz, the cycles give %.6g Hz (%+.2f%%); C_eq "
+                    "uses the given one (--frequency-from cycles: the measured one)",
+                    r.source, seg.frequency, seg.measured_frequency,
+                    100 * (seg.measured_frequency / seg.frequency - 1))
     amplitude = float(amps.mean())
     mean_edc = float(edc.mean())
     return DampingRow(
         test=r.test, current=r.current, frequency=seg.frequency,
-        frequency_source=seg.frequency_source, amplitude=amplitude,
+        frequency_source=seg.frequency_source, measured_frequency=seg.measured_frequency,
+        amplitude=amplitude,
         nominal_amplitude=r.amplitude, cycles_used=len(steady),
         cycles_excluded=len(seg.cycles) - len(steady), edc=mean_edc,
         edc_std=float(edc.std(ddof=ddof)),
@@ -203,8 +221,8 @@ class DampingTable:
         Source of the records.
     """
 
-    columns = ("test", "current", "frequency", "amplitude", "nominal_amplitude",
-               "cycles_used", "cycles_excluded", "edc", "edc_std", "ceq", "ceq_std")
+    columns = ("test", "current", "frequency", "measured_frequency", "amplitude",
+               "nominal_amplitude", "cycles_used", "cycles_excluded", "edc", "edc_std", "ceq", "ceq_std")
 
     def __init__(self, rows: Sequence[DampingRow], kind: str,
                  segmentations: Sequence[Segmentation] = (),
@@ -326,14 +344,17 @@ class DampingTable:
                     d.attrs["units"] = self.units[name]
 
 
-def damping_table(records: RecordSet | Sequence[LoopRecord], **segment_options: Any
-                  ) -> DampingTable:
+def damping_table(records: RecordSet | Sequence[LoopRecord], *, frequency_from: str = "given",
+                  **segment_options: Any) -> DampingTable:
     """Segment every record and tabulate EDC and C_eq (seed Eq. 1), sorted by current.
 
     Parameters
     ----------
     records : RecordSet or sequence of LoopRecord
         Records of one kind.
+    frequency_from : {"given", "cycles"}
+        Frequency of Eq. 1: the record's when given (default), else measured; or
+        always the measured one (1 / mean steady-cycle duration).
     **segment_options
         Passed to :func:`mrid.loops.segment_cycles` (``transient_cycles``,
         ``ramp_tolerance`` ...).
@@ -352,5 +373,5 @@ def damping_table(records: RecordSet | Sequence[LoopRecord], **segment_options: 
     pairs = sorted(zip(segs, range(len(segs)), strict=True),
                    key=lambda p: (p[0].record.current, p[0].frequency, p[1]))
     segs = [s for s, _ in pairs]
-    rows = [record_damping(s) for s in segs]
+    rows = [record_damping(s, frequency_from=frequency_from) for s in segs]
     return DampingTable(rows, records.kind, segs, records.metadata)
