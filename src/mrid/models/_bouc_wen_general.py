@@ -25,8 +25,9 @@ Each piece uses an adaptive Dormand-Prince 5(4) step with error control (relativ
 tolerance ``tol`` on q, r and the path lengths); the zero crossing is located by the
 quadrature, so the switch of gamma's sign is exact to that tolerance.
 
-Conditions: A > 0, beta + gamma > 0, n >= 1, and |z0| below the unloading branch's
-unstable fixed point (A/(beta - gamma))**(1/n) when beta > gamma.
+Conditions: A > 0, beta + gamma > 0 (or beta = gamma = 0, z = z0 + A*x), n >= 1, and
+|z0| below the unloading branch's unstable fixed point (A/(beta - gamma))**(1/n) when
+beta > gamma.
 """
 
 from __future__ import annotations
@@ -150,13 +151,17 @@ def advance_w_general(w: float, h: float, A: float, beta: float, gamma: float, n
         return w
     b_load = beta + gamma
     b_unload = beta - gamma
+    if b_load == 0.0 and b_unload == 0.0:
+        return w + A * h  # beta = gamma = 0: dz/dx = A
     if w >= 0.0:
         return _load(w, h, A, b_load, n, tol)
     w_scale = (A / b_load) ** (1.0 / n)
     if b_unload > 0.0:
         w_star = (A / b_unload) ** (1.0 / n)
         u = -w / w_star
-        if u >= 1.0:  # at or beyond the unstable fixed point: diverges, integrate as is
+        if u >= 1.0 and u <= 1.0 + 1e-9:
+            return -w_star  # on the unstable fixed point up to rounding: stays there
+        if u > 1.0:  # beyond the unstable fixed point: diverges, integrate as is
             y, _ = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
                           b_load, b_unload)
             return y
@@ -197,7 +202,14 @@ def torque_path_general_into(out: np.ndarray, x: np.ndarray, v: np.ndarray, alph
     """Fill ``out`` with c*v + alpha*z (``torque`` true) or z along the path ``x``."""
     m = x.shape[0]
     z = z0
+    b_load = beta + gamma
+    # |z| <= max(|z0|, (A/b_load)^(1/n)) holds exactly for gamma >= 0; enforce it against
+    # rounding near the unstable fixed point (gamma ~ 0)
+    z_bound = max(abs(z0), (A / b_load) ** (1.0 / n)) if b_load > 0.0 else math.inf
+    if gamma < 0.0:
+        z_bound = math.inf
     for i in range(m):
         if i > 0:
             z = step_z_general(z, x[i] - x[i - 1], A, beta, gamma, n, tol)
+            z = min(max(z, -z_bound), z_bound)
         out[i] = c * v[i] + alpha * z if torque else z

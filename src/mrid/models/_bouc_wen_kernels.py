@@ -29,6 +29,7 @@ from numba import njit, prange
 
 _SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
 _HALF_PI_SQ = (0.5 * math.pi) ** 2  # (k h)^2 limit of the tan branch before its pole
+_FIXED_POINT_SLACK = 1e-9  # relative band of b*w^2 - A treated as the unstable fixed point
 
 
 @njit(cache=True, inline="always")
@@ -71,10 +72,19 @@ def _advance_unloading(w: float, h: float, A: float, b_load: float, b_unload: fl
     unloading formula is evaluated first and accepted when it is still negative
     (the unloading solution is monotone, so a negative end value means no crossing).
     On the tan branch this test is only valid while |k| h < pi/2 (before the pole).
+    A state within rounding of the unstable fixed point ``-sqrt(A/b_unload)`` (z
+    saturated and gamma = 0) stays there; farther beyond, z diverges as the ODE does.
     Otherwise the crossing point is computed (one atanh/atan) and the rest of the
     step continues on the loading branch from w = 0.
     """
     k2 = A * b_unload
+    if k2 > 0.0:
+        q = b_unload * w * w
+        if q >= A and q <= A * (1.0 + _FIXED_POINT_SLACK):
+            # on the unstable fixed point -sqrt(A/b_unload) up to rounding (gamma = 0
+            # after saturation): the exact solution stays there; do not let a rounding
+            # error grow into a blow-up
+            return -math.sqrt(A / b_unload)
     if k2 * h * h > -_HALF_PI_SQ:
         f = _riccati_gain(k2, h)
         den = 1.0 + b_unload * w * f
@@ -85,7 +95,12 @@ def _advance_unloading(w: float, h: float, A: float, b_load: float, b_unload: fl
     xi = _distance_to_zero(w, A, b_unload)
     if xi >= h:
         f = _riccati_gain(k2, h)
-        return (w + A * f) / (1.0 + b_unload * w * f)
+        den = 1.0 + b_unload * w * f
+        if den <= 0.0:
+            # w sits on the unstable fixed point -sqrt(A/b_unload) (gamma = 0 after
+            # saturation, tanh rounded to 1): the exact solution stays there
+            return w
+        return (w + A * f) / den
     return A * _riccati_gain(A * b_load, h - xi)
 
 
@@ -136,6 +151,11 @@ def _z_recurrence(out, x, A, beta, gamma, z0, v, alpha, c, torque):
     k2 = A * b_load
     for i in range(1, n):
         out[i] = _riccati_gain(k2, abs(x[i] - x[i - 1]))
+    # |z| <= max(|z0|, sqrt(A/b_load)) holds exactly for gamma >= 0; enforce it against
+    # rounding, which near the unstable fixed point (gamma ~ 0) would otherwise grow
+    z_bound = max(abs(z0), math.sqrt(A / b_load)) if b_load > 0.0 else math.inf
+    if gamma < 0.0:
+        z_bound = math.inf
     z = z0
     out[0] = c * v[0] + alpha * z if torque else z
     for i in range(1, n):
@@ -154,6 +174,7 @@ def _z_recurrence(out, x, A, beta, gamma, z0, v, alpha, c, torque):
             else:
                 w = _advance_unloading(w, -dx, A, b_load, b_unload)
             z = -w
+        z = min(max(z, -z_bound), z_bound)
         out[i] = c * v[i] + alpha * z if torque else z
 
 
@@ -188,8 +209,8 @@ def torque_batch_into(
     (alpha, c, A, beta, gamma); ``z0`` is [K].
     """
     K = params.shape[0]
-    shared = x.shape[0] == 1
+    per_set = 0 if x.shape[0] == 1 else 1
     for k in prange(K):
-        r = 0 if shared else k
-        _z_recurrence(out[k], x[r], params[k, 2], params[k, 3], params[k, 4], z0[k], v[r],
-                      params[k, 0], params[k, 1], True)
+        r = k * per_set
+        torque_path_into(out[k], x[r], v[r], params[k, 0], params[k, 1], params[k, 2],
+                         params[k, 3], params[k, 4], z0[k])

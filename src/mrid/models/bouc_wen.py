@@ -63,7 +63,8 @@ class BoucWen(HysteresisModel):
     (:mod:`mrid.models._bouc_wen_general`, tolerance :data:`GENERAL_N_TOL`) is used.
     The velocity only enters Eq. 2.
 
-    **Admissible parameters**: A > 0, gamma >= 0, beta >= 0, beta + gamma > 0, n >= 1.
+    **Admissible parameters** (the declared bounds): A > 0, gamma >= 0, beta >= 0,
+    n >= 1; beta = gamma = 0 is the linear limit z = z0 + A*x (no saturation).
     (With gamma < 0 and beta - gamma > 0, a reversal from saturation lands beyond
     the unloading branch's unstable fixed point and z diverges.)  The initial state
     must satisfy ``|z0| < (A/(beta - gamma))**(1/n)`` when beta > gamma.
@@ -91,23 +92,15 @@ class BoucWen(HysteresisModel):
                       "viscous coefficient (Eq. 2)"),
         ParameterSpec("A", "1", 1.0, 1e-9, 1e9, 1.0, False,
                       "slope of z at z = 0; the gauge (Eq. 3)"),
-        ParameterSpec("beta", "rad^-n", 1e4, 0.0, 1e9, 1e4, False,
+        ParameterSpec("beta", "rad^-n", 1e4, 0.0, 1e15, 1e4, False,
                       "coefficient of v*|z|^n (Eq. 3, seed convention)"),
-        ParameterSpec("gamma", "rad^-n", 1e3, 0.0, 1e9, 1e3, False,
+        ParameterSpec("gamma", "rad^-n", 1e3, 0.0, 1e15, 1e3, False,
                       "coefficient of |v|*z*|z|^(n-1) (Eq. 3, seed convention)"),
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False,
                       "exponent of the pre-/post-yield transition (Eq. 3: n = 2)"),
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "alpha")
     state_names: ClassVar[tuple[str, ...]] = ("z",)
-
-    @classmethod
-    def _check_admissible(cls, p: dict[str, float]) -> None:
-        if "beta" in p and "gamma" in p and not p["beta"] + p["gamma"] > 0.0:
-            raise ModelError(
-                f"BoucWen: parameters 'beta' + 'gamma' must be > 0 (z unbounded on loading), "
-                f"got beta={p['beta']!r}, gamma={p['gamma']!r}"
-            )
 
     # -- evaluation ----------------------------------------------------------------
     def torque(
@@ -228,14 +221,18 @@ class BoucWen(HysteresisModel):
         -------
         dict
             ``yield_torque``: ``alpha*(A/(beta+gamma))**(1/n)``, the saturation torque
-            of the hysteretic part [N*m] (``alpha*sqrt(A/(beta+gamma))`` for n = 2);
+            of the hysteretic part [N*m] (``alpha*sqrt(A/(beta+gamma))`` for n = 2; inf
+            when beta = gamma = 0);
             ``pre_yield_stiffness``: ``alpha*A``, the slope dT/dx at z = 0 [N*m/rad];
             ``shape_ratio``: ``gamma/beta`` [1] (inf when beta = 0);
             ``c`` [N*m*s/rad] and ``n`` [1], unchanged by the gauge.
         """
         p = self._params
         return {
-            "yield_torque": p["alpha"] * (p["A"] / (p["beta"] + p["gamma"])) ** (1.0 / p["n"]),
+            "yield_torque": (
+                p["alpha"] * (p["A"] / (p["beta"] + p["gamma"])) ** (1.0 / p["n"])
+                if p["beta"] + p["gamma"] > 0.0 else _INF
+            ),
             "pre_yield_stiffness": p["alpha"] * p["A"],
             "shape_ratio": p["gamma"] / p["beta"] if p["beta"] > 0.0 else _INF,
             "c": p["c"],

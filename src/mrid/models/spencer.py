@@ -157,8 +157,6 @@ class Spencer(HysteresisModel):
 
     @classmethod
     def _check_admissible(cls, p: dict[str, float]) -> None:
-        if "beta" in p and "gamma" in p and not p["beta"] + p["gamma"] > 0.0:
-            raise ModelError("Spencer: parameters 'beta' + 'gamma' must be > 0")
         if "c0" in p and "c1" in p and not p["c0"] + p["c1"] > 0.0:
             raise ModelError("Spencer: parameters 'c0' + 'c1' must be > 0")
 
