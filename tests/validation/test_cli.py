@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from mrid.cli import main
@@ -53,3 +54,27 @@ def test_plot_dir(tmp_path):
     res = CliRunner().invoke(main, ["validate", "--scenario", "step", "--plot", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "validate_step.png").stat().st_size > 1000
+
+
+def test_params_file_and_range_error(tmp_path):
+    tables = pytest.importorskip("mrid.tables")
+    path = tmp_path / "gearbox.csv"
+    tables.seed_table("swapped").write(path)
+    res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step", "--json"])
+    assert res.exit_code == 0, res.output
+    from_file = json.loads(res.output)
+    res = CliRunner().invoke(main, ["validate", "--scenario", "step", "--json"])
+    bundled = json.loads(res.output)
+    expected = [r["overshoot_deg"] for r in bundled]
+    assert [r["overshoot_deg"] for r in from_file] == pytest.approx(expected, rel=1e-9)
+    # a table measured only up to 0.5 A does not cover the 1 A of VD/IVD
+    t = tables.seed_table("swapped")
+    small = tables.ParameterTable("bouc-wen", t.currents[:4],
+                                  {k: v[:4] for k, v in t.values.items()}, kind="rotary")
+    small_path = tmp_path / "small.csv"
+    small.write(small_path)
+    res = CliRunner().invoke(main, ["validate", str(small_path), "--scenario", "step"])
+    assert res.exit_code == 2
+    assert "outside the table's range" in res.output
+    res = CliRunner().invoke(main, ["validate", str(small_path), "--scenario", "step", "--clamp"])
+    assert res.exit_code == 0, res.output

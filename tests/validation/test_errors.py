@@ -64,3 +64,16 @@ def test_model_without_current_dependence(table_text):
     assert r_model.metrics.overshoot_deg == pytest.approx(r_table.metrics.overshoot_deg, rel=1e-12)
     with pytest.raises(InputError, match="cannot read Bouc-Wen parameter"):
         simulate(object(), "step", "PID")
+
+
+def test_bouc_wen_model_from_the_table(table_swapped):
+    """A model object (table.model(I)) is accepted; other exponents and models are refused."""
+    if not hasattr(table_swapped, "model"):
+        pytest.skip("stand-in table without models")
+    model = table_swapped.model(1.0)
+    r = simulate(model, "step", "PID", pid_units="deg")
+    r_table = simulate(table_swapped, "step", "PID", pid_units="deg", current_small=1.0)
+    assert r.metrics.overshoot_deg == pytest.approx(r_table.metrics.overshoot_deg, rel=1e-12)
+    params = {k: float(v[0]) for k, v in table_swapped.parameters_at([1.0]).items()}
+    with pytest.raises(InputError, match="n = 2"):
+        simulate({**params, "n": 1.5}, "step", "PID")

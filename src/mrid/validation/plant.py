@@ -108,6 +108,17 @@ def _model_parameters(model: Any) -> dict[str, float]:
     return out
 
 
+def _model_exponent(model: Any) -> Any:
+    """The Bouc-Wen exponent n of a model or mapping, if it declares one."""
+    for attr in ("parameters", "params", "values"):
+        cand = getattr(model, attr, None)
+        if isinstance(cand, Mapping) and "n" in cand:
+            return getattr(cand["n"], "value", cand["n"])
+    if isinstance(model, Mapping) and "n" in model:
+        return model["n"]
+    return None
+
+
 def gearbox_grid(
     table_or_model: Any,
     currents: tuple[float, float],
@@ -137,6 +148,10 @@ def gearbox_grid(
         is False.
     """
     lo, hi = float(currents[0]), float(currents[1])
+    name = getattr(table_or_model, "model_name", None) or getattr(table_or_model, "name", None)
+    if isinstance(name, str) and name.lower().replace("_", "-") not in ("bouc-wen", "boucwen"):
+        raise InputError(f"the validator needs a Bouc-Wen gearbox model, got {name!r}")
+    n_exp: Any = None
     if hasattr(table_or_model, "parameters_at"):
         if not clamp and hasattr(table_or_model, "current_range"):
             t_lo, t_hi = table_or_model.current_range
@@ -148,6 +163,7 @@ def gearbox_grid(
                 )
         grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
         params = table_or_model.parameters_at(grid, clamp=clamp)
+        n_exp = params.get("n")
         values = np.vstack(
             [
                 np.broadcast_to(np.asarray(params[k], dtype=float), grid.shape)
@@ -157,9 +173,12 @@ def gearbox_grid(
         source = f"table {getattr(table_or_model, 'model_name', type(table_or_model).__name__)}"
     else:
         params = _model_parameters(table_or_model)
+        n_exp = _model_exponent(table_or_model)
         grid = np.array([lo])
         values = np.array([[params[k]] for k in PARAMETER_NAMES], dtype=float)
         source = f"model {type(table_or_model).__name__} (no current dependence)"
+    if n_exp is not None and not np.allclose(np.asarray(n_exp, dtype=float), 2.0):
+        raise InputError("the validator's exact Bouc-Wen step needs n = 2 (seed Eq. 3)")
     if not np.all(np.isfinite(values)):
         raise InputError("the gearbox parameters hold non-finite values at the controller currents")
     if np.any(values[2] <= 0.0) or np.any(values[3] + values[4] <= 0.0):
