@@ -21,6 +21,40 @@ _EXPORTS: dict[str, str] = {
     "TableError": "mrid.exceptions",
     "ExtrapolationError": "mrid.exceptions",
     "SimulationError": "mrid.exceptions",
+    "SegmentationError": "mrid.exceptions",
+    "ModelError": "mrid.exceptions",
+    # loops and energy
+    "LoopRecord": "mrid.loops",
+    "RecordSet": "mrid.loops",
+    "read_loops": "mrid.loops",
+    "write_loops": "mrid.loops",
+    "segment_cycles": "mrid.loops",
+    "damping_table": "mrid.energy",
+    "equivalent_damping": "mrid.energy",
+    "energy_dissipated_per_cycle": "mrid.energy",
+    "shoelace_area": "mrid.energy",
+    # models
+    "get_model": "mrid.models",
+    "BoucWen": "mrid.models",
+    "Spencer": "mrid.models",
+    "Bingham": "mrid.models",
+    "Dahl": "mrid.models",
+    "HyperbolicTangent": "mrid.models",
+    # tables and fits
+    "ParameterTable": "mrid.tables",
+    "read_table": "mrid.tables",
+    "seed_table": "mrid.tables",
+    "fit_global": "mrid.fitting",
+    "fit_records": "mrid.fitting",
+    "predict": "mrid.fitting",
+    "FitResult": "mrid.fitting",
+    # closed loop
+    "simulate": "mrid.validation",
+    "run_scenarios": "mrid.validation",
+    "sweep": "mrid.validation",
+    # bundled data
+    "load_seed_gearbox": "mrid.datasets",
+    "load_utfsm": "mrid.datasets",
 }
 
 

@@ -42,6 +42,31 @@ def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     return VarProProblem(layout, [r.decimated(step) for r in prepared]) if step > 1 else problem
 
 
+def _spencer_starts(prepared, currents: np.ndarray, solver: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Start sets for a Spencer-type model from a quick seed Bouc-Wen fit of the same loops.
+
+    With c1 >> c0 and k0 = 0, Spencer's model behaves like Bouc-Wen with
+    alpha -> alpha and c -> c0 except at the lowest velocities, so the Bouc-Wen
+    optimum (found from a grid in well under a second) is a good neighbourhood.
+    """
+    from ..models import get_model
+
+    bw = Layout.build(get_model("bouc-wen"), currents.size, None, None)
+    sketch = _sketch(VarProProblem(bw, prepared), prepared, bw)
+    coords = Coordinates(bw, sketch.theta_slots, sketch.records)
+    grid = candidate_starts(coords, sketch.records)
+    costs = [sketch.cost(coords.to_values(u)) for u in grid]
+    _, u = _local_fit(sketch, coords, grid[int(np.nanargmin(costs))], {**solver, "max_nfev": 100})
+    theta = coords.to_values(u)
+    lam, _ = sketch.solve(theta)
+    coef = dict(zip(sketch.lambda_slots, lam, strict=True))
+    alpha = np.array([max(coef[("alpha", g)], 1e-12) for g in range(currents.size)])
+    c = np.array([max(coef[("c", g)], 1e-12) for g in range(currents.size)])
+    beta, gamma = theta[("beta", None)], theta[("gamma", None)]
+    return [{"alpha": alpha, "c0": c, "c1": f * c, "k0": 0.0, "x0": 0.0, "beta": beta, "gamma": gamma}
+            for f in (3.0, 10.0, 30.0)]
+
+
 def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.ndarray) -> dict[str, float]:
     """Slot values keyed ``name`` (shared) or ``name@<current>A``, JSON-safe."""
     return {(n if g is None else f"{n}@{currents[g]:g}A"): float(v) for (n, g), v in values.items()}
@@ -69,8 +94,10 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
 
 def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
-               velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto", n_starts: int = 3,
-               starts: Mapping[str, float] | None = None, solver: Mapping[str, Any] | None = None,
+               velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
+               samples_per_cycle: int | None = None, n_starts: int = 3,
+               starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
+               solver: Mapping[str, Any] | None = None,
                progress: Callable[[str], None] | None = None) -> FitResult:
     """Fit one model to loops at several currents at once (the seed's identification).
 
@@ -96,10 +123,17 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     smooth : {"auto", "never", "always"}
         Savitzky-Golay smoothing of the displacement driving the model; ``auto``
         smooths quantised encoder signals only.
+    samples_per_cycle : int, optional
+        Decimate records to about this many samples per cycle before fitting (for
+        slow models on oversampled, filtered data); None keeps every sample.
     n_starts : int
         Local trust-region searches started from the best points of the start grid.
-    starts : mapping, optional
-        Starting values of nonlinear parameters overriding the model defaults [SI].
+    starts : mapping or list of mappings, optional
+        Starting values of nonlinear parameters overriding the model defaults [SI]:
+        name -> scalar or one value per current; a list gives several start sets.
+        Spencer-type models (with ``c0`` and ``c1``) start by default from a quick
+        Bouc-Wen fit of the same data (alpha, beta, gamma; c0 from c; c1 a few
+        times c0; k0 = 0), which puts them near the data without hand tuning.
     solver : mapping, optional
         Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
         (defaults: :data:`DEFAULT_SOLVER`).
@@ -122,12 +156,12 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit_global(records, model, shared=shared, fixed=fixed, velocity=velocity,
-                           burn_in=burn_in, smooth=smooth, n_starts=n_starts, starts=starts,
-                           solver=solver, progress=progress)
+                           burn_in=burn_in, smooth=smooth, samples_per_cycle=samples_per_cycle,
+                           n_starts=n_starts, starts=starts, solver=solver, progress=progress)
 
 
-def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, n_starts, starts, solver,
-                progress) -> FitResult:
+def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, samples_per_cycle, n_starts,
+                starts, solver, progress) -> FitResult:
     from ..models import get_model
 
     t0 = _time.perf_counter()
@@ -137,13 +171,17 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, n_s
     if not isinstance(records, RecordSet):
         records = RecordSet(list(records))
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
-    prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
+    prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
+                                          samples_per_cycle=samples_per_cycle)
     layout = Layout.build(model_class, currents.size, shared, fixed)
     problem = VarProProblem(layout, prepared)
     coords = Coordinates(layout, problem.theta_slots, prepared)
     say = progress or (lambda msg: None)
 
     # coarse grid, then local trust-region searches from the best distinct points
+    if starts is None and {"c0", "c1", "alpha", "beta", "gamma"} <= set(layout.nonlinear):
+        say("warm start from a Bouc-Wen fit")
+        starts = _spencer_starts(prepared, currents, solver_opts)
     grid = candidate_starts(coords, prepared, starts)
     say(f"start grid: {len(grid)} points")
     sketch = _sketch(problem, prepared, layout) if len(grid) > 1 else problem
@@ -185,7 +223,8 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, n_s
         model=model, layout=layout, problem=problem, currents=currents, theta=theta, lam=lam,
         records=record_fits, kind=records.kind, lmfit_result=res, attempts=attempts,
         elapsed=elapsed, solver={k: v for k, v in solver_opts.items()},
-        options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth, "n_starts": n_starts,
+        options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth,
+                 "samples_per_cycle": samples_per_cycle, "n_starts": n_starts,
                  "shared": sorted(layout.shared), "fixed": layout.fixed},
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
 

@@ -84,7 +84,7 @@ def _burn_in_start(x: np.ndarray, cycles: float) -> int:
 
 
 def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str = "auto",
-                    burn_in: float = 0.75, smooth: str = "auto",
+                    burn_in: float = 0.75, smooth: str = "auto", samples_per_cycle: int | None = None,
                     current_decimals: int = 9) -> tuple[list[PreparedRecord], np.ndarray]:
     """Arrays, masks and weights for every record; and the sorted unique currents [A].
 
@@ -101,7 +101,12 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
     smooth : {"auto", "never", "always"}
         Savitzky-Golay smoothing of the displacement before it drives the model:
         ``auto`` smooths quantised (encoder) signals only.
+    samples_per_cycle : int, optional
+        Decimate each record (after the velocity is computed at the full rate) to
+        about this many samples per excitation cycle; None keeps every sample.
     """
+    if samples_per_cycle is not None and samples_per_cycle < 20:
+        raise InputError(f"samples_per_cycle must be at least 20, got {samples_per_cycle}")
     if smooth not in ("auto", "never", "always"):
         raise InputError(f"smooth must be 'auto', 'never' or 'always', got {smooth!r}")
     if velocity not in ("auto", "measured", "savgol"):
@@ -122,17 +127,31 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
             v = np.asarray(r.velocity)
         else:
             v = savgol_velocity(r.time, x, r.frequency)
+        t, y = r.time, r.load
+        if samples_per_cycle is not None:
+            freq = r.frequency or _dominant_frequency(t, x)
+            step = int(1.0 / (freq * float(np.mean(np.diff(t))) * samples_per_cycle))
+            if step > 1:
+                t, x, v, y = t[::step], x[::step], v[::step], y[::step]
         first = _burn_in_start(x, burn_in)
         n_used = x.size - first
         if n_used < 10:
             raise SegmentationError(f"{r.source}: no full cycle left after the burn-in "
                                     f"({burn_in:g} cycle) for the fit")
-        y = r.load
         ptp = float(np.ptp(y[first:])) or 1.0
         group = int(np.searchsorted(currents, round(r.current, current_decimals)))
-        out.append(PreparedRecord(r.test, r.current, group, r.time, x, v, y, first,
+        out.append(PreparedRecord(r.test, r.current, group, t, x, v, y, first,
                                   1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, r.frequency))
     return out, currents
+
+
+def _dominant_frequency(t: np.ndarray, x: np.ndarray) -> float:
+    """Frequency [Hz] of the largest peak of the displacement spectrum."""
+    xd = x - x.mean()
+    spec = np.abs(np.fft.rfft(xd))
+    freqs = np.fft.rfftfreq(x.size, float(np.mean(np.diff(t))))
+    k = int(np.argmax(spec[1:])) + 1
+    return float(freqs[k])
 
 
 @dataclass
@@ -231,7 +250,7 @@ class VarProProblem:
             n = r.time.size
             try:
                 offset, basis = model.design(r.time, r.displacement, r.velocity, **nl_only)
-            except ModelError:  # outside the model's admissible set: a wall for the search
+            except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
                 offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
             basis = np.asarray(basis, dtype=float).reshape(n, -1)
             offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))

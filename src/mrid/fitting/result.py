@@ -138,11 +138,11 @@ class FitResult:
         labels = [_slot_label(s, currents) for s in slots]
         at_bounds = []
         if lmfit_result is not None:
-            for name, (lo, hi) in zip(coords.names, coords.bounds, strict=True):
+            for name, (lo, hi), scale in zip(coords.names, coords.bounds, coords.scales, strict=True):
                 v = lmfit_result.params[name].value
-                span = max(abs(hi - lo), 1.0) if np.isfinite(hi - lo) else max(abs(v), 1.0)
-                if (np.isfinite(lo) and v - lo <= 1e-6 * span) or (np.isfinite(hi) and hi - v <= 1e-6 * span):
-                    at_bounds.append(name)
+                for b in (lo, hi):
+                    if np.isfinite(b) and abs(v - b) <= 1e-6 * max(abs(b), abs(scale)):
+                        at_bounds.append(name)
         success = bool(lmfit_result.success) if lmfit_result is not None else True
         message = str(lmfit_result.message) if lmfit_result is not None else "linear least squares"
         units = {p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters}
@@ -363,9 +363,11 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
         start += m
     dof = max(n - (p_theta + p_lam), 1)
     s2 = float(r0 @ r0) / dof
-    jtj = jac.T @ jac
-    scale = np.sqrt(np.diag(jtj))
+    # SVD of the column-scaled Jacobian (not of J^T J, which squares its condition)
+    scale = np.sqrt(np.einsum("ij,ij->j", jac, jac))
     scale[scale == 0] = 1.0
-    inv = np.linalg.pinv(jtj / np.outer(scale, scale), rcond=1e-15) / np.outer(scale, scale)
+    _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
+    keep = sv > 1e-10 * sv[0] if sv.size else sv.astype(bool)
+    v = vt[keep].T / sv[keep]
     del lam_ref
-    return s2 * inv
+    return s2 * (v @ v.T) / np.outer(scale, scale)

@@ -11,7 +11,7 @@ needed: the yield displacement is tried from 3 X down to X/1000.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -81,24 +81,45 @@ class Coordinates:
         return np.array(u)
 
 
+def _value(overrides: Mapping[str, object], name: str, group: int | None, default: float) -> float:
+    """An override for one slot: a scalar, or one value per current group."""
+    if name not in overrides:
+        return default
+    v = np.asarray(overrides[name], dtype=float)
+    if v.ndim == 0:
+        return float(v)
+    return float(v[0] if group is None else v[group])
+
+
 def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
-                     overrides: Mapping[str, float] | None = None) -> list[np.ndarray]:
-    """Starting vectors: a grid over the Bouc-Wen pair (if any), other parameters at their defaults."""
+                     overrides: Mapping[str, object] | Sequence[Mapping[str, object]] | None = None
+                     ) -> list[np.ndarray]:
+    """Starting vectors for the outer search.
+
+    Each override set (name -> scalar, or one value per current) gives one start,
+    the other parameters at their declared defaults.  When an override set leaves
+    the Bouc-Wen pair (beta, gamma) open, it is crossed with a grid: yield
+    displacement sqrt(1/(beta+gamma)) from 3 X to X/1000, shape ratio
+    gamma/(beta+gamma) in {0, 0.25, 0.5, 0.75, 1}.
+    """
     layout = coords.layout
-    base: dict[Slot, float] = {}
-    for name, g in coords.slots:
-        spec = layout.specs[name]
-        base[(name, g)] = float((overrides or {}).get(name, spec.default))
-    if not coords.pair:
-        return [coords.from_values(base)]
+    sets = [overrides] if overrides is None or isinstance(overrides, Mapping) else list(overrides)
     starts = []
-    for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
-        for ratio in (0.0, 0.25, 0.5, 0.75, 1.0):
-            u = []
-            for (name, g), value in zip(coords.slots, coords.from_values(_with_pair(base, coords)), strict=True):
-                del g
-                u.append(log_bx2 if name == "beta" else ratio if name == "gamma" else value)
-            starts.append(np.array(u))
+    for ov in sets:
+        ov = ov or {}
+        base: dict[Slot, float] = {}
+        for name, g in coords.slots:
+            base[(name, g)] = _value(ov, name, g, float(layout.specs[name].default))
+        base = _with_pair(base, coords)
+        u_base = coords.from_values(base)
+        if not coords.pair or ("beta" in ov and "gamma" in ov):
+            starts.append(u_base)
+            continue
+        for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
+            for ratio in (0.0, 0.25, 0.5, 0.75, 1.0):
+                u = [log_bx2 if name == "beta" else ratio if name == "gamma" else value
+                     for (name, _), value in zip(coords.slots, u_base, strict=True)]
+                starts.append(np.array(u))
     return starts
 
 
