@@ -60,6 +60,30 @@ VARIANTS: dict[str, dict[str, dict]] = {
 }
 
 
+class MotorSideTable:
+    """Table 1 with its torque referred to the motor side (alpha and c times the gear ratio).
+
+    Not a convention mrid offers: an experiment for the report (is Table 1's torque the
+    input-shaft torque?).
+    """
+
+    model_name = "bouc-wen"
+
+    def __init__(self, table, factor: float = seed.GEAR_RATIO) -> None:
+        self.table = table
+        self.factor = factor
+
+    @property
+    def current_range(self):
+        return self.table.current_range
+
+    def parameters_at(self, currents, clamp: bool = False):
+        p = dict(self.table.parameters_at(currents, clamp=clamp))
+        p["alpha"] = p["alpha"] * self.factor
+        p["c"] = p["c"] * self.factor
+        return p
+
+
 def explore() -> pd.DataFrame:
     """Metrics of every convention combination x trajectory variant x mode (batch API)."""
     tables = {r: seed_gearbox_table(r) for r in CONVENTIONS["reading"]}
@@ -247,6 +271,11 @@ def main() -> None:
             a, b = getattr(rc.metrics, name), getattr(fine.responses[key].metrics, name)
             if math.isfinite(a) and math.isfinite(b) and b != 0:
                 worst = max(worst, abs(a / b - 1.0))
+    # experiment: Table 1's torque referred to the motor side
+    motor_side = run_scenarios(MotorSideTable(seed_gearbox_table("swapped")), "all", preset="seed",
+                               gearbox_units="rad")
+    cmp_ms = compare_paper(motor_side)
+    ms_step = [motor_side.responses[("step", m)].metrics for m in MODES]
     # coil lag sensitivity of the preset
     lag = run_scenarios(None, "step", preset="seed", coil_time_constant=0.01)
 
@@ -417,7 +446,18 @@ def main() -> None:
         + ".  The pulse size was chosen to match the PID value of the disturbance case "
         f"(mrid {s[('disturbance', 'PID')].metrics.overshoot_deg:.3f} deg, seed 2.145 deg), "
         "the VD/IVD values are then predictions.",
-        "6. **Settling time** is taken from the start of each move until the arm enters and "
+        "6. **An experiment outside the conventions**: if Table 1's torque were the "
+        "motor-side torque (alpha and c times the gear ratio 5; swapped reading, PID in deg, "
+        "gearbox displacement in rad), the step overshoots would be "
+        + " / ".join(f"{m.overshoot_deg:.2f}" for m in ms_step)
+        + " deg (seed 4.581 / 4.042 / 4.042) and "
+        f"{sum(1 for c in cmp_ms.claims if c['holds'])} of the {len(cmp_ms.claims)} claims hold, "
+        "but the arm settles in "
+        + " / ".join(_f(m.settling_s) for m in ms_step)
+        + " s (the PID arm still oscillates by about +/-1.2 deg around the target after 4 s); mean deviation "
+        f"{100 * cmp_ms.mean_abs_deviation:.1f}%.  It supports point 1 (the seed's gearbox "
+        "brakes harder than Table 1 says) without giving a consistent reading.",
+        "7. **Settling time** is taken from the start of each move until the arm enters and "
         "stays within +/-1% of the target up to the next move (NOTES point 6), averaged over "
         "the moves; the seed does not say how it averaged pick-and-place and stair.",
         "",
