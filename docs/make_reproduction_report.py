@@ -454,7 +454,8 @@ def main() -> None:
         f"{sum(1 for c in cmp_ms.claims if c['holds'])} of the {len(cmp_ms.claims)} claims hold, "
         "but the arm settles in "
         + " / ".join(_f(m.settling_s) for m in ms_step)
-        + " s (the PID arm still oscillates by about +/-1.2 deg around the target after 4 s); mean deviation "
+        + " s (the PID arm still oscillates by about +/-1.2 deg around the target after 4 s); "
+        "mean deviation "
         f"{100 * cmp_ms.mean_abs_deviation:.1f}%.  It supports point 1 (the seed's gearbox "
         "brakes harder than Table 1 says) without giving a consistent reading.",
         "7. **Settling time** is taken from the start of each move until the arm enters and "
