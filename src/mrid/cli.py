@@ -189,9 +189,11 @@ def validate_command(params: str | None, scenario: str, preset: str, as_json: bo
                      plot_dir: str | None, compare_paper: bool, clamp: bool) -> None:
     """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
 
-    PARAMS is a parameter table file (mrid table); without it the seed's Table 1 is
-    used under the preset's reading.  Prints overshoot [deg], settling time [s] and
-    motor energy [J] in the layout of the seed's Table 2.
+    PARAMS is a parameter table file (mrid table, SI); without it the seed's Table 1
+    is used under the preset's reading (which constants are A, beta, gamma; the
+    displacement unit it was identified in).  The preset's controller conventions
+    apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
+    the layout of the seed's Table 2.
     """
     import json
 

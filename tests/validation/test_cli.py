@@ -63,9 +63,12 @@ def test_params_file_and_range_error(tmp_path):
     res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step", "--json"])
     assert res.exit_code == 0, res.output
     from_file = json.loads(res.output)
-    res = CliRunner().invoke(main, ["validate", "--scenario", "step", "--json"])
-    bundled = json.loads(res.output)
-    expected = [r["overshoot_deg"] for r in bundled]
+    # a table file is SI: the seed preset's Table 1 reading (gearbox in deg) is not applied
+    from mrid.validation import run_scenarios
+
+    direct = run_scenarios(tables.seed_table("swapped"), "step", preset="seed").records()
+    assert all(r["conventions"]["gearbox_units"] == "rad" for r in direct)
+    expected = [r["overshoot_deg"] for r in direct]
     assert [r["overshoot_deg"] for r in from_file] == pytest.approx(expected, rel=1e-9)
     # a table measured only up to 0.5 A does not cover the 1 A of VD/IVD
     t = tables.seed_table("swapped")

@@ -21,6 +21,9 @@ from .response import ArmResponse
 from .simulate import simulate
 from .trajectories import SCENARIOS, build
 
+#: preset keys that say how the seed's Table 1 is read; not applied to a given table
+TABLE_READING_KEYS = ("reading", "gearbox_units")
+
 #: trajectory settings per preset and scenario (the choices the seed leaves open)
 SCENARIO_SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
     "si": {},
@@ -163,7 +166,9 @@ def run_scenarios(
     preset : str or None
         Named set of conventions and scenario settings (``"seed"``: the reading
         closest to the seed's Table 2; ``"si"``: every unit in rad); ``None``: the
-        defaults of :func:`~mrid.validation.simulate`.
+        defaults of :func:`~mrid.validation.simulate`.  With a table, the preset's
+        ``reading`` and ``gearbox_units`` (how Table 1 is read) are not applied: a
+        parameter table is SI (displacement in rad) unless ``gearbox_units`` is given.
     controller : Controller, optional
         Base controller (its mode is replaced by each of ``modes``).
     scenario_settings : mapping, optional
@@ -171,9 +176,13 @@ def run_scenarios(
     **options
         Options of :func:`~mrid.validation.simulate`, overriding the preset's.
     """
-    opts = {**preset_options(preset), **options}
+    pre = preset_options(preset)
     if table_or_model is not None:
-        opts.pop("reading", None)
+        # a given table is SI (displacement in rad): the preset's reading of Table 1
+        # (which constants, which unit it was identified in) does not apply to it
+        for key in TABLE_READING_KEYS:
+            pre.pop(key, None)
+    opts = {**pre, **options}
     settings = {k: dict(v) for k, v in SCENARIO_SETTINGS.get(preset or "", {}).items()}
     for k, v in (scenario_settings or {}).items():
         settings.setdefault(k, {}).update(v)

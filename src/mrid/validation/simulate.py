@@ -155,6 +155,9 @@ def make_case(
     rec_every = int(num["record_every"])
     if rec_every < 1:
         raise InputError(f"record_every must be >= 1, got {rec_every!r}")
+    if table_or_model is not None and "reading" in o_num:
+        raise InputError("the 'reading' option selects a reading of the seed's Table 1; "
+                         "it cannot apply to a given table or model")
     source = seed_gearbox_table(num["reading"]) if table_or_model is None else table_or_model
     grid = gearbox_grid(
         source, ctl.currents, clamp=bool(num["clamp"]), points=int(num["grid_points"])
