@@ -108,9 +108,10 @@ class ScenarioResults:
         modes = [m for m in MODES if m in self.modes]
         lines = [f"{'':16s}{'':24s}" + "".join(f"{m:>12s}" for m in modes)]
         for scen in self.scenarios:
+            settle = "recovery time [s]" if scen == "disturbance" else "settling time [s]"
             rows = [
                 ("overshoot [deg]", lambda r: r.metrics.overshoot_deg),
-                ("settling time [s]", lambda r: r.metrics.settling_s),
+                (settle, lambda r: r.metrics.settling_s),
                 ("motor energy [J]", lambda r: r.metrics.motor_energy),
             ]
             first = True
