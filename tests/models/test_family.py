@@ -225,3 +225,39 @@ def test_velocity_from_displacement_is_numpy_gradient_on_a_nonuniform_grid():
     assert np.array_equal(velocity_from_displacement([0.0, 2.0], [1.0, 2.0]), [0.5, 0.5])
     with pytest.raises(ModelError, match="at least 2 samples"):
         velocity_from_displacement([0.0], [1.0])
+
+
+def _bounded(spec, lo=-1e6, hi=1e6):
+    from hypothesis import strategies as st
+
+    return st.floats(max(spec.lower, lo), min(spec.upper, hi), allow_nan=False)
+
+
+def _family_params(cls):
+    from hypothesis import strategies as st
+
+    return st.fixed_dictionaries({p.name: _bounded(p) for p in cls.parameters})
+
+
+@pytest.mark.parametrize("cls", [Bingham, Dahl, HyperbolicTangent])
+def test_memoryless_and_dahl_models_finite_within_bounds(cls):
+    from hypothesis import given, settings
+
+    t = np.linspace(0.0, 1.0, 300)
+    x = 0.3 * np.sin(2 * np.pi * 2 * t) + 0.01 * np.cos(40 * t)
+
+    @settings(max_examples=40, deadline=None)
+    @given(_family_params(cls))
+    def check(p):
+        out = cls(**p).torque(t, x)
+        assert np.isfinite(out).all()
+        if cls is Dahl:
+            z = (out - p["k"] * x - p["c"] * velocity_from_displacement(t, x) - p["f0"])
+            assert np.all(np.abs(z) <= p["f_d"] * (1 + 1e-9) + 1e-6 * (np.abs(out).max() + 1))
+
+    check()
+
+
+def test_to_dict_carries_units():
+    d = INSTANCES["bouc-wen"].to_dict()
+    assert d["units"]["c"] == "N*m*s/rad" and d["units"]["A"] == "1"

@@ -245,8 +245,16 @@ class HysteresisModel:
         return type(self)(**{**self._params, **changes})
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe description: ``{"model": name, "params": {...}}``."""
-        return {"model": self.name, "params": dict(self._params)}
+        """JSON-safe description: ``{"model": name, "params": {...}, "units": {...}}``.
+
+        ``units`` (the SI unit of each parameter) is informative; :meth:`from_dict`
+        ignores it.
+        """
+        return {
+            "model": self.name,
+            "params": dict(self._params),
+            "units": {p.name: p.unit for p in self.parameters},
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> HysteresisModel:

@@ -11,7 +11,8 @@ from .base import HysteresisModel, ParameterSpec
 
 def _sign(v: np.ndarray, v_smooth: float) -> np.ndarray:
     if v_smooth > 0.0:
-        return np.tanh(v / v_smooth)
+        with np.errstate(over="ignore"):  # v/v_smooth -> +-inf for a tiny scale: tanh = +-1
+            return np.tanh(v / v_smooth)
     return np.sign(v)
 
 
