@@ -1,12 +1,28 @@
-"""Figures.  matplotlib is imported inside the functions (Agg backend), never at import."""
+"""Figures in one house style; matplotlib is imported inside the functions (Agg), never at import.
+
+Every function takes the object it draws and an optional ``path``: without it the
+figure is returned (for notebooks and further editing), with it the figure is
+saved atomically (format from the suffix: .png, .pdf, .svg) and closed.  Axes are
+labelled with their units; colours follow the current (viridis) wherever several
+currents share an axis.
+"""
 
 from __future__ import annotations
 
+import math
 import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 from ._atomic import atomic_path
+
+#: measured data, model, and the secondary (law / reference) colours of the house style
+MEASURED_COLOUR = "0.55"
+MODEL_COLOUR = "C3"
+LAW_COLOUR = "0.25"
+DPI = 120
 
 
 def _pyplot() -> Any:
@@ -18,9 +34,82 @@ def _pyplot() -> Any:
     return plt
 
 
+def _style() -> dict[str, Any]:
+    """rcParams of the house style (applied with ``matplotlib.rc_context`` while drawing)."""
+    return {
+        "font.size": 9.5,
+        "axes.titlesize": 10,
+        "axes.labelsize": 9.5,
+        "axes.grid": True,
+        "grid.alpha": 0.3,
+        "grid.linewidth": 0.6,
+        "axes.spines.top": False,
+        "axes.spines.right": False,
+        "legend.fontsize": 8,
+        "legend.frameon": False,
+        "xtick.labelsize": 8.5,
+        "ytick.labelsize": 8.5,
+        "lines.linewidth": 1.0,
+        "figure.dpi": 100,
+        "savefig.dpi": DPI,
+    }
+
+
+@contextmanager
+def _styled() -> Iterator[Any]:
+    """``with _styled() as plt:`` draws in the house style."""
+    plt = _pyplot()
+    with plt.rc_context(_style()):
+        yield plt
+
+
+def _units(kind: str) -> tuple[str, str, str, str]:
+    """(displacement, velocity, load name, load unit) labels of a device kind."""
+    if kind == "rotary":
+        return "rad", "rad/s", "torque", "N*m"
+    return "m", "m/s", "force", "N"
+
+
+def _current_colours(plt: Any, currents: Sequence[float]) -> Any:
+    """A function current [A] -> colour on the viridis scale of ``currents``."""
+    cmap = plt.get_cmap("viridis")
+    lo, hi = (min(currents), max(currents)) if currents else (0.0, 1.0)
+    span = hi - lo
+
+    def colour(i: float) -> Any:
+        return cmap((i - lo) / span) if span > 0 else "C0"
+
+    return colour
+
+
+def _grid(plt: Any, n: int, max_columns: int, size: tuple[float, float], **kwargs: Any) -> tuple[Any, Any]:
+    ncol = max(1, min(max_columns, n))
+    nrow = max(1, -(-n // ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(size[0] * ncol, size[1] * nrow), squeeze=False,
+                             layout="constrained", **kwargs)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    return fig, axes
+
+
+def _finish(fig: Any, path: str | os.PathLike[str] | None) -> Any:
+    """Return the figure, or save it atomically (format from the suffix) and close it."""
+    if path is None:
+        return fig
+    plt = _pyplot()
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=DPI)
+    finally:
+        plt.close(fig)
+    return None
+
+
+# ---- loops and damping --------------------------------------------------------------------
 def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
                  max_loops: int = 1) -> Any:
-    """Steady loops of every record and C_eq versus current.
+    """Steady loops of every record, EDC and C_eq versus current with their spread.
 
     Parameters
     ----------
@@ -37,69 +126,54 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
     -------
     matplotlib.figure.Figure or None
         The figure when ``path`` is None, else None.
+
+    Notes
+    -----
+    Error bars are the standard deviation over the steady cycles of a record;
+    records of the same frequency and amplitude are joined by a line (seed Eq. 1:
+    C_eq = EDC / (2 pi^2 f A^2)).
     """
-    plt = _pyplot()
     units = table.units
-    kind = table.kind
-    disp_unit = "rad" if kind == "rotary" else "m"
-    load_label = "torque [N*m]" if kind == "rotary" else "force [N]"
-    fig, (ax_loop, ax_ceq) = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
-    currents = sorted({row.current for row in table.rows})
-    cmap = plt.get_cmap("viridis")
-    span = max(currents[-1] - currents[0], 1e-12) if currents else 1.0
-    for seg in table.segmentations:
-        colour = cmap((seg.record.current - currents[0]) / span) if len(currents) > 1 else "C0"
-        for cyc in seg.steady[:max_loops]:
-            _, x, y = seg.loop(cyc)
-            ax_loop.plot(x, y, color=colour, lw=0.8)
-    ax_loop.set_xlabel(f"displacement [{disp_unit}]")
-    ax_loop.set_ylabel(load_label)
-    ax_loop.set_title("steady loops (colour: current)")
-    if len(currents) > 1:
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(currents[0], currents[-1]))
-        fig.colorbar(sm, ax=ax_loop, label="current [A]")
-    groups: dict[tuple[float, float], list[Any]] = {}
-    for row in table.rows:
-        key = (round(row.frequency, 6), round(row.amplitude, 3 if kind == "rotary" else 4))
-        groups.setdefault(key, []).append(row)
-    for (freq, _), rows in sorted(groups.items()):
-        rows = sorted(rows, key=lambda r: r.current)
-        amp = rows[0].amplitude
-        ax_ceq.errorbar([r.current for r in rows], [r.ceq for r in rows],
-                        yerr=[r.ceq_std for r in rows], marker="o", capsize=3,
-                        label=f"{freq:g} Hz, {amp:.3g} {disp_unit}")
-    ax_ceq.set_xlabel("current [A]")
-    ax_ceq.set_ylabel(f"C_eq [{units['ceq']}]")
-    ax_ceq.set_title("equivalent damping (seed Eq. 1)")
-    if len(groups) <= 12:
-        ax_ceq.legend(fontsize="small")
-    ax_ceq.grid(alpha=0.3)
-    if path is None:
-        return fig
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=120)
-    finally:
-        plt.close(fig)
-    return None
+    disp_unit, _, load_name, load_unit = _units(table.kind)
+    with _styled() as plt:
+        fig, (ax_loop, ax_edc, ax_ceq) = plt.subplots(1, 3, figsize=(14, 4.3), layout="constrained")
+        currents = sorted({row.current for row in table.rows})
+        colour = _current_colours(plt, currents)
+        for seg in table.segmentations:
+            for cyc in seg.steady[:max_loops]:
+                _, x, y = seg.loop(cyc)
+                ax_loop.plot(x, y, color=colour(seg.record.current), lw=0.9)
+        ax_loop.set_xlabel(f"displacement [{disp_unit}]")
+        ax_loop.set_ylabel(f"{load_name} [{load_unit}]")
+        ax_loop.set_title("steady loops")
+        if len(currents) > 1:
+            sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"), norm=plt.Normalize(currents[0], currents[-1]))
+            fig.colorbar(sm, ax=ax_loop, label="current [A]")
+        groups: dict[tuple[float, float], list[Any]] = {}
+        for row in table.rows:
+            key = (round(row.frequency, 6), round(row.amplitude, 3 if table.kind == "rotary" else 4))
+            groups.setdefault(key, []).append(row)
+        for (freq, _), rows in sorted(groups.items()):
+            rows = sorted(rows, key=lambda r: r.current)
+            label = f"{freq:g} Hz, {rows[0].amplitude:.3g} {disp_unit}"
+            cur = [r.current for r in rows]
+            ax_edc.errorbar(cur, [r.edc for r in rows], yerr=[r.edc_std for r in rows], marker="o", ms=4,
+                            capsize=3, label=label)
+            ax_ceq.errorbar(cur, [r.ceq for r in rows], yerr=[r.ceq_std for r in rows], marker="o", ms=4,
+                            capsize=3, label=label)
+        ax_edc.set_xlabel("current [A]")
+        ax_edc.set_ylabel(f"EDC [{units.get('edc', 'J')}]")
+        ax_edc.set_title("energy dissipated per cycle")
+        ax_ceq.set_xlabel("current [A]")
+        ax_ceq.set_ylabel(f"C_eq [{units['ceq']}]")
+        ax_ceq.set_title("equivalent damping (seed Eq. 1)")
+        if len(groups) <= 12:
+            ax_ceq.legend()
+    return _finish(fig, path)
 
 
-def _finish(fig: Any, path: str | os.PathLike[str] | None) -> Any:
-    """Return the figure, or save it atomically (format from the suffix) and close it."""
-    if path is None:
-        return fig
-    plt = _pyplot()
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=120)
-    finally:
-        plt.close(fig)
-    return None
-
-
-def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_columns: int = 4) -> Any:
+def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_columns: int = 4,
+             kind: str | None = None) -> Any:
     """Measured and fitted loops, one panel per current.
 
     Parameters
@@ -110,29 +184,255 @@ def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_col
         Save there (atomically) and close; else return the figure.
     max_columns : int
         Panels per row.
+    kind : {"rotary", "linear"}, optional
+        Device kind for the axis units; default the result's (a Prediction does
+        not know it: pass it).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+    """
+    return _record_panels(result, path, max_columns=max_columns, x="displacement", kind=kind)
+
+
+def plot_velocity_loops(result: Any, path: str | os.PathLike[str] | None = None, *,
+                        max_columns: int = 4, kind: str | None = None) -> Any:
+    """Torque (or force) against velocity, measured and modelled, one panel per current.
+
+    Parameters
+    ----------
+    result : FitResult, Prediction or RecordSet
+        A fit or a prediction (measured and model are drawn), or loops alone
+        (records without a measured velocity use a central-difference derivative).
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    max_columns : int
+        Panels per row.
+    kind : {"rotary", "linear"}, optional
+        Device kind for the axis units (default: the data's).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+    """
+    return _record_panels(result, path, max_columns=max_columns, x="velocity", kind=kind)
+
+
+def _as_record_fits(result: Any, kind: str | None = None) -> tuple[list[Any], str, bool]:
+    """(records with time/displacement/velocity/measured[/predicted/mask], kind, has model)."""
+    import numpy as np
+
+    records = getattr(result, "records", None)
+    if records is not None:
+        return list(records), kind or getattr(result, "kind", "rotary"), True
+    from types import SimpleNamespace
+
+    out = []
+    for r in result:
+        v = r.velocity if r.velocity is not None else np.gradient(r.displacement, r.time)
+        out.append(SimpleNamespace(test=r.test, current=r.current, time=r.time, displacement=r.displacement,
+                                   velocity=v, measured=r.load, mask=np.ones(r.time.size, bool)))
+    return out, kind or getattr(result, "kind", "rotary"), False
+
+
+def _record_panels(result: Any, path: Any, *, max_columns: int, x: str, kind: str | None) -> Any:
+    import numpy as np
+
+    records, kind, with_model = _as_record_fits(result, kind)
+    disp_unit, vel_unit, load_name, load_unit = _units(kind)
+    currents = sorted({float(r.current) for r in records})
+    with _styled() as plt:
+        fig, axes = _grid(plt, len(currents), max_columns, (3.5, 3.0))
+        for ax, cur in zip(axes.flat, currents, strict=False):
+            for k, r in enumerate(rec for rec in records if np.isclose(rec.current, cur)):
+                f = int(np.argmax(r.mask))
+                xs = getattr(r, x)[f:]
+                ax.plot(xs, r.measured[f:], color=MEASURED_COLOUR, lw=0.6,
+                        label="measured" if k == 0 else None)
+                if with_model:
+                    ax.plot(xs, r.predicted[f:], color=MODEL_COLOUR, lw=1.0,
+                            label=f"model (NRMSE {r.nrmse:.2%})" if k == 0 else None)
+            ax.set_title(f"{cur:g} A")
+            ax.set_xlabel(f"displacement [{disp_unit}]" if x == "displacement" else f"velocity [{vel_unit}]")
+            ax.set_ylabel(f"{load_name} [{load_unit}]")
+            ax.legend(loc="upper left")
+        if x == "velocity":
+            fig.suptitle(f"{load_name}-velocity loops", fontsize=10)
+    return _finish(fig, path)
+
+
+# ---- identification -----------------------------------------------------------------------
+def plot_parameters(table_or_result: Any, path: str | os.PathLike[str] | None = None, *,
+                    names: Sequence[str] | None = None, method: str | None = None,
+                    points: int = 201) -> Any:
+    """Per-current parameters (e.g. alpha(I), c(I)) with standard errors and the current law.
+
+    Parameters
+    ----------
+    table_or_result : ParameterTable or FitResult
+        A parameter table (its ``stderr`` gives the error bars), or a fit (its
+        table is used).
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    names : sequence of str, optional
+        Parameters to draw; default every parameter that varies with current.
+    method : str, optional
+        Current law drawn through the points (default: the table's).
+    points : int
+        Currents at which the law is evaluated between the first and last row.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+
+    Notes
+    -----
+    Error bars are one standard error from the fit's covariance; NaN (fixed or
+    unknown) errors draw no bar.  Shared parameters are listed in the title.
     """
     import numpy as np
 
-    plt = _pyplot()
-    records = result.records
-    currents = sorted({r.current for r in records})
-    ncol = min(max_columns, len(currents))
-    nrow = -(-len(currents) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 3.0 * nrow), squeeze=False,
-                             layout="constrained")
-    rotary = getattr(result, "kind", "rotary") == "rotary"
-    for ax, cur in zip(axes.flat, currents, strict=False):
-        for k, r in enumerate(rec for rec in records if np.isclose(rec.current, cur)):
-            f = int(np.argmax(r.mask))
-            ax.plot(r.displacement[f:], r.measured[f:], color="0.6", lw=0.6,
-                    label="measured" if k == 0 else None)
-            ax.plot(r.displacement[f:], r.predicted[f:], color="C3", lw=1.0,
-                    label=f"model (NRMSE {r.nrmse:.2%})" if k == 0 else None)
-        ax.set_title(f"{cur:g} A", fontsize="medium")
-        ax.set_xlabel("displacement [rad]" if rotary else "displacement [m]")
-        ax.set_ylabel("torque [N*m]" if rotary else "force [N]")
-        ax.legend(fontsize="x-small", loc="upper left")
-        ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(currents):]:
-        ax.set_visible(False)
+    table = table_or_result.table() if hasattr(table_or_result, "fit_report") else table_or_result
+    units = table.units
+    varying = [n for n in table.parameter_names if n not in table.shared]
+    names = list(names) if names is not None else (varying or table.parameter_names[:1])
+    law_name = method or table.method
+    i_fine = np.linspace(table.currents[0], table.currents[-1], points)
+    with _styled() as plt:
+        fig, axes = _grid(plt, len(names), 3, (3.8, 3.1))
+        for ax, name in zip(axes.flat, names, strict=False):
+            v = table.values[name]
+            se = table.stderr.get(name)
+            yerr = None if se is None or not np.any(np.isfinite(se)) else np.nan_to_num(se)
+            if table.currents.size > 1:
+                ax.plot(i_fine, table.parameters_at(i_fine, method=method, out_of_range="clamp")[name],
+                        color=LAW_COLOUR, lw=1.0, label=f"law: {law_name}")
+            ax.errorbar(table.currents, v, yerr=yerr, fmt="o", ms=4.5, capsize=3, color=MODEL_COLOUR,
+                        label="fit +/- 1 s.e." if yerr is not None else "table")
+            ax.set_xlabel("current [A]")
+            ax.set_ylabel(f"{name} [{units[name]}]")
+            ax.set_title(f"{name}(I)")
+            ax.legend(loc="best")
+        shared = [n for n in table.shared if n not in names]
+        if shared:
+            text = ", ".join(f"{n} = {table.values[n][0]:.4g} [{units[n]}]" for n in shared)
+            fig.suptitle(f"{table.model_name}; shared: {text}", fontsize=9)
     return _finish(fig, path)
+
+
+def plot_residuals(result: Any, path: str | os.PathLike[str] | None = None, *,
+                   max_columns: int = 1, kind: str | None = None) -> Any:
+    """Measured minus modelled load against time, one panel per current.
+
+    Parameters
+    ----------
+    result : FitResult or Prediction
+        Anything with ``records`` of :class:`mrid.fitting.RecordFit`.
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    max_columns : int
+        Panels per row.
+    kind : {"rotary", "linear"}, optional
+        Device kind for the axis units; default the result's (pass it for a Prediction).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+
+    Notes
+    -----
+    Time runs from each record's first sample; the burn-in (left out of the
+    residual, see ``burn_in`` of :func:`mrid.fitting.fit_global`) is shaded.
+    """
+    import numpy as np
+
+    records, kind, _ = _as_record_fits(result, kind)
+    _, _, load_name, load_unit = _units(kind)
+    currents = sorted({float(r.current) for r in records})
+    with _styled() as plt:
+        fig, axes = _grid(plt, len(currents), max_columns, (11.0 / max_columns, 1.9), sharex=True)
+        for ax, cur in zip(axes.flat, currents, strict=False):
+            group = [r for r in records if np.isclose(r.current, cur)]
+            for k, r in enumerate(group):
+                t = r.time - r.time[0]
+                f = int(np.argmax(r.mask))
+                ax.plot(t, r.measured - r.predicted, lw=0.5, color=f"C{k % 10}",
+                        label=r.test if len(group) <= 6 else None)
+                if f > 0 and k == 0:
+                    ax.axvspan(t[0], t[f], color="0.9", lw=0, zorder=0)
+            ax.axhline(0.0, color="0.3", lw=0.6)
+            rmse = math.sqrt(float(np.mean([r.rmse ** 2 for r in group])))
+            ax.set_title(f"{cur:g} A (RMSE {rmse:.3g} {load_unit}; shaded: burn-in)", loc="left")
+            ax.set_ylabel(f"residual [{load_unit}]")
+            if len(group) <= 6:
+                ax.legend(loc="upper right", ncol=min(len(group), 3))
+        for ax in axes[-1]:
+            ax.set_xlabel("time from record start [s]")
+        fig.suptitle(f"{load_name} residual: measured - model", fontsize=10)
+    return _finish(fig, path)
+
+
+# ---- closed loop --------------------------------------------------------------------------
+def plot_closed_loop(results: Any, path: str | os.PathLike[str] | None = None, *,
+                     scenarios: Sequence[str] | None = None) -> Any:
+    """Arm position and coil current of the seed's scenarios, one column per scenario.
+
+    Parameters
+    ----------
+    results : ScenarioResults or ArmResponse
+        Output of :func:`mrid.validation.run_scenarios` (every mode of each
+        scenario on one axis), or one :func:`mrid.validation.simulate` response.
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    scenarios : sequence of str, optional
+        Which scenarios to draw (default: all in ``results``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+
+    Notes
+    -----
+    The position axes are drawn by :func:`mrid.validation.plots.plot_response`
+    (the seed's Fig. 7 and 8), in degrees.
+    """
+    from .validation.plots import _COLORS, plot_response
+
+    responses = getattr(results, "responses", None)
+    if responses is None:
+        responses = {(results.scenario, results.mode): results}
+    names = list(scenarios) if scenarios is not None else list(dict.fromkeys(s for s, _ in responses))
+    with _styled() as plt:
+        fig, axes = plt.subplots(2, len(names), figsize=(4.2 * len(names), 5.0), squeeze=False,
+                                 sharex="col", gridspec_kw={"height_ratios": [2, 1]}, layout="constrained")
+        for col, scen in enumerate(names):
+            ax_pos, ax_cur = axes[0, col], axes[1, col]
+            first = True
+            for (s, mode), resp in responses.items():
+                if s != scen:
+                    continue
+                plot_response(resp, ax_pos, show_reference=first, lw=1.1)
+                first = False
+                if mode != "PID":  # PID alone holds the coil at its small current
+                    ax_cur.plot(resp.time, resp.current, color=_COLORS.get(mode), lw=0.9, label=mode)
+            ax_pos.set_xlabel("")
+            ax_pos.set_title(scen)
+            ax_cur.set_xlabel("time [s]")
+            ax_cur.set_ylabel("coil current [A]")
+            if col > 0 and ax_pos.get_legend() is not None:
+                ax_pos.get_legend().remove()
+            elif ax_cur.lines:
+                ax_cur.legend(loc="best")
+        preset = getattr(results, "preset", None)
+        if preset is not None:
+            fig.suptitle(f"closed loop (preset: {preset})", fontsize=10)
+    return _finish(fig, path)
+
+
+__all__ = ["plot_closed_loop", "plot_damping", "plot_fit", "plot_parameters", "plot_residuals",
+           "plot_velocity_loops"]
