@@ -77,3 +77,21 @@ def test_bouc_wen_model_from_the_table(table_swapped):
     params = {k: float(v[0]) for k, v in table_swapped.parameters_at([1.0]).items()}
     with pytest.raises(InputError, match="n = 2"):
         simulate({**params, "n": 1.5}, "step", "PID")
+
+
+def test_claims_logic():
+    """'IVD settles fastest' needs IVD to settle before every mode that settles."""
+    from types import SimpleNamespace
+
+    from mrid.validation.scenarios import ScenarioResults, _claims
+
+    def resp(os_deg, ts, e):
+        m = SimpleNamespace(overshoot_deg=os_deg, settling_s=ts, motor_energy=e)
+        return SimpleNamespace(metrics=m)
+
+    nan = float("nan")
+    res = ScenarioResults({("step", "PID"): resp(3.0, nan, 3.0), ("step", "PID+VD"): resp(2.0, 0.5, 2.0),
+                           ("step", "PID+IVD"): resp(2.0, 0.6, 1.5)}, None)
+    claims = {c["claim"]: c["holds"] for c in _claims(res)}
+    assert claims == {"VD and IVD reduce overshoot equally": True, "IVD settles fastest": False,
+                      "IVD uses less motor energy than VD": True}

@@ -278,12 +278,10 @@ def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, A
                 }
             )
             ts = [m[k].settling_s for k in MODES]
-            if all(math.isfinite(x) for x in ts):
-                holds: bool | None = ts[2] < ts[1] and ts[2] < ts[0]
-            elif math.isfinite(ts[2]):
-                holds = True
-            else:
-                holds = False
+            # IVD settles, and before every mode that settles at all
+            holds: bool | None = math.isfinite(ts[2]) and all(
+                (not math.isfinite(t)) or ts[2] < t for t in ts[:2]
+            )
             out.append(
                 {
                     "scenario": scen,
