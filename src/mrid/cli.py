@@ -293,6 +293,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
               help="Cycles of travel left out of the residual at the start of each record.")
 @click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
               help="Local trust-region searches from the best points of the start grid.")
+@click.option("--samples-per-cycle", type=click.IntRange(min=20),
+              help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law written into the table.")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
@@ -302,7 +304,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @handle_errors
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                 shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
-                method: str, output: str | None, as_json: bool, plot: str | None) -> None:
+                samples_per_cycle: int | None, method: str, output: str | None, as_json: bool,
+                plot: str | None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -318,6 +321,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     records = read_loops(loops, **loop_options)
     result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
                         velocity=velocity, burn_in=burn_in, n_starts=n_starts,
+                        samples_per_cycle=samples_per_cycle,
                         progress=_progress(ctx.obj.get("quiet", False) or as_json))
     table = result.table(method=method)
     if output is not None:
@@ -409,3 +413,56 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     click.echo("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
     for c in cells:
         click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)))
+
+
+# --- mrid report ---
+
+@main.command("report", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--model", default="bouc-wen", show_default=True,
+              help="bouc-wen, spencer, bingham, dahl or tanh.")
+@click.option("--samples-per-cycle", "samples_per_cycle", type=click.IntRange(min=20),
+              help="Decimate records to about this many samples per cycle before fitting "
+                   "(faster for Spencer on oversampled data).")
+@click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Local trust-region searches from the best points of the start grid.")
+@click.option("--samples-per-cycle", type=click.IntRange(min=20),
+              help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
+@click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
+              help="Current law of the parameter table.")
+@click.option("--title", help="Report title (default: from the data file name).")
+@click.option("-o", "--output", metavar="REPORT.html", required=True,
+              help="Write the self-contained HTML report here.")
+@click.pass_context
+@handle_errors
+def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
+                   samples_per_cycle: int | None, n_starts: int, method: str, title: str | None,
+                   output: str) -> None:
+    """One self-contained HTML identification report of LOOPS.
+
+    Data summary, damping table (seed Eq. 1), global fit with standard errors and
+    warnings, parameter table, figures (embedded PNG) and the closed-loop check of
+    the fitted table on the seed's arm (rotary Bouc-Wen tables covering 0-1 A).
+    The file needs no network access to view.
+    """
+    from ._progress import Progress
+    from .loops import read_loops
+    from .models import get_model
+    from .report import STAGES, build_report
+
+    _check_output(output, (".html", ".htm"), "the report")
+    get_model(model)  # an unknown model name fails before any work
+    with Progress("report", total=len(STAGES) + 2, quiet=ctx.obj.get("quiet", False)) as bar:
+        bar("reading loops")
+        records = read_loops(loops, **loop_options)
+        bar.advance(message="loops read")
+        report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
+                              fit_options={"n_starts": n_starts}, method=method, progress=bar,
+                              advance=lambda stage: bar.advance(message=f"{stage} done"))
+        path = report.write(output)
+        bar.advance(message="written")
+    fit = report.fit
+    click.echo(f"wrote {path}: {len(records)} records, {fit.model} NRMSE {fit.nrmse:.3%}, "
+               f"{len(fit.warnings)} warning(s); closed loop: "
+               + ("run" if report.validation is not None else f"skipped ({report.validation_note})"))
