@@ -280,6 +280,10 @@ def main() -> None:
     lag = run_scenarios(None, "step", preset="seed", coil_time_constant=0.01)
 
     cmp_seed = compare_paper(runs["seed preset"])
+    claim_summary: dict[str, tuple[list[str], int]] = {}
+    for c in cmp_seed.claims:
+        ok, n = claim_summary.get(c["claim"], ([], 0))
+        claim_summary[c["claim"]] = (ok + [c["scenario"]] if c["holds"] else ok, n + 1)
     dev_os = [r["deviation"] for r in cmp_seed.rows if r["metric"] == "overshoot_deg"
               and r["deviation"] is not None]
     dev_ts = [r["deviation"] for r in cmp_seed.rows if r["metric"] == "settling_s"
@@ -302,6 +306,13 @@ def main() -> None:
     pid_rows = df[sel & (df["mode"] == "PID").to_numpy()]
     spread = {scen: (g["overshoot_deg"].min(), g["overshoot_deg"].max(), len(g))
               for scen, g in pid_rows.groupby("scenario") if len(g) > 1}
+    def band_after(name: str, t0: float = 4.0) -> str:
+        resp = runs[name].responses[("step", "PID")]
+        p = resp.position_deg[resp.time >= t0]
+        return f"{p.min():.2f} and {p.max():.2f} deg"
+
+    yield_x = {r: math.degrees(math.sqrt(seed.table1_constants(r)[0] / sum(seed.table1_constants(r)[1:]))
+                               / seed.table1_constants(r)[0]) for r in ("swapped", "text-order")}
     ivd = runs["seed preset"].responses[("step", "PID+IVD")]
     k_peak = int(np.argmax(ivd.position))
     ivd_under = float(np.min(ivd.position[k_peak:k_peak + 5000])) * 180 / math.pi
@@ -334,9 +345,13 @@ def main() -> None:
         "- **No reading reproduces Table 2 quantitatively.**  Under the preset the overshoots "
         f"deviate by {100 * min(dev_os):+.0f}% to {100 * max(dev_os):+.0f}% from the seed's, the "
         f"settling times by {100 * min(dev_ts):+.0f}% to {100 * max(dev_ts):+.0f}%.",
-        "- Which claims hold is summarised below; under the preset the claim *VD and IVD "
-        "reduce overshoot equally* holds in every trajectory, *IVD settles fastest* and *IVD "
-        "uses less energy than VD* do not (VD settles faster and uses less motor energy).",
+        "- The seed's claims under the preset (case by case below): "
+        + "; ".join(
+            f"*{claim}* holds in {len(cases_ok)} of {n} cases"
+            + (f" ({', '.join(cases_ok)})" if 0 < len(cases_ok) < n else "")
+            for claim, (cases_ok, n) in claim_summary.items()
+        )
+        + ".",
         "",
         "## Table 2 beside mrid (seed preset)",
         "",
@@ -417,13 +432,21 @@ def main() -> None:
         f"{factor[0]:.1f}-{factor[1]:.1f} times too small; Section 2.2's 4.58 N*m at 0 A is of the "
         "right size.  The braking torque that sets the overshoot is therefore not the seed's "
         "in any reading, and the viscous term c*dphi/dt has to make up for it (see 2).",
-        "2. **Units.**  With kp = 3 per rad the motor gives 0.52 N*m for the 10 deg step and the "
-        "arm stops where the hysteretic torque balances it, short of the band (all-rad rows: "
-        "no settling); kp = 3 per deg saturates the motor for any error above 0.64 deg (a "
-        "bang-bang drive), and only then are the seed's sub-second settling times reachable.  "
-        "With the gearbox displacement in rad (z yields within 0.01 deg and c is small) the "
-        "bang-bang loop ends in a limit cycle around the target; in deg, c multiplies the "
-        "velocity in deg/s (57x), damping that makes the arm settle but cuts the overshoot to "
+        "2. **Units.**  With kp = 3 per rad the motor gives only 0.52 N*m for the 10 deg step.  "
+        "Small motions of the n = 2 Bouc-Wen element with beta >> gamma are almost lossless "
+        "(unloading is lossless, loading dissipates little below yield), so near the target "
+        "the gearbox acts as a spring of stiffness alpha*A that the PID (kd = 1e-4) does not "
+        "damp: after 4 s the all-rad arm still moves between "
+        f"{band_after('all rad, text-order (preset si)')} (text-order) and "
+        f"{band_after('all rad, swapped')} (swapped) and never stays in the band.  kp = 3 per "
+        "deg saturates the motor for any error above 0.64 deg (a bang-bang drive), and only "
+        "then are the seed's sub-second settling times reachable.  With the gearbox "
+        "displacement in rad, z yields within "
+        + " / ".join(f"{yield_x[r]:.2f}" for r in ("swapped", "text-order"))
+        + " deg (swapped / text-order) and c is small, and the bang-bang loop keeps "
+        f"oscillating ({band_after('PID in deg, gearbox in rad, text-order')} after 4 s, "
+        "text-order); in deg, c multiplies the velocity in deg/s (57x), damping that makes "
+        "the arm settle but cuts the overshoot to "
         f"{s[('step', 'PID')].metrics.overshoot_deg:.2f} deg.",
         "3. **Eq. 4's sign.**  The printed form pushes the arm along its motion when T_VD and "
         "dphi/dt are both negative; mrid's default is the dissipative form.  Under the "
