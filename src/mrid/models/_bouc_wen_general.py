@@ -21,7 +21,10 @@ The kernels integrate it in variables in which it is not stiff:
 * unloading side with ``b_u <= 0``: g >= A > 0 and the ODE is not stiff; w is
   integrated directly and the length to w = 0 is ``int_w0^0 dw / g(w)``.
 
-Each piece uses an adaptive Dormand-Prince 5(4) step with error control (relative
+Near w = 0, where ``|w|**n`` is not smooth for non-integer n, the start from
+w = 0 and the length to w = 0 use their series in ``eps = b |w|^n / A`` up to
+eps^2 (for eps <= 1e-4, relative error ~1e-12).  Each piece uses an adaptive
+Dormand-Prince 5(4) step with error control (relative
 tolerance ``tol`` on q, r and the path lengths); the zero crossing is located by the
 quadrature, so the switch of gamma's sign is exact to that tolerance.
 
@@ -48,6 +51,11 @@ _A64, _A65 = 49.0 / 176.0, -5103.0 / 18656.0
 _B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
 _E1, _E3, _E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
 _E5, _E6, _E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+
+#: |b w^n / A| below which the series near w = 0 are used (relative error ~ eps^3)
+_SERIES_EPS = 1e-4
+#: an unloading step whose r ends within this (relative) margin of 0 is redone exactly
+_CROSSING_MARGIN = 1e-6
 
 # right-hand sides
 _LOAD_Q = 0  # y = q, rhs = kappa*p(u), u = 1 - sigma*exp(-q)
@@ -124,9 +132,39 @@ def _dopri(mode: int, y: float, s0: float, s1: float, dt0: float, rtol: float, a
     return y, max(last, dt)
 
 
+@njit(cache=True, inline="always")
+def _series_from_zero(xi: float, A: float, b: float, n: float) -> float:
+    """w(xi) from w(0) = 0 under dw/dxi = A - b|w|^n, for eps = b A^(n-1) xi^n small.
+
+    ``w = A xi (1 - eps/(n+1) + n eps^2/((n+1)(2n+1)))`` with a relative error of
+    order eps^3.
+    """
+    eps = b * A ** (n - 1.0) * xi**n
+    return A * xi * (1.0 - eps / (n + 1.0) + n * eps * eps / ((n + 1.0) * (2.0 * n + 1.0)))
+
+
+@njit(cache=True, inline="always")
+def _series_distance(w: float, A: float, b: float, n: float) -> float:
+    """Path length from w < 0 to 0 under dw/dxi = A - b|w|^n, for eps = b|w|^n/A small.
+
+    ``int_w^0 dw'/(A - b|w'|^n) = (|w|/A)(1 + eps/(n+1) + eps^2/(2n+1))``, relative
+    error of order eps^3.
+    """
+    a = abs(w)
+    eps = b * a**n / A
+    return a / A * (1.0 + eps / (n + 1.0) + eps * eps / (2.0 * n + 1.0))
+
+
 @njit(cache=True)
 def _load(w: float, h: float, A: float, b_load: float, n: float, tol: float) -> float:
     """Advance w >= 0 over path length h on the loading branch."""
+    if w == 0.0:
+        # |w|^n is not smooth at 0 for non-integer n: start with the series
+        delta = (_SERIES_EPS / (b_load * A ** (n - 1.0))) ** (1.0 / n)
+        if h <= delta:
+            return _series_from_zero(h, A, b_load, n)
+        w = _series_from_zero(delta, A, b_load, n)
+        h -= delta
     w_star = (A / b_load) ** (1.0 / n)
     u = w / w_star
     if u == 1.0 or h <= 0.0:
@@ -167,16 +205,23 @@ def advance_w_general(w: float, h: float, A: float, beta: float, gamma: float, n
             return y
         kappa = A / w_star
         r0 = -math.log1p(-u)
-        dist, _ = _dopri(_QUAD_R, 0.0, 0.0, r0, r0, tol, tol / kappa, kappa, 1.0, n, A,
-                         b_load, b_unload)
-        if dist >= h:
-            r, _ = _dopri(_UNLOAD_R, r0, 0.0, h, h, tol, tol, kappa, 1.0, n, A, b_load, b_unload)
-            if r <= 0.0:
-                return 0.0
+        # common case first: the step ends before w reaches 0 (r stays > 0)
+        r, _ = _dopri(_UNLOAD_R, r0, 0.0, h, h, tol, tol, kappa, 1.0, n, A, b_load, b_unload)
+        if r > _CROSSING_MARGIN * max(r0, 1.0):
             return w_star * math.expm1(-r)
+        if b_unload * abs(w) ** n <= _SERIES_EPS * A:
+            dist = _series_distance(w, A, b_unload, n)
+        else:
+            dist, _ = _dopri(_QUAD_R, 0.0, 0.0, r0, r0, tol, tol / kappa, kappa, 1.0, n, A,
+                             b_load, b_unload)
+        if dist >= h:
+            return w_star * math.expm1(-max(r, 0.0))
     else:
-        dist, _ = _dopri(_QUAD_W, 0.0, w, 0.0, -w, tol, tol * w_scale / A, 0.0, 0.0, n, A,
-                         b_load, b_unload)
+        if -b_unload * abs(w) ** n <= _SERIES_EPS * A:
+            dist = _series_distance(w, A, b_unload, n)
+        else:
+            dist, _ = _dopri(_QUAD_W, 0.0, w, 0.0, -w, tol, tol * w_scale / A, 0.0, 0.0, n, A,
+                             b_load, b_unload)
         if dist >= h:
             y, _ = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
                           b_load, b_unload)

@@ -37,9 +37,9 @@ class ParameterSpec:
     name : str
         Canonical name, the keyword of the model's constructor.
     unit : str
-        SI unit of the value, e.g. ``"N*m*s/rad"``; ``"1"`` for dimensionless.
-        Rotary devices use the rotary unit, linear ones the linear one; the unit
-        string names the rotary reading first where the two differ.
+        SI unit of the value for a rotary device, e.g. ``"N*m*s/rad"``; ``"1"`` for
+        dimensionless.  For a linear device read N for N*m and m for rad
+        (:func:`mrid.tables.concrete_unit`).
     default : float
         Value used when the parameter is not given.
     lower, upper : float

@@ -85,18 +85,18 @@ class Spencer(HysteresisModel):
     c0 : float
         Viscous damping at large velocities [N*s/m] (rotary: [N*m*s/rad]).
     c1 : float
-        Dashpot producing the roll-off at low velocities [N*s/m].
+        Dashpot producing the roll-off at low velocities [N*s/m] (rotary: [N*m*s/rad]).
     k0 : float
-        Stiffness at large velocities [N/m].
+        Stiffness at large velocities [N/m] (rotary: [N*m/rad]).
     k1 : float
-        Accumulator stiffness [N/m].
+        Accumulator stiffness [N/m] (rotary: [N*m/rad]).
     x0 : float
-        Initial displacement of the spring k1 [m].
+        Initial displacement of the spring k1 [m] (rotary: [rad]).
     A : float
         Bouc-Wen A [1].
     beta, gamma : float
         Bouc-Wen shape parameters, seed/Spencer convention (gamma multiplies the
-        absolute velocity) [m^-n].
+        absolute velocity) [m^-n] (rotary: [rad^-n]).
     n : float
         Bouc-Wen exponent [1].
 
@@ -129,26 +129,29 @@ class Spencer(HysteresisModel):
     array given (or derived) there.  Default initial state: ``y0 = x[0]``, ``z0 = 0``
     (relaxed spring k0).
 
+    The declared units are the rotary ones, like every mrid model's; Spencer's
+    damper is linear (read N for N*m and m for rad, :func:`mrid.tables.concrete_unit`).
+
     **Linear parameters**: only ``k1`` (``x0`` fixed): offset ``c1*ydot``, basis
     ``[x - x0]``.  ``c1`` also enters ydot, so it is not linear.
     """
 
     name: ClassVar[str] = "spencer"
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
-        ParameterSpec("alpha", "N/m", 14000.0, 0.0, 1e12, 1e4, True, "scaling factor of z"),
-        ParameterSpec("c0", "N*s/m", 2100.0, 0.0, 1e12, 1e3, True,
+        ParameterSpec("alpha", "N*m/rad", 14000.0, 0.0, 1e12, 1e4, True, "scaling factor of z"),
+        ParameterSpec("c0", "N*m*s/rad", 2100.0, 0.0, 1e12, 1e3, True,
                       "viscous damping at large velocities"),
-        ParameterSpec("c1", "N*s/m", 28300.0, 0.0, 1e12, 1e4, True,
+        ParameterSpec("c1", "N*m*s/rad", 28300.0, 0.0, 1e12, 1e4, True,
                       "dashpot for the low-velocity roll-off"),
-        ParameterSpec("k0", "N/m", 4690.0, 0.0, 1e12, 1e3, False,
+        ParameterSpec("k0", "N*m/rad", 4690.0, 0.0, 1e12, 1e3, False,
                       "stiffness at large velocities"),
-        ParameterSpec("k1", "N/m", 500.0, 0.0, 1e12, 1e3, False, "accumulator stiffness"),
-        ParameterSpec("x0", "m", 0.143, -1e3, 1e3, 0.1, False,
+        ParameterSpec("k1", "N*m/rad", 500.0, 0.0, 1e12, 1e3, False, "accumulator stiffness"),
+        ParameterSpec("x0", "rad", 0.143, -1e3, 1e3, 0.1, False,
                       "initial displacement of spring k1"),
         ParameterSpec("A", "1", 301.0, 1e-9, 1e9, 100.0, False, "Bouc-Wen A"),
-        ParameterSpec("beta", "m^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+        ParameterSpec("beta", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, False,
                       "Bouc-Wen beta (coefficient of v|z|^n)"),
-        ParameterSpec("gamma", "m^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+        ParameterSpec("gamma", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, False,
                       "Bouc-Wen gamma (coefficient of |v| z|z|^(n-1))"),
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False, "Bouc-Wen exponent"),
     )
