@@ -427,18 +427,18 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
                    "(faster for Spencer on oversampled data).")
 @click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
               help="Local trust-region searches from the best points of the start grid.")
-@click.option("--samples-per-cycle", type=click.IntRange(min=20),
-              help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law of the parameter table.")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
+              help="Controller conventions of the closed-loop check (as mrid validate).")
 @click.option("--title", help="Report title (default: from the data file name).")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                   samples_per_cycle: int | None, n_starts: int, method: str, title: str | None,
-                   output: str) -> None:
+                   samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
+                   title: str | None, output: str) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -458,7 +458,7 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
         records = read_loops(loops, **loop_options)
         bar.advance(message="loops read")
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts}, method=method, progress=bar,
+                              fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"))
         path = report.write(output)
         bar.advance(message="written")

@@ -1,0 +1,522 @@
+"""The identification report: one self-contained HTML file.
+
+:func:`build_report` runs the whole chain on a set of loops — data summary, damping
+table (seed Eq. 1), global fit, parameter table, figures, and the closed-loop check
+of the fitted table on the seed's arm — and returns a :class:`Report`;
+:meth:`Report.write` writes it atomically.  Figures are embedded as base64 PNG and
+the CSS is inline, so the file opens in any browser without network access.
+
+>>> import mrid
+>>> from mrid.report import build_report
+>>> report = build_report(mrid.load_seed_gearbox())      # doctest: +SKIP
+>>> report.write("report.html")                            # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from ._atomic import write_text_atomic
+from .exceptions import MridError
+
+log = logging.getLogger("mrid.report")
+
+#: the stages of :func:`build_report`, for a progress bar
+STAGES = ("data summary", "damping table", "fit", "figures", "closed loop")
+
+_CSS = """
+body { font-family: -apple-system, "Segoe UI", Roboto, "DejaVu Sans", Arial, sans-serif;
+       margin: 0 auto; max-width: 1180px; padding: 0 24px 48px; color: #222; line-height: 1.45; }
+header { border-bottom: 2px solid #c0392b; margin-bottom: 8px; }
+h1 { font-size: 1.7em; margin: 24px 0 4px; }
+h2 { font-size: 1.3em; margin-top: 36px; border-bottom: 1px solid #ddd; padding-bottom: 3px; }
+h3 { font-size: 1.05em; margin-top: 22px; }
+p.meta { color: #555; margin: 2px 0 12px; font-size: 0.92em; }
+nav ol { columns: 2; font-size: 0.95em; }
+table { border-collapse: collapse; margin: 8px 0 14px; font-size: 0.86em; }
+th, td { border: 1px solid #d5d5d5; padding: 3px 8px; }
+th { background: #f3f3f3; font-weight: 600; text-align: center; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; font-family: "DejaVu Sans Mono", monospace; }
+td.text { text-align: left; }
+pre { background: #f8f8f8; border: 1px solid #e2e2e2; padding: 8px 10px; font-size: 0.8em;
+      overflow-x: auto; line-height: 1.3; }
+figure { margin: 12px 0 20px; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figcaption { color: #555; font-size: 0.88em; margin-top: 3px; }
+.warn { background: #fff6e0; border-left: 4px solid #e6a100; padding: 6px 12px; margin: 10px 0; }
+.note { background: #eef4fb; border-left: 4px solid #3c78b4; padding: 6px 12px; margin: 10px 0; }
+.ok { color: #1e7b34; font-weight: 600; }
+.fail { color: #b22222; font-weight: 600; }
+details summary { cursor: pointer; color: #3c78b4; }
+footer { margin-top: 40px; color: #777; font-size: 0.85em; border-top: 1px solid #ddd; padding-top: 6px; }
+"""
+
+
+# ---- small HTML helpers -------------------------------------------------------------------
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _num(v: Any, fmt: str = ".6g") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, str):
+        return v
+    x = float(v)
+    return format(x, fmt) if math.isfinite(x) else "-"
+
+
+def _is_number(v: Any) -> bool:
+    if isinstance(v, bool):
+        return False
+    if isinstance(v, int | float | np.floating | np.integer):
+        return True
+    if isinstance(v, str):
+        if v == "-":
+            return True
+        try:
+            float(v.split(" +/- ")[0])
+        except ValueError:
+            return False
+        return True
+    return False
+
+
+def html_table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, caption: str | None = None) -> str:
+    """An HTML table; numbers right-aligned, strings left-aligned (all escaped)."""
+    out = ["<table>"]
+    if caption:
+        out.append(f"<caption>{_e(caption)}</caption>")
+    out.append("<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in header) + "</tr></thead><tbody>")
+    for row in rows:
+        cells = []
+        for v in row:
+            if _is_number(v):
+                cells.append(f'<td class="num">{_e(_num(v))}</td>')
+            else:
+                cells.append(f'<td class="text">{_e(v)}</td>')
+        out.append("<tr>" + "".join(cells) + "</tr>")
+    out.append("</tbody></table>")
+    return "\n".join(out)
+
+
+def figure_png(fig: Any, dpi: int = 100) -> bytes:
+    """PNG bytes of a matplotlib figure (the figure is closed)."""
+    from .plotting import _pyplot
+
+    plt = _pyplot()
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
+
+
+def _img(png: bytes, alt: str, caption: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return (f'<figure><img alt="{_e(alt)}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{_e(caption)}</figcaption></figure>")
+
+
+# ---- the report object --------------------------------------------------------------------
+@dataclass
+class Section:
+    """One titled section of the report (``body`` is HTML)."""
+
+    key: str
+    title: str
+    body: str
+
+
+@dataclass
+class Report:
+    """An identification report: sections of HTML plus the objects they were built from.
+
+    Attributes
+    ----------
+    title : str
+    sections : list of Section
+    records : RecordSet
+        The loops.
+    damping : DampingTable or None
+        None when the loops could not be segmented (the section says why).
+    fit : FitResult
+    table : ParameterTable
+        The fitted table.
+    validation : ScenarioResults or None
+        None when the closed-loop check was skipped (``validation_note`` says why).
+    """
+
+    title: str
+    sections: list[Section]
+    records: Any
+    damping: Any
+    fit: Any
+    table: Any
+    validation: Any = None
+    validation_note: str = ""
+    created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"))
+
+    def to_html(self) -> str:
+        """The complete, self-contained HTML document."""
+        nav = "".join(f'<li><a href="#{s.key}">{_e(s.title)}</a></li>' for s in self.sections)
+        body = "\n".join(f'<section id="{s.key}">\n<h2>{_e(s.title)}</h2>\n{s.body}\n</section>'
+                         for s in self.sections)
+        source = self.records.metadata.get("source") if self.records is not None else None
+        meta = (f"{_e(self.fit.model)} model of a {_e(self.fit.kind)} device; "
+                f"data: {_e(Path(source).name if source else 'in memory')}; "
+                f"mrid {_e(__version__)}; {_e(self.created)}")
+        return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+                f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+                f"<title>{_e(self.title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+                f"<header><h1>{_e(self.title)}</h1><p class=\"meta\">{meta}</p></header>\n"
+                f"<nav><ol>{nav}</ol></nav>\n{body}\n"
+                f"<footer>Generated by mrid {_e(__version__)} (mrid report). SI units throughout; "
+                "figures embedded; this file needs no network access.</footer>\n</body>\n</html>\n")
+
+    def write(self, path: str | Path) -> Path:
+        """Write the HTML atomically (UTF-8); returns the path."""
+        path = Path(path)
+        write_text_atomic(path, self.to_html())
+        return path
+
+    def section(self, key: str) -> Section:
+        """The section with this key (``overview``, ``summary``, ``damping``, ``fit``,
+        ``parameters``, ``figures``, ``validation``)."""
+        for s in self.sections:
+            if s.key == key:
+                return s
+        raise KeyError(key)
+
+
+# ---- building -----------------------------------------------------------------------------
+def _units(kind: str) -> dict[str, str]:
+    if kind == "rotary":
+        return {"x": "rad", "v": "rad/s", "load": "torque", "F": "N*m"}
+    return {"x": "m", "v": "m/s", "load": "force", "F": "N"}
+
+
+def _summary_section(records: Any, damping: Any, damping_error: str | None) -> str:
+    u = _units(records.kind)
+    segs = {id(s.record): s for s in (damping.segmentations if damping is not None else [])}
+    rows = []
+    excluded: list[tuple[str, str]] = []
+    for r in records:
+        dt = float(np.median(np.diff(r.time)))
+        seg = segs.get(id(r))
+        n_cyc = f"{len(seg.steady)} of {len(seg.cycles)}" if seg is not None else "-"
+        if seg is not None:
+            excluded += [(r.test, e) for e in seg.exclusions]
+        freq = r.frequency if r.frequency is not None else (seg.frequency if seg is not None else None)
+        amp = seg.amplitude if seg is not None else r.amplitude
+        rows.append([r.test, r.current, r.n_samples, float(r.time[-1] - r.time[0]), 1.0 / dt,
+                     _num(freq, ".4g"), _num(amp, ".4g"), n_cyc,
+                     "measured" if r.velocity is not None else "derived"])
+    currents = ", ".join(f"{c:g}" for c in np.unique(records.currents))
+    out = [f"<p>{len(records)} records of a <b>{_e(records.kind)}</b> device at {np.unique(records.currents).size} "
+           f"currents ({_e(currents)} A); {_e(u['load'])} in {_e(u['F'])}, displacement in {_e(u['x'])}.</p>"]
+    out.append(html_table(["test", "current [A]", "samples", "duration [s]", "sampling [Hz]",
+                           "frequency [Hz]", f"amplitude [{u['x']}]", "steady cycles used", "velocity"], rows))
+    if damping_error:
+        out.append(f'<div class="warn">Cycle segmentation failed: {_e(damping_error)}</div>')
+    if excluded:
+        items = "".join(f"<li><b>{_e(t)}</b>: {_e(e)}</li>" for t, e in excluded)
+        out.append(f"<details><summary>{len(excluded)} excluded cycles or stretches (transients, "
+                   f"incomplete or ramp cycles)</summary><ul>{items}</ul></details>")
+    return "\n".join(out)
+
+
+def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
+    """A few sentences with the device's headline numbers."""
+    u = _units(records.kind)
+    cur = np.unique(records.currents)
+    lines = []
+    peaks = {}
+    for r in records:
+        peaks.setdefault(float(r.current), []).append(float(np.max(np.abs(r.load))))
+    lo_i, hi_i = min(peaks), max(peaks)
+    lo_f, hi_f = np.mean(peaks[lo_i]), np.mean(peaks[hi_i])
+    lines.append(f"Peak {u['load']} rises from <b>{lo_f:.4g} {u['F']}</b> at {lo_i:g} A to "
+                 f"<b>{hi_f:.4g} {u['F']}</b> at {hi_i:g} A (&times;{hi_f / lo_f:.3g}).")
+    if damping is not None:
+        ceq = {}
+        for row in damping.rows:
+            ceq.setdefault(row.current, []).append(row.ceq)
+        c_lo, c_hi = np.mean(ceq[min(ceq)]), np.mean(ceq[max(ceq)])
+        lines.append(f"Equivalent damping C_eq goes from <b>{c_lo:.4g}</b> to <b>{c_hi:.4g} "
+                     f"{_e(damping.units['ceq'])}</b> (&times;{c_hi / c_lo:.3g}) over the same currents.")
+    quality = "matches the loops to" if fit.nrmse < 0.05 else "leaves an error of"
+    lines.append(f"The {_e(fit.model)} model fitted to all {len(records)} records at once {quality} "
+                 f"<b>{fit.nrmse:.2%}</b> NRMSE (RMSE / peak-to-peak, rms over records) with "
+                 f"{len(fit.warnings)} warning(s).")
+    lo, hi = table.current_range
+    lines.append(f"Its parameter table covers {lo:g}-{hi:g} A ({cur.size} currents) with a {table.method} "
+                 "current law.")
+    return "<p>" + " ".join(lines) + "</p>"
+
+
+def _damping_section(damping: Any, damping_error: str | None) -> str:
+    if damping is None:
+        return f'<div class="warn">No damping table: {_e(damping_error)}</div>'
+    u = damping.units
+    rows = [[r.test, r.current, r.frequency, r.amplitude, r.cycles_used, r.edc, r.edc_std, r.ceq, r.ceq_std]
+            for r in damping.rows]
+    head = ["test", "current [A]", "f [Hz]", f"amplitude [{u['amplitude']}]", "cycles", "EDC [J]",
+            "EDC std [J]", f"C_eq [{u['ceq']}]", f"C_eq std [{u['ceq']}]"]
+    return ("<p>Energy dissipated per cycle (EDC, shoelace area of each steady loop) and the "
+            "equivalent viscous damping C_eq = EDC / (2 &pi;<sup>2</sup> f A<sup>2</sup>) (seed Eq. 1); "
+            "std is the spread over the steady cycles of a record.</p>\n" + html_table(head, rows))
+
+
+def _fit_section(fit: Any) -> str:
+    out = []
+    status = "converged" if fit.success else "did not converge"
+    out.append(f"<p>Global fit of <b>{_e(fit.model)}</b> to all {len(fit.records)} records at once "
+               f"({status}; NRMSE {fit.nrmse:.3%} rms over records; {fit.elapsed:.1f} s). Fixed: "
+               + _e(", ".join(f"{k} = {v:g}" for k, v in fit.fixed.items()) or "none")
+               + ". Standard errors from the Jacobian at the optimum.</p>")
+    if fit.warnings:
+        items = "".join(f"<li>{_e(w)}</li>" for w in fit.warnings)
+        out.append(f'<div class="warn"><b>Warnings</b><ul>{items}</ul></div>')
+    else:
+        out.append('<div class="note">No warnings: no parameter at a bound, no correlation above 0.99, '
+                   "every standard error below its value.</div>")
+    # parameters with uncertainties
+    rows = []
+    for n, v in fit.values.items():
+        se = fit.stderr[n]
+        unit = fit.units[n]
+        if n in fit.fixed or n in fit.shared:
+            tag = "fixed" if n in fit.fixed else "shared"
+            rows.append([n, unit, tag, "all", float(v[0]), _num(se[0], ".3g"),
+                         _num(abs(se[0] / v[0]) * 100 if v[0] and math.isfinite(se[0]) else None, ".3g")])
+        else:
+            for g, i in enumerate(fit.currents):
+                rows.append([n, unit, "per current", f"{i:g}", float(v[g]), _num(se[g], ".3g"),
+                             _num(abs(se[g] / v[g]) * 100 if v[g] and math.isfinite(se[g]) else None, ".3g")])
+    out.append("<h3>Parameters</h3>")
+    out.append(html_table(["parameter", "unit", "role", "current [A]", "value", "std error", "rel. error [%]"],
+                          rows))
+    inv = fit.invariants()
+    if inv is not None:
+        load = "N*m" if fit.kind == "rotary" else "N"
+        stiff = "N*m/rad" if fit.kind == "rotary" else "N/m"
+        units = {"yield_torque": load, "preyield_stiffness": stiff, "shape_ratio": "1"}
+        rows = [[f"{i:g}"] + [f"{inv[k]['value'][g]:.6g} +/- {inv[k]['stderr'][g]:.2g}" for k in units]
+                for g, i in enumerate(fit.currents)]
+        out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "
+                   "(Ma et al., J. Appl. Mech. 2004, doi:10.1115/1.1668082); these combinations are not.</p>")
+        out.append(html_table(["current [A]", f"yield {'torque' if fit.kind == 'rotary' else 'force'} [{load}]",
+                               f"pre-yield stiffness [{stiff}]", "shape ratio gamma/beta [1]"], rows))
+    load_unit = "N*m" if fit.kind == "rotary" else "N"
+    rows = [[r.test, r.current, int(r.mask.sum()), r.rmse, r.nrmse * 100, r.rmse_over_max * 100, r.r2]
+            for r in fit.records]
+    out.append("<h3>Per-record quality</h3>")
+    out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{load_unit}]", "NRMSE [%]",
+                           "RMSE/max|F| [%]", "R^2 [1]"], rows))
+    out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.fit_report())}</pre></details>")
+    return "\n".join(out)
+
+
+def _parameter_table_section(table: Any) -> str:
+    units = table.units
+    names = table.parameter_names
+    quality = [q for q in ("nrmse", "r2") if q in table.quality]
+    head = ["current [A]"] + [f"{n} [{units[n]}]" for n in names] + [f"{q} [1]" for q in quality]
+    rows = [[float(i)] + [float(table.values[n][k]) for n in names] + [float(table.quality[q][k]) for q in quality]
+            for k, i in enumerate(table.currents)]
+    lo, hi = table.current_range
+    return (f"<p>The table control studies load (<code>mrid.read_table(path).model(current)</code>): "
+            f"{_e(table.model_name)}, current law <b>{_e(table.method)}</b> between {lo:g} and {hi:g} A, "
+            f"outside: {_e(table.out_of_range)}. Write it with <code>mrid fit LOOPS -o params.json</code>.</p>\n"
+            + html_table(head, rows))
+
+
+def _validation_skip_reason(table: Any) -> str | None:
+    if table.model_name != "bouc-wen":
+        return (f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
+                f"this table is a {table.model_name} table")
+    if table.kind != "rotary":
+        return "the seed's arm needs a rotary device (torque in N*m); these loops are linear (force in N)"
+    if "n" in table.values and not np.allclose(table.values["n"], 2.0):
+        return "the validator's kernel is the exact n = 2 Bouc-Wen step; this table has n != 2"
+    lo, hi = table.current_range
+    if lo > 0.0 + 1e-9 or hi < 1.0 - 1e-9:
+        return (f"the seed's VD/IVD controllers switch between 0 and 1 A; the table covers only "
+                f"{lo:g}-{hi:g} A")
+    return None
+
+
+def _validation_section(results: Any, reference: Any, note: str, claims: Sequence[Mapping[str, Any]],
+                        figure: str) -> str:
+    if results is None:
+        return f'<div class="note">Closed-loop validation skipped: {_e(note)}.</div>'
+    out = [f"<p>The fitted table drives the seed's robotic arm (Eq. 4-8) under PID, PID+VD and PID+IVD on "
+           f"the four scenarios, with the controller conventions of the <b>{_e(results.preset)}</b> preset "
+           "(units of the PID error and friction compensation, dissipative Eq. 4; see docs/validation.md); "
+           "the gearbox is the fitted table, in SI. Overshoot in deg, settling time in s (from the start "
+           "until the position stays within +/-1 % of the target; \"not settled\" when it never does), "
+           "motor energy in J; reductions are against PID. The reference columns run the seed's own "
+           "Table 1 under the same preset: when the loops come from a device like Table 1's, the two "
+           "agree.</p>"]
+    ref = {(r["scenario"], r["mode"]): r for r in reference.records()} if reference is not None else {}
+
+    def settle(rec: Mapping[str, Any] | None) -> Any:
+        if rec is None:
+            return "-"
+        return rec["settling_s"] if rec["settled"] else "not settled"
+
+    rows = []
+    for rec in results.records():
+        r0 = ref.get((rec["scenario"], rec["mode"]))
+        rows.append([rec["scenario"], rec["mode"], rec["overshoot_deg"], settle(rec), rec["energy_j"],
+                     _num(100 * rec["overshoot_reduction"], ".3g") if rec.get("overshoot_reduction") is not None
+                     else "-",
+                     r0["overshoot_deg"] if r0 else "-", settle(r0), r0["energy_j"] if r0 else "-"])
+    out.append(html_table(["scenario", "mode", "overshoot [deg]", "settling time [s]", "motor energy [J]",
+                           "overshoot reduction [%]", "reference overshoot [deg]", "reference settling [s]",
+                           "reference energy [J]"], rows))
+    if claims:
+        items = "".join(
+            f'<li><span class="{"ok" if c["holds"] else "fail"}">{"holds" if c["holds"] else "fails"}</span> '
+            f"{_e(c['scenario'])}: {_e(c['claim'])} ({_e(c['detail'])})</li>" for c in claims)
+        out.append(f"<h3>The seed's claims with this table</h3><ul>{items}</ul>")
+    out.append(figure)
+    return "\n".join(out)
+
+
+def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = None,
+                 samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
+                 method: str = "pchip", preset: str = "seed",
+                 progress: Callable[[str], None] | None = None,
+                 advance: Callable[[str], None] | None = None) -> Report:
+    """Run the identification chain on loops and assemble the report.
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        Measured loops (:func:`mrid.loops.read_loops`).
+    model : str
+        Model to fit (:func:`mrid.models.get_model`), e.g. ``"bouc-wen"`` or ``"spencer"``.
+    title : str, optional
+        Report title; default from the data source.
+    samples_per_cycle : int, optional
+        Decimate records before fitting (see :func:`mrid.fitting.fit_global`).
+    fit_options : mapping, optional
+        Further keyword arguments of :func:`mrid.fitting.fit_global`.
+    method : str
+        Current law of the parameter table.
+    preset : str
+        Conventions of the closed-loop check (:func:`mrid.validation.run_scenarios`).
+    progress : callable, optional
+        Receives stage messages (also the fit's).
+    advance : callable, optional
+        Called with the stage name after each of :data:`STAGES`.
+
+    Returns
+    -------
+    Report
+
+    Raises
+    ------
+    InputError
+        Bad options or loops.
+    FitError
+        The fit did not converge.
+    """
+    from .energy import damping_table
+    from .fitting import fit_global
+    from .loops import RecordSet
+
+    say = progress or (lambda msg: None)
+    step = advance or (lambda stage: None)
+    if not isinstance(records, RecordSet):
+        records = RecordSet(list(records))
+    u = _units(records.kind)
+    source = records.metadata.get("source")
+    title = title or f"mrid identification report: {Path(source).name if source else 'loops'}"
+
+    say("segmenting cycles")
+    damping, damping_error = None, None
+    try:
+        damping = damping_table(records)
+    except MridError as exc:  # a record without usable cycles: report it, still fit
+        damping_error = str(exc)
+        log.warning("damping table: %s", exc)
+    summary = _summary_section(records, damping, damping_error)
+    step(STAGES[0])
+    damping_html = _damping_section(damping, damping_error)
+    step(STAGES[1])
+
+    say(f"fitting {model}")
+    fit = fit_global(records, model, samples_per_cycle=samples_per_cycle, progress=say, **dict(fit_options or {}))
+    table = fit.table(method=method)
+    fit_html = _fit_section(fit)
+    table_html = _parameter_table_section(table)
+    step(STAGES[2])
+
+    say("drawing figures")
+    from . import plotting as P
+
+    figs = []
+    if damping is not None:
+        figs.append(_img(figure_png(P.plot_damping(damping)), "loops, EDC and C_eq",
+                         "Steady loops coloured by current; EDC and C_eq against current (error bars: "
+                         "spread over the steady cycles)."))
+    figs.append(_img(figure_png(P.plot_fit(fit)), "measured and fitted loops",
+                     f"Measured {u['load']}-displacement loops (grey) and the fitted model (red), per current."))
+    figs.append(_img(figure_png(P.plot_velocity_loops(fit)), f"{u['load']}-velocity loops",
+                     f"{u['load'].capitalize()} against velocity: the MR device's characteristic pre-yield "
+                     "and post-yield branches."))
+    figs.append(_img(figure_png(P.plot_parameters(fit)), "per-current parameters",
+                     f"Per-current parameters with one standard error and the table's {method} current law."))
+    figs.append(_img(figure_png(P.plot_residuals(fit)), "residuals",
+                     "Residual (measured - model) against time; the shaded burn-in is left out of the fit."))
+    figures_html = "\n".join(figs)
+    step(STAGES[3])
+
+    say("closed-loop validation")
+    results, reference, claims, note, cl_fig = None, None, [], "", ""
+    reason = _validation_skip_reason(table)
+    if reason is None:
+        from .validation import compare_paper, run_scenarios
+
+        try:
+            results = run_scenarios(table, "all", preset=preset, record_every=10)
+            reference = run_scenarios(None, "all", preset=preset, record_every=10)
+            claims = compare_paper(results).claims
+            cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
+                          "Arm position (reference dashed) and coil current of the VD/IVD modes.")
+        except MridError as exc:
+            results, note = None, f"the simulation failed: {exc}"
+    else:
+        note = reason
+    validation_html = _validation_section(results, reference, note, claims, cl_fig)
+    step(STAGES[4])
+
+    sections = [
+        Section("overview", "At a glance", _overview_section(records, damping, fit, table)),
+        Section("summary", "Data summary", summary),
+        Section("damping", "Damping table", damping_html),
+        Section("fit", "Fit report", fit_html),
+        Section("parameters", "Parameter table", table_html),
+        Section("figures", "Figures", figures_html),
+        Section("validation", "Closed-loop validation", validation_html),
+    ]
+    return Report(title, sections, records, damping, fit, table, results, note)
+
+
+__all__ = ["STAGES", "Report", "Section", "build_report", "html_table"]
