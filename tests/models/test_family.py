@@ -261,3 +261,26 @@ def test_memoryless_and_dahl_models_finite_within_bounds(cls):
 def test_to_dict_carries_units():
     d = INSTANCES["bouc-wen"].to_dict()
     assert d["units"]["c"] == "N*m*s/rad" and d["units"]["A"] == "1"
+
+
+def test_spencer_finite_over_wide_parameter_ranges():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    def logu(lo, hi):
+        return st.floats(np.log10(lo), np.log10(hi)).map(lambda e: 10.0**e)
+
+    t = np.arange(300) * 1e-3
+    params = st.fixed_dictionaries({
+        "alpha": logu(1.0, 1e7), "c0": logu(1.0, 1e7), "c1": logu(1.0, 1e7),
+        "k0": logu(1e-3, 1e7), "k1": logu(1e-3, 1e5), "A": logu(1e-2, 1e4),
+        "beta": logu(1e-2, 1e10), "gamma": logu(1e-2, 1e10), "n": st.floats(1.0, 4.0),
+    })
+
+    @settings(max_examples=15, deadline=None)
+    @given(params, logu(1e-4, 0.1), st.floats(0.1, 20.0))
+    def check(p, amplitude, frequency):
+        x = amplitude * np.sin(2 * np.pi * frequency * t)
+        assert np.isfinite(Spencer(**p, x0=0.0).torque(t, x)).all()
+
+    check()
