@@ -354,7 +354,7 @@ def plot_residuals(result: Any, path: str | os.PathLike[str] | None = None, *,
     _, _, load_name, load_unit = _units(kind)
     currents = sorted({float(r.current) for r in records})
     with _styled() as plt:
-        fig, axes = _grid(plt, len(currents), max_columns, (11.0 / max_columns, 1.9), sharex=True)
+        fig, axes = _grid(plt, len(currents), max_columns, (11.0 / max_columns, 1.55), sharex=True)
         for ax, cur in zip(axes.flat, currents, strict=False):
             group = [r for r in records if np.isclose(r.current, cur)]
             for k, r in enumerate(group):

@@ -49,7 +49,7 @@ table { border-collapse: collapse; margin: 8px 0 14px; font-size: 0.86em; }
 th, td { border: 1px solid #d5d5d5; padding: 3px 8px; }
 th { background: #f3f3f3; font-weight: 600; text-align: center; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; font-family: "DejaVu Sans Mono", monospace; }
-td.text { text-align: left; }
+td.text { text-align: left; white-space: nowrap; }
 pre { background: #f8f8f8; border: 1px solid #e2e2e2; padding: 8px 10px; font-size: 0.8em;
       overflow-x: auto; line-height: 1.3; }
 figure { margin: 12px 0 20px; }
@@ -369,9 +369,16 @@ def _validation_section(results: Any, reference: Any, note: str, claims: Sequenc
            "(units of the PID error and friction compensation, dissipative Eq. 4; see docs/validation.md); "
            "the gearbox is the fitted table, in SI. Overshoot in deg, settling time in s (from the start "
            "until the position stays within +/-1 % of the target; \"not settled\" when it never does), "
-           "motor energy in J; reductions are against PID. The reference columns run the seed's own "
-           "Table 1 under the same preset: when the loops come from a device like Table 1's, the two "
-           "agree.</p>"]
+           "motor energy in J; reductions are against PID.</p>"]
+    if reference is not None:
+        from .validation.conventions import preset_options
+
+        opts = preset_options(results.preset)
+        out.append(f"<p>The reference columns run the seed's own Table 1 under the same preset "
+                   f"({_e(opts.get('reading', 'text-order'))} reading of its constants, gearbox displacement "
+                   f"in {_e(opts.get('gearbox_units', 'rad'))}). Loops measured on a device with Table 1's "
+                   "parameters in that reading give matching columns (the bundled seed dataset is Table 1's "
+                   "text-order reading in rad: it matches with <code>--preset si</code>).</p>")
     ref = {(r["scenario"], r["mode"]): r for r in reference.records()} if reference is not None else {}
 
     def settle(rec: Mapping[str, Any] | None) -> Any:

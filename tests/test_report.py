@@ -1,0 +1,145 @@
+"""The identification report: structure, self-containment, units, and the CLI."""
+
+from __future__ import annotations
+
+import base64
+import re
+from html.parser import HTMLParser
+
+import pytest
+from click.testing import CliRunner
+
+import mrid
+from mrid.cli import main
+from mrid.datasets import seed_gearbox_path
+from mrid.report import build_report
+
+SECTIONS = ("overview", "summary", "damping", "fit", "parameters", "figures", "validation")
+
+
+class _Collect(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.stack: list[str] = []
+        self.ids: list[str] = []
+        self.imgs: list[str] = []
+        self.headers: list[str] = []
+        self.tables = 0
+        self._in_th = False
+        self.errors: list[str] = []
+
+    VOID = {"meta", "img", "br", "hr", "link", "input"}
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if "id" in a:
+            self.ids.append(a["id"])
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if tag == "table":
+            self.tables += 1
+        if tag == "th":
+            self._in_th = True
+            self.headers.append("")
+        if tag not in self.VOID:
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        if tag == "th":
+            self._in_th = False
+        if not self.stack or self.stack[-1] != tag:
+            self.errors.append(f"unbalanced </{tag}> (open: {self.stack[-3:]})")
+        else:
+            self.stack.pop()
+
+    def handle_data(self, data):
+        if self._in_th:
+            self.headers[-1] += data
+
+
+def _parse(text: str) -> _Collect:
+    p = _Collect()
+    p.feed(text)
+    p.close()
+    return p
+
+
+@pytest.fixture(scope="module")
+def seed_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / "report.html"
+    result = CliRunner().invoke(main, ["-q", "report", str(seed_gearbox_path()), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    return out, result
+
+
+def test_cli_writes_one_line_summary(seed_report):
+    out, result = seed_report
+    assert result.output.startswith(f"wrote {out}: 7 records, bouc-wen NRMSE")
+    assert "closed loop: run" in result.output
+    assert "\r" not in result.output  # no progress bar outside a terminal
+
+
+def test_sections_present_and_html_balanced(seed_report):
+    text = seed_report[0].read_text(encoding="utf-8")
+    assert text.startswith("<!DOCTYPE html>")
+    p = _parse(text)
+    assert not p.errors, p.errors[:3]
+    assert not p.stack
+    for key in SECTIONS:
+        assert key in p.ids
+    assert p.tables >= 6
+
+
+def test_self_contained(seed_report):
+    text = seed_report[0].read_text(encoding="utf-8")
+    assert not re.search(r"https?://", text)
+    assert "<link" not in text and "<script" not in text and "@import" not in text
+    p = _parse(text)
+    assert len(p.imgs) == 6  # damping, loops, velocity loops, parameters, residuals, closed loop
+    for src in p.imgs:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_tables_carry_units(seed_report):
+    headers = _parse(seed_report[0].read_text(encoding="utf-8")).headers
+    for h in ("current [A]", "C_eq [N*m*s/rad]", "EDC [J]", "alpha [N*m/rad]", "c [N*m*s/rad]",
+              "RMSE [N*m]", "overshoot [deg]", "settling time [s]", "motor energy [J]"):
+        assert h in headers, h
+    unitless = [h for h in headers if not re.search(r"\[[^\]]+\]", h)]
+    assert set(unitless) <= {"test", "samples", "steady cycles used", "velocity", "cycles", "parameter",
+                             "unit", "role", "value", "std error", "scenario", "mode", "samples used"}
+
+
+def test_fit_warnings_and_uncertainties_shown(seed_report):
+    text = seed_report[0].read_text(encoding="utf-8")
+    assert "beta and gamma are correlated" in text  # the fit's warning
+    assert "[[Per-current parameters]]" in text  # full fit report
+    assert "+/-" in text
+
+
+def test_linear_bouc_wen_skips_closed_loop():
+    rs = mrid.load_utfsm()
+    sub = mrid.RecordSet([r for r in rs if r.test.startswith("10mm1Hz")], rs.metadata)
+    report = build_report(sub, samples_per_cycle=100)
+    assert report.validation is None
+    assert "rotary" in report.validation_note
+    html = report.to_html()
+    assert "Closed-loop validation skipped" in html
+    assert "force [N]" in html or "RMSE [N]" in html
+    assert report.section("damping").body.count("<tr>") == len(sub) + 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["report", "missing.h5", "-o", "r.html"], "no such file"),
+    (["report", "{seed}", "-o", "r.txt"], "must end in .html"),
+    (["report", "{seed}", "--model", "nope", "-o", "r.html"], "unknown model"),
+    (["report", "{seed}", "-o", "no_such_dir/r.html"], "does not exist"),
+])
+def test_bad_input_exits_2(tmp_path, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    args = [a.replace("{seed}", str(seed_gearbox_path())) for a in args]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2
+    assert message in result.output
+    assert not list(tmp_path.glob("*.html"))
