@@ -141,6 +141,8 @@ class BoucWen(HysteresisModel):
 
     @classmethod
     def _check_z0(cls, z0: float, p: dict[str, float]) -> None:
+        if not np.isfinite(z0):
+            raise ModelError(f"BoucWen: initial z0 must be finite, got {z0!r}")
         b_u = p["beta"] - p["gamma"]
         if b_u > 0.0 and abs(z0) >= (p["A"] / b_u) ** (1.0 / p["n"]):
             raise ModelError(
