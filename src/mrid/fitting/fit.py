@@ -20,7 +20,9 @@ log = logging.getLogger("mrid.fit")
 
 #: trust-region reflective settings passed to scipy through lmfit (visible and overridable)
 DEFAULT_SOLVER: dict[str, Any] = {"method": "least_squares", "ftol": 1e-10, "xtol": 1e-10,
-                                  "gtol": 1e-10, "max_nfev": 400, "x_scale": "jac"}
+                                  "gtol": 1e-10, "max_nfev": None, "x_scale": "jac"}
+#: evaluations allowed per search coordinate when ``max_nfev`` is None
+NFEV_PER_PARAMETER = 100
 
 
 def _checksum(records: Sequence[LoopRecord]) -> str:
@@ -85,6 +87,8 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         return problem.residual(coords.to_values(u))
 
     kws = {k: v for k, v in solver.items() if k != "method"}
+    if kws.get("max_nfev") is None:
+        kws["max_nfev"] = NFEV_PER_PARAMETER * (len(coords.names) + 1)
     if not coords.names:
         return None, np.zeros(0)
     result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)

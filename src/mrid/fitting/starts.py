@@ -112,7 +112,10 @@ def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
             base[(name, g)] = _value(ov, name, g, float(layout.specs[name].default))
         base = _with_pair(base, coords)
         u_base = coords.from_values(base)
-        if not coords.pair or ("beta" in ov and "gamma" in ov):
+        if not coords.pair:
+            starts += _decade_grid(coords, u_base, ov)
+            continue
+        if "beta" in ov and "gamma" in ov:
             starts.append(u_base)
             continue
         for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
@@ -123,9 +126,44 @@ def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
     return starts
 
 
+#: factors tried around a positive default of a nonlinear parameter (models without the Bouc-Wen pair)
+DECADES = (0.01, 0.1, 1.0, 10.0, 100.0)
+MAX_GRID = 125
+
+
+def _decade_grid(coords: Coordinates, u_base: np.ndarray, ov: Mapping[str, object]) -> list[np.ndarray]:
+    """Starts over decades of each positive, shared nonlinear parameter not given a start.
+
+    Scales such as Dahl's sigma [1/m] or the tanh model's beta [s/m] depend on the
+    data's units and amplitude; trying their default times 10^-2 ... 10^2 finds the
+    right decade without hand tuning (the linear parameters are solved exactly anyway).
+    """
+    axes = []
+    for k, (name, g) in enumerate(coords.slots):
+        spec = coords.layout.specs[name]
+        centre = spec.default if spec.default > 0 else spec.scale  # a zero default: decades of the scale
+        if g is None and name not in ov and centre > 0 and spec.lower >= 0:
+            axes.append((k, centre))
+    starts = [u_base]
+    for k, centre in axes:
+        grown = []
+        lo, hi = coords.bounds[k]
+        for u in starts:
+            for f in DECADES:
+                v = u.copy()
+                v[k] = min(max(centre * f, lo), hi)
+                grown.append(v)
+        if len(grown) > MAX_GRID:
+            break
+        starts = grown
+    return starts
+
+
 def _with_pair(base: dict[Slot, float], coords: Coordinates) -> dict[Slot, float]:
     """Defaults with a valid (positive-sum) beta/gamma pair for the inverse map."""
     out = dict(base)
+    if not coords.pair:
+        return out
     for name, g in coords.slots:
         if name == "beta" and out[("beta", g)] + out[("gamma", g)] <= 0:
             out[("beta", g)] = 1.0
