@@ -60,6 +60,8 @@ def test_spencer_matches_radau(u, fs):
     F = Spencer(**p).torque(t, x, velocity=v)
     Fr = spencer_force_time(t, x, v, p, x[0], 0.0)
     assert np.max(np.abs(F - Fr)) < 1e-8 * np.max(np.abs(Fr))
+    coarse = Spencer(**p).torque(t, x, velocity=v, tol=1e-5)
+    assert 1e-12 < np.max(np.abs(coarse - Fr)) / np.max(np.abs(Fr)) < 1e-3
 
 
 def test_spencer_si_table_and_current_law():

@@ -10,8 +10,9 @@ from ..exceptions import ModelError
 from ._spencer_kernels import spencer_path_into
 from .base import HysteresisModel, ParameterSpec
 
-#: relative tolerance of the Rosenbrock integrator
-SPENCER_TOL = 1e-10
+#: relative tolerance of the Rosenbrock integrator (global error about 1e-9 of the peak
+#: force against Radau with Spencer's parameters; about 2x faster than 1e-10)
+SPENCER_TOL = 1e-9
 
 #: Spencer et al. (1997) Table 1 converted to SI: the current-law coefficients
 #: (per volt of the filtered command u) and the constant parameters.  Spencer's
@@ -164,7 +165,8 @@ class Spencer(HysteresisModel):
             raise ModelError("Spencer: parameters 'c0' + 'c1' must be > 0")
 
     def torque(
-        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None
+        self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None,
+        *, tol: float = SPENCER_TOL,
     ) -> np.ndarray:
         """Force [N] (or torque [N*m]) along a displacement history.
 
@@ -178,18 +180,23 @@ class Spencer(HysteresisModel):
             Velocity used in the output at each sample [m/s]; derived when None.
         state0 : sequence of two floats, optional
             Initial (y [m], z [m]); ``(x[0], 0)`` when None.
+        tol : float
+            Relative tolerance of the integrator [1]; the global error is a few
+            times ``tol`` of the peak force.
 
         Returns
         -------
         numpy.ndarray
             Force at every sample [N].
         """
+        if not 1e-14 <= tol <= 1e-2:
+            raise ModelError(f"Spencer.torque: tol must be in [1e-14, 1e-2], got {tol!r}")
         t, x, v = self._inputs(time, displacement, velocity)
-        return self._run(t, x, v, state0, self._params, self._params["k1"])
+        return self._run(t, x, v, state0, self._params, self._params["k1"], tol)
 
     @classmethod
     def _run(cls, t: np.ndarray, x: np.ndarray, v: np.ndarray, state0: Any,
-             p: dict[str, float], k1: float) -> np.ndarray:
+             p: dict[str, float], k1: float, tol: float = SPENCER_TOL) -> np.ndarray:
         if state0 is None:
             y0, z0 = (float(x[0]) if x.shape[0] else 0.0), 0.0
         else:
@@ -199,7 +206,7 @@ class Spencer(HysteresisModel):
             return out
         state = np.empty(2)
         spencer_path_into(out, t, x, v, p["alpha"], p["c0"], p["c1"], p["k0"], k1, p["x0"],
-                          p["A"], p["beta"], p["gamma"], p["n"], y0, z0, SPENCER_TOL, state)
+                          p["A"], p["beta"], p["gamma"], p["n"], y0, z0, tol, state)
         return out
 
     @classmethod
