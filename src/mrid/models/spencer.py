@@ -17,7 +17,8 @@ SPENCER_TOL = 1e-9
 #: Spencer et al. (1997) Table 1 converted to SI: the current-law coefficients
 #: (per volt of the filtered command u) and the constant parameters.  Spencer's
 #: table is in N/cm, N*s/cm and cm^-2: multiply by 100 for N/m and N*s/m, by 1e4 for
-#: m^-2, by 0.01 for m.
+#: m^-2, by 0.01 for m.  (The values are the widely reproduced Table 1; they were not
+#: re-checked against the journal's pages when this module was written.)
 SPENCER_1997_SI: dict[str, float] = {
     "c0a": 2100.0,  # 21.0 N*s/cm [N*s/m]
     "c0b": 350.0,  # 3.50 N*s/(cm*V) [N*s/(m*V)]
