@@ -113,3 +113,18 @@ def test_accuracy_does_not_depend_on_sampling_rate():
     # the coarse path cuts the peaks: compare only before the first peak
     zc = z_path(coarse, A, beta, gamma, 0.0)
     assert np.allclose(zc[:25], zf[:25], rtol=0, atol=1e-12 * np.abs(zf).max())
+
+
+@pytest.mark.parametrize("reading", list(TABLE1_READINGS))
+def test_time_domain_per_sample_at_10000_samples_per_cycle(reading):
+    """Eq. 3 in time, one Radau solve per sample, across the reversal at the first peak."""
+    A, beta, gamma = TABLE1_READINGS[reading]
+    spc = 10_000
+    x = _sine(0.03, spc, cycles=0.3)
+    t = np.arange(len(x)) / spc  # 1 Hz
+    i0, i1 = 2_300, 2_800  # the peak (reversal from saturation) is at sample 2500
+    # state at the window's start: one Radau solve along the monotone path from 0
+    _, zstart = bouc_wen_z_path(x[: i0 + 1], A, beta, gamma, stride=i0)
+    zref = bouc_wen_z_time(t[i0:i1], x[i0:i1], A, beta, gamma, z0=zstart[-1])
+    z = z_path(x, A, beta, gamma, 0.0)[i0:i1]
+    assert _rel(z, zref) < 1e-8
