@@ -152,8 +152,9 @@ def summary_table(figures: list[Figure]) -> str:
     rows = [(f.script, f.what, _fmt(f.mrid), _fmt(f.baseline), f.unit,
              "-" if f.ratio is None else f"{f.ratio:.3g}x", f.note) for f in figures]
     w = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
-    lines = ["  ".join(h.ljust(wi) for h, wi in zip(head, w, strict=True)), "-" * (sum(w) + 2 * (len(w) - 1))]
-    lines += ["  ".join(c.ljust(wi) for c, wi in zip(r, w, strict=True)) for r in rows]
+    lines = ["  ".join(h.ljust(wi) for h, wi in zip(head, w, strict=True)).rstrip(),
+             "-" * (sum(w) + 2 * (len(w) - 1))]
+    lines += ["  ".join(c.ljust(wi) for c, wi in zip(r, w, strict=True)).rstrip() for r in rows]
     return "\n".join(lines)
 
 

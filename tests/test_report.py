@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import logging
 import re
 from html.parser import HTMLParser
 
@@ -64,11 +65,30 @@ def _parse(text: str) -> _Collect:
     return p
 
 
+class _ListHandler(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
 @pytest.fixture(scope="module")
 def seed_report(tmp_path_factory):
+    """The CLI's report of the bundled seed dataset, and the log records it wrote."""
     out = tmp_path_factory.mktemp("report") / "report.html"
-    result = CliRunner().invoke(main, ["-q", "report", str(seed_gearbox_path()), "-o", str(out)])
+    logger = logging.getLogger("mrid")
+    handler, level = _ListHandler(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        result = CliRunner().invoke(main, ["report", str(seed_gearbox_path()), "-o", str(out)])
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
     assert result.exit_code == 0, result.output
+    result.log = handler.messages
     return out, result
 
 
@@ -143,3 +163,44 @@ def test_bad_input_exits_2(tmp_path, monkeypatch, args, message):
     assert result.exit_code == 2
     assert message in result.output
     assert not list(tmp_path.glob("*.html"))
+
+
+# ---- progress display (mrid._progress) ------------------------------------------------------
+class _TTY:
+    def __init__(self, tty: bool):
+        self.tty = tty
+        self.text = ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_draws_only_on_a_terminal_and_not_when_quiet(caplog):
+    import logging
+
+    from mrid._progress import Progress
+
+    for tty, quiet, drawn in ((True, False, True), (True, True, False), (False, False, False)):
+        stream = _TTY(tty)
+        with caplog.at_level(logging.INFO, logger="mrid"), Progress("report", 4, quiet=quiet, stream=stream) as bar:
+            bar("fitting")
+            bar.advance(2, "figures")
+            assert ("[############............] 2/4" in bar.line()) and bar.line().endswith("figures")
+        assert ("\r" in stream.text) is drawn
+        if drawn:
+            assert "mrid report [" in stream.text and stream.text.endswith("\r")  # line erased at the end
+        assert "report: figures" in caplog.text  # -v detail through logging, always
+
+
+def test_report_stages_are_logged(seed_report):
+    log = "\n".join(seed_report[1].log)
+    for stage in ("report: reading loops", "report: local search 1/", "report: figures done",
+                  "report: closed loop done"):
+        assert stage in log, log
+    assert "\r" not in seed_report[1].stderr

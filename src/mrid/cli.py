@@ -184,8 +184,9 @@ _VALIDATE_PRESETS = ("seed", "si")
               help="Print the seed's Table 2 beside mrid's numbers.")
 @click.option("--clamp", is_flag=True,
               help="Clamp controller currents outside the table's range instead of failing.")
+@click.pass_context
 @handle_errors
-def validate_command(params: str | None, scenario: str, preset: str, as_json: bool,
+def validate_command(ctx: click.Context, params: str | None, scenario: str, preset: str, as_json: bool,
                      plot_dir: str | None, compare_paper: bool, clamp: bool) -> None:
     """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
 
@@ -205,7 +206,9 @@ def validate_command(params: str | None, scenario: str, preset: str, as_json: bo
         from .tables import read_table
 
         table = read_table(params)
-    results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+    with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
+        bar(f"running {scenario} scenario(s) x 3 modes")
+        results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
     comparison = _compare(results) if compare_paper else None
     if plot_dir is not None:
         from .validation.plots import save_scenario_figures
@@ -230,18 +233,15 @@ def validate_command(params: str | None, scenario: str, preset: str, as_json: bo
 
 # --- mrid fit / predict / table ---
 
-def _progress(quiet: bool) -> Callable[[str], None]:
-    """Stage messages on stderr once an operation has run for more than a second."""
-    import time
+def _progress(quiet: bool, label: str = "fit", total: int | None = None) -> Any:
+    """A progress display on stderr (drawn on a terminal only, never with -q); see mrid._progress.
 
-    t0 = time.perf_counter()
+    Use as a context manager; it is also the ``progress=`` callback of fit_global.
+    Its stage messages go to the log at INFO level (``-v``).
+    """
+    from ._progress import Progress
 
-    def say(message: str) -> None:
-        if not quiet and time.perf_counter() - t0 > 1.0:
-            click.echo(f"mrid: {message}", err=True)
-        log.info(message)
-
-    return say
+    return Progress(label, total, quiet=quiet)
 
 
 def _name_list(value: str | None) -> list[str] | None:
@@ -319,10 +319,11 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table")
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     records = read_loops(loops, **loop_options)
-    result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
-                        velocity=velocity, burn_in=burn_in, n_starts=n_starts,
-                        samples_per_cycle=samples_per_cycle,
-                        progress=_progress(ctx.obj.get("quiet", False) or as_json))
+    with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
+        result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
+                            velocity=velocity, burn_in=burn_in, n_starts=n_starts,
+                            samples_per_cycle=samples_per_cycle,
+                            progress=bar)
     table = result.table(method=method)
     if output is not None:
         table.write(output)
@@ -446,14 +447,13 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
     the fitted table on the seed's arm (rotary Bouc-Wen tables covering 0-1 A).
     The file needs no network access to view.
     """
-    from ._progress import Progress
     from .loops import read_loops
     from .models import get_model
     from .report import STAGES, build_report
 
     _check_output(output, (".html", ".htm"), "the report")
     get_model(model)  # an unknown model name fails before any work
-    with Progress("report", total=len(STAGES) + 2, quiet=ctx.obj.get("quiet", False)) as bar:
+    with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(loops, **loop_options)
         bar.advance(message="loops read")
