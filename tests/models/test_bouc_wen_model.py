@@ -114,8 +114,8 @@ def test_batch_equals_one_model_at_a_time():
 def test_batch_rejects_bad_shapes_and_values():
     with pytest.raises(ModelError, match=r"shape \(K, 5\)"):
         bouc_wen_torque_batch(X, X, np.ones((2, 4)))
-    with pytest.raises(ModelError, match="'beta'"):
-        bouc_wen_torque_batch(X, X, [[1.0, 1.0, 1.0, -1.0, 1.0]])
+    with pytest.raises(ModelError, match=r"beta \+ gamma = -1.0 must be >= 0"):
+        bouc_wen_torque_batch(X, X, [[1.0, 1.0, 1.0, -2.0, 1.0]])
     with pytest.raises(ModelError, match="displacement"):
         bouc_wen_torque_batch(np.ones((3, 10)), np.ones((3, 10)), np.ones((2, 5)))
 

@@ -191,7 +191,8 @@ def test_parameters_declared_once_with_units_and_bounds():
 
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"alpha": 1.0, "bta": 2.0}, "unknown parameter 'bta'"),
-    ({"beta": -1.0}, "parameter 'beta' = -1.0 is outside its bounds"),
+    ({"beta": -2e3}, r"beta \+ gamma = -1000.0 must be >= 0"),
+    ({"gamma": -1.0}, "parameter 'gamma' = -1.0 is outside its bounds"),
     ({"gamma": float("nan")}, "parameter 'gamma' must be finite"),
     ({"A": 0.0}, "parameter 'A' = 0.0 is outside"),
     ({"n": 0.5}, "parameter 'n'"),

@@ -3,7 +3,7 @@
 Bouc-Wen-type models (any model with ``beta`` and ``gamma``) are searched in
 ``log(beta + gamma)`` and ``gamma / (beta + gamma)``: the first sets the yield
 displacement sqrt(A/(beta+gamma)) and spans decades, the second the loop shape,
-bounded in [0, 1] (gamma >= 0 and beta >= 0).  Starting values come from a coarse
+bounded in [0, RATIO_MAX] (gamma >= 0, beta + gamma > 0; above 1 beta is negative).  Starting values come from a coarse
 grid over both, scaled by the measured amplitude X, so no hand-tuned start is
 needed: the yield displacement is tried from 3 X down to X/1000.
 """
@@ -18,6 +18,11 @@ import numpy as np
 from .problem import Layout, PreparedRecord
 
 Slot = tuple[str, int | None]
+
+#: largest gamma/(beta+gamma) searched (beta down to -0.999 gamma: the UTFSM damper goes there)
+RATIO_MAX = 1e3
+#: shape ratios gamma/(beta+gamma) of the start grid
+GRID_RATIOS = (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 5.0)
 
 
 class Coordinates:
@@ -42,8 +47,10 @@ class Coordinates:
                 self.bounds.append((math.log(1e-6), math.log(top * self.x_scale**2 * (1 - 1e-12))))
                 self.scales.append(1.0)
             elif self.pair and name == "gamma":
+                # gamma/(beta+gamma): 0..1 for beta >= 0, above 1 for -gamma < beta < 0
                 self.names.append(f"gamma_ratio{tag}")
-                self.bounds.append((0.0, 1.0))
+                lo_beta = float(layout.specs["beta"].lower)
+                self.bounds.append((0.0, 1.0 if lo_beta >= 0 else RATIO_MAX))
                 self.scales.append(0.1)
             else:
                 self.names.append(f"{name}{tag}")
@@ -75,7 +82,7 @@ class Coordinates:
                 u.append(math.log(max(bsum, 1e-300) * self.x_scale**2))
             elif self.pair and name == "gamma":
                 bsum = vals[("beta", g)] + vals[("gamma", g)]
-                u.append(min(max(vals[("gamma", g)] / bsum, 0.0), 1.0))
+                u.append(min(max(vals[("gamma", g)] / bsum, 0.0), RATIO_MAX))
             else:
                 u.append(float(vals[(name, g)]))
         return np.array(u)
@@ -100,10 +107,12 @@ def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
     the other parameters at their declared defaults.  When an override set leaves
     the Bouc-Wen pair (beta, gamma) open, it is crossed with a grid: yield
     displacement sqrt(1/(beta+gamma)) from 3 X to X/1000, shape ratio
-    gamma/(beta+gamma) in {0, 0.25, 0.5, 0.75, 1}.
+    gamma/(beta+gamma) in :data:`GRID_RATIOS`.
     """
     layout = coords.layout
     sets = [overrides] if overrides is None or isinstance(overrides, Mapping) else list(overrides)
+    ratio_hi = max((hi for n, (_, hi) in zip(coords.names, coords.bounds, strict=True)
+                    if n.startswith("gamma_ratio")), default=1.0)
     starts = []
     for ov in sets:
         ov = ov or {}
@@ -119,7 +128,7 @@ def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
             starts.append(u_base)
             continue
         for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
-            for ratio in (0.0, 0.25, 0.5, 0.75, 1.0):
+            for ratio in (r for r in GRID_RATIOS if r <= ratio_hi):
                 u = [log_bx2 if name == "beta" else ratio if name == "gamma" else value
                      for (name, _), value in zip(coords.slots, u_base, strict=True)]
                 starts.append(np.array(u))

@@ -18,6 +18,13 @@ GENERAL_N_TOL = 1e-12
 _INF = math.inf
 
 
+def _check_beta_gamma(model: str, p: dict[str, float]) -> None:
+    """beta + gamma >= 0, else z grows without bound on loading."""
+    if "beta" in p and "gamma" in p and p["beta"] + p["gamma"] < 0.0:
+        raise ModelError(f"{model}: beta + gamma = {p['beta'] + p['gamma']!r} must be >= 0 "
+                         "(z would grow without bound on loading)")
+
+
 class BoucWen(HysteresisModel):
     r"""Bouc-Wen hysteresis, the seed's Eq. 2-3 as printed.
 
@@ -63,8 +70,10 @@ class BoucWen(HysteresisModel):
     (:mod:`mrid.models._bouc_wen_general`, tolerance :data:`GENERAL_N_TOL`) is used.
     The velocity only enters Eq. 2.
 
-    **Admissible parameters** (the declared bounds): A > 0, gamma >= 0, beta >= 0,
-    n >= 1; beta = gamma = 0 is the linear limit z = z0 + A*x (no saturation).
+    **Admissible parameters**: A > 0, gamma >= 0, beta + gamma >= 0 (beta may be
+    negative: with -gamma <= beta <= gamma this is the classical bounded region of
+    Bouc-Wen, written in Wen's naming as -beta_W <= gamma_W <= beta_W), n >= 1;
+    beta = gamma = 0 is the linear limit z = z0 + A*x (no saturation).
     (With gamma < 0 and beta - gamma > 0, a reversal from saturation lands beyond
     the unloading branch's unstable fixed point and z diverges.)  The initial state
     must satisfy ``|z0| < (A/(beta - gamma))**(1/n)`` when beta > gamma.
@@ -92,8 +101,8 @@ class BoucWen(HysteresisModel):
                       "viscous coefficient (Eq. 2)"),
         ParameterSpec("A", "1", 1.0, 1e-9, 1e9, 1.0, False,
                       "slope of z at z = 0; the gauge (Eq. 3)"),
-        ParameterSpec("beta", "rad^-n", 1e4, 0.0, 1e15, 1e4, False,
-                      "coefficient of v*|z|^n (Eq. 3, seed convention)"),
+        ParameterSpec("beta", "rad^-n", 1e4, -1e15, 1e15, 1e4, False,
+                      "coefficient of v*|z|^n (Eq. 3, seed convention); beta + gamma >= 0"),
         ParameterSpec("gamma", "rad^-n", 1e3, 0.0, 1e15, 1e3, False,
                       "coefficient of |v|*z*|z|^(n-1) (Eq. 3, seed convention)"),
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False,
@@ -138,6 +147,10 @@ class BoucWen(HysteresisModel):
         """The hysteretic variable z [rad] at every sample of a displacement path [rad]."""
         x = _as_series("displacement", displacement)
         return self._path(x, x, 0.0, 0.0, float(z0), self._params, torque=False)
+
+    @classmethod
+    def _check_admissible(cls, p: dict[str, float]) -> None:
+        _check_beta_gamma(cls.__name__, p)
 
     @classmethod
     def _check_z0(cls, z0: float, p: dict[str, float]) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from ..exceptions import ModelError
 from ._spencer_kernels import spencer_path_into
 from .base import HysteresisModel, ParameterSpec
+from .bouc_wen import _check_beta_gamma
 
 #: relative tolerance of the Rosenbrock integrator (global error about 1e-9 of the peak
 #: force against Radau with Spencer's parameters; about 2x faster than 1e-10)
@@ -151,7 +152,7 @@ class Spencer(HysteresisModel):
         ParameterSpec("x0", "rad", 0.143, -1e3, 1e3, 0.1, False,
                       "initial displacement of spring k1"),
         ParameterSpec("A", "1", 301.0, 1e-9, 1e9, 100.0, False, "Bouc-Wen A"),
-        ParameterSpec("beta", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+        ParameterSpec("beta", "rad^-n", 3.63e6, -1e15, 1e15, 1e6, False,
                       "Bouc-Wen beta (coefficient of v|z|^n)"),
         ParameterSpec("gamma", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, False,
                       "Bouc-Wen gamma (coefficient of |v| z|z|^(n-1))"),
@@ -164,6 +165,7 @@ class Spencer(HysteresisModel):
     def _check_admissible(cls, p: dict[str, float]) -> None:
         if "c0" in p and "c1" in p and not p["c0"] + p["c1"] > 0.0:
             raise ModelError("Spencer: parameters 'c0' + 'c1' must be > 0")
+        _check_beta_gamma("Spencer", p)
 
     def torque(
         self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None,
