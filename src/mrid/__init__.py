@@ -40,6 +40,9 @@ _EXPORTS: dict[str, str] = {
     "Bingham": "mrid.models",
     "Dahl": "mrid.models",
     "HyperbolicTangent": "mrid.models",
+    "ParameterSpec": "mrid.models",
+    "bouc_wen_torque_batch": "mrid.models",
+    "velocity_from_displacement": "mrid.models",
     # tables and fits
     "ParameterTable": "mrid.tables",
     "read_table": "mrid.tables",
@@ -52,6 +55,7 @@ _EXPORTS: dict[str, str] = {
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",
     "sweep": "mrid.validation",
+    "compare_paper": "mrid.validation",
     # bundled data
     "load_seed_gearbox": "mrid.datasets",
     "load_utfsm": "mrid.datasets",
