@@ -100,3 +100,24 @@ def test_saving_is_atomic_and_closes(tmp_path, seed, suffix):
     assert target.stat().st_size > 1000
     assert [p.name for p in tmp_path.iterdir()] == [target.name]  # no temporary left
     assert len(plt.get_fignums()) == before
+
+
+def test_cli_fit_figures_and_predict_plot(tmp_path, seed):
+    from click.testing import CliRunner
+
+    from mrid.cli import main
+    from mrid.datasets import seed_gearbox_path
+
+    runner = CliRunner()
+    res = runner.invoke(main, ["-q", "fit", str(seed_gearbox_path()), "--figures", str(tmp_path / "figs"),
+                               "-o", str(tmp_path / "p.json")])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
+        "fit_loops.png", "fit_parameters.png", "fit_residuals.png", "fit_velocity_loops.png"]
+    res = runner.invoke(main, ["predict", str(tmp_path / "p.json"), str(seed_gearbox_path()),
+                               "--plot", str(tmp_path / "pred.png")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "pred.png").read_bytes()[:4] == b"\x89PNG"
+    res = runner.invoke(main, ["predict", str(tmp_path / "p.json"), str(seed_gearbox_path()),
+                               "--plot", str(tmp_path / "pred.txt")])
+    assert res.exit_code == 2 and "must end in" in res.output

@@ -148,6 +148,8 @@ def test_linear_bouc_wen_skips_closed_loop():
     assert "Closed-loop validation skipped" in html
     assert "force [N]" in html or "RMSE [N]" in html
     assert report.section("damping").body.count("<tr>") == len(sub) + 1
+    # the rig's nominal frequencies are ~1.6 % off the cycles': listed in the report, once per record
+    assert "5 warning(s) about the loops" in report.section("summary").body
 
 
 @pytest.mark.parametrize("args, message", [

@@ -300,12 +300,15 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
+@click.option("--figures", "figures_dir", type=click.Path(file_okay=False),
+              help="Write every fit figure into this folder (created if needed): loops, "
+                   "torque/force-velocity loops, per-current parameters with the current law, residuals.")
 @click.pass_context
 @handle_errors
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                 shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
                 samples_per_cycle: int | None, method: str, output: str | None, as_json: bool,
-                plot: str | None) -> None:
+                plot: str | None, figures_dir: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -331,12 +334,33 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
         from .plotting import plot_fit
 
         plot_fit(result, plot)
+    if figures_dir is not None:
+        for path in _fit_figures(result, table, figures_dir):
+            log.info("wrote %s", path)
     if as_json:
         click.echo(json.dumps(result.summary(), indent=2, allow_nan=False))
     else:
         click.echo(result.fit_report())
         click.echo("")
         click.echo(table.report())
+
+
+def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
+    """Write the four fit figures into ``directory``; returns their paths."""
+    from pathlib import Path
+
+    from . import plotting
+
+    folder = Path(directory)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, draw in (("fit_loops.png", lambda p: plotting.plot_fit(result, p)),
+                       ("fit_velocity_loops.png", lambda p: plotting.plot_velocity_loops(result, p)),
+                       ("fit_parameters.png", lambda p: plotting.plot_parameters(table, p)),
+                       ("fit_residuals.png", lambda p: plotting.plot_residuals(result, p))):
+        draw(folder / name)
+        out.append(folder / name)
+    return out
 
 
 @main.command("predict", context_settings=CONTEXT_SETTINGS)
@@ -352,10 +376,11 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
 @click.option("-o", "--output", metavar="OUT.csv",
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
+@click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
 @handle_errors
 def predict_command(params: str, loops: str, loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
-                    output: str | None, as_json: bool) -> None:
+                    output: str | None, as_json: bool, plot: str | None = None) -> None:
     """Run a parameter table's model on each record's displacement and score the match.
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
@@ -367,6 +392,7 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     from .tables import read_table
 
     _check_output(output, (".csv",), "the prediction output")
+    _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     policy = _policy(clamp, extrapolate)
     table = read_table(params)
     records = read_loops(loops, **loop_options)
@@ -377,6 +403,10 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
     if output is not None:
         result.write_csv(output, kind=table.kind)
+    if plot is not None:
+        from .plotting import plot_fit
+
+        plot_fit(result, plot, kind=table.kind)
     if as_json:
         click.echo(json.dumps(result.summary(), indent=2))
     else:

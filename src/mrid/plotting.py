@@ -360,16 +360,15 @@ def plot_residuals(result: Any, path: str | os.PathLike[str] | None = None, *,
             for k, r in enumerate(group):
                 t = r.time - r.time[0]
                 f = int(np.argmax(r.mask))
-                ax.plot(t, r.measured - r.predicted, lw=0.5, color=f"C{k % 10}",
-                        label=r.test if len(group) <= 6 else None)
+                ax.plot(t, r.measured - r.predicted, lw=0.5, color=f"C{k % 10}", label=r.test)
                 if f > 0 and k == 0:
                     ax.axvspan(t[0], t[f], color="0.9", lw=0, zorder=0)
             ax.axhline(0.0, color="0.3", lw=0.6)
             rmse = math.sqrt(float(np.mean([r.rmse ** 2 for r in group])))
             ax.set_title(f"{cur:g} A (RMSE {rmse:.3g} {load_unit}; shaded: burn-in)", loc="left")
             ax.set_ylabel(f"residual [{load_unit}]")
-            if len(group) <= 6:
-                ax.legend(loc="upper right", ncol=min(len(group), 3))
+            if 1 < len(group) <= 8:
+                ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)
         for ax in axes[-1]:
             ax.set_xlabel("time from record start [s]")
         fig.suptitle(f"{load_name} residual: measured - model", fontsize=10)

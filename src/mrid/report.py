@@ -20,7 +20,8 @@ import html
 import io
 import logging
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,14 @@ def _num(v: Any, fmt: str = ".6g") -> str:
         return v
     x = float(v)
     return format(x, fmt) if math.isfinite(x) else "-"
+
+
+def _sig(x: float, digits: int = 4) -> str:
+    """``x`` with at least ``digits`` significant digits and no exponent between 1e-3 and 1e7."""
+    if not math.isfinite(x) or x == 0 or not 1e-3 <= abs(x) < 1e7:
+        return f"{x:.{digits}g}"
+    before = int(math.floor(math.log10(abs(x)))) + 1
+    return f"{x:.{max(digits - before, 0)}f}"
 
 
 def _is_number(v: Any) -> bool:
@@ -209,7 +218,32 @@ def _units(kind: str) -> dict[str, str]:
     return {"x": "m", "v": "m/s", "load": "force", "F": "N"}
 
 
-def _summary_section(records: Any, damping: Any, damping_error: str | None) -> str:
+class _ListHandler(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+@contextmanager
+def _captured_warnings(name: str) -> Iterator[list[str]]:
+    """Collect the WARNING records of logger ``name`` (for the report) instead of printing each."""
+    logger = logging.getLogger(name)
+    handler = _ListHandler()
+    propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield handler.messages
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
+def _summary_section(records: Any, damping: Any, damping_error: str | None,
+                     warnings: Sequence[str] = ()) -> str:
     u = _units(records.kind)
     segs = {id(s.record): s for s in (damping.segmentations if damping is not None else [])}
     rows = []
@@ -232,6 +266,10 @@ def _summary_section(records: Any, damping: Any, damping_error: str | None) -> s
                            "frequency [Hz]", f"amplitude [{u['x']}]", "steady cycles used", "velocity"], rows))
     if damping_error:
         out.append(f'<div class="warn">Cycle segmentation failed: {_e(damping_error)}</div>')
+    if warnings:
+        items = "".join(f"<li>{_e(w)}</li>" for w in warnings)
+        out.append(f'<div class="warn"><b>{len(warnings)} warning(s) about the loops</b>'
+                   f"<details><summary>show</summary><ul>{items}</ul></details></div>")
     if excluded:
         items = "".join(f"<li><b>{_e(t)}</b>: {_e(e)}</li>" for t, e in excluded)
         out.append(f"<details><summary>{len(excluded)} excluded cycles or stretches (transients, "
@@ -249,15 +287,27 @@ def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
         peaks.setdefault(float(r.current), []).append(float(np.max(np.abs(r.load))))
     lo_i, hi_i = min(peaks), max(peaks)
     lo_f, hi_f = np.mean(peaks[lo_i]), np.mean(peaks[hi_i])
-    lines.append(f"Peak {u['load']} rises from <b>{lo_f:.4g} {u['F']}</b> at {lo_i:g} A to "
-                 f"<b>{hi_f:.4g} {u['F']}</b> at {hi_i:g} A (&times;{hi_f / lo_f:.3g}).")
+    conditions = len({(f"{r.frequency or 0.0:.2g}", f"{r.amplitude or 0.0:.2g}") for r in records})
+    over = f" (mean over {conditions} test conditions)" if conditions > 1 else ""
+    lines.append(f"Peak {u['load']}{over} rises from <b>{_sig(lo_f)} {u['F']}</b> at {lo_i:g} A to "
+                 f"<b>{_sig(hi_f)} {u['F']}</b> at {hi_i:g} A (&times;{hi_f / lo_f:.3g}).")
     if damping is not None:
-        ceq = {}
+        groups: dict[tuple[float, float], dict[float, float]] = {}
         for row in damping.rows:
-            ceq.setdefault(row.current, []).append(row.ceq)
-        c_lo, c_hi = np.mean(ceq[min(ceq)]), np.mean(ceq[max(ceq)])
-        lines.append(f"Equivalent damping C_eq goes from <b>{c_lo:.4g}</b> to <b>{c_hi:.4g} "
-                     f"{_e(damping.units['ceq'])}</b> (&times;{c_hi / c_lo:.3g}) over the same currents.")
+            key = (float(f"{row.frequency:.2g}"), float(f"{row.amplitude:.2g}"))  # nominal test condition
+            groups.setdefault(key, {})[row.current] = row.ceq
+        ratios = [g[max(g)] / g[min(g)] for g in groups.values() if len(g) > 1 and g[min(g)] > 0]
+        unit = _e(damping.units["ceq"])
+        if len(groups) == 1:
+            (g,) = groups.values()
+            lines.append(f"Equivalent damping C_eq goes from <b>{_sig(g[min(g)])}</b> to <b>{_sig(g[max(g)])} "
+                         f"{unit}</b> (&times;{g[max(g)] / g[min(g)]:.3g}) over the same currents.")
+        elif ratios:
+            lo_c = min(min(g.values()) for g in groups.values())
+            hi_c = max(max(g.values()) for g in groups.values())
+            lines.append(f"Equivalent damping C_eq spans {_sig(lo_c)}-{_sig(hi_c)} {unit} over the "
+                         f"{len(groups)} amplitude/frequency conditions; from the lowest to the highest current "
+                         f"it rises by &times;{min(ratios):.3g} to &times;{max(ratios):.3g}.")
     quality = "matches the loops to" if fit.nrmse < 0.05 else "leaves an error of"
     lines.append(f"The {_e(fit.model)} model fitted to all {len(records)} records at once {quality} "
                  f"<b>{fit.nrmse:.2%}</b> NRMSE (RMSE / peak-to-peak, rms over records) with "
@@ -458,12 +508,15 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
 
     say("segmenting cycles")
     damping, damping_error = None, None
-    try:
-        damping = damping_table(records)
-    except MridError as exc:  # a record without usable cycles: report it, still fit
-        damping_error = str(exc)
-        log.warning("damping table: %s", exc)
-    summary = _summary_section(records, damping, damping_error)
+    with _captured_warnings("mrid") as energy_warnings:
+        try:
+            damping = damping_table(records)
+        except MridError as exc:  # a record without usable cycles: report it, still fit
+            damping_error = str(exc)
+            log.warning("damping table: %s", exc)
+    if energy_warnings:
+        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
+    summary = _summary_section(records, damping, damping_error, energy_warnings)
     step(STAGES[0])
     damping_html = _damping_section(damping, damping_error)
     step(STAGES[1])
