@@ -12,7 +12,7 @@ import numpy as np
 
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
-from .problem import Layout, VarProProblem, prepare_records
+from .problem import Layout, VarProProblem, _dominant_frequency, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts
 
@@ -34,14 +34,23 @@ def _checksum(records: Sequence[LoopRecord]) -> str:
     return "sha256:" + h.hexdigest()
 
 
-#: samples per record kept for the start grid
+#: samples per record kept for the start grid and the multi-start searches
 SKETCH_SAMPLES = 600
+#: ... but never fewer than this many per excitation cycle
+SKETCH_PER_CYCLE = 50
 
 
 def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
-    """The same problem on a decimated path, to rank the start grid cheaply."""
-    step = max(1, max(r.time.size for r in prepared) // SKETCH_SAMPLES)
-    return VarProProblem(layout, [r.decimated(step) for r in prepared]) if step > 1 else problem
+    """The same problem on decimated paths: about SKETCH_SAMPLES samples per record, but
+    never fewer than SKETCH_PER_CYCLE per excitation cycle."""
+    steps = []
+    for r in prepared:
+        freq = r.frequency or _dominant_frequency(r.time, r.displacement)
+        per_cycle = 1.0 / (freq * float(np.mean(np.diff(r.time))))
+        steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // SKETCH_PER_CYCLE))))
+    if max(steps) == 1:
+        return problem
+    return VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)])
 
 
 def _spencer_starts(prepared, currents: np.ndarray, solver: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -188,9 +197,10 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         starts = _spencer_starts(prepared, currents, solver_opts)
     grid = candidate_starts(coords, prepared, starts)
     say(f"start grid: {len(grid)} points")
-    sketch = _sketch(problem, prepared, layout) if len(grid) > 1 else problem
+    # the start grid and the multi-start searches run on a decimated path (z depends only
+    # on the path, so it is a faithful sketch); one search then polishes on the full data
+    sketch = _sketch(problem, prepared, layout)
     costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
-    problem.n_evaluations += sketch.n_evaluations if sketch is not problem else 0
     order = np.argsort(costs)
     chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
     if not chosen:
@@ -199,22 +209,29 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     attempts = []
     for k, u0 in enumerate(chosen):
         say(f"local search {k + 1}/{len(chosen)}")
-        res, u = _local_fit(problem, coords, u0, solver_opts)
-        cost = problem.cost(coords.to_values(u))
+        res, u = _local_fit(sketch, coords, u0, solver_opts)
+        cost = sketch.cost(coords.to_values(u))
         attempts.append({"start": _slots_json(coords.to_values(u0), currents), "cost": cost,
+                         "samples": sketch.n_residuals,
                          "success": bool(res.success) if res is not None else True,
                          "message": str(res.message) if res is not None else "linear model"})
+        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
         if np.isfinite(cost) and (best is None or cost < best[0]):
-            confirmed = best is not None and abs(best[0] - cost) <= 1e-9 * cost
             best = (cost, u, res)
-        else:
-            confirmed = best is not None and abs(best[0] - cost) <= 1e-9 * best[0]
         if confirmed:
             break  # two starts agree on the optimum: further starts add nothing
     if best is None:
         msgs = "; ".join(a["message"] for a in attempts)
         raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
     cost, u, res = best
+    if sketch is not problem:
+        say("polishing on the full data")
+        res, u = _local_fit(problem, coords, u, solver_opts)
+        cost = problem.cost(coords.to_values(u))
+        attempts.append({"start": "best of the above", "cost": cost, "samples": problem.n_residuals,
+                         "success": bool(res.success) if res is not None else True,
+                         "message": str(res.message) if res is not None else "linear model"})
+        problem.n_evaluations += sketch.n_evaluations
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
                        f"(after {problem.n_evaluations} evaluations; raise solver max_nfev or check the data)")

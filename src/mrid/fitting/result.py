@@ -328,13 +328,15 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
     """Covariance of (theta, lambda) from the full Jacobian at the optimum: s^2 (J^T J)^-1.
 
     The nonlinear columns are forward differences with the linear coefficients held
-    fixed; the linear columns are exact (-weight * basis).  Samples are treated as
-    independent, so filtered or autocorrelated data give optimistic errors.
+    fixed; the linear columns are exact (-weight * basis).  The Jacobian is reduced one
+    record at a time (QR of each block, the small R factors stacked), so memory stays
+    at one record's block; the stack is then inverted by SVD with column scaling.
+    Samples are treated as independent, so filtered or autocorrelated data give
+    optimistic errors.
     """
-    lam_ref, designs = problem.solve(theta)
-    r0 = problem.residual_from(lam, designs)
-    n, p_theta, p_lam = r0.size, len(problem.theta_slots), len(problem.lambda_slots)
-    cols = []
+    _, designs = problem.solve(theta)
+    p_theta, p_lam = len(problem.theta_slots), len(problem.lambda_slots)
+    shifted_designs, steps = [], []
     for slot in problem.theta_slots:
         v = theta[slot]
         name, g = slot
@@ -349,25 +351,32 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
             shifted[slot] = v - h
             _, d_shift = problem.solve(shifted)
             h = -h
-        cols.append((problem.residual_from(lam, d_shift) - r0) / h)
-    jac = np.empty((n, p_theta + p_lam))
-    for k, c in enumerate(cols):
-        jac[:, k] = c
-    start = 0
+        shifted_designs.append(d_shift)
+        steps.append(h)
+
+    def record_residual(k: int, design) -> np.ndarray:
+        r = problem.records[k]
+        offset, basis = design
+        f = r.first
+        pred = offset[f:] + basis[f:] @ lam[problem._cols[k]] if lam.size else offset[f:]
+        return r.weight * (r.load[f:] - pred)
+
+    factors, ssr, n = [], 0.0, 0
     for k, r in enumerate(problem.records):
-        offset, basis = designs[k]
-        m = r.n_used
-        block = np.zeros((m, p_lam))
-        block[:, problem._cols[k]] = -r.weight * basis[r.first:]
-        jac[start:start + m, p_theta:] = block
-        start += m
+        r0 = record_residual(k, designs[k])
+        ssr += float(r0 @ r0)
+        n += r0.size
+        block = np.zeros((r0.size, p_theta + p_lam))
+        for j, (d_shift, h) in enumerate(zip(shifted_designs, steps, strict=True)):
+            block[:, j] = (record_residual(k, d_shift[k]) - r0) / h
+        block[:, p_theta + problem._cols[k]] = -r.weight * designs[k][1][r.first:]
+        factors.append(np.linalg.qr(block, mode="r"))
+    stack = np.vstack(factors)
     dof = max(n - (p_theta + p_lam), 1)
-    s2 = float(r0 @ r0) / dof
-    # SVD of the column-scaled Jacobian (not of J^T J, which squares its condition)
-    scale = np.sqrt(np.einsum("ij,ij->j", jac, jac))
+    s2 = ssr / dof
+    scale = np.sqrt(np.einsum("ij,ij->j", stack, stack))
     scale[scale == 0] = 1.0
-    _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
+    _, sv, vt = np.linalg.svd(stack / scale, full_matrices=False)
     keep = sv > 1e-10 * sv[0] if sv.size else sv.astype(bool)
     v = vt[keep].T / sv[keep]
-    del lam_ref
     return s2 * (v @ v.T) / np.outer(scale, scale)
