@@ -195,25 +195,20 @@ class Layout:
         return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs)
 
     # --- the nonlinear vector theta -------------------------------------------------------
-    def theta_slots(self) -> list[tuple[str, int | None]]:
-        """(name, group or None if shared) for every entry of theta, in order."""
+    def _slots(self, names: list[str]) -> list[tuple[str, int | None]]:
+        """(name, group or None if shared) for every value of the named parameters, in order."""
         slots: list[tuple[str, int | None]] = []
-        for n in self.nonlinear:
-            if n in self.shared:
-                slots.append((n, None))
-            else:
-                slots += [(n, g) for g in range(self.n_groups)]
+        for n in names:
+            slots += [(n, None)] if n in self.shared else [(n, g) for g in range(self.n_groups)]
         return slots
 
+    def theta_slots(self) -> list[tuple[str, int | None]]:
+        """Slots of the nonlinear vector theta (searched by trust-region least squares)."""
+        return self._slots(self.nonlinear)
+
     def lambda_slots(self) -> list[tuple[str, int | None]]:
-        """(name, group or None if shared) for every linear coefficient, in order."""
-        slots: list[tuple[str, int | None]] = []
-        for n in self.linear:
-            if n in self.shared:
-                slots.append((n, None))
-            else:
-                slots += [(n, g) for g in range(self.n_groups)]
-        return slots
+        """Slots of the linear coefficients (solved exactly inside the residual)."""
+        return self._slots(self.linear)
 
     def nonlinear_for_group(self, theta_values: Mapping[tuple[str, int | None], float], group: int) -> dict[str, float]:
         """Fixed and nonlinear parameter values that apply to one current group."""
