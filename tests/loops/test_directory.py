@@ -45,6 +45,27 @@ def test_bundled_utfsm_matches_folder():
             assert np.array_equal(a.load, b.load) and np.array_equal(a.time, b.time)
 
 
+def test_utfsm_style_folder_from_the_bundled_copy(tmp_path):
+    """Without the shared original: write bundled records back as the rig's text files
+    (mm, mm/s, N, names with 'x' for the decimal point) and read them with the options."""
+    from mrid.datasets import load_utfsm
+
+    rs = load_utfsm()
+    folder = tmp_path / "utfsm"
+    folder.mkdir()
+    picked = [rs.by_test(t) for t in ("25mm0x25Hz0x75A", "2mm5Hz1A", "10mm1Hz0A")]
+    for r in picked:
+        cols = np.column_stack([r.time, r.displacement * 1e3, r.velocity * 1e3, r.load])
+        np.savetxt(folder / f"{r.test}.txt", cols, fmt="%.17g")
+    back = read_loops(folder, **OPTIONS)
+    assert len(back) == 3 and back.kind == "linear"
+    for r in picked:
+        b = back.by_test(r.test)
+        assert b.current == r.current and b.frequency == r.frequency and b.amplitude == r.amplitude
+        np.testing.assert_allclose(b.displacement, r.displacement, rtol=1e-14, atol=1e-18)
+        np.testing.assert_array_equal(b.load, r.load)
+
+
 def _folder(tmp_path, files):
     d = tmp_path / "rig"
     d.mkdir()
