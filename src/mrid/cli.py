@@ -402,7 +402,7 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
     result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
     if output is not None:
-        result.write_csv(output, kind=table.kind)
+        result.write_csv(output)
     if plot is not None:
         from .plotting import plot_fit
 

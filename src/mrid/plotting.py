@@ -185,8 +185,7 @@ def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_col
     max_columns : int
         Panels per row.
     kind : {"rotary", "linear"}, optional
-        Device kind for the axis units; default the result's (a Prediction does
-        not know it: pass it).
+        Device kind for the axis units; default the result's.
 
     Returns
     -------

@@ -19,13 +19,15 @@ class Prediction:
 
     records: list[RecordFit]
     out_of_range: str
+    kind: str = "rotary"
 
     def summary(self) -> list[dict[str, Any]]:
         """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max."""
         return [r.summary() for r in self.records]
 
-    def write_csv(self, path, kind: str = "rotary") -> None:
+    def write_csv(self, path, kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
+        kind = kind or self.kind
         import pandas as pd
 
         from .._atomic import atomic_path
@@ -77,4 +79,4 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         model = table.model(r.current, method=method, out_of_range=out_of_range)
         predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
         out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
-    return Prediction(out, out_of_range or table.out_of_range)
+    return Prediction(out, out_of_range or table.out_of_range, table.kind)
