@@ -43,3 +43,19 @@ def test_cli_doc_covers_every_command():
     for name in main.commands:
         assert f"## `mrid {name}" in text, f"docs/cli.md has no section for mrid {name}"
         assert f"$ mrid {name}" in text or f"$ mrid -q {name}" in text, f"docs/cli.md: no example of mrid {name}"
+
+
+def test_readme_python_blocks_run(tmp_path, monkeypatch, capsys):
+    """The README's API example runs as written, in one namespace, from an empty folder."""
+    readme = DOCS.parent / "README.md"
+    blocks = BLOCK.findall(readme.read_text(encoding="utf-8"))
+    assert len(blocks) >= 2
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "readme"}
+    for k, code in enumerate(blocks):
+        exec(compile(code, f"README.md block {k + 1}", "exec"), namespace)
+    assert (tmp_path / "params.json").exists()
+    assert namespace["torque"].shape == (2001,)
+    df = namespace["df"]
+    assert len(df) == 6 and {"kp", "current_large", "overshoot_deg", "settling_s", "energy_j"} <= set(df.columns)
+    assert "[[Fit Statistics]]" in capsys.readouterr().out
