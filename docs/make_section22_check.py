@@ -49,7 +49,8 @@ def main() -> str:
         table = seed_table(reading)
         A, beta, gamma = seed.table1_constants(reading)
         lines += [f"## Reading `{reading}`: A = {A:g}, beta = {beta:g}, gamma = {gamma:g}", "",
-                  "| amplitude [deg] | f [Hz] | max torque 0 A / 1 A [N*m] | ratio | C_eq 0 A / 1 A [N*m*s/rad] | ratio |",
+                  "| amplitude [deg] | f [Hz] | max torque 0 A / 1 A [N*m] | ratio "
+                  "| C_eq 0 A / 1 A [N*m*s/rad] | ratio |",
                   "|---:|---:|---:|---:|---:|---:|"]
         for amp in AMPLITUDES_DEG:
             for f in FREQUENCIES_HZ:
