@@ -160,7 +160,7 @@ class FitResult:
                 c = self.correlation[i, j]
                 if math.isfinite(c) and abs(c) > CORRELATION_WARNING:
                     out.append(f"{self.labels[i]} and {self.labels[j]} are correlated ({c:+.4f}): "
-                               "not separately identifiable from these data")
+                               "the data fix a combination of them better than either (see their standard errors)")
         for name in self.at_bounds:
             out.append(f"search coordinate {name} is at a bound")
         for n, v in self.values.items():
