@@ -154,6 +154,7 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, name, content, matc
         assert len(lines) == 1, res.stderr
         assert lines[0].startswith("mrid: error: ") and match in lines[0]
         assert str(path) in lines[0] and "Traceback" not in res.output
+        assert "np.float64" not in lines[0]  # values as numbers, not numpy reprs
         assert res.stdout == ""
     assert not out_new.exists() and not (tmp_path / "f.png").exists()
     assert out_old.read_text() == "precious"

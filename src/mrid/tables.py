@@ -115,7 +115,7 @@ class ParameterTable:
                 raise TableError(f"parameter table: column {name!r} has {v.size} values for {cur.size} currents")
             if not np.all(np.isfinite(v)):
                 row = int(np.flatnonzero(~np.isfinite(v))[0])
-                raise TableError(f"parameter table: {name} is not finite ({v[row]!r}) at current {cur[row]:g} A")
+                raise TableError(f"parameter table: {name} is not finite ({float(v[row])}) at current {cur[row]:g} A")
             self.values[name] = v
         self.stderr = {n: np.full(cur.shape, np.nan) for n in names}
         for n, v in (stderr or {}).items():

@@ -96,7 +96,7 @@ def numeric_column(values: pd.Series, where: str, column: str, line_offset: int)
     finite = np.isfinite(arr)
     if not finite.all():
         i = int(np.flatnonzero(~finite)[0])
-        what = "missing or NaN value" if np.isnan(arr[i]) else f"infinite value ({arr[i]!r})"
+        what = "missing or NaN value" if np.isnan(arr[i]) else f"infinite value ({float(arr[i])})"
         raise LoopFormatError(f"{where}: column {column!r}, line {i + line_offset}: {what}")
     return arr
 
@@ -123,7 +123,7 @@ def check_time(t: np.ndarray, rows: np.ndarray | slice, where: str, line_offset:
         row = (rows.start or 0) + j if isinstance(rows, slice) else int(rows[j])
         what = "duplicated" if dt[j - 1] == 0 else "decreasing (non-monotonic)"
         raise LoopFormatError(f"{where}: column 'time', line {row + line_offset}: time is "
-                              f"{what} (t = {t[j]!r} s after {t[j - 1]!r} s)")
+                              f"{what} (t = {float(t[j])!r} s after {float(t[j - 1])!r} s)")
 
 
 def _constant(values: np.ndarray, where: str, column: str) -> float:

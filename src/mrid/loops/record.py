@@ -39,7 +39,7 @@ def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise LoopFormatError(f"{source}: {name} is not finite ({arr[i]!r}) at sample {i}")
+        raise LoopFormatError(f"{source}: {name} is not finite ({float(arr[i])}) at sample {i}")
     return arr
 
 
@@ -94,7 +94,7 @@ class LoopRecord:
         if (dt <= 0).any():
             i = int(np.flatnonzero(dt <= 0)[0]) + 1
             what = "duplicated" if dt[i - 1] == 0 else "decreasing"
-            raise LoopFormatError(f"{source}: time is {what} at sample {i} (t = {t[i]!r} s)")
+            raise LoopFormatError(f"{source}: time is {what} at sample {i} (t = {float(t[i])!r} s)")
         object.__setattr__(self, "time", t)
         object.__setattr__(self, "displacement", _as_1d("displacement", self.displacement, n, source))
         object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
