@@ -81,6 +81,15 @@ def test_json_has_rows_with_paper_names(tmp_path):
     assert set(d["rows"][0]) >= {"current", "alpha", "c", "A", "beta", "gamma"}
     assert d["units"]["c"] == "N*m*s/rad" and d["units"]["current"] == "A"
     assert d["mrid_version"] and d["format_version"] == 1
+    assert d["model_equations"].startswith("seed Eq. 2-3: T = c*v + alpha*z")
+
+
+@pytest.mark.parametrize("model", ["bouc-wen", "spencer", "bingham", "dahl", "tanh"])
+def test_every_model_states_its_equations(model):
+    from mrid.models import get_model
+
+    cls = get_model(model)
+    assert cls.equations and all(p.name in cls.equations for p in cls.parameters if p.name != "n")
 
 
 def test_csv_header_carries_units(tmp_path):

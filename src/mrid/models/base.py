@@ -127,7 +127,7 @@ def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
         raise ModelError(f"{name} has {arr.shape[0]} samples, displacement has {n}")
     if not np.isfinite(arr).all():
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ModelError(f"{name} is not finite ({arr[i]!r}) at sample {i}")
+        raise ModelError(f"{name} is not finite ({float(arr[i])}) at sample {i}")
     return arr
 
 
@@ -188,6 +188,8 @@ class HysteresisModel:
     linear: ClassVar[tuple[str, ...]] = ()
     #: names of the internal state variables, in ``state0`` order
     state_names: ClassVar[tuple[str, ...]] = ()
+    #: the model's equations in plain text, with their source (stamped into parameter tables)
+    equations: ClassVar[str] = ""
 
     def __init__(self, **params: float) -> None:
         self._params = self._validated(params)

@@ -47,6 +47,7 @@ class Bingham(HysteresisModel):
     """
 
     name: ClassVar[str] = "bingham"
+    equations: ClassVar[str] = "Bingham: F = f_c*sgn(v) + c0*v + f0 (sgn(v) -> tanh(v/v_smooth) when v_smooth > 0)"
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("f_c", "N*m", 1.0, 0.0, 1e9, 1.0, True, "friction (yield) torque"),
         ParameterSpec("c0", "N*m*s/rad", 0.1, 0.0, 1e9, 0.1, True, "viscous coefficient"),

@@ -94,6 +94,8 @@ class BoucWen(HysteresisModel):
     """
 
     name: ClassVar[str] = "bouc-wen"
+    equations: ClassVar[str] = ("seed Eq. 2-3: T = c*v + alpha*z, "
+                                "dz/dt = -gamma*|v|*z*|z|^(n-1) - beta*v*|z|^n + A*v")
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("alpha", "N*m/rad", 100.0, 0.0, 1e9, 100.0, True,
                       "scaling factor of the hysteretic variable z (Eq. 2)"),

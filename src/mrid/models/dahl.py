@@ -45,6 +45,7 @@ class Dahl(HysteresisModel):
     """
 
     name: ClassVar[str] = "dahl"
+    equations: ClassVar[str] = "Dahl: F = k*x + c*v + f_d*z + f0, dz/dt = sigma*(v - |v|*z)"
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("k", "N*m/rad", 0.0, -1e9, 1e9, 1.0, False, "stiffness"),
         ParameterSpec("c", "N*m*s/rad", 0.1, 0.0, 1e9, 0.1, True, "viscous coefficient"),

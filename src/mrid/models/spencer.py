@@ -140,6 +140,9 @@ class Spencer(HysteresisModel):
     """
 
     name: ClassVar[str] = "spencer"
+    equations: ClassVar[str] = ("Spencer et al. 1997: F = c1*dy/dt + k1*(x - x0), "
+                                "dz/dt = -gamma*|u|*z*|z|^(n-1) - beta*u*|z|^n + A*u with u = dx/dt - dy/dt, "
+                                "dy/dt = (alpha*z + c0*dx/dt + k0*(x - y)) / (c0 + c1)")
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("alpha", "N*m/rad", 14000.0, 0.0, 1e12, 1e4, True, "scaling factor of z"),
         ParameterSpec("c0", "N*m*s/rad", 2100.0, 0.0, 1e12, 1e3, True,

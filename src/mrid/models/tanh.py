@@ -46,6 +46,7 @@ class HyperbolicTangent(HysteresisModel):
     """
 
     name: ClassVar[str] = "tanh"
+    equations: ClassVar[str] = "Kwok et al.: F = c*v + k*x + alpha*z + f0, z = tanh(beta*v + delta*sgn(x))"
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("c", "N*m*s/rad", 0.1, 0.0, 1e9, 0.1, True, "viscous coefficient"),
         ParameterSpec("k", "N*m/rad", 0.0, -1e9, 1e9, 1.0, False, "stiffness"),
