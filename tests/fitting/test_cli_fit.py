@@ -119,3 +119,18 @@ def test_nan_parameter_in_a_table(params_json, loops_csv, tmp_path):
     res = CliRunner().invoke(main, ["table", str(bad), "--current", "0.5"])
     assert res.exit_code == 2 and "beta is NaN or missing in row 1" in res.output
     assert np.isfinite(json.loads(params_json.read_text())["rows"][1]["beta"])
+
+
+def test_record_without_a_full_cycle_after_burn_in_exit_2(tmp_path):
+    # 1.5 cycles: the 0.75-cycle burn-in leaves 0.75 cycle, which no longer passes for a loop
+    t = np.arange(0.0, 1.5, 1e-3)
+    path = tmp_path / "short.csv"
+    path.write_text("time,current,displacement,torque\n"
+                    + "".join(f"{ti},0,{0.1 * np.sin(2 * np.pi * ti)},{np.cos(2 * np.pi * ti)}\n" for ti in t))
+    out = tmp_path / "p.json"
+    res = CliRunner().invoke(main, ["fit", str(path), "-o", str(out)])
+    assert res.exit_code == 2, res.output
+    line = res.stderr.strip()
+    assert line.startswith("mrid: error: ") and "no full cycle left after the burn-in" in line
+    assert str(path) in line and "\n" not in line
+    assert not out.exists()

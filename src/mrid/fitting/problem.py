@@ -22,6 +22,7 @@ import numpy as np
 
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
+from ..loops.cycles import estimate_frequency
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
 #: parameters held fixed unless freed: the Bouc-Wen gauge (Ma et al. 2004) and its exponent
@@ -129,29 +130,23 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
             v = savgol_velocity(r.time, x, r.frequency)
         t, y = r.time, r.load
         if samples_per_cycle is not None:
-            freq = r.frequency or _dominant_frequency(t, x)
+            freq = r.frequency or estimate_frequency(t, x)
             step = int(1.0 / (freq * float(np.mean(np.diff(t))) * samples_per_cycle))
             if step > 1:
                 t, x, v, y = t[::step], x[::step], v[::step], y[::step]
         first = _burn_in_start(x, burn_in)
         n_used = x.size - first
-        if n_used < 10:
+        travel = float(np.abs(np.diff(x[first:])).sum()) if n_used > 1 else 0.0
+        # one full cycle is 2 peak-to-peak strokes; 5 % slack for samples that miss the peaks
+        if n_used < 10 or travel < 1.9 * ptp_x:
             raise SegmentationError(f"{r.source}: no full cycle left after the burn-in "
-                                    f"({burn_in:g} cycle) for the fit")
+                                    f"({burn_in:g} cycle) for the fit ({travel / (2 * ptp_x):.2g} cycle(s) "
+                                    "of travel left)")
         ptp = float(np.ptp(y[first:])) or 1.0
         group = int(np.searchsorted(currents, round(r.current, current_decimals)))
         out.append(PreparedRecord(r.test, r.current, group, t, x, v, y, first,
                                   1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, r.frequency))
     return out, currents
-
-
-def _dominant_frequency(t: np.ndarray, x: np.ndarray) -> float:
-    """Frequency [Hz] of the largest peak of the displacement spectrum."""
-    xd = x - x.mean()
-    spec = np.abs(np.fft.rfft(xd))
-    freqs = np.fft.rfftfreq(x.size, float(np.mean(np.diff(t))))
-    k = int(np.argmax(spec[1:])) + 1
-    return float(freqs[k])
 
 
 @dataclass
