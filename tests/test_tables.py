@@ -127,6 +127,26 @@ def test_bad_tables(tmp_path):
         read_table(_write_json(tmp_path).rename(tmp_path / "t.txt"))
 
 
+def test_malformed_table_files_name_the_file(tmp_path):
+    import h5py
+
+    (tmp_path / "list.json").write_text("[1, 2, 3]")
+    with pytest.raises(TableError, match=r"list.json: not an mrid parameter table \(a JSON list"):
+        read_table(tmp_path / "list.json")
+    d = seed_table().to_dict()
+    d["rows"][2]["beta"] = -1e9  # beta + gamma < 0: no admissible model at that row
+    (tmp_path / "inadmissible.json").write_text(json.dumps(d))
+    with pytest.raises(TableError, match=r"inadmissible.json: BoucWen: beta \+ gamma = .* must be >= 0"):
+        read_table(tmp_path / "inadmissible.json")
+    (tmp_path / "cut.json").write_text(json.dumps(seed_table().to_dict())[:300])
+    with pytest.raises(TableError, match=r"cut.json: not valid JSON \(.*: line 1 column \d+\)"):
+        read_table(tmp_path / "cut.json")
+    with h5py.File(tmp_path / "bad_header.h5", "w") as f:
+        f.attrs["header"] = "{not json"
+    with pytest.raises(TableError, match="bad_header.h5: not an mrid parameter table"):
+        read_table(tmp_path / "bad_header.h5")
+
+
 def test_table_from_another_model_is_refused(tmp_path):
     d = seed_table().to_dict()
     d["model"] = "bingham"

@@ -263,6 +263,8 @@ class ParameterTable:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "parameter table") -> ParameterTable:
         """Inverse of :meth:`to_dict`; checks format, version and model."""
+        if not isinstance(d, Mapping):
+            raise TableError(f"{source}: not an mrid parameter table (a JSON {type(d).__name__}, not an object)")
         if d.get("format") != FORMAT:
             raise TableError(f"{source}: not an mrid parameter table (format {d.get('format')!r})")
         version = d.get("format_version")
@@ -306,7 +308,7 @@ class ParameterTable:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
                        out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
-        except TableError as exc:
+        except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
     def to_pandas(self):
@@ -383,7 +385,7 @@ def read_table(path: str | Path) -> ParameterTable:
             try:
                 d = json.loads(path.read_text(encoding="utf-8"))
             except json.JSONDecodeError as exc:
-                raise TableError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+                raise TableError(f"{path}: not valid JSON ({exc.msg}: line {exc.lineno} column {exc.colno})") from None
             return ParameterTable.from_dict(d, source=str(path))
         if suffix == ".csv":
             return _read_csv(path)
@@ -438,6 +440,10 @@ def _read_hdf5(path: Path) -> ParameterTable:
             cols = {n: np.asarray(f[n][()], dtype=float) for n in f}
     except OSError as exc:
         raise TableError(f"{path}: unreadable HDF5 file ({exc})") from None
+    except TableError:
+        raise
+    except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
+        raise TableError(f"{path}: not an mrid parameter table (bad header or a non-numeric column)") from None
     n_rows = len(cols.get("current", []))
     header["rows"] = [{n: (None if math.isnan(v[k]) else float(v[k])) for n, v in cols.items()}
                       for k in range(n_rows)]
