@@ -12,7 +12,7 @@ import numpy as np
 
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
-from .problem import Layout, VarProProblem, _dominant_frequency, prepare_records
+from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts
 
@@ -45,8 +45,7 @@ def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     never fewer than SKETCH_PER_CYCLE per excitation cycle."""
     steps = []
     for r in prepared:
-        freq = r.frequency or _dominant_frequency(r.time, r.displacement)
-        per_cycle = 1.0 / (freq * float(np.mean(np.diff(r.time))))
+        per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
         steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // SKETCH_PER_CYCLE))))
     if max(steps) == 1:
         return problem

@@ -122,15 +122,15 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
             raise SegmentationError(f"{r.source}: zero displacement amplitude")
         if velocity == "measured" and r.velocity is None:
             raise InputError(f"{r.source}: velocity='measured' but the record has no velocity")
+        freq = r.frequency or estimate_frequency(r.time, x) or None  # sets filter windows and decimation
         if smooth == "always" or (smooth == "auto" and is_quantised(x)):
-            x = savgol_displacement(r.time, x, r.frequency)
+            x = savgol_displacement(r.time, x, freq)
         if r.velocity is not None and velocity != "savgol":
             v = np.asarray(r.velocity)
         else:
-            v = savgol_velocity(r.time, x, r.frequency)
+            v = savgol_velocity(r.time, x, freq)
         t, y = r.time, r.load
-        if samples_per_cycle is not None:
-            freq = r.frequency or estimate_frequency(t, x)
+        if samples_per_cycle is not None and freq:
             step = int(1.0 / (freq * float(np.mean(np.diff(t))) * samples_per_cycle))
             if step > 1:
                 t, x, v, y = t[::step], x[::step], v[::step], y[::step]
@@ -145,7 +145,7 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
         ptp = float(np.ptp(y[first:])) or 1.0
         group = int(np.searchsorted(currents, round(r.current, current_decimals)))
         out.append(PreparedRecord(r.test, r.current, group, t, x, v, y, first,
-                                  1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, r.frequency))
+                                  1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, freq))
     return out, currents
 
 
