@@ -256,7 +256,8 @@ def _record_panels(result: Any, path: Any, *, max_columns: int, x: str, kind: st
             ax.set_title(f"{cur:g} A")
             ax.set_xlabel(f"displacement [{disp_unit}]" if x == "displacement" else f"velocity [{vel_unit}]")
             ax.set_ylabel(f"{load_name} [{load_unit}]")
-            ax.legend(loc="upper left")
+            # a hysteresis loop encloses empty space: the legend goes there
+            ax.legend(loc="center" if x == "displacement" else "upper left")
         if x == "velocity":
             fig.suptitle(f"{load_name}-velocity loops", fontsize=10)
     return _finish(fig, path)
