@@ -14,9 +14,10 @@ reproduces the paper's own Section 2.2 figures (see ``docs/conventions.md``); a
 dataset synthesised from Table 1 is "a device with Table 1's parameters".
 
 Units (not stated in the seed; mrid's choice): displacement of the output shaft in
-rad, alpha in N*m (z is dimensionless with A = 1 ... see below), c in N*m*s/rad.
-Because of the Bouc-Wen redundancy (Ma et al. 2004) the dimension of z follows
-from A: z = A*phi for small motions, so with phi in rad z is in rad*A.
+rad, so that z has the unit of the displacement (A dimensionless, z = A*phi for
+small motions), alpha is in N*m/rad, c in N*m*s/rad and beta, gamma in rad^-2.
+The closed-loop ``seed`` preset reads the same numbers with the displacement in
+degrees instead (``docs/validation.md``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 
 #: Table 1 currents [A]
 TABLE1_CURRENT = np.array([0.0, 0.2, 0.4, 0.5, 0.7, 0.9, 1.0])
-#: Table 1 alpha(I), the scaling factor of z [N*m per unit z]
+#: Table 1 alpha(I), the scaling factor of z [N*m/rad]
 TABLE1_ALPHA = np.array([99.9961, 108.0971, 117.1873, 127.2899, 138.3746, 146.5392, 159.468])
 #: Table 1 c(I), the viscous coefficient [N*m*s/rad]
 TABLE1_C = np.array([0.1028, 0.1139, 0.1252, 0.1362, 0.1981, 0.2531, 0.322])
