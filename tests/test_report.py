@@ -167,6 +167,25 @@ def test_bad_input_exits_2(tmp_path, monkeypatch, args, message):
     assert not list(tmp_path.glob("*.html"))
 
 
+def test_failed_fit_one_error_line_and_existing_report_kept(tmp_path, caplog):
+    # half a cycle: segmentation warns, the fit refuses; stderr holds the error only
+    import numpy as np
+
+    t = np.arange(0.0, 0.5, 1e-3)
+    loops = tmp_path / "short.csv"
+    loops.write_text("time,current,displacement,torque\n"
+                     + "".join(f"{ti},0,{0.1 * np.sin(2 * np.pi * ti)},{np.cos(2 * np.pi * ti)}\n" for ti in t))
+    out = tmp_path / "r.html"
+    out.write_text("previous report")
+    result = CliRunner().invoke(main, ["report", str(loops), "-o", str(out)])
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mrid: error: ") and str(loops) in lines[0]
+    assert out.read_text() == "previous report"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.html", "short.csv"]
+    assert not [r for r in caplog.records if "listed in the report" in r.getMessage()]  # no report to point to
+
+
 # ---- progress display (mrid._progress) ------------------------------------------------------
 class _TTY:
     def __init__(self, tty: bool):

@@ -514,8 +514,6 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         except MridError as exc:  # a record without usable cycles: report it, still fit
             damping_error = str(exc)
             log.warning("damping table: %s", exc)
-    if energy_warnings:
-        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
     summary = _summary_section(records, damping, damping_error, energy_warnings)
     step(STAGES[0])
     damping_html = _damping_section(damping, damping_error)
@@ -576,6 +574,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Section("figures", "Figures", figures_html),
         Section("validation", "Closed-loop validation", validation_html),
     ]
+    if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
+        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
     return Report(title, sections, records, damping, fit, table, results, note)
 
 
