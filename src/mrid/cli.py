@@ -208,7 +208,12 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
         table = read_table(params)
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
-        results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+        try:
+            results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+        except InputError as exc:  # a table the arm cannot use: say which file
+            if params is None:
+                raise
+            raise type(exc)(f"{params}: {exc}") from None
     comparison = _compare(results) if compare_paper else None
     if plot_dir is not None:
         from .validation.plots import save_scenario_figures

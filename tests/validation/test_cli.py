@@ -81,3 +81,15 @@ def test_params_file_and_range_error(tmp_path):
     assert "outside the table's range" in res.output
     res = CliRunner().invoke(main, ["validate", str(small_path), "--scenario", "step", "--clamp"])
     assert res.exit_code == 0, res.output
+
+
+def test_linear_table_is_refused_naming_the_file(tmp_path):
+    tables = pytest.importorskip("mrid.tables")
+    t = tables.seed_table("swapped")
+    path = tmp_path / "damper.json"
+    tables.ParameterTable("bouc-wen", t.currents, t.values, kind="linear").write(path)
+    res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step"])
+    assert res.exit_code == 2, res.output
+    line = res.stderr.strip()
+    assert line.startswith(f"mrid: error: {path}: the seed's arm needs a rotary gearbox") and "\n" not in line
+    assert res.stdout == ""

@@ -151,6 +151,9 @@ def gearbox_grid(
     name = getattr(table_or_model, "model_name", None) or getattr(table_or_model, "name", None)
     if isinstance(name, str) and name.lower().replace("_", "-") not in ("bouc-wen", "boucwen"):
         raise InputError(f"the validator needs a Bouc-Wen gearbox model, got {name!r}")
+    if getattr(table_or_model, "kind", "rotary") != "rotary":
+        raise InputError("the seed's arm needs a rotary gearbox (torque [N*m] against angle [rad]); "
+                         f"got a {table_or_model.kind} (force) table")
     n_exp: Any = None
     if hasattr(table_or_model, "parameters_at"):
         if not clamp and hasattr(table_or_model, "current_range"):
@@ -159,7 +162,7 @@ def gearbox_grid(
             if lo < t_lo - tol or hi > t_hi + tol:
                 raise ExtrapolationError(
                     f"controller currents [{lo:g}, {hi:g}] A lie outside the table's range "
-                    f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True to clamp them"
+                    f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True (mrid validate --clamp) to clamp them"
                 )
         grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
         params = table_or_model.parameters_at(grid, clamp=clamp)
