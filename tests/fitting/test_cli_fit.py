@@ -134,3 +134,23 @@ def test_record_without_a_full_cycle_after_burn_in_exit_2(tmp_path):
     assert line.startswith("mrid: error: ") and "no full cycle left after the burn-in" in line
     assert str(path) in line and "\n" not in line
     assert not out.exists()
+
+
+def test_inadmissible_fitted_parameters_exit_1_no_table(loops_csv, tmp_path, monkeypatch):
+    # the linear parameters are solved without bounds; a fit landing on c < 0 is a failed computation
+    import mrid.fitting.result as result_module
+
+    build = result_module.FitResult.build.__func__
+
+    def negative_c(cls, **kwargs):
+        res = build(cls, **kwargs)
+        res.values["c"] = -res.values["c"]
+        return res
+
+    monkeypatch.setattr(result_module.FitResult, "build", classmethod(negative_c))
+    out = tmp_path / "p.json"
+    res = CliRunner().invoke(main, ["fit", str(loops_csv), "-o", str(out)])
+    assert res.exit_code == 1, res.output
+    line = res.stderr.strip()
+    assert line.startswith("mrid: error: model 'bouc-wen': the fit gives no admissible model (BoucWen: parameter 'c'")
+    assert "\n" not in line and not out.exists()

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import FitError, ModelError, TableError
 from .problem import Layout, PreparedRecord, VarProProblem
 
 Slot = tuple[str, int | None]
@@ -208,13 +209,23 @@ class FitResult:
         return float(np.sqrt(np.mean([r.nrmse**2 for r in self.records])))
 
     def table(self, method: str = "pchip", out_of_range: str = "refuse"):
-        """The fitted :class:`mrid.tables.ParameterTable` (one row per current)."""
+        """The fitted :class:`mrid.tables.ParameterTable` (one row per current).
+
+        Raises
+        ------
+        FitError
+            When the fitted values make no admissible model at some current (the linear
+            parameters are solved without bounds, e.g. a negative damping coefficient).
+        """
+        from ..current_laws import METHODS, OUT_OF_RANGE
         from ..tables import ParameterTable
 
+        if method not in METHODS or out_of_range not in OUT_OF_RANGE:
+            raise TableError(f"method must be one of {', '.join(METHODS)} and out_of_range one of "
+                             f"{', '.join(OUT_OF_RANGE)}, got {method!r} and {out_of_range!r}")
         quality = {"nrmse": [], "r2": [], "rmse": [], "n_records": []}
-        for g, cur in enumerate(self.currents):
+        for cur in self.currents:
             rs = [r for r in self.records if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
-            del g
             quality["nrmse"].append(float(np.sqrt(np.mean([r.nrmse**2 for r in rs]))))
             quality["r2"].append(float(np.mean([r.r2 for r in rs])))
             quality["rmse"].append(float(np.sqrt(np.mean([r.rmse**2 for r in rs]))))
@@ -223,8 +234,12 @@ class FitResult:
                 "source": self.source, "source_checksum": self.checksum, "solver": _json_safe(self.solver),
                 "fit": _json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
                 "fit_success": self.success}
-        return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
-                              kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+        try:
+            return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
+                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+        except (ModelError, TableError) as exc:
+            raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
+                           "the model may not suit these loops") from None
 
     def model_at(self, current: float, **kwargs: Any):
         """A ready model at ``current`` [A], through the fitted table's current law."""
