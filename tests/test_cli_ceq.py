@@ -105,6 +105,23 @@ def test_help_and_version():
     assert runner.invoke(main, ["--version"]).exit_code == 0
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["validate", "--scenario", "zigzag"], "Invalid value for '--scenario': 'zigzag' is not one of"),
+    (["predict", "p.json", "l.csv", "--clamp", "--extrapolate"], "give --clamp or --extrapolate, not both"),
+    (["table", "p.json"], "Missing option '--current' (see 'mrid table -h')"),
+    (["ceq"], "Missing argument 'LOOPS' (see 'mrid ceq -h')"),
+    (["fit", "l.csv", "--starts", "0"], "Invalid value for '--starts'"),
+    (["--bogus"], "No such option '--bogus'"),
+    (["bogus"], "No such command 'bogus'"),
+])
+def test_usage_errors_are_one_line_exit_2(args, message):
+    res = CliRunner().invoke(main, args, prog_name="mrid")
+    assert res.exit_code == 2
+    assert res.stdout == ""
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mrid: error: ") and message in lines[0], res.stderr
+
+
 HEAD = "time,current,displacement,torque\n"
 GOOD = "".join(f"{i / 100},0,{math.sin(i / 10)},{math.cos(i / 10)}\n" for i in range(200))
 

@@ -45,7 +45,41 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-@click.group(context_settings=CONTEXT_SETTINGS)
+class _OneLineUsageError(click.ClickException):
+    """A click usage error shown as mrid shows its own: one line ``mrid: error: ...``, exit 2."""
+
+    def __init__(self, error: click.UsageError) -> None:
+        super().__init__(error.format_message())
+        self.exit_code = error.exit_code
+        self.command_path = error.ctx.command_path if error.ctx is not None else "mrid"
+
+    def show(self, file: Any = None) -> None:
+        message = self.format_message().rstrip(".")
+        click.echo(f"mrid: error: {message} (see '{self.command_path} -h')", err=True)
+
+
+def _one_line(exc: click.UsageError) -> click.ClickException:
+    # a bare ``mrid`` (or a group without its command) shows the help, as click does
+    return exc if isinstance(exc, click.exceptions.NoArgsIsHelpError) else _OneLineUsageError(exc)
+
+
+class _Group(click.Group):
+    """The ``mrid`` group: usage errors (bad option values, missing arguments) in one line."""
+
+    def make_context(self, *args: Any, **kwargs: Any) -> click.Context:
+        try:
+            return super().make_context(*args, **kwargs)
+        except click.UsageError as exc:
+            raise _one_line(exc) from None
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except click.UsageError as exc:
+            raise _one_line(exc) from None
+
+
+@click.group(cls=_Group, context_settings=CONTEXT_SETTINGS)
 @click.version_option(__version__, "--version", prog_name="mrid")
 @click.option("-v", "--verbose", count=True, help="More detail on stderr (-v info, -vv debug).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
