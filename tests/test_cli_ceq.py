@@ -204,3 +204,29 @@ def test_directory_options_reach_the_importer(tmp_path):
     assert [r["ceq"] for r in rows] == pytest.approx([1.5e5, 2.0e5], rel=1e-4)
     res = CliRunner().invoke(main, ["ceq", str(d), "--columns", "time,position,force"])
     assert res.exit_code == 2 and "current is unknown" in res.stderr
+
+
+def test_unwritable_output_folder_names_the_target(tmp_path, monkeypatch):
+    import mrid._atomic
+
+    def refuse(**kwargs):
+        raise PermissionError(13, "Permission denied", str(tmp_path / ".t.csv.x.tmp"))
+
+    monkeypatch.setattr(mrid._atomic.tempfile, "mkstemp", refuse)
+    loops = _bad(tmp_path, "ok.csv", HEAD + GOOD)
+    res = CliRunner().invoke(main, ["ceq", str(loops), "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 2
+    assert res.stderr.strip() == f"mrid: error: {tmp_path / 't.csv'}: cannot write into {tmp_path} (Permission denied)"
+
+
+def test_os_error_while_writing_is_one_line_exit_1(tmp_path, monkeypatch):
+    import mrid.energy
+
+    def disk_full(self, path):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(mrid.energy.DampingTable, "write", disk_full)
+    loops = _bad(tmp_path, "ok.csv", HEAD + GOOD)
+    res = CliRunner().invoke(main, ["ceq", str(loops), "-o", str(tmp_path / "t.csv")])
+    assert res.exit_code == 1
+    assert res.stderr.strip() == f"mrid: error: {tmp_path / 't.csv'}: No space left on device"

@@ -11,16 +11,26 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from .exceptions import InputError
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto ``target`` on success.
 
     On any exception the temporary file is removed and ``target`` is left as it was.
+
+    Raises
+    ------
+    InputError
+        When the target's folder does not take a new file (permissions, read-only).
     """
     target = Path(target)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    except OSError as exc:  # name the file asked for, not the temporary one
+        raise InputError(f"{target}: cannot write into {folder} ({exc.strerror or exc})") from None
     os.close(fd)
     # mkstemp creates 0600; an output file gets the permissions open() would give it
     umask = os.umask(0)
