@@ -41,6 +41,8 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             _fail(f"{exc.filename}: no such file", 2)
         except PermissionError as exc:
             _fail(f"{exc.filename}: permission denied", 2)
+        except BrokenPipeError:  # stdout closed early (``mrid ... | head``): click exits quietly
+            raise
         except OSError as exc:  # e.g. a full disk while writing: the run failed, say so in one line
             _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc), 1)
 
