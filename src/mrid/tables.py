@@ -177,7 +177,8 @@ class ParameterTable:
         Returns
         -------
         dict of str to ndarray
-            One array per parameter, one value per requested current.
+            One array per parameter, one value per requested current, in SI (the
+            parameter's unit in :attr:`units`).
 
         Raises
         ------
@@ -458,7 +459,7 @@ def seed_table(reading: str = "text-order", gauge_A: float | None = None) -> Par
     reading : {"text-order", "swapped"}
         Which number of Table 1's unlabelled row is A, beta, gamma (see :mod:`mrid.seed`).
     gauge_A : float, optional
-        Re-express in the gauge with this A (torque unchanged); as printed when omitted.
+        Re-express in the gauge with this A (torque unchanged); as printed when omitted [1].
     """
     from . import seed
 

@@ -131,7 +131,7 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
         Savitzky-Golay derivative of the displacement.
     burn_in : float
         Cycles of travel at the start of each record left out of the residual while
-        the model's internal state forgets its initial value.
+        the model's internal state forgets its initial value [cycles].
     smooth : {"auto", "never", "always"}
         Savitzky-Golay smoothing of the displacement driving the model; ``auto``
         smooths quantised encoder signals only.

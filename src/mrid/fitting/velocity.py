@@ -62,7 +62,7 @@ def savgol_velocity(time: np.ndarray, displacement: np.ndarray, frequency: float
         wide enough to average out quantisation steps, narrow enough not to flatten
         the loop.
     window : int, optional
-        Window length in samples (made odd, at least ``polyorder + 2``).
+        Window length (made odd, at least ``polyorder + 2``) [samples].
     polyorder : int
         Order of the local polynomial.
 

@@ -309,13 +309,13 @@ def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
     hysteresis : float
         Half-width of the trigger band as a fraction of the robust amplitude; widened
         to 3 standard deviations of the sample noise when that is larger (at most
-        half the amplitude).
+        half the amplitude) [1].
     ramp_tolerance : float
         Cycles with an amplitude below ``(1 - ramp_tolerance)`` times the median
-        cycle amplitude are excluded as ramp-in/ramp-out.
+        cycle amplitude are excluded as ramp-in/ramp-out [1].
     period_tolerance : float
         Cycles whose duration differs from the median by more than this fraction
-        are excluded as irregular.
+        are excluded as irregular [1].
 
     Returns
     -------

@@ -41,9 +41,9 @@ class ParameterSpec:
         dimensionless.  For a linear device read N for N*m and m for rad
         (:func:`mrid.tables.concrete_unit`).
     default : float
-        Value used when the parameter is not given.
+        Value used when the parameter is not given [``unit``].
     lower, upper : float
-        Inclusive bounds; ``-inf``/``inf`` when unbounded.
+        Inclusive bounds; ``-inf``/``inf`` when unbounded [``unit``].
     scale : float
         Typical magnitude, for scaling the fit variables [same unit as the value].
     per_current : bool

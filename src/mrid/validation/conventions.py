@@ -49,7 +49,7 @@ class Conventions:
         Eq. 4 as printed, ``- T_VD*sign(phi')``, which pushes the arm along its motion
         whenever ``T_VD`` and ``phi'`` are both negative.
     settle_band : float
-        Half-width of the settling band as a fraction (0.01: +/-1 %, NOTES point 6).
+        Half-width of the settling band as a fraction (0.01: +/-1 %, NOTES point 6) [1].
     settle_reference : {"target", "move"}
         The band is a fraction of ``|target|`` (the seed's wording; the move size is used
         for a target of 0) or of the move size ``|target - start|``.

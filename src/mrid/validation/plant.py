@@ -30,7 +30,7 @@ class Arm:
     inertia : float
         Moment of inertia of the arm and load about the output shaft [kg*m^2].  Seed: 0.922.
     gear_ratio : float
-        Motor-to-arm torque ratio; the motor turns ``gear_ratio`` times faster.  Seed: 5.
+        Motor-to-arm torque ratio; the motor turns ``gear_ratio`` times faster.  Seed: 5 [1].
     friction : float
         Coulomb friction T_f of the system [N*m].  Seed: 0.05.
     initial_position : float or None

@@ -151,7 +151,8 @@ class ArmResponse:
     disturbance_torque : numpy.ndarray
         External torque on the arm [N*m].
     hysteretic : numpy.ndarray
-        Bouc-Wen variable z.
+        Bouc-Wen variable z, in the gearbox's displacement unit (``gearbox_units``)
+        [rad] or [deg].
     metrics : ArmMetrics
     case : Case
         The resolved arm, controller, conventions, trajectory and numerics.
