@@ -376,7 +376,7 @@ def _fit_section(fit: Any) -> str:
             for r in fit.records]
     out.append("<h3>Per-record quality</h3>")
     out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{load_unit}]", "NRMSE [%]",
-                           "RMSE/max|F| [%]", "R^2 [1]"], rows))
+                           f"RMSE/max|{'T' if fit.kind == 'rotary' else 'F'}| [%]", "R^2 [1]"], rows))
     out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.fit_report())}</pre></details>")
     return "\n".join(out)
 
