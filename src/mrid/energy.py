@@ -276,7 +276,7 @@ class DampingTable:
         """Aligned text table with units in the header."""
         u = self.units
         heads = ["test", "current[A]", "f[Hz]", f"A[{u['amplitude']}]", "cycles",
-                 "EDC[J]", "EDC std[J]", f"C_eq[{u['ceq']}]", "C_eq std"]
+                 "EDC[J]", "EDC std[J]", f"C_eq[{u['ceq']}]", f"C_eq std[{u['ceq']}]"]
         body = [[r.test, f"{r.current:.4g}", f"{r.frequency:.5g}", f"{r.amplitude:.5g}",
                  f"{r.cycles_used}", f"{r.edc:.5g}", f"{r.edc_std:.3g}", f"{r.ceq:.5g}",
                  f"{r.ceq_std:.3g}"] for r in self.rows]

@@ -42,7 +42,8 @@ class Prediction:
 
     def report(self) -> str:
         """Aligned text, one line per record."""
-        lines = [f"{'test':<24s} {'current[A]':>10s} {'RMSE':>11s} {'NRMSE':>9s} {'RMSE/max':>9s} {'R^2':>9s}"]
+        rmse = f"RMSE[{'N*m' if self.kind == 'rotary' else 'N'}]"
+        lines = [f"{'test':<24s} {'current[A]':>10s} {rmse:>11s} {'NRMSE':>9s} {'RMSE/max':>9s} {'R^2':>9s}"]
         for r in self.records:
             lines.append(f"{r.test:<24s} {r.current:10.4g} {r.rmse:11.5g} {r.nrmse:9.4%} "
                          f"{r.rmse_over_max:9.4%} {r.r2:9.6f}")
