@@ -98,6 +98,18 @@ def test_csv_header_carries_units(tmp_path):
     assert header.startswith("current[A],alpha[") and "c[N*m*s/rad]" in header
 
 
+def test_hdf5_columns_carry_units(tmp_path):
+    import h5py
+
+    t = seed_table()
+    t = ParameterTable("bouc-wen", t.currents, t.values, stderr={"c": t.values["c"] * 1e-3},
+                       quality={"rmse": t.currents * 0 + 0.01})
+    with h5py.File(t.write(tmp_path / "p.h5")) as f:
+        units = {n: f[n].attrs["units"] for n in f}
+    assert units["current"] == "A" and units["c"] == units["c_stderr"] == "N*m*s/rad"
+    assert units["rmse"] == "N*m" and units["beta"] == "rad^-n"
+
+
 def _write_json(tmp_path, **changes):
     d = seed_table().to_dict()
     d.update(changes)

@@ -233,18 +233,19 @@ class ParameterTable:
             "format_version": FORMAT_VERSION,
             "mrid_version": __version__,
             "model": self.model_name,
-            "model_equations": getattr(self.model_class, "equations", ""),
+            "model_equations": self.model_class.equations,
             "kind": self.kind,
-            "units": {"current": "A", **self.units, **self._quality_units()},
+            "units": self._column_units(),
             "shared": self.shared,
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
         }
 
-    def _quality_units(self) -> dict[str, str]:
+    def _column_units(self) -> dict[str, str]:
+        """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
         load = "N*m" if self.kind == "rotary" else "N"
-        return {"nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
+        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
         cols = [("current", self.currents)]
@@ -336,12 +337,11 @@ class ParameterTable:
         buf = io.StringIO()
         for key, value in self._header().items():
             buf.write(f"# {key}: {json.dumps(value)}\n")
-        units = {"current": "A", **self.units, **self._quality_units()}
+        units = self._column_units()
         cols = self._columns()
         head = []
         for n, _ in cols:
-            base = n[: -len("_stderr")] if n.endswith("_stderr") else n
-            head.append(f"{n}[{units.get(base, '1')}]")
+            head.append(f"{n}[{units.get(n.removesuffix('_stderr'), '1')}]")
         buf.write(",".join(head) + "\n")
         for k in range(self.currents.size):
             buf.write(",".join(repr(float(v[k])) if math.isfinite(v[k]) else "nan" for _, v in cols) + "\n")
@@ -353,13 +353,15 @@ class ParameterTable:
         with atomic_path(path) as tmp:
             with h5py.File(tmp, "w") as f:
                 f.attrs["header"] = json.dumps(self._header())
+                units = self._column_units()
                 for n, v in self._columns():
-                    f.create_dataset(n, data=v)
+                    ds = f.create_dataset(n, data=v)
+                    ds.attrs["units"] = units.get(n.removesuffix("_stderr"), "1")
 
     # ---- reporting ------------------------------------------------------------------------
     def report(self) -> str:
         """Aligned text: one row per current, units in the header."""
-        units = {"current": "A", **self.units, **self._quality_units()}
+        units = self._column_units()
         cols = [(n, v) for n, v in self._columns() if not n.endswith("_stderr")]
         head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
         cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
