@@ -8,7 +8,6 @@ an unknown keyword raises ``TypeError`` (never swallowed).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -235,7 +234,3 @@ def simulate(
             table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options
         )
     )
-
-
-def _finite_or_none(x: float) -> float | None:
-    return None if not math.isfinite(x) else float(x)
