@@ -7,9 +7,11 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 from __future__ import annotations
 
 import functools
+import json
 import logging
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import click
@@ -147,10 +149,6 @@ def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> Non
     """Fail early (exit 2) on an output path with a bad suffix or a missing folder."""
     if path is None:
         return
-    from pathlib import Path
-
-    from .exceptions import InputError
-
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise InputError(f"{path}: {what} must end in {', '.join(suffixes)}")
@@ -180,8 +178,6 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     N*m*s/rad (rotary) or N*s/m (linear); A is the measured displacement amplitude.
     The first (transient), incomplete and ramp cycles are left out; -v lists them.
     """
-    import json
-
     from .energy import damping_table
     from .loops import read_loops
 
@@ -234,8 +230,6 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
     the layout of the seed's Table 2.
     """
-    import json
-
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
 
@@ -357,8 +351,6 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
     and writes the current-interpolated parameter table with -o.
     """
-    import json
-
     from .fitting import fit_global
     from .loops import read_loops
 
@@ -390,8 +382,6 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
     """Write the four fit figures into ``directory``; returns their paths."""
-    from pathlib import Path
-
     from . import plotting
 
     folder = Path(directory)
@@ -428,8 +418,6 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
     """
-    import json
-
     from .fitting import predict
     from .loops import read_loops
     from .tables import read_table
@@ -440,8 +428,6 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     table = read_table(params)
     records = read_loops(loops, **loop_options)
     if records.kind != table.kind:
-        from .exceptions import InputError
-
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
     result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
     if output is not None:
@@ -468,8 +454,6 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
 def table_command(params: str, currents: tuple[float, ...], method: str | None, clamp: bool,
                   extrapolate: bool, as_json: bool) -> None:
     """Model parameters at any current(s) [A] from a parameter table."""
-    import json
-
     from .tables import read_table
 
     table = read_table(params)
