@@ -332,6 +332,7 @@ def _damping_section(damping: Any, damping_error: str | None) -> str:
 
 
 def _fit_section(fit: Any) -> str:
+    u = _units(fit.kind)
     out = []
     status = "converged" if fit.success else "did not converge"
     out.append(f"<p>Global fit of <b>{_e(fit.model)}</b> to all {len(fit.records)} records at once "
@@ -362,21 +363,19 @@ def _fit_section(fit: Any) -> str:
                           rows))
     inv = fit.invariants()
     if inv is not None:
-        load = "N*m" if fit.kind == "rotary" else "N"
-        stiff = "N*m/rad" if fit.kind == "rotary" else "N/m"
-        units = {"yield_torque": load, "preyield_stiffness": stiff, "shape_ratio": "1"}
+        stiff = f"{u['F']}/{u['x']}"
+        units = {"yield_torque": u["F"], "preyield_stiffness": stiff, "shape_ratio": "1"}
         rows = [[f"{i:g}"] + [f"{inv[k]['value'][g]:.6g} +/- {inv[k]['stderr'][g]:.2g}" for k in units]
                 for g, i in enumerate(fit.currents)]
         out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "
                    "(Ma et al., J. Appl. Mech. 2004, doi:10.1115/1.1668082); these combinations are not.</p>")
-        out.append(html_table(["current [A]", f"yield {'torque' if fit.kind == 'rotary' else 'force'} [{load}]",
+        out.append(html_table(["current [A]", f"yield {u['load']} [{u['F']}]",
                                f"pre-yield stiffness [{stiff}]", "shape ratio gamma/beta [1]"], rows))
-    load_unit = "N*m" if fit.kind == "rotary" else "N"
     rows = [[r.test, r.current, int(r.mask.sum()), r.rmse, r.nrmse * 100, r.rmse_over_max * 100, r.r2]
             for r in fit.records]
     out.append("<h3>Per-record quality</h3>")
-    out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{load_unit}]", "NRMSE [%]",
-                           f"RMSE/max|{'T' if fit.kind == 'rotary' else 'F'}| [%]", "R^2 [1]"], rows))
+    out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{u['F']}]", "NRMSE [%]",
+                           f"RMSE/max|{u['load'][0].upper()}| [%]", "R^2 [1]"], rows))
     out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.fit_report())}</pre></details>")
     return "\n".join(out)
 
