@@ -137,7 +137,7 @@ def test_record_without_a_full_cycle_after_burn_in_exit_2(tmp_path):
 
 
 def test_inadmissible_fitted_parameters_exit_1_no_table(loops_csv, tmp_path, monkeypatch):
-    # the linear parameters are solved without bounds; a fit landing on c < 0 is a failed computation
+    # safety net: were a fit to land on c < 0, that is a failed computation, not a table
     import mrid.fitting.result as result_module
 
     build = result_module.FitResult.build.__func__

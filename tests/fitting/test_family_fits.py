@@ -61,3 +61,12 @@ def test_spencer_reaches_the_noise_floor_of_its_own_loops():
     floor = np.sqrt(np.mean([(np.sqrt(np.mean((r.load - y) ** 2)) / np.ptp(r.load)) ** 2
                              for r, y in zip(recs, clean, strict=True)]))
     assert res.nrmse <= 1.1 * floor
+
+
+def test_linear_parameters_stay_within_their_bounds():
+    """Dahl on the seed gearbox wants c < 0 unconstrained; the bounded solve holds c at 0."""
+    from mrid.datasets import load_seed_gearbox
+
+    res = fit_global(load_seed_gearbox(), "dahl")
+    assert np.all(res.values["c"] >= 0.0) and np.all(res.values["f_d"] >= 0.0)
+    assert res.table().model(0.3).params["c"] >= 0.0

@@ -228,6 +228,9 @@ class VarProProblem:
             cols = [self._lam_index[(n, None) if n in layout.shared else (n, r.group)] for n in layout.linear]
             self._cols.append(np.array(cols, dtype=int))
         self.n_residuals = int(sum(r.n_used for r in records))
+        specs = layout.specs
+        self._lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
+        self._lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
         self.n_evaluations = 0
 
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
@@ -271,8 +274,28 @@ class VarProProblem:
         # column scaling keeps the normal equations well conditioned
         scale = np.sqrt(np.diag(normal))
         scale[scale == 0] = 1.0
-        lam_s, *_ = np.linalg.lstsq(normal / np.outer(scale, scale), rhs / scale, rcond=1e-13)
-        return lam_s / scale, designs
+        m_s, r_s = normal / np.outer(scale, scale), rhs / scale
+        lam_s, *_ = np.linalg.lstsq(m_s, r_s, rcond=1e-13)
+        lam = lam_s / scale
+        if np.any(lam < self._lam_lower) or np.any(lam > self._lam_upper):
+            lam = self._bounded(m_s, r_s, scale)
+        return lam, designs
+
+    def _bounded(self, m_s: np.ndarray, r_s: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """Linear coefficients within the model's bounds (e.g. alpha, c >= 0).
+
+        The weighted least-squares problem is the quadratic x^T M x - 2 r^T x; with
+        M = L L^T it is ||L^T x - L^-1 r||^2, solved with bounds by
+        :func:`scipy.optimize.lsq_linear` (a few columns, so this is cheap).
+        """
+        from scipy.optimize import lsq_linear
+
+        w, vecs = np.linalg.eigh(m_s)
+        w = np.clip(w, 1e-13 * max(float(w.max()), 1e-300), None)
+        a = (vecs * np.sqrt(w)).T  # a^T a = M
+        b = (vecs.T @ r_s) / np.sqrt(w)
+        sol = lsq_linear(a, b, bounds=(self._lam_lower * scale, self._lam_upper * scale), method="bvls")
+        return sol.x / scale
 
     def residual_from(self, lam: np.ndarray, designs) -> np.ndarray:
         """Weighted residual vector (measured - model) over the masked samples."""

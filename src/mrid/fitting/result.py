@@ -214,8 +214,8 @@ class FitResult:
         Raises
         ------
         FitError
-            When the fitted values make no admissible model at some current (the linear
-            parameters are solved without bounds, e.g. a negative damping coefficient).
+            When the fitted values make no admissible model at some current (a safety
+            net: the linear parameters are solved within their bounds).
         """
         from ..current_laws import METHODS, OUT_OF_RANGE
         from ..tables import ParameterTable
