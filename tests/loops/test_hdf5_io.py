@@ -93,3 +93,16 @@ def test_unreadable_and_bad_groups(tmp_path):
         g.create_dataset("load", data=[0.0, 1.0])
     with pytest.raises(LoopFormatError, match="displacement is not finite"):
         read_loops(s)
+
+
+@pytest.mark.parametrize("attr", ["current", "frequency", "order"])
+def test_non_numeric_attribute_names_group_and_attribute(tmp_path, attr):
+    p = tmp_path / "attr.h5"
+    with h5py.File(p, "w") as fh:
+        g = fh.create_group("a")
+        g.attrs.update(current=0.0, kind="rotary")
+        g.attrs[attr] = "abc"
+        for name in ("time", "displacement", "load"):
+            g.create_dataset(name, data=[0.0, 1.0])
+    with pytest.raises(LoopFormatError, match=rf"attr.h5:/a: attribute '{attr}' is not a number \('abc'\)"):
+        read_loops(p)

@@ -124,6 +124,15 @@ def _attr_str(value: Any) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
+def _attr_number(obj: Any, name: str, where: str, default: float | None = None) -> float:
+    """A numeric attribute as float; a missing one gives ``default``, a non-number an error."""
+    value = obj.attrs.get(name, default)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise LoopFormatError(f"{where}: attribute {name!r} is not a number ({_attr_str(value)!r})") from None
+
+
 def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> RecordSet:
     """Read an HDF5 loop file written by :func:`write_hdf5` (or in its layout).
 
@@ -164,7 +173,7 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
         groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
         if not groups:
             raise LoopFormatError(f"{where}: holds no record groups")
-        groups.sort(key=lambda item: int(item[1].attrs.get("order", 0)))
+        groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
             gwhere = f"{where}:/{name}"
             rkind = _attr_str(g.attrs.get("kind", file_kind or ""))
@@ -209,10 +218,7 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
             meta.update(source=gwhere, file=where)
             if "current" not in g.attrs:
                 raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
-            opt = {}
-            for a in ("frequency", "amplitude"):
-                if a in g.attrs:
-                    opt[a] = float(g.attrs[a])
+            opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
             if "amplitude" in opt and "units" in g.attrs:
                 try:
                     unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
@@ -221,7 +227,7 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
                 opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
             records.append(LoopRecord(
                 time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
-                velocity=arrays.get("velocity"), current=float(g.attrs["current"]),
+                velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
                 kind=rkind,  # type: ignore[arg-type]
                 test=test, metadata=meta, **opt))
     return RecordSet(records, metadata={"source": where, "format": "hdf5",
