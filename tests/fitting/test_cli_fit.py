@@ -154,3 +154,25 @@ def test_inadmissible_fitted_parameters_exit_1_no_table(loops_csv, tmp_path, mon
     line = res.stderr.strip()
     assert line.startswith("mrid: error: model 'bouc-wen': the fit gives no admissible model (BoucWen: parameter 'c'")
     assert "\n" not in line and not out.exists()
+
+
+@pytest.mark.parametrize(("fix", "message"), [
+    ("A=nan", "fixed: BoucWen: parameter 'A' must be finite, got nan"),
+    ("beta=-1e30", "fixed: BoucWen: parameter 'beta' = -1e+30 is outside its bounds [-1e+15, 1e+15] [rad^-n]"),
+])
+def test_fixed_value_outside_the_bounds_exit_2(loops_csv, fix, message):
+    res = CliRunner().invoke(main, ["fit", str(loops_csv), "--fix", fix])
+    assert res.exit_code == 2, res.output
+    assert res.stderr.strip() == f"mrid: error: {message}"
+
+
+def test_non_finite_model_output_at_the_end_is_a_fit_error(loops_csv, monkeypatch):
+    import mrid.fitting.problem as problem_module
+
+    def not_finite(self, theta):
+        raise FloatingPointError("model output is not finite")
+
+    monkeypatch.setattr(problem_module.VarProProblem, "predictions", not_finite)
+    res = CliRunner().invoke(main, ["fit", str(loops_csv), "--starts", "1"])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.strip().startswith("mrid: error: model 'bouc-wen': the model output is not finite")

@@ -235,7 +235,11 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
                        f"(after {problem.n_evaluations} evaluations; raise solver max_nfev or check the data)")
     theta = coords.to_values(u)
-    lam, preds = problem.predictions(theta)
+    try:
+        lam, preds = problem.predictions(theta)
+    except FloatingPointError:
+        raise FitError(f"model {model!r}: the model output is not finite at the fit's end point "
+                       "(every start hit the edge of the admissible parameters)") from None
     elapsed = _time.perf_counter() - t0
     say(f"done in {elapsed:.2f} s")
     record_fits = [RecordFit.from_arrays(r, p) for r, p in zip(prepared, preds, strict=True)]

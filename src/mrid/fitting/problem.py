@@ -174,7 +174,10 @@ class Layout:
             if v is None:
                 fixed_d.pop(k, None)  # None frees a gauge default
             else:
-                fixed_d[k] = float(v)
+                try:
+                    fixed_d[k] = specs[k].check(v, model_class.__name__)
+                except InputError as exc:  # a non-finite value or one outside the bounds
+                    raise InputError(f"fixed: {exc}") from None
         if shared is None:
             shared_s = {n for n, p in specs.items() if not p.per_current}
         else:

@@ -75,7 +75,7 @@ class ParameterSpec:
         if v < self.lower or v > self.upper:
             raise ModelError(
                 f"{model}: parameter {self.name!r} = {v!r} is outside its bounds "
-                f"[{self.lower!r}, {self.upper!r}] [{self.unit}]"
+                f"[{self.lower:g}, {self.upper:g}] [{self.unit}]"
             )
         return v
 
