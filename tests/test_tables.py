@@ -41,6 +41,8 @@ def test_poly1_recovers_a_linear_law_exactly():
 
 def test_refuses_to_extrapolate_unless_asked():
     t = seed_table()
+    with pytest.raises(InputError, match="current must be finite, got nan A"):
+        t.parameters_at([0.5, float("nan")])
     with pytest.raises(ExtrapolationError, match=r"1.2 A is outside the table's range \[0, 1\] A"):
         t.at(1.2)
     assert t.at(1.2, clamp=True)["alpha"] == seed.TABLE1_ALPHA[-1]

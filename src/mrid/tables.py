@@ -188,7 +188,8 @@ class ParameterTable:
         policy = "clamp" if clamp else (out_of_range or self.out_of_range)
         i = np.atleast_1d(np.asarray(currents, dtype=float))
         if not np.all(np.isfinite(i)):
-            raise InputError("current must be finite")
+            bad = float(i[~np.isfinite(i)][0])
+            raise InputError(f"current must be finite, got {bad} A")
         if self.currents.size == 1:
             if policy == "refuse" and not np.allclose(i, self.currents[0], rtol=0, atol=1e-12):
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
