@@ -158,6 +158,17 @@ def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> Non
         raise InputError(f"{path}: is a directory")
 
 
+def _check_folder(path: str | None, what: str) -> None:
+    """Fail early (exit 2) on an output folder that cannot be created (a file in its way)."""
+    if path is None:
+        return
+    p = Path(path)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{path}: {what} cannot be created ({p} is a file)")
+
+
 @main.command("ceq", context_settings=CONTEXT_SETTINGS)
 @click.argument("loops", type=click.Path(path_type=str))
 @loop_input_options
@@ -233,6 +244,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
 
+    _check_folder(plot_dir, "the figure folder")
     table = None
     if params is not None:
         from .tables import read_table
@@ -356,6 +368,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
 
     _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table")
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
+    _check_folder(figures_dir, "the figure folder")
     records = read_loops(loops, **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
         result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),

@@ -176,3 +176,14 @@ def test_non_finite_model_output_at_the_end_is_a_fit_error(loops_csv, monkeypatc
     res = CliRunner().invoke(main, ["fit", str(loops_csv), "--starts", "1"])
     assert res.exit_code == 1, res.output
     assert res.stderr.strip().startswith("mrid: error: model 'bouc-wen': the model output is not finite")
+
+
+def test_figure_folder_under_a_file_fails_before_the_fit(loops_csv, tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    out = tmp_path / "p.json"
+    res = CliRunner().invoke(main, ["fit", str(loops_csv), "-o", str(out), "--figures", str(blocker / "figs")])
+    assert res.exit_code == 2, res.output
+    expected = f"mrid: error: {blocker / 'figs'}: the figure folder cannot be created ({blocker} is a file)"
+    assert res.stderr.strip() == expected
+    assert not out.exists()
