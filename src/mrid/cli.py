@@ -17,7 +17,7 @@ from typing import Any
 import click
 
 from . import __version__
-from .exceptions import ComputationError, InputError
+from .exceptions import ComputationError, ExtrapolationError, InputError
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 log = logging.getLogger("mrid")
@@ -442,7 +442,10 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     records = read_loops(loops, **loop_options)
     if records.kind != table.kind:
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
-    result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+    try:
+        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+    except ExtrapolationError as exc:  # name the loop file the record comes from
+        raise ExtrapolationError(f"{loops}: {exc}") from None
     if output is not None:
         result.write_csv(output)
     if plot is not None:

@@ -187,3 +187,19 @@ def test_figure_folder_under_a_file_fails_before_the_fit(loops_csv, tmp_path):
     expected = f"mrid: error: {blocker / 'figs'}: the figure folder cannot be created ({blocker} is a file)"
     assert res.stderr.strip() == expected
     assert not out.exists()
+
+
+def test_predict_outside_the_table_names_file_and_record(params_json, loops_csv, tmp_path):
+    import pandas as pd
+
+    df = pd.read_csv(loops_csv)
+    col = next(c for c in df.columns if c.startswith("current"))
+    df[col] = df[col] * 2.0  # the top current now lies beyond the table
+    hot = tmp_path / "hot.csv"
+    df.to_csv(hot, index=False)
+    out = tmp_path / "pred.csv"
+    res = CliRunner().invoke(main, ["predict", str(params_json), str(hot), "-o", str(out)])
+    assert res.exit_code == 2, res.output
+    line = res.stderr.strip()
+    assert line.startswith(f"mrid: error: {hot}: record '") and "is outside the table's range" in line
+    assert not out.exists()

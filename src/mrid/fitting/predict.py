@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import ExtrapolationError
 from ..loops import LoopRecord, RecordSet
 from .problem import prepare_records
 from .result import RecordFit
@@ -77,7 +78,10 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
     out = []
     for r in prepared:
-        model = table.model(r.current, method=method, out_of_range=out_of_range)
+        try:
+            model = table.model(r.current, method=method, out_of_range=out_of_range)
+        except ExtrapolationError as exc:  # say which record asked for that current
+            raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
         predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
         out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
     return Prediction(out, out_of_range or table.out_of_range, table.kind)
