@@ -122,6 +122,17 @@ def test_usage_errors_are_one_line_exit_2(args, message):
     assert len(lines) == 1 and lines[0].startswith("mrid: error: ") and message in lines[0], res.stderr
 
 
+def test_cli_choices_match_the_library():
+    from mrid import cli
+    from mrid.current_laws import METHODS
+    from mrid.models.registry import MODELS
+
+    assert cli._LAWS == METHODS
+    for command in ("fit", "report"):
+        help_text = next(p.help for p in main.commands[command].params if p.name == "model")
+        assert all(name in help_text for name in MODELS), help_text
+
+
 HEAD = "time,current,displacement,torque\n"
 GOOD = "".join(f"{i / 100},0,{math.sin(i / 10)},{math.cos(i / 10)}\n" for i in range(200))
 

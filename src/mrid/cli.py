@@ -322,6 +322,7 @@ def _policy(clamp: bool, extrapolate: bool) -> str | None:
     return "clamp" if clamp else ("extrapolate" if extrapolate else None)
 
 
+# mrid.current_laws.METHODS, spelled out so that ``mrid -h`` does not import numpy (a test keeps them equal)
 _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
