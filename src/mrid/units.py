@@ -36,18 +36,6 @@ UNITS: dict[str, dict[str, float]] = {
     "frequency": {"hz": 1.0, "khz": 1e3},
 }
 
-#: canonical SI unit string of each dimension, as written into exported files
-SI_UNIT = {
-    "time": "s",
-    "current": "A",
-    "length": "m",
-    "angle": "rad",
-    "linear_velocity": "m/s",
-    "angular_velocity": "rad/s",
-    "force": "N",
-    "torque": "N*m",
-    "frequency": "Hz",
-}
 
 _HEADER = re.compile(r"^\s*([^\[\]]*?)\s*(?:\[\s*([^\[\]]*?)\s*\])?\s*$")
 
