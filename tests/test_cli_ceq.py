@@ -161,6 +161,7 @@ BAD_INPUTS = [
     ("flat.csv", HEAD + "".join(f"{i / 100},0,0.5,{i}\n" for i in range(50)),
      "zero displacement amplitude"),
     ("mixed.csv", "time,current,displacement[mm],torque\n" + GOOD, "mixed units"),
+    ("mega.csv", "time,current,displacement,torque[MN*m]\n" + GOOD, "a capital M reads as mega"),
     ("junk.h5", b"\x89HDF\r\n\x1a\n garbage that is not hdf5", "not a readable HDF5"),
 ]
 

@@ -34,3 +34,13 @@ def test_unit_of_wrong_dimension_is_rejected():
 def test_unknown_unit():
     with pytest.raises(UnitError, match="unknown unit 'furlong'"):
         dimension_of("furlong")
+
+
+@pytest.mark.parametrize("unit", ["MN", "MN*m", "MA", "Ms", "Mrad"])
+def test_capital_m_is_not_read_as_milli(unit):
+    with pytest.raises(UnitError, match="a capital M reads as mega"):
+        to_si(unit, ("force", "torque", "current", "time", "angle"))
+
+
+def test_milli_and_metre_still_read():
+    assert to_si("mN", "force") == 1e-3 and to_si("M", "length") == 1.0 and to_si("mm", "length") == 1e-3

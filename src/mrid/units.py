@@ -69,6 +69,18 @@ def dimension_of(unit: str) -> str:
     raise UnitError(f"unknown unit {unit!r}")
 
 
+def refuse_mega(unit: str) -> None:
+    """Raise UnitError for a unit with a capital-M prefix (``MN``, ``MN*m``, ``Ms``).
+
+    Units are read case-insensitively, so ``MN`` (mega) would silently become ``mN``
+    (milli), 10^9 off; mrid reads no mega units.
+    """
+    u = normalise_unit(unit)
+    if unit.strip().startswith("M") and u.startswith("m") and any(u in t and u[1:] in t for t in UNITS.values()):
+        raise UnitError(f"unit {unit!r}: a capital M reads as mega, which mrid does not know; "
+                        f"for milli write {'m' + unit.strip()[1:]!r}")
+
+
 def to_si(unit: str, dimensions: tuple[str, ...] | str) -> float:
     """Factor converting a value in ``unit`` to SI.
 
@@ -88,10 +100,12 @@ def to_si(unit: str, dimensions: tuple[str, ...] | str) -> float:
     Raises
     ------
     UnitError
-        If the unit is unknown or does not fit any of ``dimensions``.
+        If the unit is unknown or does not fit any of ``dimensions``, or has a capital
+        M prefix (mega is not read; ``MN`` is not taken for ``mN``).
     """
     if isinstance(dimensions, str):
         dimensions = (dimensions,)
+    refuse_mega(unit)
     u = normalise_unit(unit)
     for dim in dimensions:
         if u in UNITS[dim]:

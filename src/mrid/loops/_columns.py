@@ -11,7 +11,7 @@ import re
 from collections.abc import Mapping
 
 from ..exceptions import LoopFormatError, UnitError
-from ..units import normalise_unit, to_si
+from ..units import normalise_unit, refuse_mega, to_si
 
 #: canonical fields of a loop file
 FIELDS = ("time", "current", "displacement", "torque", "force", "velocity",
@@ -94,6 +94,10 @@ def si_factor(field: str, unit: str | None, kind: str, where: str) -> float:
     """
     if unit is None:
         return 1.0
+    try:
+        refuse_mega(unit)
+    except UnitError as exc:
+        raise LoopFormatError(f"{where}: {exc}") from None
     try:
         return to_si(unit, dimensions(field, kind))
     except UnitError:
