@@ -162,6 +162,8 @@ BAD_INPUTS = [
      "zero displacement amplitude"),
     ("mixed.csv", "time,current,displacement[mm],torque\n" + GOOD, "mixed units"),
     ("mega.csv", "time,current,displacement,torque[MN*m]\n" + GOOD, "a capital M reads as mega"),
+    ("semicolon.csv", "time;current;displacement;torque\n" + GOOD.replace(",", ";"),
+     "the header has no commas but ';'"),
     ("junk.h5", b"\x89HDF\r\n\x1a\n garbage that is not hdf5", "not a readable HDF5"),
 ]
 

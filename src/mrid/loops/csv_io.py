@@ -42,7 +42,13 @@ def _read_header(path: Path) -> list[str]:
         raise LoopFormatError(f"{path}: not a text (UTF-8) CSV file") from None
     if not first.strip():
         raise LoopFormatError(f"{path}: empty file (no header line)")
-    return next(csv.reader([first]))
+    headers = next(csv.reader([first]))
+    if len(headers) == 1:
+        sep = next((c for c in ";\t|" if c in first), None)
+        if sep is not None:
+            raise LoopFormatError(f"{path}: the header has no commas but {sep!r}: mrid reads comma-separated CSV "
+                                  "(for whitespace-separated rig files use a folder with --columns)")
+    return headers
 
 
 def map_columns(headers: Sequence[str], where: str) -> dict[str, tuple[str, str | None]]:
