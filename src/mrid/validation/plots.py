@@ -31,45 +31,24 @@ def plot_response(resp: ArmResponse, ax=None, *, show_reference: bool = True, **
 
 
 def plot_scenario(results: ScenarioResults, scenario: str):
-    """Position of the three modes and the VD/IVD currents for one scenario (Fig. 7/8)."""
-    import matplotlib.pyplot as plt
+    """Position of the three modes and the VD/IVD currents for one scenario (Fig. 7/8).
 
-    fig, (ax_pos, ax_cur) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5),
-                                         gridspec_kw={"height_ratios": [2, 1]})
-    first = True
-    for (scen, mode), resp in results.responses.items():
-        if scen != scenario:
-            continue
-        plot_response(resp, ax_pos, show_reference=first, lw=1.2)
-        first = False
-        if mode != "PID":
-            ax_cur.plot(resp.time, resp.current, label=mode, color=_COLORS.get(mode), lw=1)
-    ax_pos.set_xlabel("")
-    ax_pos.set_title(f"{scenario} (preset: {results.preset})")
-    ax_cur.set_xlabel("time [s]")
-    ax_cur.set_ylabel("coil current [A]")
-    ax_cur.legend(loc="best", fontsize="small")
-    fig.tight_layout()
-    return fig
+    The figure of :func:`mrid.plotting.plot_closed_loop` for this one scenario.
+    """
+    from ..plotting import plot_closed_loop
+
+    return plot_closed_loop(results, scenarios=[scenario])
 
 
 def save_scenario_figures(results: ScenarioResults, directory: str | Path) -> list[Path]:
     """Write one PNG per scenario into ``directory`` (created if needed); returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    from .._atomic import atomic_path
+    from ..plotting import plot_closed_loop
 
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for scen in results.scenarios:
-        fig = plot_scenario(results, scen)
         target = out_dir / f"validate_{scen}.png"
-        with atomic_path(target) as tmp:
-            fig.savefig(tmp, dpi=120, format="png")
-        plt.close(fig)
+        plot_closed_loop(results, target, scenarios=[scen])  # saved atomically, then closed
         paths.append(target)
     return paths
