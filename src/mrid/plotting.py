@@ -400,36 +400,14 @@ def plot_closed_loop(results: Any, path: str | os.PathLike[str] | None = None, *
     The position axes are drawn by :func:`mrid.validation.plots.plot_response`
     (the seed's Fig. 7 and 8), in degrees.
     """
-    from .validation.plots import _COLORS, plot_response
+    from .validation.plots import draw_closed_loop
 
     responses = getattr(results, "responses", None)
     if responses is None:
         responses = {(results.scenario, results.mode): results}
     names = list(scenarios) if scenarios is not None else list(dict.fromkeys(s for s, _ in responses))
     with _styled() as plt:
-        fig, axes = plt.subplots(2, len(names), figsize=(4.2 * len(names), 5.0), squeeze=False,
-                                 sharex="col", gridspec_kw={"height_ratios": [2, 1]}, layout="constrained")
-        for col, scen in enumerate(names):
-            ax_pos, ax_cur = axes[0, col], axes[1, col]
-            first = True
-            for (s, mode), resp in responses.items():
-                if s != scen:
-                    continue
-                plot_response(resp, ax_pos, show_reference=first, lw=1.1)
-                first = False
-                if mode != "PID":  # PID alone holds the coil at its small current
-                    ax_cur.plot(resp.time, resp.current, color=_COLORS.get(mode), lw=0.9, label=mode)
-            ax_pos.set_xlabel("")
-            ax_pos.set_title(scen)
-            ax_cur.set_xlabel("time [s]")
-            ax_cur.set_ylabel("coil current [A]")
-            if col > 0 and ax_pos.get_legend() is not None:
-                ax_pos.get_legend().remove()
-            elif ax_cur.lines:
-                ax_cur.legend(loc="best")
-        preset = getattr(results, "preset", None)
-        if preset is not None:
-            fig.suptitle(f"closed loop (preset: {preset})", fontsize=10)
+        fig = draw_closed_loop(plt, results, names)
     return _finish(fig, path)
 
 
