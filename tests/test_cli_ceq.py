@@ -244,3 +244,12 @@ def test_os_error_while_writing_is_one_line_exit_1(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, ["ceq", str(loops), "-o", str(tmp_path / "t.csv")])
     assert res.exit_code == 1
     assert res.stderr.strip() == f"mrid: error: {tmp_path / 't.csv'}: No space left on device"
+
+
+def test_output_onto_the_input_is_refused(tmp_path):
+    loops = _bad(tmp_path, "loops.csv", HEAD + GOOD)
+    before = loops.read_text()
+    res = CliRunner().invoke(main, ["ceq", str(loops), "-o", str(loops)])
+    assert res.exit_code == 2
+    assert res.stderr.strip() == f"mrid: error: {loops}: the table output would overwrite the input {loops}"
+    assert loops.read_text() == before

@@ -145,10 +145,13 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> None:
-    """Fail early (exit 2) on an output path with a bad suffix or a missing folder."""
+def _check_output(path: str | None, suffixes: tuple[str, ...], what: str, inputs: tuple[str, ...] = ()) -> None:
+    """Fail early (exit 2) on an output path with a bad suffix, a missing folder or one of the inputs."""
     if path is None:
         return
+    for given in inputs:
+        if Path(given).is_file() and Path(path).exists() and Path(path).samefile(given):
+            raise InputError(f"{path}: {what} would overwrite the input {given}")
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise InputError(f"{path}: {what} must end in {', '.join(suffixes)}")
@@ -192,7 +195,7 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     from .energy import damping_table
     from .loops import read_loops
 
-    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output")
+    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output", (loops,))
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     records = read_loops(loops, **loop_options)
     table = damping_table(records, frequency_from=frequency_from)
@@ -367,7 +370,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     from .fitting import fit_global
     from .loops import read_loops
 
-    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table")
+    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", (loops,))
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(loops, **loop_options)
@@ -436,7 +439,7 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     from .loops import read_loops
     from .tables import read_table
 
-    _check_output(output, (".csv",), "the prediction output")
+    _check_output(output, (".csv",), "the prediction output", (params, loops))
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     policy = _policy(clamp, extrapolate)
     table = read_table(params)
