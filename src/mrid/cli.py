@@ -227,7 +227,7 @@ _VALIDATE_PRESETS = ("seed", "si")
               help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad).")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
-              help="Write one figure per scenario (position and currents) into this folder.")
+              help="Write one figure per scenario (position and currents) into this folder (created if needed).")
 @click.option("--compare-paper", is_flag=True,
               help="Print the seed's Table 2 beside mrid's numbers.")
 @click.option("--clamp", is_flag=True,
