@@ -132,3 +132,11 @@ def test_non_convergence_is_an_error_not_a_table(seed_truth):
                          A=seed_truth["A"], beta=seed_truth["beta"], gamma=seed_truth["gamma"], seed=9)
     with pytest.raises(FitError, match="did not converge: Fit aborted: number of function evaluations > 2"):
         fit_global(recs, solver={"max_nfev": 2}, n_starts=1)
+
+
+def test_zero_load_gives_no_runtime_warning():
+    # a dead load cell: nothing to identify, but the report's invariants must not warn (-W error)
+    t = np.arange(0.0, 4.0, 1e-3)
+    rec = LoopRecord(t, 0.1 * np.sin(2 * np.pi * t), np.zeros_like(t), 0.0)
+    result = fit_global(RecordSet([rec]), n_starts=1)
+    assert "[[Gauge invariants]]" in result.fit_report()

@@ -190,13 +190,14 @@ class FitResult:
         a, A, b, g = v["alpha"], v["A"], v["beta"], v["gamma"]
         s = self.stderr
         bsum = b + g
-        ty = a * np.sqrt(A / bsum)
         se_b = np.nan_to_num(s["beta"]) if "beta" not in self.fixed else 0 * a
         se_g = np.nan_to_num(s["gamma"]) if "gamma" not in self.fixed else 0 * a
         se_a = np.nan_to_num(s["alpha"])
-        # delta method, beta/gamma correlation neglected in this summary
-        se_ty = np.sqrt((ty / a * se_a) ** 2 + (ty / (2 * bsum)) ** 2 * (se_b**2 + se_g**2))
+        # alpha = 0 or beta + gamma = 0 (no saturation) give inf/NaN here, not a warning
         with np.errstate(divide="ignore", invalid="ignore"):
+            ty = a * np.sqrt(A / bsum)
+            # delta method, beta/gamma correlation neglected in this summary
+            se_ty = np.sqrt((ty / a * se_a) ** 2 + (ty / (2 * bsum)) ** 2 * (se_b**2 + se_g**2))
             shape = g / b
             se_shape = np.sqrt((se_g / b) ** 2 + (g * se_b / b**2) ** 2)
         return {"yield_torque": {"value": ty, "stderr": se_ty},
