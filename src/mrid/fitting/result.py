@@ -40,6 +40,7 @@ class RecordFit:
 
     @classmethod
     def from_arrays(cls, r: PreparedRecord, predicted: np.ndarray) -> RecordFit:
+        """Quality figures of ``predicted`` [N*m or N] against the record's load, past its burn-in."""
         m, p = r.load[r.first:], predicted[r.first:]
         err = m - p
         rmse = float(np.sqrt(np.mean(err * err)))
@@ -115,6 +116,7 @@ class FitResult:
               lmfit_result: Any, attempts: list[dict[str, Any]], elapsed: float,
               solver: dict[str, Any], options: dict[str, Any], checksum: str, coords: Any,
               source: str | None) -> FitResult:
+        """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
         n_groups = currents.size
