@@ -246,6 +246,17 @@ def test_os_error_while_writing_is_one_line_exit_1(tmp_path, monkeypatch):
     assert res.stderr.strip() == f"mrid: error: {tmp_path / 't.csv'}: No space left on device"
 
 
+@pytest.mark.parametrize("suffix", [".json", ".csv", ".h5"])
+def test_a_parameter_table_is_not_loops(tmp_path, suffix):
+    from mrid.tables import seed_table
+
+    path = seed_table().write(tmp_path / f"params{suffix}")
+    res = CliRunner().invoke(main, ["ceq", str(path)])
+    assert res.exit_code == 2
+    message = "looks like JSON" if suffix == ".json" else "is a parameter table, not loops"
+    assert res.stderr.strip().startswith(f"mrid: error: {path}: {message}")
+
+
 def test_output_onto_the_input_is_refused(tmp_path):
     loops = _bad(tmp_path, "loops.csv", HEAD + GOOD)
     before = loops.read_text()

@@ -383,6 +383,8 @@ def read_table(path: str | Path) -> ParameterTable:
     path = Path(path)
     if not path.exists():
         raise TableError(f"{path}: no such file")
+    if path.is_file() and path.stat().st_size == 0:
+        raise TableError(f"{path}: empty file")
     suffix = path.suffix.lower()
     try:
         if suffix == ".json":
@@ -413,6 +415,8 @@ def _read_csv(path: Path) -> ParameterTable:
                 raise TableError(f"{path}: metadata line {key!r} is not valid JSON") from None
         elif line.strip():
             body.append(line)
+    if header.get("format") != FORMAT:  # before reading rows: a loop CSV fails here, not on a cell
+        raise TableError(f"{path}: not an mrid parameter table (no '# format: \"{FORMAT}\"' line)")
     if not body:
         raise TableError(f"{path}: no column header")
     names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive

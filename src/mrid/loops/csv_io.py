@@ -42,6 +42,10 @@ def _read_header(path: Path) -> list[str]:
         raise LoopFormatError(f"{path}: not a text (UTF-8) CSV file") from None
     if not first.strip():
         raise LoopFormatError(f"{path}: empty file (no header line)")
+    if first.startswith("# format:") and "mrid-parameter-table" in first:
+        raise LoopFormatError(f"{path}: is a parameter table, not loops")
+    if first.lstrip().startswith(("{", "[")):
+        raise LoopFormatError(f"{path}: looks like JSON; loops are read from CSV, HDF5 or a folder")
     headers = next(csv.reader([first]))
     if len(headers) == 1:
         sep = next((c for c in ";\t|" if c in first), None)

@@ -172,7 +172,9 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
         file_kind = _attr_str(fh.attrs.get("kind", "")) or None
         groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
         if not groups:
-            raise LoopFormatError(f"{where}: holds no record groups")
+            table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""))
+            raise LoopFormatError(f"{where}: " + ("is a parameter table, not loops" if table
+                                                  else "holds no record groups"))
         groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
             gwhere = f"{where}:/{name}"
