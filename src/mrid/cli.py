@@ -348,6 +348,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
               help="Local trust-region searches from the best points of the start grid.")
 @click.option("--samples-per-cycle", type=click.IntRange(min=20),
               help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
+@click.option("--max-nfev", type=click.IntRange(min=1),
+              help="Residual evaluations allowed per local search (default: 100 per searched parameter).")
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law written into the table.")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
@@ -360,8 +362,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @handle_errors
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                 shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
-                samples_per_cycle: int | None, method: str, output: str | None, as_json: bool,
-                plot: str | None, figures_dir: str | None = None) -> None:
+                samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
+                as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -378,7 +380,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
         result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
                             velocity=velocity, burn_in=burn_in, n_starts=n_starts,
                             samples_per_cycle=samples_per_cycle,
-                            progress=bar)
+                            solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
     table = result.table(method=method)
     if output is not None:
         table.write(output)

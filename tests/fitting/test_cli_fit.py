@@ -91,7 +91,7 @@ def test_non_converging_fit_exit_1_no_table(loops_csv, tmp_path, monkeypatch):
     out = tmp_path / "p.json"
     res = CliRunner().invoke(main, ["fit", str(loops_csv), "--starts", "1", "-o", str(out)])
     assert res.exit_code == 1
-    assert "did not converge" in res.output
+    assert "did not converge" in res.output and "--max-nfev N" in res.output
     assert not out.exists()
 
 
@@ -203,3 +203,8 @@ def test_predict_outside_the_table_names_file_and_record(params_json, loops_csv,
     line = res.stderr.strip()
     assert line.startswith(f"mrid: error: {hot}: record '") and "is outside the table's range" in line
     assert not out.exists()
+
+
+def test_max_nfev_option_reaches_the_solver(loops_csv):
+    res = CliRunner().invoke(main, ["fit", str(loops_csv), "--starts", "1", "--max-nfev", "2"])
+    assert res.exit_code == 1 and "number of function evaluations > 2" in res.output

@@ -233,7 +233,8 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         problem.n_evaluations += sketch.n_evaluations
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
-                       f"(after {problem.n_evaluations} evaluations; raise solver max_nfev or check the data)")
+                       f"(after {problem.n_evaluations} evaluations; raise the budget: solver={{'max_nfev': N}}, "
+                       "mrid fit --max-nfev N; or check that the model suits the data)")
     theta = coords.to_values(u)
     try:
         lam, preds = problem.predictions(theta)
