@@ -364,7 +364,7 @@ def _fit_section(fit: Any) -> str:
     inv = fit.invariants()
     if inv is not None:
         stiff = f"{u['F']}/{u['x']}"
-        units = {"yield_torque": u["F"], "preyield_stiffness": stiff, "shape_ratio": "1"}
+        units = {"yield_torque": u["F"], "pre_yield_stiffness": stiff, "shape_ratio": "1"}
         rows = [[f"{i:g}"] + [f"{inv[k]['value'][g]:.6g} +/- {inv[k]['stderr'][g]:.2g}" for k in units]
                 for g, i in enumerate(fit.currents)]
         out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "
@@ -376,7 +376,7 @@ def _fit_section(fit: Any) -> str:
     out.append("<h3>Per-record quality</h3>")
     out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{u['F']}]", "NRMSE [%]",
                            f"RMSE/max|{u['load'][0].upper()}| [%]", "R^2 [1]"], rows))
-    out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.fit_report())}</pre></details>")
+    out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.report())}</pre></details>")
     return "\n".join(out)
 
 

@@ -13,7 +13,7 @@ def _check_recovery(res, truth, tol=0.02):
     ty, k, shape = invariants(truth["alpha"], truth["A"], truth["beta"], truth["gamma"])
     inv = res.invariants()
     np.testing.assert_allclose(inv["yield_torque"]["value"], ty, rtol=tol)
-    np.testing.assert_allclose(inv["preyield_stiffness"]["value"], k, rtol=tol)
+    np.testing.assert_allclose(inv["pre_yield_stiffness"]["value"], k, rtol=tol)
     np.testing.assert_allclose(inv["shape_ratio"]["value"], shape, rtol=tol)
     np.testing.assert_allclose(res.values["c"], truth["c"], rtol=5 * tol)
 

@@ -52,29 +52,25 @@ def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     return VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)])
 
 
-def _spencer_starts(prepared, currents: np.ndarray, solver: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Start sets for a Spencer-type model from a quick seed Bouc-Wen fit of the same loops.
+def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
+                 solver: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Start sets from a quick fit of the model's warm-start model to the same loops.
 
-    With c1 >> c0 and k0 = 0, Spencer's model behaves like Bouc-Wen with
-    alpha -> alpha and c -> c0 except at the lowest velocities, so the Bouc-Wen
-    optimum (found from a grid in well under a second) is a good neighbourhood.
+    The warm-start model (``model_class.warm_start_model``) is fitted on the decimated
+    sketch from its best grid point with a small budget; ``model_class.warm_starts``
+    maps its values (name -> one value per current) to start sets.
     """
     from ..models import get_model
 
-    bw = Layout.build(get_model("bouc-wen"), currents.size, None, None)
-    sketch = _sketch(VarProProblem(bw, prepared), prepared, bw)
-    coords = Coordinates(bw, sketch.theta_slots, sketch.records)
+    layout = Layout.build(get_model(seed_name), currents.size, None, None)
+    sketch = _sketch(VarProProblem(layout, prepared), prepared, layout)
+    coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
     costs = [sketch.cost(coords.to_values(u)) for u in grid]
     _, u = _local_fit(sketch, coords, grid[int(np.nanargmin(costs))], {**solver, "max_nfev": 100})
     theta = coords.to_values(u)
     lam, _ = sketch.solve(theta)
-    coef = dict(zip(sketch.lambda_slots, lam, strict=True))
-    alpha = np.array([max(coef[("alpha", g)], 1e-12) for g in range(currents.size)])
-    c = np.array([max(coef[("c", g)], 1e-12) for g in range(currents.size)])
-    beta, gamma = theta[("beta", None)], theta[("gamma", None)]
-    return [{"alpha": alpha, "c0": c, "c1": f * c, "k0": 0.0, "x0": 0.0, "beta": beta, "gamma": gamma}
-            for f in (3.0, 10.0, 30.0)]
+    return model_class.warm_starts(layout.values_per_group(theta, lam))
 
 
 def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.ndarray) -> dict[str, float]:
@@ -124,8 +120,9 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
         as not varying with current (Bouc-Wen: A, beta, gamma, n).  The others get one
         value per current.
     fixed : mapping, optional
-        Parameters held at a value [SI].  The Bouc-Wen gauge ``A = 1`` and ``n = 2`` are
-        fixed by default; pass ``{"A": None}`` to free one (it is then unidentifiable).
+        Parameters held at a value [SI].  The model's gauge
+        (:attr:`~mrid.models.HysteresisModel.gauge`; Bouc-Wen: ``A = 1`` and ``n = 2``)
+        is fixed by default; pass ``{"A": None}`` to free one (A is then unidentifiable).
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -143,9 +140,10 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     starts : mapping or list of mappings, optional
         Starting values of nonlinear parameters overriding the model defaults [SI]:
         name -> scalar or one value per current; a list gives several start sets.
-        Spencer-type models (with ``c0`` and ``c1``) start by default from a quick
-        Bouc-Wen fit of the same data (alpha, beta, gamma; c0 from c; c1 a few
-        times c0; k0 = 0), which puts them near the data without hand tuning.
+        A model that declares a warm-start model (Spencer: Bouc-Wen) starts by
+        default from a quick fit of that model to the same data
+        (:meth:`~mrid.models.HysteresisModel.warm_starts`), which puts it near the
+        data without hand tuning.
     solver : mapping, optional
         Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
         (defaults: :data:`DEFAULT_SOLVER`).
@@ -187,13 +185,14 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
                                           samples_per_cycle=samples_per_cycle)
     layout = Layout.build(model_class, currents.size, shared, fixed)
     problem = VarProProblem(layout, prepared)
-    coords = Coordinates(layout, problem.theta_slots, prepared)
+    coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
 
     # coarse grid, then local trust-region searches from the best distinct points
-    if starts is None and {"c0", "c1", "alpha", "beta", "gamma"} <= set(layout.nonlinear):
-        say("warm start from a Bouc-Wen fit")
-        starts = _spencer_starts(prepared, currents, solver_opts)
+    seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
+    if seed_name is not None:
+        say(f"warm start from a {seed_name} fit")
+        starts = _warm_starts(seed_name, model_class, prepared, currents, solver_opts)
     grid = candidate_starts(coords, prepared, starts)
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only

@@ -25,9 +25,6 @@ from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
-#: parameters held fixed unless freed: the Bouc-Wen gauge (Ma et al. 2004) and its exponent
-GAUGE_DEFAULTS: dict[str, float] = {"A": 1.0, "n": 2.0}
-
 
 @dataclass
 class PreparedRecord:
@@ -166,7 +163,7 @@ class Layout:
               fixed: Mapping[str, float] | None) -> Layout:
         specs = {p.name: p for p in model_class.parameters}
         names = list(specs)
-        fixed_d = {k: float(v) for k, v in GAUGE_DEFAULTS.items() if k in specs}
+        fixed_d = {k: float(v) for k, v in model_class.gauge.items()}
         for k, v in (fixed or {}).items():
             if k not in specs:
                 raise InputError(f"fixed: {k!r} is not a parameter of model {model_class.name!r} "
@@ -208,6 +205,20 @@ class Layout:
         """Slots of the linear coefficients (solved exactly inside the residual)."""
         return self._slots(self.linear)
 
+    def values_per_group(self, theta: Mapping[tuple[str, int | None], float],
+                         lam: np.ndarray) -> dict[str, np.ndarray]:
+        """Every parameter's value at every current group (fixed and shared ones repeat) [SI]."""
+        lam_d = dict(zip(self.lambda_slots(), (float(v) for v in lam), strict=True))
+        out = {}
+        for n in self.specs:
+            if n in self.fixed:
+                out[n] = np.full(self.n_groups, self.fixed[n])
+                continue
+            src = theta if n in self.nonlinear else lam_d
+            keys = [(n, None)] * self.n_groups if n in self.shared else [(n, g) for g in range(self.n_groups)]
+            out[n] = np.array([src[k] for k in keys])
+        return out
+
     def nonlinear_for_group(self, theta_values: Mapping[tuple[str, int | None], float], group: int) -> dict[str, float]:
         """Fixed and nonlinear parameter values that apply to one current group."""
         out = dict(self.fixed)
@@ -225,11 +236,11 @@ class VarProProblem:
         self.theta_slots = layout.theta_slots()
         self.lambda_slots = layout.lambda_slots()
         self._lam_index = {s: k for k, s in enumerate(self.lambda_slots)}
-        # which global column each record's basis columns go to
-        self._cols = []
+        #: per record, the global columns of the linear coefficients its basis columns fit
+        self.columns = []
         for r in records:
             cols = [self._lam_index[(n, None) if n in layout.shared else (n, r.group)] for n in layout.linear]
-            self._cols.append(np.array(cols, dtype=int))
+            self.columns.append(np.array(cols, dtype=int))
         self.n_residuals = int(sum(r.n_used for r in records))
         specs = layout.specs
         self._lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
@@ -268,7 +279,7 @@ class VarProProblem:
             w2 = r.weight * r.weight
             b = basis[r.first:]
             res = r.load[r.first:] - offset[r.first:]
-            cols = self._cols[k]
+            cols = self.columns[k]
             normal[np.ix_(cols, cols)] += w2 * (b.T @ b)
             rhs[cols] += w2 * (b.T @ res)
             designs.append((offset, basis))
@@ -306,7 +317,7 @@ class VarProProblem:
         for k, r in enumerate(self.records):
             offset, basis = designs[k]
             f = r.first
-            pred = offset[f:] + basis[f:] @ lam[self._cols[k]] if lam.size else offset[f:]
+            pred = offset[f:] + basis[f:] @ lam[self.columns[k]] if lam.size else offset[f:]
             parts.append(r.weight * (r.load[f:] - pred))
         return np.concatenate(parts)
 
@@ -331,5 +342,5 @@ class VarProProblem:
         preds = []
         for k, _r in enumerate(self.records):
             offset, basis = designs[k]
-            preds.append(offset + basis @ lam[self._cols[k]] if lam.size else offset)
+            preds.append(offset + basis @ lam[self.columns[k]] if lam.size else offset)
         return lam, preds

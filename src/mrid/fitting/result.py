@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..exceptions import FitError, ModelError, TableError
+from ..jsonsafe import json_safe
 from .problem import Layout, PreparedRecord, VarProProblem
 
 Slot = tuple[str, int | None]
@@ -64,26 +65,65 @@ def _slot_label(slot: Slot, currents: np.ndarray) -> str:
     return name if g is None else f"{name}@{currents[g]:g}A"
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class FitResult:
-    """The outcome of :func:`mrid.fitting.fit_global`.
+    """The outcome of :func:`mrid.fitting.fit_global` (immutable; built by keyword).
 
     Attributes
     ----------
     model : str
-        Model name.
+        Model name (:func:`mrid.models.get_model`).
     kind : str
-        ``"rotary"`` or ``"linear"``.
+        ``"rotary"`` (N*m, rad) or ``"linear"`` (N, m).
     currents : ndarray
-        Fitted currents [A].
+        Fitted currents, sorted [A].
     values : dict of str to ndarray
         Every model parameter at every current [SI]; shared and fixed ones repeat.
     stderr : dict of str to ndarray
         Standard errors (NaN for fixed parameters) [SI].
+    slots : list of (str, int or None)
+        The free values in covariance order: (parameter, current index), None when
+        the parameter is shared across currents.
+    labels : list of str
+        ``slots`` as text: ``name`` (shared) or ``name@<current>A``.
+    covariance : ndarray
+        Covariance of the free values, in ``slots`` order [SI products].
     correlation : ndarray
-        Correlation matrix of the free parameters, labelled by ``labels``.
+        Correlation matrix of the free values, in ``slots`` order [1].
     records : list of RecordFit
         Per-record match.
+    fixed : dict of str to float
+        Parameters held fixed (the model's gauge unless freed, and ``fixed=``) [SI].
+    shared : list of str
+        Parameters with one value for all currents.
+    n_evaluations : int
+        Residual evaluations, all starts included.
+    elapsed : float
+        Wall time of the fit [s].
+    success : bool
+        Whether the final local search converged.
+    message : str
+        The solver's final message.
+    solver : dict
+        The solver options used.
+    options : dict
+        The fit's options (velocity, burn-in, smoothing, starts, sharing, fixed).
+    checksum : str
+        SHA-256 of the input records' currents and arrays.
+    attempts : list of dict
+        Every local search: start, cost, samples, success, message.
+    at_bounds : list of str
+        Search coordinates that ended at a bound, named in the user's parameters
+        (e.g. ``"beta + gamma"``, ``"f_c@1A"``).
+    units : dict of str to str
+        SI unit of every parameter for this ``kind``.
+    invariant_values : dict or None
+        The model's gauge invariants per current, ``name -> {"value", "stderr"}``
+        (delta method with the full covariance); None for a model without any.
+    source : str or None
+        Where the records came from.
+    warnings : tuple of str
+        Diagnostics (correlations, bounds, poorly identified parameters, solver).
     """
 
     model: str
@@ -91,7 +131,9 @@ class FitResult:
     currents: np.ndarray
     values: dict[str, np.ndarray]
     stderr: dict[str, np.ndarray]
+    slots: list[Slot]
     labels: list[str]
+    covariance: np.ndarray
     correlation: np.ndarray
     records: list[RecordFit]
     fixed: dict[str, float]
@@ -106,8 +148,9 @@ class FitResult:
     attempts: list[dict[str, Any]]
     at_bounds: list[str]
     units: dict[str, str]
+    invariant_values: dict[str, dict[str, np.ndarray]] | None = None
     source: str | None = None
-    warnings: list[str] = field(default_factory=list)
+    warnings: tuple[str, ...] = ()
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -119,92 +162,42 @@ class FitResult:
         """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
-        n_groups = currents.size
         slots = list(problem.theta_slots) + list(problem.lambda_slots)
-        estimate = {**dict(theta), **{s: float(v) for s, v in zip(problem.lambda_slots, lam, strict=True)}}
-        cov = _covariance(problem, layout, theta, lam)
+        cov = _covariance(problem, coords, theta, lam)
         sd = np.sqrt(np.clip(np.diag(cov), 0, None)) if cov.size else np.zeros(0)
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = cov / np.outer(sd, sd) if cov.size else cov
-        values: dict[str, np.ndarray] = {}
-        stderr: dict[str, np.ndarray] = {}
-        index = {s: k for k, s in enumerate(slots)}
-        for p in layout.model_class.parameters:
-            n = p.name
-            if n in layout.fixed:
-                values[n] = np.full(n_groups, layout.fixed[n])
-                stderr[n] = np.full(n_groups, np.nan)
-                continue
-            keys = [(n, None)] * n_groups if n in layout.shared else [(n, g) for g in range(n_groups)]
-            values[n] = np.array([estimate[k] for k in keys])
-            stderr[n] = np.array([sd[index[k]] for k in keys])
-        labels = [_slot_label(s, currents) for s in slots]
-        at_bounds = []
-        if lmfit_result is not None:
-            for name, (lo, hi), scale in zip(coords.names, coords.bounds, coords.scales, strict=True):
-                v = lmfit_result.params[name].value
-                for b in (lo, hi):
-                    if np.isfinite(b) and abs(v - b) <= 1e-6 * max(abs(b), abs(scale)):
-                        at_bounds.append(name)
+        values = layout.values_per_group(theta, lam)
+        sd_slot = dict(zip(slots, sd, strict=True))
+        stderr = {n: np.full(currents.size, np.nan) if n in layout.fixed else
+                  np.array([sd_slot[(n, None) if n in layout.shared else (n, g)] for g in range(currents.size)])
+                  for n in values}
         success = bool(lmfit_result.success) if lmfit_result is not None else True
-        message = str(lmfit_result.message) if lmfit_result is not None else "linear least squares"
-        units = {p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters}
-        result = cls(model, kind, currents, values, stderr, labels, corr, records, dict(layout.fixed),
-                     sorted(layout.shared), problem.n_evaluations, elapsed, success, message, solver,
-                     options, checksum, attempts, at_bounds, units, source)
-        result.warnings = result._diagnose()
-        return result
-
-    def _diagnose(self) -> list[str]:
-        out = []
-        k = len(self.labels)
-        for i in range(k):
-            for j in range(i + 1, k):
-                c = self.correlation[i, j]
-                if math.isfinite(c) and abs(c) > CORRELATION_WARNING:
-                    out.append(f"{self.labels[i]} and {self.labels[j]} are correlated ({c:+.4f}): "
-                               "the data fix a combination of them better than either (see their standard errors)")
-        for name in self.at_bounds:
-            out.append(f"search coordinate {name} is at a bound")
-        for n, v in self.values.items():
-            if n in self.fixed:
-                continue
-            se = self.stderr[n]
-            bad = np.isfinite(se) & (se > np.abs(v))
-            if bad.any():
-                out.append(f"{n}: standard error exceeds the value at {int(bad.sum())} current(s): "
-                           "poorly identified")
-        if not self.success:
-            out.append(f"solver: {self.message}")
-        return out
+        fields = dict(
+            model=model, kind=kind, currents=currents, values=values, stderr=stderr, slots=slots,
+            labels=[_slot_label(s, currents) for s in slots], covariance=cov, correlation=corr,
+            records=records, fixed=dict(layout.fixed), shared=sorted(layout.shared),
+            n_evaluations=problem.n_evaluations, elapsed=elapsed, success=success,
+            message=str(lmfit_result.message) if lmfit_result is not None else "linear least squares",
+            solver=solver, options=options, checksum=checksum, attempts=attempts,
+            at_bounds=_at_bounds(coords, lmfit_result),
+            units={p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters},
+            invariant_values=_invariants(layout.model_class, values, slots, cov), source=source)
+        return cls(**fields, warnings=tuple(_diagnose(**fields)))
 
     # ---- derived quantities ----------------------------------------------------------------
     def invariants(self) -> dict[str, dict[str, np.ndarray]] | None:
-        """Gauge-invariant Bouc-Wen quantities per current, with standard errors.
+        """The model's gauge-invariant quantities per current, with standard errors.
 
-        ``yield_torque`` = alpha*sqrt(A/(beta+gamma)) [N*m or N], ``preyield_stiffness``
-        = alpha*A [N*m/rad or N/m], ``shape_ratio`` = gamma/beta [-]
-        (Ma et al., J. Appl. Mech. 71 (2004) 342, doi:10.1115/1.1668082).
+        For Bouc-Wen-type models (:func:`mrid.models.bouc_wen.bouc_wen_invariants`):
+        ``yield_torque`` = alpha*(A/(beta+gamma))**(1/n) [N*m or N],
+        ``pre_yield_stiffness`` = alpha*A [N*m/rad or N/m], ``shape_ratio`` =
+        gamma/beta [1] (Ma et al., J. Appl. Mech. 71 (2004) 342,
+        doi:10.1115/1.1668082).  Standard errors by the delta method with the full
+        covariance of the free values (correlations included, n free or fixed).
+        None for a model that declares no invariants.
         """
-        v = self.values
-        if not all(k in v for k in ("alpha", "A", "beta", "gamma")):
-            return None
-        a, A, b, g = v["alpha"], v["A"], v["beta"], v["gamma"]
-        s = self.stderr
-        bsum = b + g
-        se_b = np.nan_to_num(s["beta"]) if "beta" not in self.fixed else 0 * a
-        se_g = np.nan_to_num(s["gamma"]) if "gamma" not in self.fixed else 0 * a
-        se_a = np.nan_to_num(s["alpha"])
-        # alpha = 0 or beta + gamma = 0 (no saturation) give inf/NaN here, not a warning
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ty = a * np.sqrt(A / bsum)
-            # delta method, beta/gamma correlation neglected in this summary
-            se_ty = np.sqrt((ty / a * se_a) ** 2 + (ty / (2 * bsum)) ** 2 * (se_b**2 + se_g**2))
-            shape = g / b
-            se_shape = np.sqrt((se_g / b) ** 2 + (g * se_b / b**2) ** 2)
-        return {"yield_torque": {"value": ty, "stderr": se_ty},
-                "preyield_stiffness": {"value": a * A, "stderr": se_a * A},
-                "shape_ratio": {"value": shape, "stderr": se_shape}}
+        return self.invariant_values
 
     @property
     def nrmse(self) -> float:
@@ -234,8 +227,8 @@ class FitResult:
             quality["rmse"].append(float(np.sqrt(np.mean([r.rmse**2 for r in rs]))))
             quality["n_records"].append(float(len(rs)))
         meta = {"gauge": ", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none",
-                "source": self.source, "source_checksum": self.checksum, "solver": _json_safe(self.solver),
-                "fit": _json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
+                "source": self.source, "source_checksum": self.checksum, "solver": json_safe(self.solver),
+                "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
                 "fit_success": self.success}
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
@@ -249,20 +242,24 @@ class FitResult:
         return self.table().model(current, **kwargs)
 
     # ---- reporting ----------------------------------------------------------------------
-    def summary(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe summary: parameters, errors, quality, warnings, solver."""
         inv = self.invariants()
-        return _json_safe({
+        return json_safe({
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
             "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
             "invariants": inv, "nrmse": self.nrmse, "records": [r.summary() for r in self.records],
-            "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": self.warnings,
+            "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
             "attempts": self.attempts,
         })
 
-    def fit_report(self, min_correl: float = 0.3) -> str:
+    def summary(self) -> dict[str, Any]:
+        """Deprecated alias of :meth:`to_dict` (kept for existing callers)."""
+        return self.to_dict()
+
+    def report(self, min_correl: float = 0.3) -> str:
         """Text report in lmfit's manner: statistics, parameters, correlations, warnings."""
         cur = self.currents
         n_samples = sum(int(r.mask.sum()) for r in self.records)
@@ -317,8 +314,12 @@ class FitResult:
             lines += [f"    {w}" for w in self.warnings]
         return "\n".join(lines)
 
+    def fit_report(self, min_correl: float = 0.3) -> str:
+        """Deprecated alias of :meth:`report` (lmfit's name; kept for existing callers)."""
+        return self.report(min_correl)
+
     def __str__(self) -> str:
-        return self.fit_report()
+        return self.report()
 
 
 def _pm(v: float, se: float) -> str:
@@ -328,21 +329,81 @@ def _pm(v: float, se: float) -> str:
     return f" +/- {se:.3g}{rel}"
 
 
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    return obj
+def _diagnose(*, correlation: np.ndarray, labels: list[str], at_bounds: list[str],
+              values: dict[str, np.ndarray], stderr: dict[str, np.ndarray], fixed: dict[str, float],
+              success: bool, message: str, **_: Any) -> list[str]:
+    """The fit's warnings: strong correlations, coordinates at bounds, poor identification."""
+    out = []
+    k = len(labels)
+    for i in range(k):
+        for j in range(i + 1, k):
+            c = correlation[i, j]
+            if math.isfinite(c) and abs(c) > CORRELATION_WARNING:
+                out.append(f"{labels[i]} and {labels[j]} are correlated ({c:+.4f}): "
+                           "the data fix a combination of them better than either (see their standard errors)")
+    for name in at_bounds:
+        out.append(f"{name} is at a bound of its search range")
+    for n, v in values.items():
+        if n in fixed:
+            continue
+        se = stderr[n]
+        bad = np.isfinite(se) & (se > np.abs(v))
+        if bad.any():
+            out.append(f"{n}: standard error exceeds the value at {int(bad.sum())} current(s): "
+                       "poorly identified")
+    if not success:
+        out.append(f"solver: {message}")
+    return out
 
 
-def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:
+def _at_bounds(coords: Any, lmfit_result: Any) -> list[str]:
+    """Labels (user parameter names) of the search coordinates that ended at a bound."""
+    out = []
+    if lmfit_result is None:
+        return out
+    for name, label, (lo, hi), scale in zip(coords.names, coords.labels, coords.bounds, coords.scales,
+                                            strict=True):
+        v = lmfit_result.params[name].value
+        for b in (lo, hi):
+            if np.isfinite(b) and abs(v - b) <= 1e-6 * max(abs(b), abs(scale)):
+                out.append(label)
+    return out
+
+
+def _invariants(model_class: type, values: dict[str, np.ndarray], slots: list[Slot],
+                cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
+    """The model's invariants per current; standard errors by the delta method, full covariance.
+
+    The gradient with respect to every free value (a shared one moves all currents)
+    is taken by central differences with a relative step of 1e-6.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        base = model_class.invariants_of(values)
+        if not base:
+            return None
+        n_cur = next(iter(values.values())).size
+        grads = {k: np.zeros((n_cur, len(slots))) for k in base}
+        for j, (name, g) in enumerate(slots):
+            ref = values[name] if g is None else values[name][g]
+            h = 1e-6 * max(float(np.max(np.abs(ref))), 1e-12)
+            sel = np.ones(n_cur, bool) if g is None else np.arange(n_cur) == g
+            shifted = [{**values, name: values[name] + sign * h * sel} for sign in (1.0, -1.0)]
+            try:
+                up, down = (model_class.invariants_of(v) for v in shifted)
+            except ModelError:
+                up = down = {k: np.full(n_cur, np.nan) for k in base}
+            for k in base:
+                grads[k][:, j] = (up[k] - down[k]) / (2.0 * h)
+        out = {}
+        for k, v in base.items():
+            gk = np.nan_to_num(grads[k], nan=np.nan, posinf=np.nan, neginf=np.nan)
+            var = np.einsum("gi,ij,gj->g", gk, cov, gk) if cov.size else np.zeros(n_cur)
+            out[k] = {"value": np.broadcast_to(v, (n_cur,)).astype(float),
+                      "stderr": np.sqrt(np.clip(var, 0.0, None))}
+    return out
+
+
+def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:
     """Covariance of (theta, lambda) from the full Jacobian at the optimum: s^2 (J^T J)^-1.
 
     The nonlinear columns are forward differences with the linear coefficients held
@@ -357,10 +418,7 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
     shifted_designs, steps = [], []
     for slot in problem.theta_slots:
         v = theta[slot]
-        name, g = slot
-        ref = abs(v)
-        if name in ("beta", "gamma") and ("beta", g) in theta and ("gamma", g) in theta:
-            ref = max(ref, 1e-3 * abs(theta[("beta", g)] + theta[("gamma", g)]))
+        ref = max(abs(v), coords.step_reference(slot, theta))
         h = 1e-6 * max(ref, 1e-12)
         shifted = dict(theta)
         shifted[slot] = v + h
@@ -376,7 +434,7 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
         r = problem.records[k]
         offset, basis = design
         f = r.first
-        pred = offset[f:] + basis[f:] @ lam[problem._cols[k]] if lam.size else offset[f:]
+        pred = offset[f:] + basis[f:] @ lam[problem.columns[k]] if lam.size else offset[f:]
         return r.weight * (r.load[f:] - pred)
 
     factors, ssr, n = [], 0.0, 0
@@ -387,7 +445,7 @@ def _covariance(problem: VarProProblem, layout: Layout, theta: Mapping[Slot, flo
         block = np.zeros((r0.size, p_theta + p_lam))
         for j, (d_shift, h) in enumerate(zip(shifted_designs, steps, strict=True)):
             block[:, j] = (record_residual(k, d_shift[k]) - r0) / h
-        block[:, p_theta + problem._cols[k]] = -r.weight * designs[k][1][r.first:]
+        block[:, p_theta + problem.columns[k]] = -r.weight * designs[k][1][r.first:]
         factors.append(np.linalg.qr(block, mode="r"))
     stack = np.vstack(factors)
     dof = max(n - (p_theta + p_lam), 1)

@@ -1,17 +1,17 @@
 """Internal coordinates and starting values for the outer (nonlinear) search.
 
-Bouc-Wen-type models (any model with ``beta`` and ``gamma``) are searched in
-``log(beta + gamma)`` and ``gamma / (beta + gamma)``: the first sets the yield
-displacement sqrt(A/(beta+gamma)) and spans decades, the second the loop shape,
-bounded in [0, RATIO_MAX] (gamma >= 0, beta + gamma > 0; above 1 beta is negative).  Starting values come from a coarse
-grid over both, scaled by the measured amplitude X, so no hand-tuned start is
-needed: the yield displacement is tried from 3 X down to X/1000.
+A model may re-parametrise some nonlinear parameters for the search
+(:attr:`mrid.models.HysteresisModel.search`, e.g. Bouc-Wen's ``beta, gamma``
+searched as ``log((beta+gamma) X^2), gamma/(beta+gamma)``); this module applies
+those declarations to the fit's slots and never names a model.  Starting values come
+from the model's start grid when it declares one, else from decades around the
+defaults, so no hand-tuned start is needed.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
+from itertools import product
 
 import numpy as np
 
@@ -19,73 +19,90 @@ from .problem import Layout, PreparedRecord
 
 Slot = tuple[str, int | None]
 
-#: largest gamma/(beta+gamma) searched (beta down to -0.999 gamma: the UTFSM damper goes there)
-RATIO_MAX = 1e3
-#: shape ratios gamma/(beta+gamma) of the start grid
-GRID_RATIOS = (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 5.0)
-
 
 class Coordinates:
-    """Map between the nonlinear parameter values (by slot) and the search vector u."""
+    """Map between the nonlinear parameter values (by slot) and the search vector u.
 
-    def __init__(self, layout: Layout, slots: list[Slot], records: list[PreparedRecord]):
+    Attributes
+    ----------
+    names : list of str
+        Solver variable names, one per slot.
+    labels : list of str
+        What each coordinate is, in the user's parameter names (``@<current>A`` for
+        a per-current slot): the names reports use.
+    bounds, scales : list
+        Bounds and typical magnitude of each coordinate.
+    groups : list of (SearchTransform, list of int)
+        The model's transforms applied, with the slot indices each one maps.
+    """
+
+    def __init__(self, layout: Layout, slots: list[Slot], records: list[PreparedRecord],
+                 currents: Sequence[float] | None = None):
         self.layout = layout
         self.slots = slots
-        self.pair = "beta" in layout.nonlinear and "gamma" in layout.nonlinear
-        amps = np.array([r.amplitude for r in records])
-        self.x_scale = float(np.median(amps))
-        self.names: list[str] = []
-        self.bounds: list[tuple[float, float]] = []
-        self.scales: list[float] = []
+        self.x_scale = float(np.median([r.amplitude for r in records]))
+        self.names, self.labels, self.bounds, self.scales = [], [], [], []
         for name, g in slots:
-            tag = "" if g is None else f"_{g}"
             spec = layout.specs[name]
-            if self.pair and name == "beta":
-                # log of (beta+gamma)*X^2: yield displacement from 1000 X to X/1e5
-                self.names.append(f"log_bsum{tag}")
-                top = min(float(spec.upper) + float(layout.specs["gamma"].upper), 1e12 / self.x_scale**2)
-                self.bounds.append((math.log(1e-6), math.log(top * self.x_scale**2 * (1 - 1e-12))))
-                self.scales.append(1.0)
-            elif self.pair and name == "gamma":
-                # gamma/(beta+gamma): 0..1 for beta >= 0, above 1 for -gamma < beta < 0
-                self.names.append(f"gamma_ratio{tag}")
-                lo_beta = float(layout.specs["beta"].lower)
-                self.bounds.append((0.0, 1.0 if lo_beta >= 0 else RATIO_MAX))
-                self.scales.append(0.1)
-            else:
-                self.names.append(f"{name}{tag}")
-                lo = -np.inf if spec.lower is None else float(spec.lower)
-                hi = np.inf if spec.upper is None else float(spec.upper)
-                self.bounds.append((lo, hi))
-                self.scales.append(float(spec.scale) if spec.scale else 1.0)
+            self.names.append(name if g is None else f"{name}_{g}")
+            self.labels.append(_at(name, g, currents))
+            self.bounds.append((float(spec.lower), float(spec.upper)))
+            self.scales.append(float(spec.scale) if spec.scale else 1.0)
+        self.groups = []
+        index = {s: k for k, s in enumerate(slots)}
+        for tr in layout.model_class.search:
+            if not all(p in layout.nonlinear for p in tr.params):
+                continue
+            sharing = {p in layout.shared for p in tr.params}
+            if len(sharing) != 1:
+                continue
+            for g in [None] if sharing.pop() else range(layout.n_groups):
+                idx = [index[(p, g)] for p in tr.params]
+                for k, coord, label, b, sc in zip(idx, tr.coordinates, tr.labels,
+                                                  tr.bounds(layout.specs, self.x_scale), tr.scales,
+                                                  strict=True):
+                    self.names[k] = coord if g is None else f"{coord}_{g}"
+                    self.labels[k] = _at(label, g, currents)
+                    self.bounds[k], self.scales[k] = b, sc
+                self.groups.append((tr, idx))
 
     def to_values(self, u: np.ndarray) -> dict[Slot, float]:
         """Nonlinear parameter values (natural units) from the search vector."""
-        vals: dict[Slot, float] = {}
-        for (name, g), x in zip(self.slots, u, strict=True):
-            vals[(name, g)] = float(x)
-        if self.pair:
-            for name, g in self.slots:
-                if name == "beta":
-                    bsum = math.exp(vals[("beta", g)]) / self.x_scale**2
-                    ratio = vals[("gamma", g)]
-                    vals[("beta", g)] = bsum * (1.0 - ratio)
-                    vals[("gamma", g)] = bsum * ratio
-        return vals
+        vals = [float(x) for x in u]
+        for tr, idx in self.groups:
+            for k, v in zip(idx, tr.to_values([vals[k] for k in idx], self.x_scale), strict=True):
+                vals[k] = v
+        return dict(zip(self.slots, vals, strict=True))
 
     def from_values(self, vals: Mapping[Slot, float]) -> np.ndarray:
         """Search vector from natural values (inverse of :meth:`to_values`)."""
-        u = []
-        for name, g in self.slots:
-            if self.pair and name == "beta":
-                bsum = vals[("beta", g)] + vals[("gamma", g)]
-                u.append(math.log(max(bsum, 1e-300) * self.x_scale**2))
-            elif self.pair and name == "gamma":
-                bsum = vals[("beta", g)] + vals[("gamma", g)]
-                u.append(min(max(vals[("gamma", g)] / bsum, 0.0), RATIO_MAX))
-            else:
-                u.append(float(vals[(name, g)]))
+        u = [float(vals[s]) for s in self.slots]
+        for tr, idx in self.groups:
+            for k, c in zip(idx, tr.from_values([u[k] for k in idx], self.x_scale), strict=True):
+                u[k] = c
         return np.array(u)
+
+    def valid_start(self, vals: Mapping[Slot, float]) -> dict[Slot, float]:
+        """Values the inverse map accepts (e.g. a positive beta + gamma)."""
+        out = dict(vals)
+        for tr, idx in self.groups:
+            keys = [self.slots[k] for k in idx]
+            out.update(zip(keys, tr.valid_start([out[s] for s in keys]), strict=True))
+        return out
+
+    def step_reference(self, slot: Slot, theta: Mapping[Slot, float]) -> float:
+        """Lower limit of the finite-difference step reference of a slot [its unit]."""
+        k = self.slots.index(slot)
+        for tr, idx in self.groups:
+            if k in idx:
+                return tr.difference_reference([theta[self.slots[j]] for j in idx])
+        return 0.0
+
+
+def _at(name: str, group: int | None, currents: Sequence[float] | None) -> str:
+    if group is None:
+        return name
+    return f"{name}@{currents[group]:g}A" if currents is not None else f"{name}_{group}"
 
 
 def _value(overrides: Mapping[str, object], name: str, group: int | None, default: float) -> float:
@@ -104,38 +121,40 @@ def candidate_starts(coords: Coordinates, records: list[PreparedRecord],
     """Starting vectors for the outer search.
 
     Each override set (name -> scalar, or one value per current) gives one start,
-    the other parameters at their declared defaults.  When an override set leaves
-    the Bouc-Wen pair (beta, gamma) open, it is crossed with a grid: yield
-    displacement sqrt(1/(beta+gamma)) from 3 X to X/1000, shape ratio
-    gamma/(beta+gamma) in :data:`GRID_RATIOS`.
+    the other parameters at their declared defaults.  When the model declares a
+    search transform whose parameters an override set leaves open, the start is
+    crossed with the transform's grid (the same grid point for every current);
+    models without one get decades around their defaults (:func:`_decade_grid`).
     """
     layout = coords.layout
     sets = [overrides] if overrides is None or isinstance(overrides, Mapping) else list(overrides)
-    ratio_hi = max((hi for n, (_, hi) in zip(coords.names, coords.bounds, strict=True)
-                    if n.startswith("gamma_ratio")), default=1.0)
     starts = []
     for ov in sets:
         ov = ov or {}
-        base: dict[Slot, float] = {}
-        for name, g in coords.slots:
-            base[(name, g)] = _value(ov, name, g, float(layout.specs[name].default))
-        base = _with_pair(base, coords)
-        u_base = coords.from_values(base)
-        if not coords.pair:
+        base = {(name, g): _value(ov, name, g, float(layout.specs[name].default)) for name, g in coords.slots}
+        u_base = coords.from_values(coords.valid_start(base))
+        if not coords.groups:
             starts += _decade_grid(coords, u_base, ov)
             continue
-        if "beta" in ov and "gamma" in ov:
+        open_groups = {}  # transform -> slot indices of all its groups, when left open
+        for tr, idx in coords.groups:
+            if not all(p in ov for p in tr.params):
+                open_groups.setdefault(id(tr), (tr, []))[1].append(idx)
+        if not open_groups:
             starts.append(u_base)
             continue
-        for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15):
-            for ratio in (r for r in GRID_RATIOS if r <= ratio_hi):
-                u = [log_bx2 if name == "beta" else ratio if name == "gamma" else value
-                     for (name, _), value in zip(coords.slots, u_base, strict=True)]
-                starts.append(np.array(u))
+        axes = [[(idxs, point) for point in tr.grid([coords.bounds[k] for k in idxs[0]])]
+                for tr, idxs in open_groups.values()]
+        for combo in product(*axes):
+            u = u_base.copy()
+            for idxs, point in combo:
+                for idx in idxs:
+                    u[idx] = point
+            starts.append(u)
     return starts
 
 
-#: factors tried around a positive default of a nonlinear parameter (models without the Bouc-Wen pair)
+#: factors tried around a positive default of a nonlinear parameter (models without a start grid)
 DECADES = (0.01, 0.1, 1.0, 10.0, 100.0)
 MAX_GRID = 125
 
@@ -166,14 +185,3 @@ def _decade_grid(coords: Coordinates, u_base: np.ndarray, ov: Mapping[str, objec
             break
         starts = grown
     return starts
-
-
-def _with_pair(base: dict[Slot, float], coords: Coordinates) -> dict[Slot, float]:
-    """Defaults with a valid (positive-sum) beta/gamma pair for the inverse map."""
-    out = dict(base)
-    if not coords.pair:
-        return out
-    for name, g in coords.slots:
-        if name == "beta" and out[("beta", g)] + out[("gamma", g)] <= 0:
-            out[("beta", g)] = 1.0
-    return out

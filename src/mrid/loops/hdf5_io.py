@@ -28,6 +28,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
+from ..jsonsafe import json_safe
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -43,18 +44,6 @@ def is_hdf5(path: str | os.PathLike[str]) -> bool:
             return fh.read(8) == HDF5_SIGNATURE
     except OSError:
         return False
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike[str], *,
@@ -111,7 +100,7 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 g.attrs["amplitude"] = r.amplitude
             g.attrs["units"] = json.dumps(units)
             meta = {k: v for k, v in r.metadata.items() if k not in ("source", "file")}
-            g.attrs["metadata"] = json.dumps(_json_safe(meta))
+            g.attrs["metadata"] = json.dumps(json_safe(meta))
             for field in ("time", "displacement", "load", "velocity"):
                 arr = getattr(r, field)
                 if arr is None:

@@ -8,7 +8,17 @@ A model class declares
 * ``design(time, displacement, velocity, **nonlinear_params) -> (offset, basis)``
   with ``output = offset + basis @ [linear parameters in declared order]``, the
   contract the variable-projection fits of :mod:`mrid.fitting` rely on;
-* ``_evaluate(time, displacement, velocity, state0, params)``: the output itself.
+* ``_evaluate(time, displacement, velocity, state0, params)``: the output itself;
+
+and, next to its equations, what a fit needs to know about it (read by
+:mod:`mrid.fitting`, which never names a model):
+
+* ``gauge``: parameters held fixed unless the user frees them (Bouc-Wen: A = 1, n = 2);
+* ``search``: :class:`SearchTransform` objects re-parametrising some nonlinear
+  parameters for the search (their coordinates, bounds and start grid);
+* ``warm_start_model`` / ``warm_starts``: a simpler model whose quick fit gives starts;
+* ``invariants_of``: gauge-invariant quantities, vectorised over currents;
+* ``_check_admissible``: the admissible region (a ModelError outside it).
 
 Instances validate their parameters on construction (unknown names and values
 outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
@@ -18,7 +28,7 @@ and are immutable: :meth:`HysteresisModel.with_params` returns a new one.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -165,6 +175,56 @@ def velocity_from_displacement(time: Any, displacement: Any) -> np.ndarray:
     return out
 
 
+class SearchTransform:
+    """A joint re-parametrisation of some of a model's nonlinear parameters for the fit.
+
+    The fit searches coordinates ``u`` instead of the parameters ``params`` when all of
+    them are free and equally shared; subclasses implement the maps, the bounds and
+    the start grid.  ``x_scale`` is the median displacement amplitude of the fitted
+    records [rad] or [m], for coordinates that are scaled by the data.
+
+    Attributes
+    ----------
+    params : tuple of str
+        The model parameters replaced, in order.
+    coordinates : tuple of str
+        One identifier per coordinate (solver variable names).
+    labels : tuple of str
+        What each coordinate is, in the user's parameter names (for reports).
+    scales : tuple of float
+        Typical magnitude of each coordinate.
+    """
+
+    params: tuple[str, ...] = ()
+    coordinates: tuple[str, ...] = ()
+    labels: tuple[str, ...] = ()
+    scales: tuple[float, ...] = ()
+
+    def bounds(self, specs: Mapping[str, ParameterSpec], x_scale: float) -> list[tuple[float, float]]:
+        """Bounds of each coordinate, from the parameters' declared bounds."""
+        raise NotImplementedError
+
+    def to_values(self, u: Sequence[float], x_scale: float) -> tuple[float, ...]:
+        """Parameter values from coordinates."""
+        raise NotImplementedError
+
+    def from_values(self, values: Sequence[float], x_scale: float) -> tuple[float, ...]:
+        """Coordinates from parameter values (inverse of :meth:`to_values`)."""
+        raise NotImplementedError
+
+    def valid_start(self, values: Sequence[float]) -> tuple[float, ...]:
+        """Values that :meth:`from_values` can map (default values may not be)."""
+        return tuple(values)
+
+    def grid(self, bounds: Sequence[tuple[float, float]]) -> list[tuple[float, ...]]:
+        """Start grid over the coordinates (crossed with the other starts by the fit)."""
+        return []
+
+    def difference_reference(self, values: Sequence[float]) -> float:
+        """Magnitude below which finite-difference steps of these parameters do not shrink."""
+        return 0.0
+
+
 class HysteresisModel:
     """Base class of mrid's hysteresis models (see the module docstring).
 
@@ -190,6 +250,38 @@ class HysteresisModel:
     state_names: ClassVar[tuple[str, ...]] = ()
     #: the model's equations in plain text, with their source (stamped into parameter tables)
     equations: ClassVar[str] = ""
+
+    # -- fitting hooks (read by mrid.fitting) --------------------------------------
+    #: parameters held at these values by a fit unless freed (the gauge) [SI]
+    gauge: ClassVar[Mapping[str, float]] = {}
+    #: re-parametrisations of the nonlinear parameters for the search
+    search: ClassVar[tuple[SearchTransform, ...]] = ()
+    #: SI units (rotary) of the quantities :meth:`invariants_of` returns
+    invariant_units: ClassVar[Mapping[str, str]] = {}
+
+    @classmethod
+    def warm_start_model(cls, free: set[str]) -> str | None:
+        """Registry name of a simpler model whose quick fit gives starts, or None.
+
+        Parameters
+        ----------
+        free : set of str
+            The parameters the fit searches (not fixed, not linear).
+        """
+        return None
+
+    @classmethod
+    def warm_starts(cls, seed: Mapping[str, np.ndarray]) -> list[dict[str, Any]]:
+        """Start sets from the warm-start model's fitted values (name -> one per current) [SI]."""
+        return []
+
+    @classmethod
+    def invariants_of(cls, params: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """Gauge-invariant quantities from parameter values (arrays over currents) [SI].
+
+        Models without a gauge return an empty dict.
+        """
+        return {}
 
     def __init__(self, **params: float) -> None:
         self._params = self._validated(params)

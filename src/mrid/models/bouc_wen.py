@@ -10,7 +10,7 @@ import numpy as np
 from ..exceptions import ModelError
 from ._bouc_wen_general import torque_path_general_into
 from ._bouc_wen_kernels import torque_batch_into, torque_path_into, z_path_into
-from .base import HysteresisModel, ParameterSpec, _as_series
+from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
 GENERAL_N_TOL = 1e-12
@@ -23,6 +23,79 @@ def _check_beta_gamma(model: str, p: dict[str, float]) -> None:
     if "beta" in p and "gamma" in p and p["beta"] + p["gamma"] < 0.0:
         raise ModelError(f"{model}: beta + gamma = {p['beta'] + p['gamma']!r} must be >= 0 "
                          "(z would grow without bound on loading)")
+
+
+#: largest gamma/(beta+gamma) searched (beta down to -0.999 gamma: the UTFSM damper goes there)
+RATIO_MAX = 1e3
+#: shape ratios gamma/(beta+gamma) of the start grid
+GRID_RATIOS = (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 5.0)
+
+
+class BetaGammaSearch(SearchTransform):
+    """The Bouc-Wen pair (beta, gamma) searched as ``log((beta+gamma) X^2)`` and ``gamma/(beta+gamma)``.
+
+    The first coordinate sets the yield displacement ``(A/(beta+gamma))**(1/n)`` and
+    spans decades (yield displacement from 1000 X to X/1e5, X the median amplitude of
+    the records); the second sets the loop shape, bounded in [0, 1] when beta >= 0 and
+    [0, :data:`RATIO_MAX`] when beta may be negative (gamma >= 0, beta + gamma > 0).
+    The start grid tries the yield displacement from 3 X down to X/1000 and the shape
+    ratios :data:`GRID_RATIOS`, so no hand-tuned start is needed.
+    """
+
+    params = ("beta", "gamma")
+    coordinates = ("log_bsum", "gamma_ratio")
+    labels = ("beta + gamma", "gamma/(beta + gamma)")
+    scales = (1.0, 0.1)
+
+    def bounds(self, specs, x_scale):  # noqa: ANN001, ANN201
+        top = min(float(specs["beta"].upper) + float(specs["gamma"].upper), 1e12 / x_scale**2)
+        log_bounds = (math.log(1e-6), math.log(top * x_scale**2 * (1 - 1e-12)))
+        return [log_bounds, (0.0, 1.0 if float(specs["beta"].lower) >= 0 else RATIO_MAX)]
+
+    def to_values(self, u, x_scale):  # noqa: ANN001, ANN201
+        bsum = math.exp(u[0]) / x_scale**2
+        return bsum * (1.0 - u[1]), bsum * u[1]
+
+    def from_values(self, values, x_scale):  # noqa: ANN001, ANN201
+        bsum = values[0] + values[1]
+        return math.log(max(bsum, 1e-300) * x_scale**2), min(max(values[1] / bsum, 0.0), RATIO_MAX)
+
+    def valid_start(self, values):  # noqa: ANN001, ANN201
+        return (1.0, values[1]) if values[0] + values[1] <= 0 else tuple(values)
+
+    def grid(self, bounds):  # noqa: ANN001, ANN201
+        ratio_hi = bounds[1][1]
+        return [(log_bx2, ratio) for log_bx2 in np.linspace(math.log(0.1), math.log(1e6), 15)
+                for ratio in GRID_RATIOS if ratio <= ratio_hi]
+
+    def difference_reference(self, values):  # noqa: ANN001, ANN201
+        return 1e-3 * abs(values[0] + values[1])
+
+
+def bouc_wen_invariants(params: Any) -> dict[str, np.ndarray]:
+    """Gauge invariants of the Bouc-Wen hysteretic part, vectorised (any n).
+
+    Parameters
+    ----------
+    params : mapping
+        ``alpha`` [N*m/rad], ``A`` [1], ``beta``, ``gamma`` [rad^-n], ``n`` [1]:
+        scalars or arrays of one shape.
+
+    Returns
+    -------
+    dict
+        ``yield_torque`` = ``alpha*(A/(beta+gamma))**(1/n)`` [N*m] (inf when
+        beta + gamma = 0); ``pre_yield_stiffness`` = ``alpha*A`` [N*m/rad];
+        ``shape_ratio`` = ``gamma/beta`` [1] (negative for the admissible beta < 0;
+        inf when beta = 0).
+    """
+    a, A, b, g = (np.asarray(params[k], dtype=float) for k in ("alpha", "A", "beta", "gamma"))
+    n = np.asarray(params.get("n", 2.0), dtype=float)
+    bsum = b + g
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ty = np.where(bsum > 0.0, a * (A / np.where(bsum > 0.0, bsum, 1.0)) ** (1.0 / n), _INF)
+        shape = np.where(b != 0.0, g / np.where(b != 0.0, b, 1.0), _INF)
+    return {"yield_torque": ty, "pre_yield_stiffness": a * A, "shape_ratio": shape}
 
 
 class BoucWen(HysteresisModel):
@@ -112,6 +185,16 @@ class BoucWen(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "alpha")
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+    #: the gauge A = 1 (Ma et al. 2004) and the seed's exponent n = 2, unless freed
+    gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
+    search: ClassVar[tuple[SearchTransform, ...]] = (BetaGammaSearch(),)
+    invariant_units: ClassVar[dict[str, str]] = {
+        "yield_torque": "N*m", "pre_yield_stiffness": "N*m/rad", "shape_ratio": "1"}
+
+    @classmethod
+    def invariants_of(cls, params: Any) -> dict[str, np.ndarray]:
+        """:func:`bouc_wen_invariants` of the values (arrays over currents) [SI]."""
+        return bouc_wen_invariants(params)
 
     # -- evaluation ----------------------------------------------------------------
     def torque(
@@ -241,20 +324,12 @@ class BoucWen(HysteresisModel):
             of the hysteretic part [N*m] (``alpha*sqrt(A/(beta+gamma))`` for n = 2; inf
             when beta = gamma = 0);
             ``pre_yield_stiffness``: ``alpha*A``, the slope dT/dx at z = 0 [N*m/rad];
-            ``shape_ratio``: ``gamma/beta`` [1] (inf when beta = 0);
-            ``c`` [N*m*s/rad] and ``n`` [1], unchanged by the gauge.
+            ``shape_ratio``: ``gamma/beta`` [1] (negative for beta < 0, inf when
+            beta = 0); ``c`` [N*m*s/rad] and ``n`` [1], unchanged by the gauge.
         """
         p = self._params
-        return {
-            "yield_torque": (
-                p["alpha"] * (p["A"] / (p["beta"] + p["gamma"])) ** (1.0 / p["n"])
-                if p["beta"] + p["gamma"] > 0.0 else _INF
-            ),
-            "pre_yield_stiffness": p["alpha"] * p["A"],
-            "shape_ratio": p["gamma"] / p["beta"] if p["beta"] > 0.0 else _INF,
-            "c": p["c"],
-            "n": p["n"],
-        }
+        inv = {k: float(v) for k, v in bouc_wen_invariants(p).items()}
+        return {**inv, "c": p["c"], "n": p["n"]}
 
 
 def bouc_wen_torque_batch(

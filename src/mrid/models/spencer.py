@@ -8,8 +8,8 @@ import numpy as np
 
 from ..exceptions import ModelError
 from ._spencer_kernels import spencer_path_into
-from .base import HysteresisModel, ParameterSpec
-from .bouc_wen import _check_beta_gamma
+from .base import HysteresisModel, ParameterSpec, SearchTransform
+from .bouc_wen import BetaGammaSearch, _check_beta_gamma, bouc_wen_invariants
 
 #: relative tolerance of the Rosenbrock integrator (global error about 1e-9 of the peak
 #: force against Radau with Spencer's parameters; about 2x faster than 1e-10)
@@ -163,6 +163,37 @@ class Spencer(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("k1",)
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
+    #: the Bouc-Wen gauge of z: A = 1 and n = 2 unless freed
+    gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
+    search: ClassVar[tuple[SearchTransform, ...]] = (BetaGammaSearch(),)
+    invariant_units: ClassVar[dict[str, str]] = {
+        "yield_torque": "N*m", "pre_yield_stiffness": "N*m/rad", "shape_ratio": "1"}
+    #: the parameters a Bouc-Wen warm start sets
+    _WARM: ClassVar[frozenset[str]] = frozenset({"c0", "c1", "alpha", "beta", "gamma"})
+
+    @classmethod
+    def invariants_of(cls, params: Any) -> dict[str, np.ndarray]:
+        """The Bouc-Wen invariants of z's part (:func:`~mrid.models.bouc_wen.bouc_wen_invariants`)."""
+        return bouc_wen_invariants(params)
+
+    @classmethod
+    def warm_start_model(cls, free: set[str]) -> str | None:
+        """``"bouc-wen"`` when alpha, c0, c1, beta and gamma are all searched."""
+        return "bouc-wen" if cls._WARM <= set(free) else None
+
+    @classmethod
+    def warm_starts(cls, seed: Any) -> list[dict[str, Any]]:
+        """Start sets from a Bouc-Wen fit of the same loops.
+
+        With c1 >> c0 and k0 = 0, Spencer's model behaves like Bouc-Wen with
+        alpha -> alpha and c -> c0 except at the lowest velocities, so the Bouc-Wen
+        optimum is a good neighbourhood: c0 from c, c1 = 3, 10 and 30 times c0.
+        """
+        alpha = np.maximum(np.asarray(seed["alpha"], dtype=float), 1e-12)
+        c = np.maximum(np.asarray(seed["c"], dtype=float), 1e-12)
+        beta, gamma = float(seed["beta"][0]), float(seed["gamma"][0])
+        return [{"alpha": alpha, "c0": c, "c1": f * c, "k0": 0.0, "x0": 0.0, "beta": beta,
+                 "gamma": gamma} for f in (3.0, 10.0, 30.0)]
 
     @classmethod
     def _check_admissible(cls, p: dict[str, float]) -> None:
