@@ -10,11 +10,11 @@ Models (registry names): :class:`BoucWen` (``"bouc-wen"``, the seed's Eq. 2-3),
 
 from __future__ import annotations
 
-from .base import HysteresisModel, ParameterSpec, velocity_from_displacement
+from .base import HysteresisModel, ParameterSpec, SearchTransform, velocity_from_displacement
 from .bingham import Bingham
 from .bouc_wen import BoucWen, bouc_wen_torque_batch
 from .dahl import Dahl
-from .registry import MODELS, get_model
+from .registry import MODELS, get_model, register_model
 from .spencer import SPENCER_1997_SI, Spencer, spencer_1997_params, spencer_current_law
 from .tanh import HyperbolicTangent
 
@@ -27,9 +27,11 @@ __all__ = [
     "HyperbolicTangent",
     "HysteresisModel",
     "ParameterSpec",
+    "SearchTransform",
     "Spencer",
     "bouc_wen_torque_batch",
     "get_model",
+    "register_model",
     "spencer_1997_params",
     "spencer_current_law",
     "velocity_from_displacement",
