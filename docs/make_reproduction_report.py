@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from mrid import __version__, seed
+from mrid.tables import ParameterTable
 from mrid.validation import MODES, compare_paper, run_scenarios, sweep
 from mrid.validation.conventions import PRESETS
 from mrid.validation.scenarios import SCENARIO_SETTINGS
@@ -60,28 +61,15 @@ VARIANTS: dict[str, dict[str, dict]] = {
 }
 
 
-class MotorSideTable:
+def MotorSideTable(table, factor: float = seed.GEAR_RATIO) -> ParameterTable:  # noqa: N802
     """Table 1 with its torque referred to the motor side (alpha and c times the gear ratio).
 
     Not a convention mrid offers: an experiment for the report (is Table 1's torque the
     input-shaft torque?).
     """
-
-    model_name = "bouc-wen"
-
-    def __init__(self, table, factor: float = seed.GEAR_RATIO) -> None:
-        self.table = table
-        self.factor = factor
-
-    @property
-    def current_range(self):
-        return self.table.current_range
-
-    def parameters_at(self, currents, clamp: bool = False):
-        p = dict(self.table.parameters_at(currents, clamp=clamp))
-        p["alpha"] = p["alpha"] * self.factor
-        p["c"] = p["c"] * self.factor
-        return p
+    values = {**table.values, "alpha": table.values["alpha"] * factor, "c": table.values["c"] * factor}
+    return ParameterTable(table.model_name, table.currents, values, kind=table.kind, method=table.method,
+                          out_of_range=table.out_of_range, metadata={**table.metadata, "motor_side": factor})
 
 
 def explore() -> pd.DataFrame:

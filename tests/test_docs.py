@@ -5,8 +5,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
-
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 
@@ -20,8 +18,10 @@ def test_api_doc_has_blocks():
 
 
 def test_api_doc_runs(tmp_path, monkeypatch, capsys):
-    pytest.importorskip("matplotlib").use("Agg")
+    import matplotlib
     import matplotlib.pyplot as plt
+
+    matplotlib.use("Agg")
 
     monkeypatch.chdir(tmp_path)
     namespace: dict = {"__name__": "docs_api"}

@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import ipykernel  # noqa: F401  (the kernel the notebooks run on; a test dependency)
+import nbclient
+import nbformat
 import pytest
-
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
-pytest.importorskip("ipykernel")
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 NAMES = ["01_seed_gearbox_characterisation.ipynb", "02_utfsm_identification.ipynb", "03_closed_loop.ipynb"]

@@ -7,6 +7,7 @@ import json
 import pytest
 from click.testing import CliRunner
 
+from mrid import tables
 from mrid.cli import main
 
 
@@ -57,7 +58,6 @@ def test_plot_dir(tmp_path):
 
 
 def test_params_file_and_range_error(tmp_path):
-    tables = pytest.importorskip("mrid.tables")
     path = tmp_path / "gearbox.csv"
     tables.seed_table("swapped").write(path)
     res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step", "--json"])
@@ -84,7 +84,6 @@ def test_params_file_and_range_error(tmp_path):
 
 
 def test_linear_table_is_refused_naming_the_file(tmp_path):
-    tables = pytest.importorskip("mrid.tables")
     t = tables.seed_table("swapped")
     path = tmp_path / "damper.json"
     tables.ParameterTable("bouc-wen", t.currents, t.values, kind="linear").write(path)

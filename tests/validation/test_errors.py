@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from mrid.exceptions import ExtrapolationError, InputError, SimulationError
+from mrid.models import BoucWen
 from mrid.validation import Controller, run_scenarios, simulate, sweep
 from mrid.validation.plant import gearbox_grid
 
@@ -56,27 +57,27 @@ def test_divergence_raises_and_sweep_flags_it(table_text):
 
 
 def test_model_without_current_dependence(table_text):
-    """One model (a mapping of parameters here) is used at every current."""
+    """One BoucWen model is used at every current; anything else is refused by type."""
     params = {k: float(v[0]) for k, v in table_text.parameters_at([1.0]).items()}
-    r_model = simulate(params, "step", "PID", pid_units="deg")
+    r_model = simulate(BoucWen(**params), "step", "PID", pid_units="deg")
     r_table = simulate(table_text, "step", "PID", pid_units="deg", current_small=1.0,
                        current_large=1.0)
     assert r_model.metrics.overshoot_deg == pytest.approx(r_table.metrics.overshoot_deg, rel=1e-12)
-    with pytest.raises(InputError, match="cannot read Bouc-Wen parameter"):
+    with pytest.raises(InputError, match="must be a ParameterTable or a BoucWen model, got object"):
         simulate(object(), "step", "PID")
+    with pytest.raises(InputError, match="got dict"):
+        simulate(params, "step", "PID")  # a mapping is not a model: no duck typing
 
 
 def test_bouc_wen_model_from_the_table(table_swapped):
     """A model object (table.model(I)) is accepted; other exponents and models are refused."""
-    if not hasattr(table_swapped, "model"):
-        pytest.skip("stand-in table without models")
     model = table_swapped.model(1.0)
     r = simulate(model, "step", "PID", pid_units="deg")
     r_table = simulate(table_swapped, "step", "PID", pid_units="deg", current_small=1.0)
     assert r.metrics.overshoot_deg == pytest.approx(r_table.metrics.overshoot_deg, rel=1e-12)
     params = {k: float(v[0]) for k, v in table_swapped.parameters_at([1.0]).items()}
     with pytest.raises(InputError, match="n = 2"):
-        simulate({**params, "n": 1.5}, "step", "PID")
+        simulate(BoucWen(**{**params, "n": 1.5}), "step", "PID")
 
 
 def test_claims_logic():

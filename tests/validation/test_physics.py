@@ -69,3 +69,16 @@ def test_literal_form_runs_away_and_is_reported(table_text):
     with pytest.raises(SimulationError, match="diverged"):
         simulate(table_text, step(target_deg=0.0, duration=5.0), Controller("PID", **MOTOR_OFF),
                  initial_velocity=-1.0, eq4="literal", max_position=10.0)
+
+
+@pytest.mark.parametrize("scenario", ["step", "pick-and-place"])
+def test_closed_loop_gearbox_torque_is_the_tables_model_on_the_same_path(table_text, scenario):
+    """The validator's gearbox is ``table.model(I)``: its torque on the arm's own path, sample by sample."""
+    current = 0.5
+    resp = simulate(table_text, scenario, "PID+IVD", current_small=current, current_large=current)
+    assert np.all(resp.current == current)
+    assert np.ptp(resp.position) > 0.1  # the arm moved
+    model = table_text.model(current)
+    expected = model.torque(resp.time, resp.position, resp.velocity)
+    scale = float(np.max(np.abs(expected)))
+    np.testing.assert_allclose(resp.gearbox_torque, expected, rtol=0, atol=1e-9 * scale)

@@ -11,7 +11,7 @@ the seed), :mod:`.plots`.  See ``docs/validation.md``.
 from .batch import expand_grid, sweep
 from .controllers import MODES, Controller
 from .conventions import PRESETS, Conventions
-from .plant import Arm, Table1Gearbox, gearbox_grid
+from .plant import Arm, gearbox_grid
 from .response import ArmMetrics, ArmResponse
 from .scenarios import PaperComparison, ScenarioResults, compare_paper, run_scenarios
 from .simulate import simulate
@@ -19,7 +19,7 @@ from .trajectories import SCENARIOS, Trajectory, build, disturbance, pick_and_pl
 
 __all__ = [
     "MODES", "PRESETS", "SCENARIOS", "Arm", "ArmMetrics", "ArmResponse", "Controller",
-    "Conventions", "PaperComparison", "ScenarioResults", "Table1Gearbox", "Trajectory", "build",
+    "Conventions", "PaperComparison", "ScenarioResults", "Trajectory", "build",
     "compare_paper", "disturbance", "expand_grid", "gearbox_grid", "pick_and_place",
     "run_scenarios", "simulate", "stair", "step", "sweep",
 ]

@@ -2,21 +2,21 @@
 
 The gearbox torque is the Bouc-Wen torque ``T_VD = c*dphi/dt + alpha*z`` (seed Eq. 2-3)
 at the coil current.  The simulation kernel interpolates the five Bouc-Wen parameters
-linearly on a uniform current grid; :func:`gearbox_grid` builds that grid from any
-parameter table (``table.parameters_at(currents, clamp=...)``) or from one model
-(constant parameters, no current dependence).
+linearly on a uniform current grid; :func:`gearbox_grid` builds that grid from a
+:class:`~mrid.tables.ParameterTable` of a Bouc-Wen model (its current law) or from one
+:class:`~mrid.models.BoucWen` (constant parameters, no current dependence).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any
 
 import numpy as np
 
 from .. import seed
 from ..exceptions import ExtrapolationError, InputError
+from ..models import BoucWen
+from ..tables import ParameterTable
 
 PARAMETER_NAMES = ("alpha", "c", "A", "beta", "gamma")
 
@@ -84,43 +84,29 @@ class GearboxGrid:
         return float(self.current[1] - self.current[0]) if self.current.size > 1 else 1.0
 
 
-def _model_parameters(model: Any) -> dict[str, float]:
-    """alpha, c, A, beta, gamma of one model object or mapping."""
-    src: Any = model
-    for attr in ("parameters", "params", "values"):
-        cand = getattr(model, attr, None)
-        if isinstance(cand, Mapping):
-            src = cand
-            break
-    out = {}
-    for name in PARAMETER_NAMES:
-        if isinstance(src, Mapping) and name in src:
-            value = src[name]
-        elif hasattr(src, name):
-            value = getattr(src, name)
-        else:
-            raise InputError(
-                f"cannot read Bouc-Wen parameter {name!r} from {type(model).__name__}; pass a "
-                "parameter table (with parameters_at) or a Bouc-Wen model"
+#: what the validator accepts as a gearbox
+Gearbox = ParameterTable | BoucWen
+
+
+def _table_values(table: ParameterTable, lo: float, hi: float, clamp: bool,
+                  points: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The table's current grid over [lo, hi] [A] and its parameters there."""
+    if not issubclass(table.model_class, BoucWen):
+        raise InputError(f"the validator needs a Bouc-Wen gearbox model, got {table.model_name!r}")
+    if not clamp:
+        t_lo, t_hi = table.current_range
+        tol = 1e-12 * max(1.0, abs(t_hi))
+        if lo < t_lo - tol or hi > t_hi + tol:
+            raise ExtrapolationError(
+                f"controller currents [{lo:g}, {hi:g}] A lie outside the table's range "
+                f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True (mrid validate --clamp) to clamp them"
             )
-        value = getattr(value, "value", value)  # lmfit-like Parameter
-        out[name] = float(value)
-    return out
-
-
-def _model_exponent(model: Any) -> Any:
-    """The Bouc-Wen exponent n of a model or mapping, if it declares one."""
-    for attr in ("parameters", "params", "values"):
-        cand = getattr(model, attr, None)
-        if isinstance(cand, Mapping) and "n" in cand:
-            return getattr(cand["n"], "value", cand["n"])
-    if isinstance(model, Mapping) and "n" in model:
-        return model["n"]
-    return None
+    grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
+    return grid, table.parameters_at(grid, clamp=clamp)
 
 
 def gearbox_grid(
-    table_or_model: Any,
+    gearbox: Gearbox,
     currents: tuple[float, float],
     *,
     clamp: bool = False,
@@ -130,9 +116,10 @@ def gearbox_grid(
 
     Parameters
     ----------
-    table_or_model : ParameterTable or model
-        A table with ``parameters_at(currents, clamp=...)`` and ``current_range``, or
-        one Bouc-Wen model (its parameters are used at every current).
+    gearbox : ParameterTable or BoucWen
+        A rotary parameter table of a Bouc-Wen model (its current law between the
+        tabulated currents), or one :class:`~mrid.models.BoucWen` model (used at
+        every current).
     currents : tuple of float
         (small, large) controller currents [A].
     clamp : bool
@@ -143,45 +130,30 @@ def gearbox_grid(
 
     Raises
     ------
+    InputError
+        For anything but a ParameterTable or a BoucWen, a table of another model or
+        of a linear device, or an exponent n other than 2.
     ExtrapolationError
         If the controller currents lie outside the table's current range and ``clamp``
         is False.
     """
     lo, hi = float(currents[0]), float(currents[1])
-    name = getattr(table_or_model, "model_name", None) or getattr(table_or_model, "name", None)
-    if isinstance(name, str) and name.lower().replace("_", "-") not in ("bouc-wen", "boucwen"):
-        raise InputError(f"the validator needs a Bouc-Wen gearbox model, got {name!r}")
-    if getattr(table_or_model, "kind", "rotary") != "rotary":
-        raise InputError("the seed's arm needs a rotary gearbox (torque [N*m] against angle [rad]); "
-                         f"got a {table_or_model.kind} (force) table")
-    n_exp: Any = None
-    if hasattr(table_or_model, "parameters_at"):
-        if not clamp and hasattr(table_or_model, "current_range"):
-            t_lo, t_hi = table_or_model.current_range
-            tol = 1e-12 * max(1.0, abs(t_hi))
-            if lo < t_lo - tol or hi > t_hi + tol:
-                raise ExtrapolationError(
-                    f"controller currents [{lo:g}, {hi:g}] A lie outside the table's range "
-                    f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True (mrid validate --clamp) to clamp them"
-                )
-        grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
-        params = table_or_model.parameters_at(grid, clamp=clamp)
-        n_exp = params.get("n")
-        values = np.vstack(
-            [
-                np.broadcast_to(np.asarray(params[k], dtype=float), grid.shape)
-                for k in PARAMETER_NAMES
-            ]
-        )
-        source = f"table {getattr(table_or_model, 'model_name', type(table_or_model).__name__)}"
-    else:
-        params = _model_parameters(table_or_model)
-        n_exp = _model_exponent(table_or_model)
+    if isinstance(gearbox, BoucWen):
         grid = np.array([lo])
-        values = np.array([[params[k]] for k in PARAMETER_NAMES], dtype=float)
-        source = f"model {type(table_or_model).__name__} (no current dependence)"
-    if n_exp is not None and not np.allclose(np.asarray(n_exp, dtype=float), 2.0):
+        params = {k: np.array([v]) for k, v in gearbox.params.items()}
+        source = f"model {type(gearbox).__name__} (no current dependence)"
+    elif isinstance(gearbox, ParameterTable):
+        if gearbox.kind != "rotary":
+            raise InputError("the seed's arm needs a rotary gearbox (torque [N*m] against angle [rad]); "
+                             f"got a {gearbox.kind} (force) table")
+        grid, params = _table_values(gearbox, lo, hi, clamp, points)
+        source = f"table {gearbox.model_name}"
+    else:
+        raise InputError(f"the gearbox must be a ParameterTable or a BoucWen model, got {type(gearbox).__name__}")
+    if not np.allclose(np.asarray(params["n"], dtype=float), 2.0):
         raise InputError("the validator's exact Bouc-Wen step needs n = 2 (seed Eq. 3)")
+    values = np.vstack([np.broadcast_to(np.asarray(params[k], dtype=float), grid.shape)
+                        for k in PARAMETER_NAMES])
     if not np.all(np.isfinite(values)):
         raise InputError("the gearbox parameters hold non-finite values at the controller currents")
     if np.any(values[2] <= 0.0) or np.any(values[3] + values[4] <= 0.0):
@@ -206,45 +178,3 @@ def hysteretic_energy(
     if b == 0.0:
         return alpha * z * z / (2.0 * A)
     return -alpha / (2.0 * b) * np.log1p(-b * z * z / A)
-
-
-class Table1Gearbox:
-    """The seed's Table 1 with linear interpolation in current: a stand-in table.
-
-    Used when :func:`mrid.tables.seed_table` is not available, and by the tests as a
-    minimal object with the ``ParameterTable`` interface the validator reads
-    (``model_name``, ``current_range``, ``parameters_at``).
-
-    Parameters
-    ----------
-    reading : {"text-order", "swapped"}
-        Which of Table 1's unlabelled constants is A, beta, gamma (:mod:`mrid.seed`).
-    """
-
-    model_name = "bouc-wen"
-
-    def __init__(self, reading: str = seed.DEFAULT_READING) -> None:
-        self.reading = reading
-        self.constants = seed.table1_constants(reading)
-        self.currents = seed.TABLE1_CURRENT
-
-    @property
-    def current_range(self) -> tuple[float, float]:
-        """(lowest, highest) current [A]."""
-        return float(self.currents[0]), float(self.currents[-1])
-
-    def parameters_at(self, currents: Any, clamp: bool = False) -> dict[str, np.ndarray]:
-        """alpha [N*m], c [N*m*s/rad], A, beta, gamma at ``currents`` [A]."""
-        i = np.atleast_1d(np.asarray(currents, dtype=float))
-        lo, hi = self.current_range
-        if not clamp and (np.any(i < lo) or np.any(i > hi)):
-            raise ExtrapolationError(f"current outside the table's range [{lo:g}, {hi:g}] A")
-        i = np.clip(i, lo, hi)
-        A, beta, gamma = self.constants
-        return {
-            "alpha": np.interp(i, self.currents, seed.TABLE1_ALPHA),
-            "c": np.interp(i, self.currents, seed.TABLE1_C),
-            "A": np.full(i.shape, A),
-            "beta": np.full(i.shape, beta),
-            "gamma": np.full(i.shape, gamma),
-        }

@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError, SimulationError
+from ..tables import ParameterTable, seed_table
 from . import _kernel as K
 from .controllers import CONTROLLER_FIELDS, Controller
 from .conventions import CONVENTION_FIELDS, Conventions, unit_scale
-from .plant import ARM_FIELDS, Arm, GearboxGrid, Table1Gearbox, gearbox_grid
+from .plant import ARM_FIELDS, Arm, Gearbox, GearboxGrid, gearbox_grid
 from .response import ArmMetrics, ArmResponse
 from .trajectories import Trajectory, build
 
@@ -32,18 +33,9 @@ NUMERICS: dict[str, Any] = {
 }
 
 
-def seed_gearbox_table(reading: str = "text-order") -> Any:
-    """The seed's Table 1 as a parameter table.
-
-    ``mrid.tables.seed_table(reading)`` when it is importable, else the stand-in
-    :class:`~mrid.validation.plant.Table1Gearbox` (same numbers, linear in current).
-    """
-    try:
-        from ..tables import seed_table
-
-        return seed_table(reading)
-    except ImportError:
-        return Table1Gearbox(reading)
+def seed_gearbox_table(reading: str = "text-order") -> ParameterTable:
+    """The seed's Table 1 as a parameter table (:func:`mrid.tables.seed_table`)."""
+    return seed_table(reading)
 
 
 @dataclass(frozen=True)
@@ -120,7 +112,7 @@ def split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, dict]:
 
 
 def make_case(
-    table_or_model: Any,
+    table_or_model: Gearbox | None,
     trajectory: Trajectory | str,
     controller: Controller | str = "PID+IVD",
     *,
@@ -184,7 +176,7 @@ def run(case: Case) -> ArmResponse:
 
 
 def simulate(
-    table_or_model: Any,
+    table_or_model: Gearbox | None,
     trajectory: Trajectory | str,
     controller: Controller | str = "PID+IVD",
     *,
@@ -196,10 +188,10 @@ def simulate(
 
     Parameters
     ----------
-    table_or_model : ParameterTable, Bouc-Wen model or None
-        The gearbox: a parameter table (parameters interpolated between its currents),
-        one model (used at every current), or ``None`` for the seed's Table 1
-        (``reading`` option).
+    table_or_model : ParameterTable, BoucWen or None
+        The gearbox: a Bouc-Wen parameter table (parameters interpolated between its
+        currents), one :class:`~mrid.models.BoucWen` (used at every current), or
+        ``None`` for the seed's Table 1 (``reading`` option).
     trajectory : Trajectory or str
         A trajectory, or a scenario name ("step", "pick-and-place", "stair",
         "disturbance") with default settings.
