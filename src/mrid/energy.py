@@ -35,6 +35,7 @@ import numpy as np
 from ._atomic import atomic_path, write_text_atomic
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
+from .units import KIND_UNITS
 
 log = logging.getLogger("mrid")
 
@@ -44,12 +45,10 @@ __all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table",
 
 #: units of the damping table's columns, by kind
 TABLE_UNITS: dict[str, dict[str, str]] = {
-    "rotary": {"current": "A", "frequency": "Hz", "measured_frequency": "Hz", "amplitude": "rad",
-               "nominal_amplitude": "rad", "edc": "J", "edc_std": "J",
-               "ceq": "N*m*s/rad", "ceq_std": "N*m*s/rad"},
-    "linear": {"current": "A", "frequency": "Hz", "measured_frequency": "Hz", "amplitude": "m",
-               "nominal_amplitude": "m", "edc": "J", "edc_std": "J",
-               "ceq": "N*s/m", "ceq_std": "N*s/m"},
+    kind: {"current": u["current"], "frequency": u["frequency"], "measured_frequency": u["frequency"],
+           "amplitude": u["amplitude"], "nominal_amplitude": u["amplitude"], "edc": u["energy"],
+           "edc_std": u["energy"], "ceq": u["damping"], "ceq_std": u["damping"]}
+    for kind, u in KIND_UNITS.items()
 }
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import atomic_path
+from .units import KIND_UNITS, LOAD_NAME
 
 #: measured data, model, and the secondary (law / reference) colours of the house style
 MEASURED_COLOUR = "0.55"
@@ -32,6 +33,19 @@ def _pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def figure_png(fig: Any, dpi: int = 100) -> bytes:
+    """PNG bytes of a matplotlib figure (the figure is closed); for embedding in reports."""
+    import io
+
+    plt = _pyplot()
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
 
 
 def _style() -> dict[str, Any]:
@@ -65,9 +79,8 @@ def _styled() -> Iterator[Any]:
 
 def _units(kind: str) -> tuple[str, str, str, str]:
     """(displacement, velocity, load name, load unit) labels of a device kind."""
-    if kind == "rotary":
-        return "rad", "rad/s", "torque", "N*m"
-    return "m", "m/s", "force", "N"
+    u = KIND_UNITS[kind]
+    return u["displacement"], u["velocity"], LOAD_NAME[kind], u["load"]
 
 
 def _current_colours(plt: Any, currents: Sequence[float]) -> Any:

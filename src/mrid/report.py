@@ -17,7 +17,6 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
-import io
 import logging
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -31,6 +30,8 @@ import numpy as np
 from . import __version__
 from ._atomic import write_text_atomic
 from .exceptions import MridError
+from .plotting import figure_png
+from .units import KIND_UNITS, LOAD_NAME
 
 log = logging.getLogger("mrid.report")
 
@@ -121,19 +122,6 @@ def html_table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, caption:
     return "\n".join(out)
 
 
-def figure_png(fig: Any, dpi: int = 100) -> bytes:
-    """PNG bytes of a matplotlib figure (the figure is closed)."""
-    from .plotting import _pyplot
-
-    plt = _pyplot()
-    buf = io.BytesIO()
-    try:
-        fig.savefig(buf, format="png", dpi=dpi)
-    finally:
-        plt.close(fig)
-    return buf.getvalue()
-
-
 def _img(png: bytes, alt: str, caption: str) -> str:
     data = base64.b64encode(png).decode("ascii")
     return (f'<figure><img alt="{_e(alt)}" src="data:image/png;base64,{data}">'
@@ -213,9 +201,8 @@ class Report:
 
 # ---- building -----------------------------------------------------------------------------
 def _units(kind: str) -> dict[str, str]:
-    if kind == "rotary":
-        return {"x": "rad", "v": "rad/s", "load": "torque", "F": "N*m"}
-    return {"x": "m", "v": "m/s", "load": "force", "F": "N"}
+    u = KIND_UNITS[kind]
+    return {"x": u["displacement"], "v": u["velocity"], "load": LOAD_NAME[kind], "F": u["load"]}
 
 
 class _ListHandler(logging.Handler):

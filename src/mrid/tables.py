@@ -30,6 +30,7 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
 from .exceptions import InputError, TableError
+from .units import KIND_UNITS
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
@@ -245,7 +246,7 @@ class ParameterTable:
 
     def _column_units(self) -> dict[str, str]:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
-        load = "N*m" if self.kind == "rotary" else "N"
+        load = KIND_UNITS[self.kind]["load"]
         return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:

@@ -16,18 +16,34 @@ import re
 
 from .exceptions import UnitError
 
-_DEG = math.pi / 180.0
+#: radians per degree: multiply an angle in deg by this for rad
+RAD_PER_DEG = math.pi / 180.0
+#: degrees per radian: multiply an angle in rad by this for deg
+DEG_PER_RAD = 180.0 / math.pi
+
+#: SI unit of each quantity, by device kind: the one map that records, damping and
+#: parameter tables, fits, figures and reports read
+KIND_UNITS: dict[str, dict[str, str]] = {
+    "rotary": {"time": "s", "displacement": "rad", "velocity": "rad/s", "load": "N*m",
+               "current": "A", "frequency": "Hz", "amplitude": "rad", "energy": "J",
+               "stiffness": "N*m/rad", "damping": "N*m*s/rad"},
+    "linear": {"time": "s", "displacement": "m", "velocity": "m/s", "load": "N",
+               "current": "A", "frequency": "Hz", "amplitude": "m", "energy": "J",
+               "stiffness": "N/m", "damping": "N*s/m"},
+}
+#: name of the load, by device kind
+LOAD_NAME: dict[str, str] = {"rotary": "torque", "linear": "force"}
 
 #: dimension -> {normalised unit: factor to SI}
 UNITS: dict[str, dict[str, float]] = {
     "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0},
     "current": {"a": 1.0, "ma": 1e-3},
     "length": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "um": 1e-6, "in": 0.0254},
-    "angle": {"rad": 1.0, "mrad": 1e-3, "deg": _DEG, "°": _DEG, "rev": 2 * math.pi},
+    "angle": {"rad": 1.0, "mrad": 1e-3, "deg": RAD_PER_DEG, "°": RAD_PER_DEG, "rev": 2 * math.pi},
     "linear_velocity": {"m/s": 1.0, "mm/s": 1e-3, "cm/s": 1e-2, "in/s": 0.0254},
     "angular_velocity": {
         "rad/s": 1.0,
-        "deg/s": _DEG,
+        "deg/s": RAD_PER_DEG,
         "rpm": 2 * math.pi / 60.0,
         "rev/s": 2 * math.pi,
     },

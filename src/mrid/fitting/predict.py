@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ExtrapolationError
+from ..jsonsafe import json_safe
 from ..loops import LoopRecord, RecordSet
+from ..units import KIND_UNITS
 from .problem import prepare_records
 from .result import RecordFit
 
@@ -23,8 +25,26 @@ class Prediction:
     kind: str = "rotary"
 
     def summary(self) -> list[dict[str, Any]]:
-        """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max."""
-        return [r.summary() for r in self.records]
+        """Deprecated: the ``"records"`` list of :meth:`to_dict`."""
+        return [r.to_dict() for r in self.records]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: kind, out-of-range policy and per record test, current [A], rmse
+        [N*m or N], nrmse, r2, rmse_over_max."""
+        return json_safe({"kind": self.kind, "out_of_range": self.out_of_range,
+                          "records": [r.to_dict() for r in self.records]})
+
+    def to_pandas(self):
+        """One row per record: the quality figures of :meth:`to_dict`."""
+        import pandas as pd
+
+        return pd.DataFrame([r.to_dict() for r in self.records])
+
+    def plot(self, path=None, **kwargs: Any):
+        """Measured and predicted loops (:func:`mrid.plotting.plot_fit`)."""
+        from ..plotting import plot_fit
+
+        return plot_fit(self, path, **kwargs)
 
     def write_csv(self, path, kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
@@ -33,7 +53,7 @@ class Prediction:
 
         from .._atomic import atomic_path
 
-        x_unit, load_unit = ("rad", "N*m") if kind == "rotary" else ("m", "N")
+        x_unit, load_unit = KIND_UNITS[kind]["displacement"], KIND_UNITS[kind]["load"]
         frames = [pd.DataFrame({"test": r.test, "current[A]": r.current, "time[s]": r.time,
                                 f"displacement[{x_unit}]": r.displacement,
                                 f"measured[{load_unit}]": r.measured,
@@ -43,7 +63,7 @@ class Prediction:
 
     def report(self) -> str:
         """Aligned text, one line per record."""
-        rmse = f"RMSE[{'N*m' if self.kind == 'rotary' else 'N'}]"
+        rmse = f"RMSE[{KIND_UNITS[self.kind]['load']}]"
         lines = [f"{'test':<24s} {'current[A]':>10s} {rmse:>11s} {'NRMSE':>9s} {'RMSE/max':>9s} {'R^2':>9s}"]
         for r in self.records:
             lines.append(f"{r.test:<24s} {r.current:10.4g} {r.rmse:11.5g} {r.nrmse:9.4%} "

@@ -51,6 +51,10 @@ class RecordFit:
                    rmse / (float(np.max(np.abs(m))) or 1.0))
 
     def summary(self) -> dict[str, Any]:
+        """Deprecated alias of :meth:`to_dict`."""
+        return self.to_dict()
+
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe quality figures."""
         return {"test": self.test, "current": self.current, "n_samples": int(self.mask.sum()),
                 "rmse": self.rmse, "nrmse": self.nrmse, "r2": self.r2, "rmse_over_max": self.rmse_over_max}
@@ -249,7 +253,7 @@ class FitResult:
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
             "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
-            "invariants": inv, "nrmse": self.nrmse, "records": [r.summary() for r in self.records],
+            "invariants": inv, "nrmse": self.nrmse, "records": [r.to_dict() for r in self.records],
             "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
             "attempts": self.attempts,
@@ -258,6 +262,23 @@ class FitResult:
     def summary(self) -> dict[str, Any]:
         """Deprecated alias of :meth:`to_dict` (kept for existing callers)."""
         return self.to_dict()
+
+    def to_pandas(self):
+        """The parameters as a DataFrame: one row per current [A], a column per parameter
+        and its ``_stderr`` (SI, units in :attr:`units`)."""
+        import pandas as pd
+
+        cols = {"current": self.currents}
+        for n, v in self.values.items():
+            cols[n] = v
+            cols[f"{n}_stderr"] = self.stderr[n]
+        return pd.DataFrame(cols).set_index("current")
+
+    def plot(self, path=None, **kwargs: Any):
+        """Measured and fitted loops (:func:`mrid.plotting.plot_fit`)."""
+        from ..plotting import plot_fit
+
+        return plot_fit(self, path, **kwargs)
 
     def report(self, min_correl: float = 0.3) -> str:
         """Text report in lmfit's manner: statistics, parameters, correlations, warnings."""

@@ -15,19 +15,15 @@ from typing import Any, Literal
 import numpy as np
 
 from ..exceptions import LoopFormatError
+from ..units import KIND_UNITS, LOAD_NAME
 
 Kind = Literal["rotary", "linear"]
 
-#: SI units of each field, by kind
+#: SI units of each field, by kind (from the one map, :data:`mrid.units.KIND_UNITS`)
 UNITS: dict[str, dict[str, str]] = {
-    "rotary": {"time": "s", "displacement": "rad", "velocity": "rad/s", "load": "N*m",
-               "current": "A", "frequency": "Hz", "amplitude": "rad"},
-    "linear": {"time": "s", "displacement": "m", "velocity": "m/s", "load": "N",
-               "current": "A", "frequency": "Hz", "amplitude": "m"},
+    kind: {f: units[f] for f in ("time", "displacement", "velocity", "load", "current", "frequency", "amplitude")}
+    for kind, units in KIND_UNITS.items()
 }
-
-#: name of the load column by kind
-LOAD_NAME: dict[str, str] = {"rotary": "torque", "linear": "force"}
 
 
 def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:

@@ -9,8 +9,14 @@ import numpy as np
 
 from ..exceptions import ModelError
 from ._bouc_wen_general import torque_path_general_into
-from ._bouc_wen_kernels import torque_batch_into, torque_path_into, z_path_into
+from ._bouc_wen_kernels import step_z, torque_batch_into, torque_path_into, z_path_into
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
+
+__all__ = ["GRID_RATIOS", "RATIO_MAX", "BetaGammaSearch", "BoucWen", "bouc_wen_invariants",
+           "bouc_wen_torque_batch", "step_z"]
+
+# step_z(z, dx, A, beta, gamma) -> z: the exact n = 2 step of z over a displacement
+# increment dx (a numba function, callable from other kernels such as the validator's)
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
 GENERAL_N_TOL = 1e-12

@@ -15,7 +15,7 @@ Integration (fixed step ``dt``), per step from the state ``(phi, v, z)`` at ``t_
    arm stays at rest while the other torques do not exceed ``T_f``), else
    ``v' = p - sign(p)*dt*T_f/J``;
 4. ``phi' = phi + dt*v'`` (semi-implicit Euler) and the exact Bouc-Wen step of z over
-   ``phi' - phi`` (:func:`mrid.models._bouc_wen_kernels.step_z`).
+   ``phi' - phi`` (:func:`mrid.models.bouc_wen.step_z`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..models._bouc_wen_kernels import step_z
+from ..models.bouc_wen import step_z
 
 # --- p: scalar parameters of one case -------------------------------------------------
 P_DT = 0

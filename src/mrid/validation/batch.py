@@ -19,13 +19,12 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError, SimulationError
+from ..units import DEG_PER_RAD
 from . import _kernel as K
 from .controllers import Controller
 from .response import ArmMetrics
 from .simulate import make_case
 from .trajectories import Trajectory, build
-
-_DEG = 180.0 / math.pi
 
 
 def expand_grid(grid: Mapping[str, Sequence[Any]] | None) -> list[dict[str, Any]]:
@@ -146,10 +145,10 @@ def sweep(
                 settled=m.settled,
                 energy_j=m.motor_energy,
                 coil_energy_j=m.coil_energy,
-                rms_error_deg=m.rms_error * _DEG,
+                rms_error_deg=m.rms_error * DEG_PER_RAD,
             )
             for j in range(ev.shape[0]):
-                row[f"overshoot_deg_{j}"] = ev_out[i, j, 0] * _DEG
+                row[f"overshoot_deg_{j}"] = ev_out[i, j, 0] * DEG_PER_RAD
                 row[f"settling_s_{j}"] = ev_out[i, j, 1]
         rows.append(row)
     return pd.DataFrame(rows)

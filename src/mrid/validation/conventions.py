@@ -10,11 +10,11 @@ which reading it was obtained.  See ``docs/validation.md``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 from ..exceptions import InputError
+from ..units import DEG_PER_RAD
 
 UNITS = ("rad", "deg")
 EQ4_FORMS = ("dissipative", "literal")
@@ -23,7 +23,7 @@ BAND_REFERENCES = ("target", "move")
 
 def unit_scale(unit: str) -> float:
     """Factor from rad (or rad/s) to ``unit`` ("rad" -> 1, "deg" -> 180/pi)."""
-    return 1.0 if unit == "rad" else 180.0 / math.pi
+    return 1.0 if unit == "rad" else DEG_PER_RAD
 
 
 @dataclass(frozen=True)

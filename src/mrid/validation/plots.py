@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from ..units import DEG_PER_RAD
 
 if TYPE_CHECKING:  # pragma: no cover
     from .response import ArmResponse
     from .scenarios import ScenarioResults
 
-_DEG = 180.0 / math.pi
 _COLORS = {"PID": "tab:blue", "PID+VD": "tab:orange", "PID+IVD": "tab:green"}
 
 
@@ -21,9 +21,9 @@ def plot_response(resp: ArmResponse, ax=None, *, show_reference: bool = True, **
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3.5))
     if show_reference:
-        ax.plot(resp.time, resp.reference * _DEG, color="0.6", lw=1, ls="--", label="reference")
+        ax.plot(resp.time, resp.reference * DEG_PER_RAD, color="0.6", lw=1, ls="--", label="reference")
     color = _COLORS.get(resp.mode)
-    ax.plot(resp.time, resp.position * _DEG, label=resp.mode, color=color, **kwargs)
+    ax.plot(resp.time, resp.position * DEG_PER_RAD, label=resp.mode, color=color, **kwargs)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("arm position [deg]")
     ax.legend(loc="best", fontsize="small")

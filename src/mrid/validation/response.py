@@ -8,13 +8,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..units import DEG_PER_RAD
 from . import _kernel as K
 
 if TYPE_CHECKING:  # pragma: no cover
     from .simulate import Case
     from .trajectories import Trajectory
 
-_DEG = 180.0 / math.pi
 
 
 def _json_float(x: float) -> float | None:
@@ -89,7 +89,7 @@ class ArmMetrics:
     @property
     def overshoot_deg(self) -> float:
         """Average overshoot over the primary events [deg]."""
-        return self.overshoot_rad * _DEG
+        return self.overshoot_rad * DEG_PER_RAD
 
     @property
     def settled(self) -> bool:
@@ -114,12 +114,12 @@ class ArmMetrics:
             "settled": self.settled,
             "energy_j": self.motor_energy,
             "coil_energy_j": self.coil_energy,
-            "rms_error_deg": self.rms_error * _DEG,
+            "rms_error_deg": self.rms_error * DEG_PER_RAD,
             "events": [
                 {
                     "kind": k,
                     "start_s": float(t),
-                    "overshoot_deg": float(o * _DEG),
+                    "overshoot_deg": float(o * DEG_PER_RAD),
                     "settling_s": _json_float(s),
                 }
                 for k, t, o, s in zip(
@@ -201,9 +201,19 @@ class ArmResponse:
     @property
     def position_deg(self) -> np.ndarray:
         """Arm position [deg]."""
-        return self.position * _DEG
+        return self.position * DEG_PER_RAD
 
     def summary(self) -> dict[str, Any]:
+        """Deprecated alias of :meth:`to_dict`."""
+        return self.to_dict()
+
+    def report(self) -> str:
+        """One line of text: scenario, mode and the metrics."""
+        m = self.metrics
+        return (f"{self.scenario} {self.mode}: overshoot {m.overshoot_deg:.4g} deg, settling "
+                f"{m.settling_s:.4g} s, motor energy {m.motor_energy:.4g} J ({self.message})")
+
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe record: scenario, mode, conventions and metrics."""
         return {
             "scenario": self.scenario,

@@ -15,6 +15,7 @@ from typing import Any
 
 from .. import seed
 from ..exceptions import InputError
+from ..jsonsafe import json_safe
 from .controllers import MODES, Controller, normalise_mode
 from .conventions import preset_options
 from .response import ArmResponse
@@ -82,6 +83,26 @@ class ScenarioResults:
     @property
     def modes(self) -> list[str]:
         return list(dict.fromkeys(m for _, m in self.responses))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: the preset, the options and :meth:`records`."""
+        return json_safe({"preset": self.preset, "options": self.options, "records": self.records()})
+
+    def to_pandas(self):
+        """One row per (scenario, mode): the metrics and reductions of :meth:`records`."""
+        import pandas as pd
+
+        return pd.DataFrame([{k: v for k, v in r.items() if k != "conventions"} for r in self.records()])
+
+    def report(self) -> str:
+        """The seed's Table 2 layout for mrid's numbers (same as :meth:`table2`)."""
+        return self.table2()
+
+    def plot(self, path=None, **kwargs: Any):
+        """The closed-loop responses (:func:`mrid.plotting.plot_closed_loop`)."""
+        from ..plotting import plot_closed_loop
+
+        return plot_closed_loop(self, path, **kwargs)
 
     def records(self) -> list[dict[str, Any]]:
         """One JSON-safe record per (scenario, mode), with reductions against PID."""
@@ -229,6 +250,11 @@ class PaperComparison:
         return sum(devs) / len(devs) if devs else math.nan
 
     def to_text(self) -> str:
+        """Deprecated alias of :meth:`report`."""
+        return self.report()
+
+    def report(self) -> str:
+        """Text: every compared entry, the mean deviation and the seed's claims."""
         lines = [
             f"Seed Table 2 vs mrid (preset: {self.preset})",
             f"{'scenario':16s}{'mode':9s}{'metric':16s}{'seed':>9s}{'mrid':>12s}{'deviation':>11s}",

@@ -32,9 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError
+from ..units import RAD_PER_DEG
 from . import _kernel as K
-
-_DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -173,7 +172,7 @@ def step(target_deg: float = 10.0, duration: float = 5.0, start_deg: float = 0.0
     start_deg : float
         Initial position [deg].
     """
-    ev = (_step_move(0.0, start_deg * _DEG, target_deg * _DEG),)
+    ev = (_step_move(0.0, start_deg * RAD_PER_DEG, target_deg * RAD_PER_DEG),)
     return Trajectory("step", ev, float(duration), {"target_deg": target_deg, "duration": duration})
 
 
@@ -204,10 +203,10 @@ def pick_and_place(
         raise InputError(f"n_moves must be >= 1, got {n_moves!r}")
     if not (frequency_hz > 0.0 and dwell_s > 0.0):
         raise InputError("frequency_hz and dwell_s must be > 0")
-    amp = amplitude_deg * _DEG
+    amp = amplitude_deg * RAD_PER_DEG
     omega = 2.0 * math.pi * frequency_hz
     t = 0.0
-    pos = start_deg * _DEG
+    pos = start_deg * RAD_PER_DEG
     events = []
     for i in range(n_moves):
         target = amp if i % 2 == 0 else -amp
@@ -266,11 +265,11 @@ def stair(
         raise InputError("levels_deg must not be empty")
     if not dwell_s > 0.0:
         raise InputError(f"dwell_s must be > 0 [s], got {dwell_s!r}")
-    pos = start_deg * _DEG
+    pos = start_deg * RAD_PER_DEG
     events = []
     for i, lev in enumerate(levels):
-        events.append(_step_move(i * dwell_s, pos, lev * _DEG))
-        pos = lev * _DEG
+        events.append(_step_move(i * dwell_s, pos, lev * RAD_PER_DEG))
+        pos = lev * RAD_PER_DEG
     settings = {"levels_deg": tuple(levels), "dwell_s": dwell_s, "start_deg": start_deg}
     return Trajectory("stair", tuple(events), dwell_s * len(levels), settings)
 
@@ -308,7 +307,7 @@ def disturbance(
         raise InputError("pulse_torque must be one value or one per pulse time")
     if not pulse_duration > 0.0:
         raise InputError(f"pulse_duration must be > 0 [s], got {pulse_duration!r}")
-    tgt = target_deg * _DEG
+    tgt = target_deg * RAD_PER_DEG
     events = [_step_move(0.0, 0.0, tgt)]
     for t0, tq in zip(times, torques, strict=True):
         events.append(Event("pulse", t0, tgt, tgt, pulse_duration, center=tgt, torque=tq))
