@@ -185,3 +185,20 @@ def test_a_current_law_needs_two_currents():
         t.at(0.7)
     with pytest.raises(InputError, match="'poly2' needs at least 3 currents"):
         CurrentLaw("alpha", np.array([0.0, 1.0]), np.array([1.0, 2.0]), "poly2")
+
+
+def test_to_gauge_keeps_the_standard_errors_scaled_by_the_gauge_map():
+    """z -> s*z: alpha/s and beta, gamma * s**(1-n); their standard errors scale alike (a bug: they were dropped)."""
+    from mrid.tables import ParameterTable
+
+    values = {"alpha": [100.0, 200.0], "c": [0.1, 0.2], "A": [1.0, 1.0], "beta": [400.0, 400.0],
+              "gamma": [0.0, 0.0], "n": [2.0, 2.0]}
+    stderr = {"alpha": [2.0, 3.0], "c": [0.01, 0.02], "beta": [8.0, 8.0], "gamma": [5.0, 5.0]}
+    table = ParameterTable("bouc-wen", [0.0, 1.0], values, stderr=stderr)
+    g = table.to_gauge(4.0)  # s = 4
+    np.testing.assert_allclose(g.values["alpha"], [25.0, 50.0])
+    np.testing.assert_allclose(g.stderr["alpha"], [0.5, 0.75])
+    np.testing.assert_allclose(g.stderr["beta"], [2.0, 2.0])
+    np.testing.assert_allclose(g.stderr["gamma"], [1.25, 1.25])  # gamma = 0: the factor of the map, 1/4
+    np.testing.assert_allclose(g.stderr["c"], [0.01, 0.02])
+    assert np.all(np.isnan(g.stderr["A"]))

@@ -263,7 +263,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
             raise type(exc)(f"{params}: {exc}") from None
     comparison = _compare(results) if compare_paper else None
     if plot_dir is not None:
-        from .validation.plots import save_scenario_figures
+        from .plotting import save_scenario_figures
 
         for path in save_scenario_figures(results, plot_dir):
             log.info("wrote %s", path)

@@ -216,17 +216,32 @@ class ParameterTable:
         return ParameterTable.from_dict(d)
 
     def to_gauge(self, A: float = 1.0) -> ParameterTable:
-        """The same device in another Bouc-Wen gauge (torque unchanged; Ma et al. 2004)."""
+        """The same device in another Bouc-Wen gauge (torque unchanged; Ma et al. 2004).
+
+        The gauge map multiplies each parameter by a factor fixed by the old and new A
+        (``alpha/s``, ``beta*s**(1-n)``, ...), so the standard errors are scaled by the
+        same factors; fit quality and metadata are kept.
+        """
         if "A" not in self.values:
             raise InputError(f"model {self.model_name!r} has no Bouc-Wen gauge parameter A")
-        rows = []
+        values = {n: np.empty_like(v) for n, v in self.values.items()}
+        stderr = {n: np.array(v, dtype=float) for n, v in self.stderr.items()}
         for k in range(self.currents.size):
-            m = self.model_class(**{n: float(v[k]) for n, v in self.values.items()}).to_gauge(A)
-            rows.append(m.params)
-        values = {n: np.array([r[n] for r in rows]) for n in self.values}
+            row = {n: float(v[k]) for n, v in self.values.items()}
+            new = self.model_class(**row).to_gauge(A).params
+            for n in values:
+                values[n][k] = new[n]
+                stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
         meta = dict(self.metadata, gauge=f"A = {A:g}")
-        return ParameterTable(self.model_name, self.currents, values, quality=self.quality, kind=self.kind,
-                              method=self.method, out_of_range=self.out_of_range, metadata=meta)
+        return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
+                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta)
+
+    def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
+        """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
+        if row[name] != 0.0:
+            return new[name] / row[name]
+        probe = self.model_class(**{**row, name: 1.0}) if name != "A" else None
+        return probe.to_gauge(A).params[name] if probe is not None else A / row["A"]
 
     # ---- serialisation ------------------------------------------------------------------
     def _header(self) -> dict[str, Any]:

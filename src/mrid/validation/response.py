@@ -243,6 +243,6 @@ class ArmResponse:
 
     def plot(self, ax=None, **kwargs: Any):
         """Position (and current) against time; matplotlib imported lazily."""
-        from .plots import plot_response
+        from ..plotting import plot_response
 
         return plot_response(self, ax=ax, **kwargs)
