@@ -167,6 +167,28 @@ class Report:
     validation_note: str = ""
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"))
 
+    @classmethod
+    def from_results(cls, records: Any, fit: Any, table: Any, **kwargs: Any) -> Report:
+        """Render a report from results already computed (no fitting or simulation here).
+
+        Parameters
+        ----------
+        records : RecordSet
+            The loops.
+        fit : FitResult
+            Their fit.
+        table : ParameterTable
+            The fitted table.
+        **kwargs
+            ``damping`` (DampingTable or None), ``damping_error`` (why there is none),
+            ``energy_warnings`` (messages about the loops), ``validation`` and
+            ``validation_reference`` (ScenarioResults of the table and of the seed's
+            Table 1, or None), ``validation_note`` (why the check was skipped),
+            ``title``, ``method`` (the table's current law, for captions),
+            ``progress`` (receives stage messages).
+        """
+        return _from_results(cls, records, fit, table, **kwargs)
+
     def to_html(self) -> str:
         """The complete, self-contained HTML document."""
         nav = "".join(f'<li><a href="#{s.key}">{_e(s.title)}</a></li>' for s in self.sections)
@@ -446,7 +468,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  method: str = "pchip", preset: str = "seed",
                  progress: Callable[[str], None] | None = None,
                  advance: Callable[[str], None] | None = None) -> Report:
-    """Run the identification chain on loops and assemble the report.
+    """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
 
     Parameters
     ----------
@@ -488,10 +510,6 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     step = advance or (lambda stage: None)
     if not isinstance(records, RecordSet):
         records = RecordSet(list(records))
-    u = _units(records.kind)
-    source = records.metadata.get("source")
-    title = title or f"mrid identification report: {Path(source).name if source else 'loops'}"
-
     say("segmenting cycles")
     damping, damping_error = None, None
     with _captured_warnings("mrid") as energy_warnings:
@@ -500,19 +518,41 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         except MridError as exc:  # a record without usable cycles: report it, still fit
             damping_error = str(exc)
             log.warning("damping table: %s", exc)
-    summary = _summary_section(records, damping, damping_error, energy_warnings)
     step(STAGES[0])
-    damping_html = _damping_section(damping, damping_error)
     step(STAGES[1])
-
     say(f"fitting {model}")
     fit = fit_global(records, model, samples_per_cycle=samples_per_cycle, progress=say, **dict(fit_options or {}))
     table = fit.table(method=method)
-    fit_html = _fit_section(fit)
-    table_html = _parameter_table_section(table)
     step(STAGES[2])
+    say("closed-loop validation")
+    results, reference, note = _closed_loop(table, preset)
+    report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
+                                 energy_warnings=energy_warnings, validation=results,
+                                 validation_reference=reference, validation_note=note, title=title,
+                                 method=method, progress=say)
+    step(STAGES[3])
+    step(STAGES[4])
+    if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
+        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
+    return report
 
-    say("drawing figures")
+
+def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, str]:
+    """(the table's scenarios, the seed Table 1's, a note) of the closed-loop check; None when skipped."""
+    reason = _validation_skip_reason(table)
+    if reason is not None:
+        return None, None, reason
+    from .validation import run_scenarios
+
+    try:
+        return (run_scenarios(table, "all", preset=preset, record_every=10),
+                run_scenarios(None, "all", preset=preset, record_every=10), "")
+    except MridError as exc:
+        return None, None, f"the simulation failed: {exc}"
+
+
+def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
+    """The embedded figures of the identification (PNG)."""
     from . import plotting as P
 
     figs = []
@@ -529,40 +569,44 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                      f"Per-current parameters with one standard error and the table's {method} current law."))
     figs.append(_img(figure_png(P.plot_residuals(fit)), "residuals",
                      "Residual (measured - model) against time; the shaded burn-in is left out of the fit."))
-    figures_html = "\n".join(figs)
-    step(STAGES[3])
+    return "\n".join(figs)
 
-    say("closed-loop validation")
-    results, reference, claims, note, cl_fig = None, None, [], "", ""
-    reason = _validation_skip_reason(table)
-    if reason is None:
-        from .validation import compare_paper, run_scenarios
 
-        try:
-            results = run_scenarios(table, "all", preset=preset, record_every=10)
-            reference = run_scenarios(None, "all", preset=preset, record_every=10)
-            claims = compare_paper(results).claims
-            cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
-                          "Arm position (reference dashed) and coil current of the VD/IVD modes.")
-        except MridError as exc:
-            results, note = None, f"the simulation failed: {exc}"
-    else:
-        note = reason
-    validation_html = _validation_section(results, reference, note, claims, cl_fig)
-    step(STAGES[4])
+def _closed_loop_html(results: Any, reference: Any, note: str) -> str:
+    """The closed-loop section: the seed's claims and the responses figure."""
+    claims, cl_fig = [], ""
+    if results is not None:
+        from . import plotting as P
+        from .validation import compare_paper
 
+        claims = compare_paper(results).claims
+        cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
+                      "Arm position (reference dashed) and coil current of the VD/IVD modes.")
+    return _validation_section(results, reference, note, claims, cl_fig)
+
+
+def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any = None,
+                  damping_error: str | None = None, energy_warnings: Sequence[str] = (),
+                  validation: Any = None, validation_reference: Any = None, validation_note: str = "",
+                  title: str | None = None, method: str = "pchip",
+                  progress: Callable[[str], None] | None = None) -> Report:
+    say = progress or (lambda msg: None)
+    u = _units(records.kind)
+    source = records.metadata.get("source")
+    title = title or f"mrid identification report: {Path(source).name if source else 'loops'}"
+    summary = _summary_section(records, damping, damping_error, list(energy_warnings))
+    say("drawing figures")
     sections = [
         Section("overview", "At a glance", _overview_section(records, damping, fit, table)),
         Section("summary", "Data summary", summary),
-        Section("damping", "Damping table", damping_html),
-        Section("fit", "Fit report", fit_html),
-        Section("parameters", "Parameter table", table_html),
-        Section("figures", "Figures", figures_html),
-        Section("validation", "Closed-loop validation", validation_html),
+        Section("damping", "Damping table", _damping_section(damping, damping_error)),
+        Section("fit", "Fit report", _fit_section(fit)),
+        Section("parameters", "Parameter table", _parameter_table_section(table)),
+        Section("figures", "Figures", _figures_section(damping, fit, method, u)),
+        Section("validation", "Closed-loop validation",
+                _closed_loop_html(validation, validation_reference, validation_note)),
     ]
-    if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
-        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
-    return Report(title, sections, records, damping, fit, table, results, note)
+    return cls(title, sections, records, damping, fit, table, validation, validation_note)
 
 
 __all__ = ["STAGES", "Report", "Section", "build_report", "html_table"]
