@@ -26,7 +26,7 @@ def test_seed_device_recovered_at_the_noise_floor(seed_truth):
     assert res.success
     assert res.nrmse <= 1.05 * truth_nrmse(recs, clean)
     _check_recovery(res, seed_truth)
-    assert res.fixed == {"A": 1.0, "n": 2.0} or res.fixed == {"A": 1.0}
+    assert res.fixed == {"A": 1.0, "n": 2.0}  # BoucWen.gauge
 
 
 def test_strongly_hysteretic_linear_damper_in_newtons():
@@ -88,7 +88,12 @@ def test_per_record_fits(seed_truth):
     recs, _ = make_loops(seed_truth["currents"][:2], seed_truth["alpha"][:2], seed_truth["c"][:2],
                          A=seed_truth["A"], beta=seed_truth["beta"], gamma=seed_truth["gamma"], seed=9)
     fits = fit_records(recs)
-    assert len(fits) == 2 and all(f.currents.size == 1 for f in fits)
+    assert [f.currents.tolist() for f in fits] == [[r.current] for r in recs]
+    for f, r in zip(fits, recs, strict=True):
+        alone = fit_global(RecordSet([r], recs.metadata))
+        assert [rf.test for rf in f.records] == [r.test]
+        for name, v in alone.values.items():
+            np.testing.assert_array_equal(f.values[name], v)
 
 
 def test_table_predicts_held_out_currents_within_one_percent():
