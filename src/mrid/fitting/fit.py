@@ -100,6 +100,41 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
     return result, u
 
 
+def _attempt(start: Any, cost: float, samples: int, res: Any) -> dict[str, Any]:
+    return {"start": start, "cost": cost, "samples": samples,
+            "success": bool(res.success) if res is not None else True,
+            "message": str(res.message) if res is not None else "linear model"}
+
+
+def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarray], n_starts: int,
+                 solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None]):
+    """Local searches from the best ``n_starts`` grid points; (cost, u, lmfit result, attempts) of the best.
+
+    Stops early when two starts agree on the optimum (further starts add nothing).
+    """
+    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
+    order = np.argsort(costs)
+    chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
+    if not chosen:
+        raise FitError(f"model {model!r}: the model output is not finite at any start")
+    best = None
+    attempts = []
+    for k, u0 in enumerate(chosen):
+        say(f"local search {k + 1}/{len(chosen)}")
+        res, u = _local_fit(sketch, coords, u0, solver)
+        cost = sketch.cost(coords.to_values(u))
+        attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
+        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, u, res)
+        if confirmed:
+            break
+    if best is None:
+        msgs = "; ".join(a["message"] for a in attempts)
+        raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
+    return (*best, attempts)
+
+
 def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
@@ -198,37 +233,12 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     # the start grid and the multi-start searches run on a decimated path (z depends only
     # on the path, so it is a faithful sketch); one search then polishes on the full data
     sketch = _sketch(problem, prepared, layout)
-    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
-    order = np.argsort(costs)
-    chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
-    if not chosen:
-        raise FitError(f"model {model!r}: the model output is not finite at any start")
-    best = None
-    attempts = []
-    for k, u0 in enumerate(chosen):
-        say(f"local search {k + 1}/{len(chosen)}")
-        res, u = _local_fit(sketch, coords, u0, solver_opts)
-        cost = sketch.cost(coords.to_values(u))
-        attempts.append({"start": _slots_json(coords.to_values(u0), currents), "cost": cost,
-                         "samples": sketch.n_residuals,
-                         "success": bool(res.success) if res is not None else True,
-                         "message": str(res.message) if res is not None else "linear model"})
-        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
-        if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, u, res)
-        if confirmed:
-            break  # two starts agree on the optimum: further starts add nothing
-    if best is None:
-        msgs = "; ".join(a["message"] for a in attempts)
-        raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
-    cost, u, res = best
+    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, solver_opts, currents, model, say)
     if sketch is not problem:
         say("polishing on the full data")
         res, u = _local_fit(problem, coords, u, solver_opts)
         cost = problem.cost(coords.to_values(u))
-        attempts.append({"start": "best of the above", "cost": cost, "samples": problem.n_residuals,
-                         "success": bool(res.success) if res is not None else True,
-                         "message": str(res.message) if res is not None else "linear model"})
+        attempts.append(_attempt("best of the above", cost, problem.n_residuals, res))
         problem.n_evaluations += sketch.n_evaluations
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "

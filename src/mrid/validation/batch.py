@@ -22,6 +22,7 @@ from ..exceptions import InputError, SimulationError
 from ..units import DEG_PER_RAD
 from . import _kernel as K
 from .controllers import Controller
+from .plant import Gearbox
 from .response import ArmMetrics
 from .simulate import make_case
 from .trajectories import Trajectory, build
@@ -36,7 +37,7 @@ def expand_grid(grid: Mapping[str, Sequence[Any]] | None) -> list[dict[str, Any]
 
 
 def sweep(
-    table_or_model: Any,
+    table_or_model: Gearbox | None,
     trajectory: Trajectory | str,
     controller: Controller | str = "PID+IVD",
     *,
@@ -49,7 +50,7 @@ def sweep(
 
     Parameters
     ----------
-    table_or_model : ParameterTable, model or None
+    table_or_model : ParameterTable, BoucWen or None
         Default gearbox (``None``: the seed's Table 1); a case may override it with
         the key ``"table"``.
     trajectory : Trajectory or str
@@ -77,78 +78,65 @@ def sweep(
 
     if errors not in ("raise", "flag"):
         raise InputError(f"errors must be 'raise' or 'flag', got {errors!r}")
-    all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
-    if not all_cases:
-        all_cases = [{}]
+    all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid) or [{}]
     traj = build(trajectory) if isinstance(trajectory, str) else trajectory
-    resolved = []
-    for case in all_cases:
-        opts = {**options, **case}
-        table = opts.pop("table", table_or_model)
-        mode = opts.pop("mode", None)
-        ctl = controller
-        if mode is not None:
-            ctl = (
-                Controller(mode=mode)
-                if isinstance(controller, str)
-                else Controller(**{**controller.__dict__, "mode": mode})
-            )
-        resolved.append(make_case(table, traj, ctl, **opts))
-    dts = {c.dt for c in resolved}
-    if len(dts) != 1:
+    resolved = [_resolve(table_or_model, traj, controller, {**options, **case}) for case in all_cases]
+    P, G = _pack(resolved)
+    ev = traj.event_array(resolved[0].dt)
+    ev_out = np.empty((len(resolved), ev.shape[0], 2))
+    scal = np.empty((len(resolved), K.NS))
+    K.run_batch(P, ev, G, ev_out, scal)
+    rows = [_row(i, case, c, traj, ev_out[i], scal[i], errors)
+            for i, (case, c) in enumerate(zip(all_cases, resolved, strict=True))]
+    return pd.DataFrame(rows)
+
+
+def _resolve(table_or_model: Any, traj: Trajectory, controller: Controller | str, opts: dict[str, Any]):
+    """One case of a sweep: its ``table`` and ``mode`` overrides applied, resolved by make_case."""
+    table = opts.pop("table", table_or_model)
+    mode = opts.pop("mode", None)
+    ctl = controller
+    if mode is not None:
+        ctl = (Controller(mode=mode) if isinstance(controller, str)
+               else Controller(**{**controller.__dict__, "mode": mode}))
+    return make_case(table, traj, ctl, **opts)
+
+
+def _pack(resolved: list) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's parameter vectors (n_cases, NP) and gearbox grids (n_cases, 5, n_grid)."""
+    if len({c.dt for c in resolved}) != 1:
         raise InputError("all cases of a sweep must share one dt")
     n_grid = max(c.grid.values.shape[1] for c in resolved)
-    n_cases = len(resolved)
-    P = np.empty((n_cases, K.NP))
-    G = np.empty((n_cases, 5, n_grid))
+    P = np.empty((len(resolved), K.NP))
+    G = np.empty((len(resolved), 5, n_grid))
     for i, c in enumerate(resolved):
         P[i] = c.parameter_vector()
-        vals = c.grid.values
-        if vals.shape[1] == n_grid:
-            G[i] = vals
-        elif vals.shape[1] == 1:
-            G[i] = vals  # broadcast a constant (model) grid
-        else:
+        if c.grid.values.shape[1] not in (1, n_grid):  # 1: a constant (model) grid, broadcast
             raise InputError("cases of a sweep must use the same grid_points")
-    ev = traj.event_array(resolved[0].dt)
-    ev_out = np.empty((n_cases, ev.shape[0], 2))
-    scal = np.empty((n_cases, K.NS))
-    K.run_batch(P, ev, G, ev_out, scal)
+        G[i] = c.grid.values
+    return P, G
 
-    rows = []
-    for i, (case, c) in enumerate(zip(all_cases, resolved, strict=True)):
-        row: dict[str, Any] = {
-            k: (v if np.isscalar(v) or v is None else repr(v)) for k, v in case.items()
-        }
-        row["mode"] = c.controller.mode
-        if scal[i, K.S_STATUS] != 0.0:
-            if errors == "raise":
-                raise SimulationError(
-                    f"case {i} ({case}) of the {traj.name} sweep diverged at "
-                    f"t = {scal[i, K.S_TFAIL]:.4g} s"
-                )
-            row.update(
-                status="diverged",
-                overshoot_deg=math.nan,
-                settling_s=math.nan,
-                settled=False,
-                energy_j=math.nan,
-                coil_energy_j=math.nan,
-                rms_error_deg=math.nan,
-            )
-        else:
-            m = ArmMetrics.from_kernel(traj, ev_out[i], scal[i])
-            row.update(
-                status="ok",
-                overshoot_deg=m.overshoot_deg,
-                settling_s=m.settling_s,
-                settled=m.settled,
-                energy_j=m.motor_energy,
-                coil_energy_j=m.coil_energy,
-                rms_error_deg=m.rms_error * DEG_PER_RAD,
-            )
-            for j in range(ev.shape[0]):
-                row[f"overshoot_deg_{j}"] = ev_out[i, j, 0] * DEG_PER_RAD
-                row[f"settling_s_{j}"] = ev_out[i, j, 1]
-        rows.append(row)
-    return pd.DataFrame(rows)
+
+#: the metrics of a diverged case
+_DIVERGED = {"status": "diverged", "overshoot_deg": math.nan, "settling_s": math.nan, "settled": False,
+             "energy_j": math.nan, "coil_energy_j": math.nan, "rms_error_deg": math.nan}
+
+
+def _row(i: int, case: Mapping[str, Any], c: Any, traj: Trajectory, ev_out: np.ndarray, scal: np.ndarray,
+         errors: str) -> dict[str, Any]:
+    """One row of the sweep's table: the case's options (non-scalars as their repr) and metrics."""
+    row: dict[str, Any] = {k: (v if np.isscalar(v) or v is None else repr(v)) for k, v in case.items()}
+    row["mode"] = c.controller.mode
+    if scal[K.S_STATUS] != 0.0:
+        if errors == "raise":
+            raise SimulationError(f"case {i} ({case}) of the {traj.name} sweep diverged at "
+                                  f"t = {scal[K.S_TFAIL]:.4g} s")
+        row.update(_DIVERGED)
+        return row
+    m = ArmMetrics.from_kernel(traj, ev_out, scal)
+    row.update(status="ok", overshoot_deg=m.overshoot_deg, settling_s=m.settling_s, settled=m.settled,
+               energy_j=m.motor_energy, coil_energy_j=m.coil_energy, rms_error_deg=m.rms_error * DEG_PER_RAD)
+    for j in range(ev_out.shape[0]):
+        row[f"overshoot_deg_{j}"] = ev_out[j, 0] * DEG_PER_RAD
+        row[f"settling_s_{j}"] = ev_out[j, 1]
+    return row
