@@ -27,35 +27,43 @@ from numba import njit, prange
 
 from ..models.bouc_wen import step_z
 
-# --- p: scalar parameters of one case -------------------------------------------------
-P_DT = 0
-P_NSTEPS = 1
-P_J = 2
-P_GEAR = 3
-P_TF = 4
-P_KP = 5
-P_KI = 6
-P_KD = 7
-P_KF = 8
-P_FC_MAX = 9
-P_TM_MAX = 10
-P_I_SMALL = 11
-P_I_LARGE = 12
-P_TAU = 13
-P_R = 14
-P_MODE = 15  # 0 PID, 1 PID+VD, 2 PID+IVD
-P_PID_SCALE = 16  # controller error unit per rad (1 or 180/pi)
-P_FC_SCALE = 17  # friction-compensation velocity unit per rad/s
-P_GB_SCALE = 18  # gearbox-model displacement unit per rad
-P_LITERAL = 19  # 1: Eq. 4 as printed (T_gb*sign(v)), 0: dissipative
-P_BAND_FRAC = 20
-P_BAND_MODE = 21  # 0: fraction of |target| (of the move size when the target is 0), 1: of the move
-P_PHI0 = 22
-P_V0 = 23
-P_PHI_MAX = 24
-P_GRID_I0 = 25
-P_GRID_DI = 26
-NP = 27
+# --- p: scalar parameters of one case, in this order (the one list both sides read) ---
+#: (name, meaning) of every entry of ``p``; :meth:`mrid.validation.simulate.Case.parameter_vector`
+#: packs by these names, the kernel reads the P_* indices derived from them
+P_FIELDS: tuple[tuple[str, str], ...] = (
+    ("dt", "time step [s]"),
+    ("nsteps", "number of steps"),
+    ("inertia", "J [kg*m^2]"),
+    ("gear", "gear ratio"),
+    ("friction", "Coulomb friction T_f [N*m]"),
+    ("kp", "proportional gain"),
+    ("ki", "integral gain"),
+    ("kd", "derivative gain"),
+    ("kf", "friction-compensation gain"),
+    ("fc_max", "friction-compensation limit [N*m]"),
+    ("tm_max", "motor torque limit [N*m]"),
+    ("i_small", "small current [A]"),
+    ("i_large", "large current [A]"),
+    ("tau", "coil time constant [s]"),
+    ("resistance", "coil resistance [ohm]"),
+    ("mode", "0 PID, 1 PID+VD, 2 PID+IVD"),
+    ("pid_scale", "controller error unit per rad (1 or 180/pi)"),
+    ("fc_scale", "friction-compensation velocity unit per rad/s"),
+    ("gb_scale", "gearbox-model displacement unit per rad"),
+    ("literal", "1: Eq. 4 as printed (T_gb*sign(v)), 0: dissipative"),
+    ("band_frac", "settling band, fraction"),
+    ("band_mode", "0: of |target| (of the move when the target is 0), 1: of the move"),
+    ("phi0", "initial position [rad]"),
+    ("v0", "initial velocity [rad/s]"),
+    ("phi_max", "divergence threshold [rad]"),
+    ("grid_i0", "first current of the gearbox grid [A]"),
+    ("grid_di", "spacing of the gearbox grid [A]"),
+)
+P_INDEX: dict[str, int] = {name: k for k, (name, _) in enumerate(P_FIELDS)}
+NP = len(P_FIELDS)
+(P_DT, P_NSTEPS, P_J, P_GEAR, P_TF, P_KP, P_KI, P_KD, P_KF, P_FC_MAX, P_TM_MAX, P_I_SMALL, P_I_LARGE,
+ P_TAU, P_R, P_MODE, P_PID_SCALE, P_FC_SCALE, P_GB_SCALE, P_LITERAL, P_BAND_FRAC, P_BAND_MODE, P_PHI0,
+ P_V0, P_PHI_MAX, P_GRID_I0, P_GRID_DI) = range(NP)
 
 # --- ev: one row per event (a move of the reference or a disturbance pulse) -----------
 E_T0 = 0
@@ -93,8 +101,80 @@ def _sign(x: float) -> float:
     return 0.0
 
 
+@njit(cache=True, inline="always")
+def _clip(x: float, limit: float) -> float:
+    if x > limit:
+        return limit
+    if x < -limit:
+        return -limit
+    return x
+
+
+@njit(cache=True, inline="always")
+def _close_event(ev, ev_out, e, os_max, last_out, k_last, dt):
+    """Overshoot and settling time of event ``e`` ending at step ``k_last``.
+
+    Settled at once when the arm never left the band (0), not settled when it was
+    outside at the last step (NaN), else the time after the event's start at which it
+    last came back.
+    """
+    ev_out[e, 0] = os_max
+    if last_out < 0:
+        ev_out[e, 1] = 0.0
+    elif last_out == k_last:
+        ev_out[e, 1] = math.nan
+    else:
+        ev_out[e, 1] = max((last_out + 1) * dt - ev[e, E_T0], 0.0)
+
+
+@njit(cache=True, inline="always")
+def _reference(ev, mv, t):
+    """(reference [rad], its rate [rad/s]) of the move ``mv`` at time t."""
+    tau_m = t - ev[mv, E_T0]
+    if tau_m < ev[mv, E_TMOVE]:
+        arg = ev[mv, E_OMEGA] * tau_m + ev[mv, E_PHASE]
+        return ev[mv, E_CENTER] + ev[mv, E_AMP] * math.sin(arg), ev[mv, E_AMP] * ev[mv, E_OMEGA] * math.cos(arg)
+    return ev[mv, E_TARGET], 0.0
+
+
+@njit(cache=True, inline="always")
+def _current_command(mode, latch, dev, dirn, v, i_small, i_large):
+    """(commanded current [A], VD latch): PID small; VD large once the target is reached; IVD Eq. 8."""
+    if mode == 1:
+        if not latch and dev * dirn >= 0.0:
+            latch = True
+        return (i_large if latch else i_small), latch
+    if mode == 2:
+        return (i_large if v * dev > 0.0 else i_small), latch
+    return i_small, latch
+
+
+@njit(cache=True, inline="always")
+def _gearbox_at(g, cur, gi0, gdi):
+    """(alpha, c, A, beta, gamma) at coil current ``cur``: linear on the uniform grid, clamped."""
+    ng = g.shape[1]
+    if ng == 1:
+        return g[0, 0], g[1, 0], g[2, 0], g[3, 0], g[4, 0]
+    x = (cur - gi0) / gdi
+    j = min(max(int(math.floor(x)), 0), ng - 2)
+    w = min(max(x - j, 0.0), 1.0)
+    return (g[0, j] + w * (g[0, j + 1] - g[0, j]), g[1, j] + w * (g[1, j + 1] - g[1, j]),
+            g[2, j] + w * (g[2, j + 1] - g[2, j]), g[3, j] + w * (g[3, j + 1] - g[3, j]),
+            g[4, j] + w * (g[4, j + 1] - g[4, j]))
+
+
+@njit(cache=True, inline="always")
+def _arm_velocity(v, force, dt, J, tf):
+    """Velocity after one step with the Coulomb friction implicit (Moreau): stiction at rest."""
+    pv = v + dt * force / J
+    thr = dt * tf / J
+    if abs(pv) <= thr:
+        return 0.0
+    return pv - _sign(pv) * thr
+
+
 @njit(cache=True)
-def run_case(p, ev, g, rec, rec_every, ev_out, scal):  # noqa: C901 - one loop, kept together
+def run_case(p, ev, g, rec, rec_every, ev_out, scal):
     """Simulate one case; fill ``rec`` (every ``rec_every`` steps, if > 0), ``ev_out``, ``scal``.
 
     ``g`` is a (5, n_grid) array of alpha, c, A, beta, gamma on a uniform current grid
@@ -104,200 +184,72 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):  # noqa: C901 - one loop, 
     """
     dt = p[P_DT]
     n = int(p[P_NSTEPS])
-    J = p[P_J]
-    gear = p[P_GEAR]
-    tf = p[P_TF]
-    kp = p[P_KP] * p[P_PID_SCALE]
-    ki = p[P_KI] * p[P_PID_SCALE]
-    kd = p[P_KD] * p[P_PID_SCALE]
+    kp, ki, kd = p[P_KP] * p[P_PID_SCALE], p[P_KI] * p[P_PID_SCALE], p[P_KD] * p[P_PID_SCALE]
     kf = p[P_KF] * p[P_FC_SCALE]
-    fc_max = p[P_FC_MAX]
-    tm_max = p[P_TM_MAX]
-    i_small = p[P_I_SMALL]
-    i_large = p[P_I_LARGE]
     tau = p[P_TAU]
     lag = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-    res = p[P_R]
     mode = int(p[P_MODE])
     gs = p[P_GB_SCALE]
-    literal = p[P_LITERAL] != 0.0
-    band_frac = p[P_BAND_FRAC]
-    band_mode = int(p[P_BAND_MODE])
-    phi_max = p[P_PHI_MAX]
-    gi0 = p[P_GRID_I0]
-    gdi = p[P_GRID_DI]
-    ng = g.shape[1]
     n_ev = ev.shape[0]
-
-    phi = p[P_PHI0]
-    v = p[P_V0]
-    z = 0.0
-    ie = 0.0
-    cur = i_small
-    e_idx = 0
-    mv = 0
-    latch = False
-    os_max = 0.0
-    last_out = -1
-    e_mot = 0.0
-    e_coil = 0.0
-    se2 = 0.0
-    status = 0.0
-    t_fail = math.nan
-    k_done = -1
-    for e in range(n_ev):
-        ev_out[e, 0] = math.nan
-        ev_out[e, 1] = math.nan
-
+    phi, v, z, ie, cur = p[P_PHI0], p[P_V0], 0.0, 0.0, p[P_I_SMALL]
+    e_idx, mv, latch, os_max, last_out = 0, 0, False, 0.0, -1
+    e_mot, e_coil, se2, status, t_fail, k_done = 0.0, 0.0, 0.0, 0.0, math.nan, -1
+    ev_out[:, :] = math.nan
     for k in range(n + 1):
         t = k * dt
-        # --- events: close the finished one, open the next --------------------------
-        while e_idx + 1 < n_ev and k >= ev[e_idx + 1, E_K0]:
-            ev_out[e_idx, 0] = os_max
-            if last_out < 0:
-                ev_out[e_idx, 1] = 0.0
-            elif last_out == k - 1:
-                ev_out[e_idx, 1] = math.nan
-            else:
-                ev_out[e_idx, 1] = max((last_out + 1) * dt - ev[e_idx, E_T0], 0.0)
+        while e_idx + 1 < n_ev and k >= ev[e_idx + 1, E_K0]:  # close the finished event, open the next
+            _close_event(ev, ev_out, e_idx, os_max, last_out, k - 1, dt)
             e_idx += 1
-            os_max = 0.0
-            last_out = -1
+            os_max, last_out = 0.0, -1
             if ev[e_idx, E_KIND] == MOVE:
-                mv = e_idx
-                latch = False
+                mv, latch = e_idx, False
         target = ev[mv, E_TARGET]
         dirn = _sign(target - ev[mv, E_FROM])
-        # --- reference ---------------------------------------------------------------
-        tau_m = t - ev[mv, E_T0]
-        if tau_m < ev[mv, E_TMOVE]:
-            arg = ev[mv, E_OMEGA] * tau_m + ev[mv, E_PHASE]
-            ref = ev[mv, E_CENTER] + ev[mv, E_AMP] * math.sin(arg)
-            dref = ev[mv, E_AMP] * ev[mv, E_OMEGA] * math.cos(arg)
-        else:
-            ref = target
-            dref = 0.0
-        t_ext = 0.0
-        if ev[e_idx, E_KIND] == PULSE and k < ev[e_idx, E_K1]:
-            t_ext = ev[e_idx, E_TORQUE]
-        # --- controller (Eq. 5-7) ------------------------------------------------------
+        ref, dref = _reference(ev, mv, t)
+        t_ext = ev[e_idx, E_TORQUE] if ev[e_idx, E_KIND] == PULSE and k < ev[e_idx, E_K1] else 0.0
+        # controller (Eq. 5-7), saturated
         err = ref - phi
-        t_pid = kp * err + ki * ie + kd * (dref - v)
-        t_fc = kf * v
-        if t_fc > fc_max:
-            t_fc = fc_max
-        elif t_fc < -fc_max:
-            t_fc = -fc_max
-        t_m = t_pid + t_fc
-        if t_m > tm_max:
-            t_m = tm_max
-        elif t_m < -tm_max:
-            t_m = -tm_max
-        # --- current law (PID: small; VD: large once the target is reached; IVD: Eq. 8)
+        t_m = _clip(kp * err + ki * ie + kd * (dref - v) + _clip(kf * v, p[P_FC_MAX]), p[P_TM_MAX])
         dev = phi - target
-        if mode == 1:
-            if not latch and dev * dirn >= 0.0:
-                latch = True
-            i_cmd = i_large if latch else i_small
-        elif mode == 2:
-            i_cmd = i_large if v * dev > 0.0 else i_small
-        else:
-            i_cmd = i_small
+        i_cmd, latch = _current_command(mode, latch, dev, dirn, v, p[P_I_SMALL], p[P_I_LARGE])
         if tau <= 0.0:
             cur = i_cmd
-        # --- gearbox parameters at the coil current (linear on the uniform grid) ------
-        if ng == 1:
-            j = 0
-            w = 0.0
-        else:
-            x = (cur - gi0) / gdi
-            j = int(math.floor(x))
-            if j < 0:
-                j = 0
-            elif j > ng - 2:
-                j = ng - 2
-            w = x - j
-            if w < 0.0:
-                w = 0.0
-            elif w > 1.0:
-                w = 1.0
-        if ng == 1:
-            alpha = g[0, 0]
-            c = g[1, 0]
-            a_bw = g[2, 0]
-            beta = g[3, 0]
-            gamma = g[4, 0]
-        else:
-            alpha = g[0, j] + w * (g[0, j + 1] - g[0, j])
-            c = g[1, j] + w * (g[1, j + 1] - g[1, j])
-            a_bw = g[2, j] + w * (g[2, j + 1] - g[2, j])
-            beta = g[3, j] + w * (g[3, j + 1] - g[3, j])
-            gamma = g[4, j] + w * (g[4, j + 1] - g[4, j])
+        alpha, c, a_bw, beta, gamma = _gearbox_at(g, cur, p[P_GRID_I0], p[P_GRID_DI])
         t_gb = c * gs * v + alpha * z
-        if literal:
+        if p[P_LITERAL] != 0.0:
             t_gb = t_gb * _sign(v)
-        # --- record and metrics at t_k -------------------------------------------------
-        if rec_every > 0 and k % rec_every == 0:
+        if rec_every > 0 and k % rec_every == 0:  # record and metrics at t_k
             r = k // rec_every
-            rec[r, R_T] = t
-            rec[r, R_PHI] = phi
-            rec[r, R_V] = v
-            rec[r, R_TM] = t_m
-            rec[r, R_I] = cur
-            rec[r, R_TGB] = t_gb
-            rec[r, R_REF] = ref
-            rec[r, R_TEXT] = t_ext
-            rec[r, R_Z] = z
-        if ev[e_idx, E_KIND] == MOVE:
-            os = dev * dirn
-        else:
-            os = abs(dev)
+            rec[r, R_T], rec[r, R_PHI], rec[r, R_V], rec[r, R_TM], rec[r, R_I] = t, phi, v, t_m, cur
+            rec[r, R_TGB], rec[r, R_REF], rec[r, R_TEXT], rec[r, R_Z] = t_gb, ref, t_ext, z
+        os = dev * dirn if ev[e_idx, E_KIND] == MOVE else abs(dev)
         if os > os_max:
             os_max = os
         ref_t = ev[mv, E_REF_TARGET]
-        band = band_frac * (ref_t if (band_mode == 0 and ref_t > 0.0) else ev[mv, E_REF_MOVE])
+        band = p[P_BAND_FRAC] * (ref_t if (int(p[P_BAND_MODE]) == 0 and ref_t > 0.0) else ev[mv, E_REF_MOVE])
         if abs(dev) > band:
             last_out = k
         se2 += err * err
         k_done = k
         if k == n:
             break
-        # --- integrate (Eq. 4) ---------------------------------------------------------
-        force = gear * t_m - t_gb + t_ext
-        pv = v + dt * force / J
-        thr = dt * tf / J
-        if abs(pv) <= thr:
-            v_new = 0.0
-        else:
-            v_new = pv - _sign(pv) * thr
+        # integrate (Eq. 4): velocity, position, then the exact Bouc-Wen step of z
+        v_new = _arm_velocity(v, p[P_GEAR] * t_m - t_gb + t_ext, dt, p[P_J], p[P_TF])
         phi_new = phi + dt * v_new
         z = step_z(z, gs * (phi_new - phi), a_bw, beta, gamma)
-        e_mot += abs(t_m * gear * v_new) * dt
-        e_coil += res * cur * cur * dt
+        e_mot += abs(t_m * p[P_GEAR] * v_new) * dt
+        e_coil += p[P_R] * cur * cur * dt
         ie += err * dt
-        v = v_new
-        phi = phi_new
+        v, phi = v_new, phi_new
         if tau > 0.0:
             cur += (i_cmd - cur) * lag
-        if not (math.isfinite(phi) and math.isfinite(v) and math.isfinite(z)) or abs(phi) > phi_max:
-            status = 1.0
-            t_fail = (k + 1) * dt
+        if not (math.isfinite(phi) and math.isfinite(v) and math.isfinite(z)) or abs(phi) > p[P_PHI_MAX]:
+            status, t_fail = 1.0, (k + 1) * dt
             break
-
     if status == 0.0:
-        ev_out[e_idx, 0] = os_max
-        if last_out < 0:
-            ev_out[e_idx, 1] = 0.0
-        elif last_out == k_done:
-            ev_out[e_idx, 1] = math.nan
-        else:
-            ev_out[e_idx, 1] = max((last_out + 1) * dt - ev[e_idx, E_T0], 0.0)
-    scal[S_EMOTOR] = e_mot
-    scal[S_ECOIL] = e_coil
-    scal[S_RMS] = math.sqrt(se2 / (k_done + 1))
-    scal[S_STATUS] = status
-    scal[S_TFAIL] = t_fail
-    scal[S_NSTEPS] = k_done
+        _close_event(ev, ev_out, e_idx, os_max, last_out, k_done, dt)
+    scal[S_EMOTOR], scal[S_ECOIL], scal[S_RMS] = e_mot, e_coil, math.sqrt(se2 / (k_done + 1))
+    scal[S_STATUS], scal[S_TFAIL], scal[S_NSTEPS] = status, t_fail, k_done
 
 
 @njit(cache=True, parallel=True)
