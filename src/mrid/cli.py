@@ -277,10 +277,10 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                 rec["paper_settling_s"] = paper.get((*key, "settling_s"))
         click.echo(json.dumps(records, indent=2))
         return
-    click.echo(results.table2())
+    click.echo(results.report())
     if comparison is not None:
         click.echo("")
-        click.echo(comparison.to_text())
+        click.echo(comparison.report())
 
 
 # --- mrid fit / predict / table ---
@@ -392,9 +392,9 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
         for path in _fit_figures(result, table, figures_dir):
             log.info("wrote %s", path)
     if as_json:
-        click.echo(json.dumps(result.summary(), indent=2, allow_nan=False))
+        click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
-        click.echo(result.fit_report())
+        click.echo(result.report())
         click.echo("")
         click.echo(table.report())
 

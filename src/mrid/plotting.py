@@ -308,7 +308,9 @@ def plot_parameters(table_or_result: Any, path: str | os.PathLike[str] | None = 
     """
     import numpy as np
 
-    table = table_or_result.table() if hasattr(table_or_result, "fit_report") else table_or_result
+    from .fitting import FitResult
+
+    table = table_or_result.table() if isinstance(table_or_result, FitResult) else table_or_result
     units = table.units
     varying = [n for n in table.parameter_names if n not in table.shared]
     names = list(names) if names is not None else (varying or table.parameter_names[:1])

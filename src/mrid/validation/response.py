@@ -157,7 +157,9 @@ class ArmResponse:
     case : Case
         The resolved arm, controller, conventions, trajectory and numerics.
     success : bool
+        True: a diverged run raises :class:`~mrid.exceptions.SimulationError` instead.
     message : str
+        What the integrator did (steps and step size).
     """
 
     time: np.ndarray
@@ -188,6 +190,8 @@ class ArmResponse:
             hysteretic=rec[:, K.R_Z].copy(),
             metrics=metrics,
             case=case,
+            success=True,
+            message=f"completed {case.n_steps} steps of {case.dt:g} s",
         )
 
     @property

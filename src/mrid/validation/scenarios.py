@@ -108,7 +108,7 @@ class ScenarioResults:
         """One JSON-safe record per (scenario, mode), with reductions against PID."""
         out = []
         for (scen, _mode), resp in self.responses.items():
-            rec = resp.summary()
+            rec = resp.to_dict()
             rec["preset"] = self.preset
             base = self.responses.get((scen, "PID"))
             if base is not None:
