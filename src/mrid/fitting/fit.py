@@ -135,7 +135,7 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     return (*best, attempts)
 
 
-def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *,
+def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = None, *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
                samples_per_cycle: int | None = None, n_starts: int = 3,
@@ -148,8 +148,9 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     ----------
     records : RecordSet or sequence of LoopRecord
         Measured loops; several records may share a current.
-    model : str
-        Model name (:func:`mrid.models.get_model`), e.g. ``"bouc-wen"`` or ``"spencer"``.
+    model : str, optional
+        Model name (:func:`mrid.models.get_model`); None fits
+        :data:`mrid.models.DEFAULT_MODEL` (``"bouc-wen"``, the seed's).
     shared : sequence of str, optional
         Parameters with one value for all currents; default: those the model declares
         as not varying with current (Bouc-Wen: A, beta, gamma, n).  The others get one
@@ -207,9 +208,10 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
 
 def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, samples_per_cycle, n_starts,
                 starts, solver, progress) -> FitResult:
-    from ..models import get_model
+    from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()
+    model = DEFAULT_MODEL if model is None else model
     model_class = get_model(model)
     if n_starts < 1:
         raise InputError(f"n_starts must be at least 1, got {n_starts}")
@@ -263,7 +265,7 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
 
 
-def fit_records(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen",
+def fit_records(records: RecordSet | Sequence[LoopRecord], model: str | None = None,
                 **options: Any) -> list[FitResult]:
     """Fit every record on its own (all parameters per record); options as :func:`fit_global`."""
     if not isinstance(records, RecordSet):

@@ -14,11 +14,12 @@ from .base import HysteresisModel, ParameterSpec, SearchTransform, velocity_from
 from .bingham import Bingham
 from .bouc_wen import BoucWen, bouc_wen_torque_batch
 from .dahl import Dahl
-from .registry import MODELS, get_model, register_model
+from .registry import DEFAULT_MODEL, MODELS, get_model, register_model
 from .spencer import SPENCER_1997_SI, Spencer, spencer_1997_params, spencer_current_law
 from .tanh import HyperbolicTangent
 
 __all__ = [
+    "DEFAULT_MODEL",
     "MODELS",
     "SPENCER_1997_SI",
     "Bingham",

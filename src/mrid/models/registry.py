@@ -16,6 +16,10 @@ MODELS: dict[str, type[HysteresisModel]] = {
 }
 
 
+#: the model fitted when none is named: the seed's (Eq. 2-3)
+DEFAULT_MODEL = BoucWen.name
+
+
 def register_model(model_class: type[HysteresisModel]) -> type[HysteresisModel]:
     """Register a model class under its ``name`` (usable as a class decorator).
 
