@@ -145,3 +145,12 @@ def test_zero_load_gives_no_runtime_warning():
     rec = LoopRecord(t, 0.1 * np.sin(2 * np.pi * t), np.zeros_like(t), 0.0)
     result = fit_global(RecordSet([rec]), n_starts=1)
     assert "[[Gauge invariants]]" in result.fit_report()
+
+
+def test_a_search_coordinate_at_its_bound_is_named_in_the_users_parameters():
+    """gamma = 0: the shape ratio gamma/(beta+gamma) sits at 0; the report says so in those names."""
+    recs, _ = make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=0.0, seed=8)
+    res = fit_global(recs)
+    assert res.at_bounds == ["gamma/(beta + gamma)"]
+    assert "gamma/(beta + gamma) is at a bound of its search range" in res.warnings
+    assert "log_bsum" not in res.report() and "gamma_ratio" not in res.report()
