@@ -18,7 +18,7 @@ and, next to its equations, what a fit needs to know about it (read by
   parameters for the search (their coordinates, bounds and start grid);
 * ``warm_start_model`` / ``warm_starts``: a simpler model whose quick fit gives starts;
 * ``invariants_of``: gauge-invariant quantities, vectorised over currents;
-* ``_check_admissible``: the admissible region (a ModelError outside it).
+* ``check_admissible``: the admissible region (a ModelError outside it).
 
 Instances validate their parameters on construction (unknown names and values
 outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
@@ -321,12 +321,18 @@ class HysteresisModel:
         for p in cls.parameters:
             if p.name in allowed:
                 out[p.name] = p.check(params.get(p.name, p.default), cls.__name__)
-        cls._check_admissible(out)
+        cls.check_admissible(out)
         return out
 
     @classmethod
-    def _check_admissible(cls, params: dict[str, float]) -> None:
-        """Raise ModelError for a combination of values the model does not admit."""
+    def check_admissible(cls, params: dict[str, float]) -> None:
+        """Raise ModelError for a combination of values the model does not admit.
+
+        The model's admissible region beyond the per-parameter bounds (Bouc-Wen:
+        beta + gamma >= 0); ``params`` may hold only some parameters (a model's
+        ``design`` validates its nonlinear ones alone).  A fit treats the region's
+        edge as a wall.
+        """
 
     # -- instance API --------------------------------------------------------------
     @property

@@ -240,7 +240,7 @@ class BoucWen(HysteresisModel):
         return self._path(x, x, 0.0, 0.0, float(z0), self._params, torque=False)
 
     @classmethod
-    def _check_admissible(cls, p: dict[str, float]) -> None:
+    def check_admissible(cls, p: dict[str, float]) -> None:
         _check_beta_gamma(cls.__name__, p)
 
     @classmethod

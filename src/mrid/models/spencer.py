@@ -196,7 +196,7 @@ class Spencer(HysteresisModel):
                  "gamma": gamma} for f in (3.0, 10.0, 30.0)]
 
     @classmethod
-    def _check_admissible(cls, p: dict[str, float]) -> None:
+    def check_admissible(cls, p: dict[str, float]) -> None:
         if "c0" in p and "c1" in p and not p["c0"] + p["c1"] > 0.0:
             raise ModelError("Spencer: parameters 'c0' + 'c1' must be > 0")
         _check_beta_gamma("Spencer", p)
