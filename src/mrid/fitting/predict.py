@@ -16,7 +16,7 @@ from .problem import prepare_records
 from .result import RecordFit
 
 
-@dataclass
+@dataclass(frozen=True)
 class Prediction:
     """Per-record match of a table's model to measured loops."""
 

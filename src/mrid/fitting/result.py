@@ -17,7 +17,7 @@ Slot = tuple[str, int | None]
 CORRELATION_WARNING = 0.99
 
 
-@dataclass
+@dataclass(frozen=True)
 class RecordFit:
     """Measured and modelled load of one record, and the quality of the match.
 

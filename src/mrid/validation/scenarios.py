@@ -59,7 +59,7 @@ def _reduction(base: float, value: float) -> float:
     return (base - value) / base
 
 
-@dataclass
+@dataclass(frozen=True)
 class ScenarioResults:
     """Responses of scenario x mode, with the settings they were run under.
 
@@ -222,7 +222,7 @@ def run_scenarios(
 # --- comparison with the seed ----------------------------------------------------------
 
 
-@dataclass
+@dataclass(frozen=True)
 class PaperComparison:
     """mrid's numbers beside the seed's Table 2.
 
