@@ -56,39 +56,24 @@ class Case:
         return int(round(self.trajectory.duration / self.dt))
 
     def parameter_vector(self) -> np.ndarray:
-        """The kernel's scalar parameter vector ``p``."""
+        """The kernel's scalar parameter vector ``p``, packed by the names of ``K.P_FIELDS``."""
         a, c, v = self.arm, self.controller, self.conventions
-        p = np.zeros(K.NP)
-        p[K.P_DT] = self.dt
-        p[K.P_NSTEPS] = self.n_steps
-        p[K.P_J] = a.inertia
-        p[K.P_GEAR] = a.gear_ratio
-        p[K.P_TF] = a.friction
-        p[K.P_KP] = c.kp
-        p[K.P_KI] = c.ki
-        p[K.P_KD] = c.kd
-        p[K.P_KF] = c.friction_comp_gain
-        p[K.P_FC_MAX] = c.friction_comp_limit
-        p[K.P_TM_MAX] = c.motor_torque_limit
-        p[K.P_I_SMALL] = c.current_small
-        p[K.P_I_LARGE] = c.current_large
-        p[K.P_TAU] = c.coil_time_constant
-        p[K.P_R] = c.coil_resistance
-        p[K.P_MODE] = c.mode_code
-        p[K.P_PID_SCALE] = unit_scale(v.pid_units)
-        p[K.P_FC_SCALE] = unit_scale(v.fc_units_resolved)
-        p[K.P_GB_SCALE] = unit_scale(v.gearbox_units)
-        p[K.P_LITERAL] = 1.0 if v.eq4 == "literal" else 0.0
-        p[K.P_BAND_FRAC] = v.settle_band
-        p[K.P_BAND_MODE] = 0.0 if v.settle_reference == "target" else 1.0
-        p[K.P_PHI0] = (
-            self.trajectory.start_position if a.initial_position is None else a.initial_position
-        )
-        p[K.P_V0] = a.initial_velocity
-        p[K.P_PHI_MAX] = self.max_position
-        p[K.P_GRID_I0] = self.grid.i0
-        p[K.P_GRID_DI] = self.grid.di
-        return p
+        values = {
+            "dt": self.dt, "nsteps": self.n_steps, "inertia": a.inertia, "gear": a.gear_ratio,
+            "friction": a.friction, "kp": c.kp, "ki": c.ki, "kd": c.kd, "kf": c.friction_comp_gain,
+            "fc_max": c.friction_comp_limit, "tm_max": c.motor_torque_limit, "i_small": c.current_small,
+            "i_large": c.current_large, "tau": c.coil_time_constant, "resistance": c.coil_resistance,
+            "mode": c.mode_code, "pid_scale": unit_scale(v.pid_units),
+            "fc_scale": unit_scale(v.fc_units_resolved), "gb_scale": unit_scale(v.gearbox_units),
+            "literal": 1.0 if v.eq4 == "literal" else 0.0, "band_frac": v.settle_band,
+            "band_mode": 0.0 if v.settle_reference == "target" else 1.0,
+            "phi0": self.trajectory.start_position if a.initial_position is None else a.initial_position,
+            "v0": a.initial_velocity, "phi_max": self.max_position, "grid_i0": self.grid.i0,
+            "grid_di": self.grid.di,
+        }
+        if values.keys() != K.P_INDEX.keys():  # the one field list and this packing must agree
+            raise RuntimeError(f"kernel fields differ: {sorted(set(values) ^ set(K.P_INDEX))}")
+        return np.array([values[name] for name, _ in K.P_FIELDS], dtype=float)
 
 
 def split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, dict]:
