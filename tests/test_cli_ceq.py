@@ -149,8 +149,8 @@ def _bad(tmp_path, name, content):
 BAD_INPUTS = [
     ("missing.csv", None, "no such file"),
     ("empty.csv", "", "empty file"),
-    ("unknown.csv", "time,current,displacement,torque,colour\n0,0,0,0,0\n",
-     "unknown column 'colour'"),
+    ("unknown.csv", "Zeit,Strom,Winkel,Drehmoment\n0,0,0,0\n",
+     "cannot map the header to loop columns: missing column time, current, displacement"),
     ("missing_col.csv", "time,current,torque\n0,0,0\n", "missing column displacement"),
     ("text.csv", HEAD + "0,0,0,0\n0.1,0,zero,1\n", "column 'displacement', line 3: not a number"),
     ("nan.csv", HEAD + "0,0,0,0\n0.1,0,NaN,1\n", "column 'displacement', line 3: missing or NaN"),
@@ -162,8 +162,8 @@ BAD_INPUTS = [
      "zero displacement amplitude"),
     ("mixed.csv", "time,current,displacement[mm],torque\n" + GOOD, "mixed units"),
     ("mega.csv", "time,current,displacement,torque[MN*m]\n" + GOOD, "a capital M reads as mega"),
-    ("semicolon.csv", "time;current;displacement;torque\n" + GOOD.replace(",", ";"),
-     "the header has no commas but ';'"),
+    ("ragged.csv", "time;current;displacement;torque\n0;0\n1;2;3\n",
+     "cannot tell the separator"),
     ("junk.h5", b"\x89HDF\r\n\x1a\n garbage that is not hdf5", "not a readable HDF5"),
 ]
 

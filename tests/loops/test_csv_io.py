@@ -74,7 +74,8 @@ def test_non_contiguous_groups(tmp_path):
 BAD = [
     ("", "empty file"),
     ("time,current,displacement,torque\n", "no data rows"),
-    ("time,current,displacement,torque,colour\n0,0,0,0,1\n", "unknown column 'colour'"),
+    ("Zeit,Strom,Winkel,Moment\n0,0,0,1\n", "cannot map the header .* missing column time, "
+     "current, displacement; found 'Zeit' -> ignored, .*'Moment' -> torque.*name\\[unit\\]"),
     ("time,current,displacement\n0,0,0\n", "missing column torque or force"),
     ("time,displacement,torque\n0,0,0\n", "missing column current"),
     ("time,current,displacement,torque\n0,0,0,0\n1,0,abc,0\n",
@@ -87,7 +88,8 @@ BAD = [
     ("time,current,displacement,torque\n0,0,0,0\n0,0,1,1\n", "line 3: time is duplicated"),
     ("time,current,displacement[mm],torque\n0,0,0,0\n", "mixed units"),
     ("time,current,displacement,torque,force\n0,0,0,0,0\n", "both a torque and a force"),
-    ("time,current,angle,displacement,torque\n0,0,0,0,0\n", "both give displacement"),
+    ("time,current,angle,displacement,torque\n0,0,0,0,0\n",
+     "ambiguous header: 'angle' \\(column 3\\) and 'displacement' \\(column 4\\) both map to displacement"),
     ("time,current,displacement[furlong],torque\n0,0,0,0\n", "unit 'furlong'"),
 ]
 

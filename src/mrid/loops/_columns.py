@@ -23,15 +23,15 @@ ALIASES: dict[str, str] = {
     "time": "time", "t": "time", "times": "time", "time_s": "time", "timestamp": "time",
     # coil current [A]
     "current": "current", "i": "current", "coil_current": "current", "curr": "current",
-    "amps": "current",
+    "amps": "current", "i_coil": "current", "coil": "current",
     # displacement [rad] or [m]
     "displacement": "displacement", "disp": "displacement", "angle": "displacement",
     "position": "displacement", "pos": "displacement", "x": "displacement",
     "theta": "displacement", "phi": "displacement", "rotation": "displacement",
-    "stroke": "displacement",
+    "stroke": "displacement", "angular_position": "displacement", "deflection": "displacement",
     # load
     "torque": "torque", "moment": "torque", "tq": "torque",
-    "force": "force", "load_force": "force",
+    "force": "force", "load_force": "force", "damper_force": "force",
     # velocity [rad/s] or [m/s]
     "velocity": "velocity", "vel": "velocity", "v": "velocity", "speed": "velocity",
     "angular_velocity": "velocity", "omega": "velocity",
@@ -47,13 +47,19 @@ ALIASES: dict[str, str] = {
 LOAD_FIELD_KIND = {"torque": "rotary", "force": "linear"}
 
 
+#: single-letter symbols read case-sensitively, before :data:`ALIASES` (``t`` is time, ``T`` torque)
+SYMBOLS: dict[str, str] = {"T": "torque", "M": "torque", "F": "force"}
+
+
 def normalise_name(raw: str) -> str:
     """Lower-case, trim, and write spaces/hyphens/dots as underscores."""
     return re.sub(r"[\s\-.]+", "_", str(raw).strip().lower()).strip("_")
 
 
 def canonical_field(raw: str) -> str | None:
-    """Canonical field of a raw column name (without its ``[unit]``), None if unknown."""
+    """Canonical field of a raw column name (without its unit), None if unknown."""
+    if str(raw).strip() in SYMBOLS:
+        return SYMBOLS[str(raw).strip()]
     return ALIASES.get(normalise_name(raw))
 
 

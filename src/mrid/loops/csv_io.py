@@ -1,21 +1,24 @@
-"""Long-format CSV loop files: one row per sample.
+"""Long-format delimited loop files (CSV, TSV, spreadsheet exports): one row per sample.
 
 Columns (any order; names through :data:`mrid.loops._columns.ALIASES`, so ``t``,
-``I``, ``angle``, ``position`` ... are accepted):
+``I``, ``angle``, ``position``, ``T`` ... are accepted; other columns are ignored):
 
-- required: ``time``, ``current``, ``displacement``, and ``torque`` (rotary) or
-  ``force`` (linear);
+- required: ``time``, ``current`` (or ``current=`` / a file-name pattern),
+  ``displacement``, and ``torque`` (rotary) or ``force`` (linear);
 - optional: ``velocity``, ``test``, ``frequency``, ``amplitude``.
 
-A unit in brackets overrides the SI default: ``displacement[deg]``, ``force[kN]``,
-``torque[N*mm]``, ``velocity[mm/s]``.  A record is one (current, test) group of
-rows; without a ``test`` column the rows are split by current.  Files are parsed
-with pandas' pyarrow engine (multi-threaded), so 10 million rows load in seconds.
+A unit overrides the SI default in one of three styles (:mod:`mrid.loops.headers`):
+``displacement[deg]``, ``Displacement (deg)``, ``displacement_deg``.  Separator,
+decimal mark, header line and comments are detected (:mod:`mrid.loops.dialect`).
+Records are the ``test`` groups of rows, each cut at its current setpoints
+(:mod:`mrid.loops.setpoints`), so a measured (noisy) current gives one record per
+setpoint.  Files are parsed by pandas, with its pyarrow engine (multi-threaded)
+whenever the layout allows, so 10 million rows load in seconds.
 """
 
 from __future__ import annotations
 
-import csv
+import logging
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -25,70 +28,38 @@ import numpy as np
 import pandas as pd
 
 from .._atomic import atomic_path
-from ..exceptions import LoopFormatError, UnitError
-from ..units import split_header
-from ._columns import LOAD_FIELD_KIND, canonical_field, parse_units_option, si_factor
+from ..exceptions import LoopFormatError
+from ._columns import parse_units_option, si_factor
+from .dialect import WHITESPACE, Dialect, detect_dialect, read_sample
+from .filenames import compile_pattern, name_conditions
+from .headers import Column
+from .layout import file_layout, kind_of, parse_rename, require_fields, used_columns
 from .record import UNITS, LoopRecord, RecordSet
+from .setpoints import default_tolerance, group_setpoints
+
+log = logging.getLogger("mrid")
 
 _NUMERIC = ("time", "current", "displacement", "torque", "force", "velocity",
             "frequency", "amplitude")
 
 
-def _read_header(path: Path) -> list[str]:
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            first = fh.readline()
-    except UnicodeDecodeError:
-        raise LoopFormatError(f"{path}: not a text (UTF-8) CSV file") from None
-    if not first.strip():
-        raise LoopFormatError(f"{path}: empty file (no header line)")
+def open_sample(path: Path, where: str) -> list[str]:
+    """The first lines of a loop text file: the one place a loop text file is first opened."""
+    if not path.is_file():
+        raise LoopFormatError(f"{where}: no such file")
+    if path.stat().st_size == 0:
+        raise LoopFormatError(f"{where}: empty file")
+    lines = read_sample(path, where)
+    first = next((ln for ln in lines if ln.strip()), "")
     if first.startswith("# format:") and "mrid-parameter-table" in first:
-        raise LoopFormatError(f"{path}: is a parameter table, not loops")
+        raise LoopFormatError(f"{where}: is a parameter table, not loops")
     if first.lstrip().startswith(("{", "[")):
-        raise LoopFormatError(f"{path}: looks like JSON; loops are read from CSV, HDF5 or a folder")
-    headers = next(csv.reader([first]))
-    if len(headers) == 1:
-        sep = next((c for c in ";\t|" if c in first), None)
-        if sep is not None:
-            raise LoopFormatError(f"{path}: the header has no commas but {sep!r}: mrid reads comma-separated CSV "
-                                  "(for whitespace-separated rig files use a folder with --columns)")
-    return headers
+        raise LoopFormatError(f"{where}: looks like JSON; loops are read from CSV, HDF5 or a folder")
+    return lines
 
 
-def map_columns(headers: Sequence[str], where: str) -> dict[str, tuple[str, str | None]]:
-    """Map raw headers to ``{field: (raw header, unit or None)}``, rejecting unknown ones."""
-    out: dict[str, tuple[str, str | None]] = {}
-    for raw in headers:
-        try:
-            name, unit = split_header(raw)
-        except UnitError as exc:
-            raise LoopFormatError(f"{where}: {exc}") from None
-        field = canonical_field(name)
-        if field is None or field == "load":
-            raise LoopFormatError(
-                f"{where}: unknown column {raw!r} (expected time, current, displacement, "
-                "torque or force, and optionally velocity, test, frequency, amplitude)")
-        if field in out:
-            raise LoopFormatError(
-                f"{where}: columns {out[field][0]!r} and {raw!r} both give {field}")
-        out[field] = (raw, unit)
-    return out
-
-
-def _kind_of(fields: Mapping[str, Any], kind: str | None, where: str) -> str:
-    loads = [f for f in LOAD_FIELD_KIND if f in fields]
-    if len(loads) == 2:
-        raise LoopFormatError(f"{where}: has both a torque and a force column; give one")
-    if not loads:
-        raise LoopFormatError(f"{where}: missing column torque or force")
-    found = LOAD_FIELD_KIND[loads[0]]
-    if kind is not None and kind != found:
-        raise LoopFormatError(f"{where}: kind {kind!r} asked for, but the file has a "
-                              f"{loads[0]} column ({found})")
-    return found
-
-
-def numeric_column(values: pd.Series, where: str, column: str, line_offset: int) -> np.ndarray:
+def numeric_column(values: pd.Series, where: str, column: str, line_offset: int,
+                   decimal: str = ".") -> np.ndarray:
     """A float64 array of a column; a non-numeric or non-finite cell raises with its line.
 
     ``line_offset`` is added to the 0-based row index to give the file line number.
@@ -96,12 +67,13 @@ def numeric_column(values: pd.Series, where: str, column: str, line_offset: int)
     if pd.api.types.is_numeric_dtype(values.dtype) and not pd.api.types.is_bool_dtype(values.dtype):
         arr = values.to_numpy(dtype=float, na_value=np.nan)
     else:
-        coerced = pd.to_numeric(values, errors="coerce")
+        text = values.str.replace(",", ".", regex=False) if decimal == "," else values
+        coerced = pd.to_numeric(text, errors="coerce")
         bad = coerced.isna().to_numpy() & values.notna().to_numpy()
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise LoopFormatError(f"{where}: column {column!r}, line {i + line_offset}: "
-                                  f"not a number ({values.iloc[i]!r})")
+                                  f"not a number ({values.iloc[i]!r}; decimal mark {decimal!r})")
         arr = coerced.to_numpy(dtype=float, na_value=np.nan)
     finite = np.isfinite(arr)
     if not finite.all():
@@ -109,19 +81,6 @@ def numeric_column(values: pd.Series, where: str, column: str, line_offset: int)
         what = "missing or NaN value" if np.isnan(arr[i]) else f"infinite value ({float(arr[i])})"
         raise LoopFormatError(f"{where}: column {column!r}, line {i + line_offset}: {what}")
     return arr
-
-
-def _groups(keys: list[np.ndarray]) -> tuple[np.ndarray, int]:
-    """Group codes in order of first appearance for the combined keys."""
-    if len(keys) == 1:
-        codes, uniq = pd.factorize(keys[0])
-        return codes, len(uniq)
-    code = np.zeros(keys[0].shape[0], dtype=np.int64)
-    for k in keys:
-        c, uniq = pd.factorize(k)
-        code = code * len(uniq) + c
-    codes, uniq = pd.factorize(code)
-    return codes, len(uniq)
 
 
 def check_time(t: np.ndarray, rows: np.ndarray | slice, where: str, line_offset: int) -> None:
@@ -143,128 +102,268 @@ def _constant(values: np.ndarray, where: str, column: str) -> float:
     return v0
 
 
+def _read_fast(path: Path, dialect: Dialect, used: list[Column]) -> pd.DataFrame:
+    """pyarrow engine (multi-threaded): every column, picked by position afterwards."""
+    dtype = {dialect.first_fields[c.position]: str for c in used if c.field == "test"} or None
+    df = pd.read_csv(path, engine="pyarrow", sep=dialect.sep, header=0,
+                     skiprows=dialect.header_line, dtype=dtype, decimal=dialect.decimal,
+                     encoding="utf-8-sig")
+    if df.shape[1] != len(dialect.first_fields):
+        raise ValueError("the parser found another number of columns")
+    df = df.iloc[:, [c.position for c in used]]
+    df.columns = [c.position for c in used]
+    return df
+
+
+def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -> pd.DataFrame:
+    """The used columns of the file, parsed by pandas (pyarrow engine when it can)."""
+    if dialect.has_header and dialect.sep != WHITESPACE and not dialect.comments:
+        try:
+            return _read_fast(path, dialect, used)
+        except Exception:  # noqa: BLE001  (comments further down, ragged rows): the C engine says what
+            pass
+    positions = [c.position for c in used]
+    try:
+        return pd.read_csv(path, engine="c", sep=dialect.sep, header=None, usecols=positions,
+                           skiprows=dialect.header_line + (1 if dialect.has_header else 0),
+                           dtype={c.position: str for c in used if c.field == "test"} or None,
+                           decimal=dialect.decimal, comment="#", skip_blank_lines=True,
+                           encoding="utf-8-sig")
+    except pd.errors.EmptyDataError:
+        raise LoopFormatError(f"{where}: no data rows below the header") from None
+    except Exception as exc:  # pandas ParserError, UnicodeDecodeError, ValueError
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise LoopFormatError(f"{where}: cannot parse ({dialect.describe()}): {msg}") from None
+
+
+def _unit_factors(used: list[Column], units: str | Mapping[str, str] | None, kind: str,
+                  where: str) -> tuple[dict[str, float], dict[str, str]]:
+    """SI factor and unit as written of every used column (``units`` for unitless headers)."""
+    defaults = parse_units_option(units, where)
+    load_field = "torque" if kind == "rotary" else "force"
+    factors, found = {}, {}
+    for c in used:
+        if c.field == "test":
+            continue
+        unit = c.unit if c.unit is not None else defaults.get(c.field)
+        factors[c.field] = si_factor(c.field, unit, kind, f"{where}: column {c.raw!r}")
+        found[c.field] = unit if unit is not None else UNITS[kind].get(
+            "load" if c.field == load_field else c.field)
+    return factors, found
+
+
+def _conditions_in_si(conditions: Mapping[str, Any], units: str | Mapping[str, str] | None,
+                      units_found: Mapping[str, str], kind: str, where: str) -> dict[str, Any]:
+    """File-name numbers in SI: amplitude in the displacement's unit (or ``amplitude=``),
+    current in A (or ``current=``), frequency in Hz (or ``frequency=``)."""
+    given = parse_units_option(units, where)
+    unit_of = {"amplitude": given.get("amplitude", units_found.get("displacement")),
+               "current": given.get("current"), "frequency": given.get("frequency")}
+    return {k: v if k == "test" else v * si_factor(k, unit_of[k], kind, f"{where}: units of {k}")
+            for k, v in conditions.items()}
+
+
+def _si_data(df: pd.DataFrame, used: list[Column], factors: dict[str, float], dialect: Dialect,
+             where: str) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """Numeric columns in SI, and the test ids (None without a test column)."""
+    line0 = dialect.first_data_line
+    data: dict[str, np.ndarray] = {}
+    tests = None
+    for c in used:
+        if c.field == "test":
+            col = df[c.position]
+            if col.isna().any():
+                i = int(np.flatnonzero(col.isna().to_numpy())[0])
+                raise LoopFormatError(f"{where}: column {c.raw!r}, line {i + line0}: missing test id")
+            tests = col.to_numpy(dtype=object)
+        elif c.field in _NUMERIC:
+            arr = numeric_column(df[c.position], where, c.raw, line0, dialect.decimal)
+            data[c.field] = arr * factors[c.field] if factors[c.field] != 1.0 else arr
+    return data, tests
+
+
+def _test_selections(tests: np.ndarray | None, n: int) -> list[tuple[np.ndarray | slice, str | None]]:
+    """Rows of each test id in order of first appearance (a slice when contiguous)."""
+    if tests is None:
+        return [(slice(0, n), None)]
+    codes, uniq = pd.factorize(tests)
+    if np.count_nonzero(np.diff(codes)) + 1 == len(uniq):
+        edges = np.concatenate(([0], np.flatnonzero(np.diff(codes)) + 1, [n]))
+        return [(slice(int(a), int(b)), str(uniq[codes[a]]))
+                for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    order = np.argsort(codes, kind="stable")
+    parts = np.split(order, np.cumsum(np.bincount(codes, minlength=len(uniq)))[:-1])
+    return [(rows, str(uniq[k])) for k, rows in enumerate(parts)]
+
+
+def _sub(rows: np.ndarray | slice, a: int, b: int) -> np.ndarray | slice:
+    if isinstance(rows, slice):
+        return slice(rows.start + a, rows.start + b)
+    return rows[a:b]
+
+
+def _current_name(current: float, tolerance: float) -> str:
+    digits = max(0, int(-np.floor(np.log10(tolerance))) + 1)
+    return f"{round(current, digits):g}A"
+
+
+def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float | None,
+                where: str, line0: int) -> list[tuple[np.ndarray | slice, str, float, str | None]]:
+    """(rows, test id, current [A], nominal test) of every record: test groups cut at setpoints."""
+    tol = default_tolerance(current) if tolerance is None else float(tolerance)
+    found = []
+    for rows, test in _test_selections(tests, current.shape[0]):
+        start = rows.start if isinstance(rows, slice) else 0
+        rwhere = where if test is None else f"{where} (test {test!r})"
+        for sp in group_setpoints(current[rows], tol, where=rwhere, line0=line0 + start):
+            found.append((_sub(rows, sp.start, sp.stop), test, sp.current))
+    counts: dict[str, int] = {}
+    out = []
+    for rows, test, cur in found:
+        several = test is not None and sum(1 for f in found if f[1] == test) > 1
+        name = test if test is not None and not several else (
+            f"{test}@{cur:g}A" if test is not None else _current_name(cur, tol))
+        counts[name] = counts.get(name, 0) + 1
+        out.append((rows, name if counts[name] == 1 else f"{name}#{counts[name]}", cur, test))
+    return out
+
+
+def _file_current(data: dict[str, np.ndarray], n: int, current: float | None,
+                  conditions: Mapping[str, Any], where: str) -> np.ndarray:
+    """The current per sample: the column, ``current=``, or the file name's current group."""
+    given = [name for name, ok in (("a current column", "current" in data),
+                                   ("the current option", current is not None),
+                                   ("the file name", "current" in conditions)) if ok]
+    if len(given) > 1:
+        raise LoopFormatError(f"{where}: the current is given twice ({' and '.join(given)})")
+    if "current" in data:
+        return data["current"]
+    if not given:
+        raise LoopFormatError(f"{where}: no current column; give --current I [A] (one file) or a "
+                              "--pattern with a (?P<current>...) group for the file names")
+    value = float(current if current is not None else conditions["current"])
+    if not np.isfinite(value):
+        raise LoopFormatError(f"{where}: current {value!r} is not finite")
+    return np.full(n, value)
+
+
 def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
-             units: str | Mapping[str, str] | None = None) -> RecordSet:
-    """Read a long-format CSV loop file.
+             units: str | Mapping[str, str] | None = None, sep: str | None = None,
+             decimal: str | None = None, columns: str | Sequence[str] | None = None,
+             rename: str | Sequence[str] | Mapping[str, str] | None = None,
+             current: float | None = None, current_tolerance: float | None = None,
+             pattern: str | None = None, decimal_mark: str = ".",
+             test: str | None = None) -> RecordSet:
+    """Read a long-format delimited loop file (CSV, TSV, ``;`` with decimal comma, ...).
 
     Parameters
     ----------
     path : path-like
-        The CSV file.
+        The file.
     kind : {"rotary", "linear"}, optional
         Expected kind; by default taken from the load column (torque or force).
     units : str or mapping, optional
-        Units of columns whose header has no ``[unit]``, e.g. ``"displacement=deg"``;
-        bracketed units in the header take precedence.  Default: SI.
+        Units of columns whose header has none, e.g. ``"displacement=deg"``; units in
+        the header take precedence.  Default: SI.
+    sep, decimal : str, optional
+        Force the separator (``","``, ``";"``, ``"tab"``, ``"|"``, ``"whitespace"``) or
+        the decimal mark (``"."``, ``","``); detected by default.
+    columns : str or sequence of str, optional
+        The file's fields in column order (``"time,skip,current,displacement,torque"``),
+        replacing the header; required for a headerless file.
+    rename : str, sequence of str or mapping, optional
+        ``"old=new"`` items mapping one header to another (``"Mz=torque[N*m]"``).
+    current : float, optional
+        Coil current [A] of a file without a current column.
+    current_tolerance : float, optional
+        Setpoint grouping tolerance [A] (default: 2 % of the current range, at least 5 mA).
+    pattern, decimal_mark : str, optional
+        Conditions from the file name (:mod:`mrid.loops.filenames`).
+    test : str, optional
+        Test id of a file without a test column or ``test`` name group.
 
     Returns
     -------
     RecordSet
-        One record per (current, test) group, SI units, in order of first appearance.
+        One record per (test, current setpoint), SI units, in file order; each
+        record's current is the median of its samples, the samples themselves are
+        its ``current_trace``.
 
     Raises
     ------
     LoopFormatError
-        Missing or empty file, unknown, duplicated or missing columns, a non-numeric,
-        NaN or infinite cell (with its line), non-monotonic or duplicated time, mixed
-        units.
+        Missing or empty file, an unmappable or ambiguous header, missing columns, a
+        non-numeric, NaN or infinite cell (with its line), non-monotonic or duplicated
+        time, mixed units, a current that wanders between setpoints.
     """
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise LoopFormatError(f"{where}: no such file")
-    if path.stat().st_size == 0:
-        raise LoopFormatError(f"{where}: empty file")
-    columns = map_columns(_read_header(path), where)
-    missing = [f for f in ("time", "current", "displacement") if f not in columns]
-    if missing:
-        raise LoopFormatError(f"{where}: missing column {', '.join(missing)}")
-    kind = _kind_of(columns, kind, where)
-    load_field = "torque" if kind == "rotary" else "force"
-    default_units = parse_units_option(units, where)
-    factors = {}
-    units_found = {}
-    for field, (raw, unit) in columns.items():
-        if field == "test":
-            continue
-        unit = unit if unit is not None else default_units.get(field)
-        factors[field] = si_factor(field, unit, kind, f"{where}: column {raw!r}")
-        units_found[field] = unit if unit is not None else UNITS[kind].get(
-            "load" if field == load_field else field)
-    dtype = {columns["test"][0]: str} if "test" in columns else None
-    try:
-        df = pd.read_csv(path, engine="pyarrow", dtype=dtype, encoding="utf-8")
-    except Exception as exc:  # pyarrow.ArrowInvalid, pandas ParserError, UnicodeDecodeError
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise LoopFormatError(f"{where}: cannot parse as CSV: {msg}") from None
+    dialect = detect_dialect(open_sample(path, where), where, sep=sep, decimal=decimal)
+    log.debug("%s: %s", where, dialect.describe())
+    layout = file_layout(dialect, where, columns=columns, rename=parse_rename(rename, where))
+    conditions: dict[str, Any] = {}
+    if pattern is not None:
+        conditions = name_conditions(compile_pattern(pattern, where), path.name, decimal_mark,
+                                     where, {})
+    if test is not None:
+        conditions.setdefault("test", test)
+    needs = ("time", "displacement") if current is not None or "current" in conditions else \
+        ("time", "current", "displacement")
+    require_fields(layout, needs, where, dialect.header_line + 1)
+    used = used_columns(layout)
+    kind = kind_of([c.field for c in used], kind, where)
+    factors, units_found = _unit_factors(used, units, kind, where)
+    conditions = _conditions_in_si(conditions, units, units_found, kind, where)
+    df = _parse_frame(path, dialect, used, where)
     if len(df) == 0:
         raise LoopFormatError(f"{where}: no data rows below the header")
-    absent = [raw for raw, _ in columns.values() if raw not in df.columns]
-    if absent:
-        raise LoopFormatError(f"{where}: the CSV parser did not find column(s) "
-                              f"{', '.join(map(repr, absent))} of the header line")
-    line0 = 2  # header is line 1
-    data: dict[str, np.ndarray] = {}
-    for field in _NUMERIC:
-        if field in columns:
-            raw = columns[field][0]
-            arr = numeric_column(df[raw], where, raw, line0)
-            if factors[field] != 1.0:
-                arr = arr * factors[field]
-            data[field] = arr
-    tests = None
-    if "test" in columns:
-        raw = columns["test"][0]
-        col = df[raw]
-        if col.isna().any():
-            i = int(np.flatnonzero(col.isna().to_numpy())[0])
-            raise LoopFormatError(f"{where}: column {raw!r}, line {i + line0}: missing test id")
-        tests = col.to_numpy(dtype=object)
+    data, tests = _si_data(df, used, factors, dialect, where)
     del df
-    keys = [data["current"]] + ([tests] if tests is not None else [])
-    codes, n_groups = _groups(keys)
-    contiguous = np.count_nonzero(np.diff(codes)) + 1 == n_groups
-    if contiguous:
-        edges = np.concatenate(([0], np.flatnonzero(np.diff(codes)) + 1, [codes.shape[0]]))
-        selections: list[np.ndarray | slice] = [slice(int(a), int(b))
-                                                for a, b in zip(edges[:-1], edges[1:], strict=True)]
-    else:
-        order = np.argsort(codes, kind="stable")
-        counts = np.bincount(codes, minlength=n_groups)
-        selections = np.split(order, np.cumsum(counts)[:-1])
-    # test ids: the test column, made unique by the current when one test spans several
-    first_rows = [sel.start if isinstance(sel, slice) else int(sel[0]) for sel in selections]
-    currents = [float(data["current"][r]) for r in first_rows]
-    if tests is not None:
-        names = [str(tests[r]) for r in first_rows]
-        dup = {n for n in names if names.count(n) > 1}
-        names = [f"{n}@{c:g}A" if n in dup else n for n, c in zip(names, currents, strict=True)]
-    else:
-        names = [f"{c:g}A" for c in currents]
+    n = data["time"].shape[0]
+    trace = _file_current(data, n, current, conditions, where)
+    records = _build_records(data, tests, trace, kind, current_tolerance, conditions,
+                             {c.field: c.raw for c in used}, where, dialect.first_data_line,
+                             units_found)
+    return RecordSet(records, metadata={"source": where, "format": "csv",
+                                        "units": dict(units_found),
+                                        "dialect": dialect.describe()})
+
+
+def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace: np.ndarray,
+                   kind: str, tolerance: float | None, conditions: Mapping[str, Any],
+                   raw_names: Mapping[str, str], where: str, line0: int,
+                   units_found: Mapping[str, str]) -> list[LoopRecord]:
+    load_field = "torque" if kind == "rotary" else "force"
+    if tests is None and "test" in conditions:
+        tests = np.full(trace.shape[0], conditions["test"], dtype=object)
     records = []
-    for sel, name, cur in zip(selections, names, currents, strict=True):
+    for rows, name, cur, nominal in record_rows(trace, tests, tolerance, where, line0):
         rwhere = f"{where} (record {name!r})"
-        t = data["time"][sel]
-        check_time(t, sel, rwhere, line0)
-        fields: dict[str, Any] = {}
+        t = data["time"][rows]
+        check_time(t, rows, rwhere, line0)
+        fields: dict[str, Any] = {k: conditions[k] for k in ("frequency", "amplitude")
+                                  if k in conditions}
         for opt in ("frequency", "amplitude"):
             if opt in data:
-                fields[opt] = _constant(data[opt][sel], rwhere, columns[opt][0])
+                fields[opt] = _constant(data[opt][rows], rwhere, raw_names[opt])
+        meta: dict[str, Any] = {"source": rwhere, "file": where, "units": dict(units_found)}
+        if nominal is not None:
+            meta["nominal_test"] = nominal
         records.append(LoopRecord(
-            time=t, displacement=data["displacement"][sel], load=data[load_field][sel],
+            time=t, displacement=data["displacement"][rows], load=data[load_field][rows],
             current=cur, kind=kind,  # type: ignore[arg-type]
-            velocity=data["velocity"][sel] if "velocity" in data else None,
-            test=name, metadata={"source": rwhere, "file": where, "units": dict(units_found)},
-            **fields))
-    return RecordSet(records, metadata={"source": where, "format": "csv",
-                                        "units": dict(units_found)})
+            velocity=data["velocity"][rows] if "velocity" in data else None,
+            test=name, metadata=meta, current_trace=trace[rows], **fields))
+    return records
 
 
 def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike[str]) -> None:
     """Write records as a long-format CSV in SI, units in the header, atomically.
 
     Floats are written with Python's shortest round-trip representation, so reading
-    the file back with :func:`read_csv` gives the same numbers bit for bit.
+    the file back with :func:`read_csv` gives the same numbers bit for bit.  A
+    record's measured ``current_trace`` is written as its current column when it has
+    one (its median is the record's current), else the constant current.
     ``velocity``, ``frequency`` and ``amplitude`` columns are written when every
     record has them.
 
@@ -286,7 +385,8 @@ def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike
     for r in records:
         cols: dict[str, Any] = {
             "test": np.full(r.n_samples, r.test, dtype=object),
-            "current[A]": np.full(r.n_samples, r.current),
+            "current[A]": r.current_trace if r.current_trace is not None
+            else np.full(r.n_samples, r.current),
             "time[s]": r.time,
             f"displacement[{u['displacement']}]": r.displacement,
             f"{load}[{u['load']}]": r.load,

@@ -1,25 +1,32 @@
-"""One entry point for loop files: :func:`read_loops` dispatches on CSV, HDF5 or folder."""
+"""One entry point for loop files: :func:`read_loops` reads CSV, HDF5 or folders, one or many."""
 
 from __future__ import annotations
 
+import glob
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ..exceptions import LoopFormatError
+from .combine import combine_sets
 from .csv_io import read_csv
 from .directory import read_directory
 from .hdf5_io import is_hdf5, read_hdf5
 from .record import RecordSet
 
+#: options of a delimited text file (also passed on by a folder of headed files)
+TEXT_OPTIONS = {"kind", "units", "sep", "decimal", "columns", "rename", "current",
+                "current_tolerance", "pattern", "decimal_mark"}
 #: options each format accepts
 _OPTIONS = {
-    "csv": {"kind", "units"},
+    "csv": TEXT_OPTIONS,
     "hdf5": {"kind"},
-    "directory": {"pattern", "columns", "units", "kind", "decimal_mark"},
+    "directory": TEXT_OPTIONS - {"current"},
 }
 _ALL = set().union(*_OPTIONS.values())
 _HDF5_SUFFIXES = {".h5", ".hdf5", ".hdf", ".he5"}
+_WHAT = {"csv": "a CSV file", "hdf5": "an HDF5 file", "directory": "a directory"}
 
 
 def loop_format(path: str | os.PathLike[str]) -> str:
@@ -32,30 +39,72 @@ def loop_format(path: str | os.PathLike[str]) -> str:
     return "csv"
 
 
-def read_loops(path: str | os.PathLike[str], **options: Any) -> RecordSet:
-    """Read loop records from a CSV file, an HDF5 file or a folder of text files.
-
-    Parameters
-    ----------
-    path : path-like
-        A long-format CSV file (:func:`mrid.loops.csv_io.read_csv`), an HDF5 file
-        in mrid's layout (:func:`mrid.loops.hdf5_io.read_hdf5`, recognised by its
-        suffix or signature), or a folder (:func:`mrid.loops.directory.read_directory`).
-    **options
-        ``kind`` (all formats); ``units`` (CSV defaults for columns without
-        ``[unit]``, directory units); ``pattern``, ``columns``, ``decimal_mark``
-        (directories).  Options set to None are ignored.
-
-    Returns
-    -------
-    RecordSet
-        Records in SI units.
+def expand_paths(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """Paths as given, a glob pattern (``run_*.csv``) replaced by its sorted matches.
 
     Raises
     ------
     LoopFormatError
-        The path does not exist, or the file is invalid (see the readers); an option
-        that does not apply to the format.
+        No path, a path that does not exist, a pattern that matches nothing.
+    """
+    items = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
+    if not items:
+        raise LoopFormatError("no loop file given")
+    out: list[Path] = []
+    for item in items:
+        text = os.fspath(item)
+        if Path(text).exists() or not glob.has_magic(text):
+            if not Path(text).exists():
+                raise LoopFormatError(f"{text}: no such file or directory")
+            out.append(Path(text))
+            continue
+        matches = sorted(glob.glob(text))
+        if not matches:
+            raise LoopFormatError(f"{text}: no file matches this pattern")
+        out.extend(Path(m) for m in matches)
+    return out
+
+
+def _read_one(p: Path, options: dict[str, Any]) -> RecordSet:
+    fmt = loop_format(p)
+    wrong = set(options) - _OPTIONS[fmt]
+    if wrong:
+        raise LoopFormatError(f"{p}: option(s) {', '.join(sorted(wrong))} do not apply to "
+                              f"{_WHAT[fmt]} (accepted: {', '.join(sorted(_OPTIONS[fmt]))})")
+    if fmt == "directory":
+        return read_directory(p, **options)
+    if fmt == "hdf5":
+        return read_hdf5(p, **options)
+    return read_csv(p, **options)
+
+
+def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+               **options: Any) -> RecordSet:
+    """Read loop records from CSV files, HDF5 files or folders, one or several.
+
+    Parameters
+    ----------
+    path : path-like or sequence of path-like
+        Delimited text files (:func:`mrid.loops.csv_io.read_csv`), HDF5 files in
+        mrid's layout (:func:`mrid.loops.hdf5_io.read_hdf5`, recognised by suffix or
+        signature), folders (:func:`mrid.loops.directory.read_directory`), or glob
+        patterns (``"run_*.csv"``).  Several inputs become one record set.
+    **options
+        ``kind`` (all formats); for text files and folders ``units``, ``sep``,
+        ``decimal``, ``columns``, ``rename``, ``current_tolerance``, ``pattern``,
+        ``decimal_mark``; ``current`` [A] (one text file without a current column).
+        Options set to None are ignored.
+
+    Returns
+    -------
+    RecordSet
+        Records in SI units, in input order.
+
+    Raises
+    ------
+    LoopFormatError
+        A path that does not exist, an invalid file (see the readers), an option
+        that does not apply to the format, inputs of different kinds or units.
     TypeError
         An unknown option name.
     """
@@ -63,20 +112,12 @@ def read_loops(path: str | os.PathLike[str], **options: Any) -> RecordSet:
     if unknown:
         raise TypeError(f"read_loops() got unexpected option(s) {', '.join(sorted(unknown))}")
     options = {k: v for k, v in options.items() if v is not None}
-    p = Path(path)
-    if not p.exists():
-        raise LoopFormatError(f"{p}: no such file or directory")
-    fmt = loop_format(p)
-    wrong = set(options) - _OPTIONS[fmt]
-    if wrong:
-        what = {"csv": "a CSV file", "hdf5": "an HDF5 file", "directory": "a directory"}[fmt]
-        raise LoopFormatError(f"{p}: option(s) {', '.join(sorted(wrong))} do not apply to "
-                              f"{what} (accepted: {', '.join(sorted(_OPTIONS[fmt]))})")
-    if fmt == "directory":
-        return read_directory(p, **options)
-    if fmt == "hdf5":
-        return read_hdf5(p, **options)
-    return read_csv(p, **options)
+    paths = expand_paths(path)
+    if len(paths) > 1 and "current" in options:
+        raise LoopFormatError(f"{paths[0]}: the current option applies to one file, "
+                              f"{len(paths)} given (use --pattern with a (?P<current>...) group)")
+    sets = [_read_one(p, options) for p in paths]
+    return sets[0] if len(sets) == 1 else combine_sets(sets)
 
 
 def write_loops(records: RecordSet, path: str | os.PathLike[str], **options: Any) -> None:

@@ -68,7 +68,11 @@ class LoopRecord:
     amplitude : float, optional
         Displacement amplitude [rad] or [m] when known from the file; else estimated.
     metadata : dict
-        Anything else the reader found (source file, original units, ...).
+        Anything else the reader found (source file, original units, the nominal
+        test ``nominal_test``, ...).
+    current_trace : array_like, optional
+        The coil current as measured, one value per sample [A], when the file logs
+        it; ``current`` is its median (the setpoint).
     """
 
     time: np.ndarray
@@ -81,6 +85,7 @@ class LoopRecord:
     frequency: float | None = None
     amplitude: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    current_trace: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         source = self.metadata.get("source", self.test or "record")
@@ -100,6 +105,9 @@ class LoopRecord:
         object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
         if self.velocity is not None:
             object.__setattr__(self, "velocity", _as_1d("velocity", self.velocity, n, source))
+        if self.current_trace is not None:
+            object.__setattr__(self, "current_trace",
+                               _as_1d("current_trace", self.current_trace, n, source))
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
@@ -111,7 +119,7 @@ class LoopRecord:
                 if not (np.isfinite(value) and value > 0):
                     raise LoopFormatError(f"{source}: {name} must be positive and finite, got {value!r}")
                 object.__setattr__(self, name, value)
-        for arr in (self.time, self.displacement, self.load, self.velocity):
+        for arr in (self.time, self.displacement, self.load, self.velocity, self.current_trace):
             if arr is not None:
                 arr.setflags(write=False)
 

@@ -1,0 +1,161 @@
+"""Records from a measured coil current: consecutive samples near one setpoint.
+
+A rig logs the coil current it measures, a few mA of noise around each setpoint,
+not the setpoint.  :func:`group_setpoints` cuts such a trace into runs of
+consecutive samples within a tolerance of the run's running mean; runs shorter
+than ``min_samples`` (the ramp between two setpoints) join the run that follows.
+A record's current is the median of its samples.
+
+Convention: the tolerance defaults to 2 % of the current range or 5 mA, whichever
+is larger (:func:`default_tolerance`).  A record whose current drifts by more than
+half the tolerance from its first to its last tenth, or whose samples spread
+(0.5 to 99.5 percentile) over more than the tolerance, is reported by a warning on
+the ``mrid`` logger; a current that wanders (drifts by more than the tolerance
+within a record, or spends more than 10 % of the samples between setpoints) is an
+error: it has no setpoints to group by.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..exceptions import LoopFormatError
+from ._setpoint_kernel import setpoint_starts
+
+log = logging.getLogger("mrid")
+
+#: samples a run needs to count as a setpoint; shorter runs are ramps between setpoints
+MIN_SAMPLES = 20
+#: consecutive samples beyond the tolerance that start a new setpoint (noise spikes do not)
+PERSIST = 3
+#: largest share of samples allowed in ramps between setpoints
+MAX_TRANSITION_SHARE = 0.10
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """One run of samples at one current setpoint.
+
+    Attributes
+    ----------
+    start, stop : int
+        Sample range ``[start, stop)`` of the run.
+    current : float
+        Median current of the run [A].
+    spread : float
+        0.5-99.5 percentile range of the run's current [A].
+    drift : float
+        Median of the last tenth minus median of the first tenth [A].
+    """
+
+    start: int
+    stop: int
+    current: float
+    spread: float
+    drift: float
+
+
+def default_tolerance(current: np.ndarray) -> float:
+    """Default grouping tolerance [A]: 2 % of the current range or 5 mA, whichever is larger."""
+    span = float(current.max() - current.min()) if current.size else 0.0
+    return max(0.02 * span, 0.005)
+
+
+def _merge_ramps(starts: np.ndarray, n: int, min_samples: int) -> tuple[np.ndarray, int]:
+    """Join runs shorter than ``min_samples`` to the run after them (the last to the one before)."""
+    edges = np.append(starts, n)
+    lengths = np.diff(edges)
+    long = lengths >= min_samples
+    if not long.any():
+        return np.array([0]), n
+    kept = starts[long]
+    kept[0] = 0  # ramps before the first setpoint belong to it
+    return kept, int(lengths[~long].sum())
+
+
+def _describe(current: np.ndarray, a: int, b: int) -> Setpoint:
+    run = current[a:b]
+    tenth = max(1, (b - a) // 10)
+    lo, hi = np.percentile(run, [0.5, 99.5])
+    drift = float(np.median(run[-tenth:]) - np.median(run[:tenth]))
+    return Setpoint(a, b, float(np.median(run)), float(hi - lo), drift)
+
+
+def _clean_steps(current: np.ndarray, tol: float) -> list[Setpoint] | None:
+    """Runs of a noise-free current (constant between steps larger than ``tol``), else None."""
+    steps = np.flatnonzero(np.diff(current)) + 1
+    if 2 * steps.shape[0] > current.shape[0]:  # changes at most samples: a measured current
+        return None
+    if np.any(np.abs(current[steps] - current[steps - 1]) <= tol):
+        return None
+    edges = np.concatenate(([0], steps, [current.shape[0]]))
+    return [Setpoint(int(a), int(b), float(current[a]), 0.0, 0.0)
+            for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, where: str = "current",
+                    line0: int = 0, min_samples: int = MIN_SAMPLES) -> list[Setpoint]:
+    """Cut a measured current trace into setpoint runs.
+
+    Parameters
+    ----------
+    current : ndarray
+        Measured coil current, one value per sample, in file order [A].
+    tolerance : float, optional
+        Largest distance of a sample from its run's running mean [A]; default
+        :func:`default_tolerance`.
+    where : str
+        File (and record) for messages.
+    line0 : int
+        File line of sample 0, for messages.
+    min_samples : int
+        Runs shorter than this are ramps between setpoints.
+
+    Returns
+    -------
+    list of Setpoint
+        In sample order.
+
+    Raises
+    ------
+    LoopFormatError
+        The current wanders: a run drifts by more than the tolerance, or more than
+        10 % of the samples lie on ramps between setpoints.
+    """
+    current = np.ascontiguousarray(current, dtype=float)
+    n = current.shape[0]
+    tol = default_tolerance(current) if tolerance is None else float(tolerance)
+    if not (np.isfinite(tol) and tol > 0):
+        raise LoopFormatError(f"{where}: current tolerance must be positive, got {tolerance!r}")
+    if n == 0:
+        return []
+    clean = _clean_steps(current, tol)
+    if clean is not None:
+        return clean
+    starts, ramp_samples = _merge_ramps(setpoint_starts(current, tol, PERSIST), n,
+                                        min(min_samples, max(2, n // 2)))
+    if ramp_samples > MAX_TRANSITION_SHARE * n:
+        raise LoopFormatError(
+            f"{where}: the current wanders between setpoints: {ramp_samples} of {n} samples "
+            f"lie on no plateau within +/-{tol:.3g} A; give a test column, a wider "
+            "--current-tolerance, or one file per current")
+    edges = np.append(starts, n)
+    runs = [_describe(current, int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    for s in runs:
+        lines = f"lines {s.start + line0}-{s.stop - 1 + line0}"
+        if abs(s.drift) > tol:
+            raise LoopFormatError(
+                f"{where}: the current wanders between setpoints: on {lines} it drifts "
+                f"{s.drift:+.3g} A (tolerance {tol:.3g} A); give a test column, a wider "
+                "--current-tolerance, or one file per current")
+        if abs(s.drift) > tol / 2:
+            log.warning("%s: %s: the current drifts %+.3g A across the record (tolerance %.3g A)",
+                        where, lines, s.drift, tol)
+        if s.spread > tol:
+            log.warning("%s: %s: the current varies by %.3g A within the record (tolerance "
+                        "%.3g A); its current is the median, %.6g A", where, lines, s.spread,
+                        tol, s.current)
+    return runs
