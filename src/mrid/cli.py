@@ -106,7 +106,13 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 # Shared loop-input options (every command that reads loops reuses them) and the
 # ``ceq`` command: the damping table of seed Eq. 1.
 
-_LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark")
+_LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark", "sep", "decimal",
+                      "rename", "current", "current_tolerance")
+
+
+def loops_argument(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The LOOPS argument: one or more files, folders or glob patterns (a tuple of str)."""
+    return click.argument("loops", nargs=-1, required=True, type=click.Path(path_type=str))(func)
 
 
 def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -119,26 +125,38 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         kwargs["loop_options"] = {name: kwargs.pop(name) for name in _LOOP_OPTION_NAMES
-                                  if kwargs.get(name) is not None}
+                                  if kwargs.get(name) not in (None, ())}
         for name in _LOOP_OPTION_NAMES:
             kwargs.pop(name, None)
         return func(*args, **kwargs)
 
     options = [
-        click.option("--pattern", metavar="REGEX",
-                     help="Directory input: regex matched against each file name, with named "
-                          "groups current, amplitude, frequency, test."),
+        click.option("--sep", metavar="SEP",
+                     help="Column separator: ',', ';', tab, '|' or whitespace (default: detected)."),
+        click.option("--decimal", type=click.Choice([".", ","]),
+                     help="Decimal mark of the numbers (default: detected; ',' for spreadsheet exports)."),
         click.option("--columns", metavar="LIST",
-                     help="Directory input: the files' columns in order, e.g. "
-                          "'time,displacement,velocity,force' ('skip' ignores one)."),
+                     help="The files' columns in order, replacing the header, e.g. "
+                          "'time,skip,current,displacement,torque' ('skip' ignores one); "
+                          "required for headerless files."),
+        click.option("--rename", metavar="OLD=NEW", multiple=True,
+                     help="Map one header to a field, e.g. 'Mz [Nm]=torque[N*m]'; repeatable."),
         click.option("--units", metavar="LIST",
-                     help="Units of columns without [unit], e.g. "
+                     help="Units of columns without a unit, e.g. "
                           "'displacement=mm,velocity=mm/s,force=N' (default SI)."),
         click.option("--kind", type=click.Choice(["rotary", "linear"]),
                      help="Expected device kind (default: from the torque/force column)."),
+        click.option("--current", type=float, metavar="I",
+                     help="Coil current [A] of a single file without a current column."),
+        click.option("--current-tolerance", "current_tolerance",
+                     type=click.FloatRange(min=0, min_open=True), metavar="A",
+                     help="Samples within this of a setpoint form one record [A] "
+                          "(default: 2% of the current range, at least 0.005)."),
+        click.option("--pattern", metavar="REGEX",
+                     help="Regex matched against each file name, with named groups current, "
+                          "amplitude, frequency, test (folders, files without a current column)."),
         click.option("--decimal-mark", "decimal_mark", metavar="CHARS",
-                     help="Directory input: stands for '.' in numbers of file names "
-                          "(e.g. 'x' for 0x25 = 0.25)."),
+                     help="Stands for '.' in numbers of file names (e.g. 'x' for 0x25 = 0.25)."),
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
@@ -173,7 +191,7 @@ def _check_folder(path: str | None, what: str) -> None:
 
 
 @main.command("ceq", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("-o", "--output", metavar="OUT", help="Write the table (.csv, .json or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as a JSON list of records.")
@@ -183,21 +201,21 @@ def _check_folder(path: str | None, what: str) -> None:
 @click.option("--plot", metavar="FIG",
               help="Draw the loops and C_eq versus current (.png, .pdf or .svg).")
 @handle_errors
-def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as_json: bool,
+def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: str | None, as_json: bool,
                 frequency_from: str, plot: str | None) -> None:
     """Energy dissipated per cycle and equivalent damping C_eq (seed Eq. 1) of every record.
 
-    LOOPS is a CSV or HDF5 loop file, or a folder of text files read with
-    --pattern/--columns/--units/--decimal-mark.  C_eq = EDC / (2 pi^2 f A^2) in
+    LOOPS are CSV/TSV or HDF5 loop files, folders or glob patterns (run_*.csv);
+    headers, separators and decimal commas are detected (docs/formats.md).  C_eq = EDC / (2 pi^2 f A^2) in
     N*m*s/rad (rotary) or N*s/m (linear); A is the measured displacement amplitude.
     The first (transient), incomplete and ramp cycles are left out; -v lists them.
     """
     from .energy import damping_table
     from .loops import read_loops
 
-    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output", (loops,))
+    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output", loops)
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
     table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
@@ -330,7 +348,7 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
 @main.command("fit", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--model", default="bouc-wen", show_default=True,
               help="bouc-wen, spencer, bingham, dahl or tanh.")
@@ -360,7 +378,7 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
                    "torque/force-velocity loops, per-current parameters with the current law, residuals.")
 @click.pass_context
 @handle_errors
-def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
+def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                 shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
                 samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
                 as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
@@ -372,10 +390,10 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     from .fitting import fit_global
     from .loops import read_loops
 
-    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", (loops,))
+    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", loops)
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
         result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
                             velocity=velocity, burn_in=burn_in, n_starts=n_starts,
@@ -417,7 +435,7 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 
 @main.command("predict", context_settings=CONTEXT_SETTINGS)
 @click.argument("params", type=click.Path(path_type=str))
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--method", type=click.Choice(_LAWS), help="Current law (default: the table's).")
 @click.option("--clamp", is_flag=True, help="Hold the end values outside the table's currents.")
@@ -430,7 +448,7 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
 @handle_errors
-def predict_command(params: str, loops: str, loop_options: dict[str, Any], method: str | None,
+def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
                     output: str | None, as_json: bool, plot: str | None = None) -> None:
     """Run a parameter table's model on each record's displacement and score the match.
@@ -441,17 +459,17 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     from .loops import read_loops
     from .tables import read_table
 
-    _check_output(output, (".csv",), "the prediction output", (params, loops))
+    _check_output(output, (".csv",), "the prediction output", (params, *loops))
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     policy = _policy(clamp, extrapolate)
     table = read_table(params)
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
     if records.kind != table.kind:
-        raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
+        raise InputError(f"{', '.join(loops)}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
         result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
     except ExtrapolationError as exc:  # name the loop file the record comes from
-        raise ExtrapolationError(f"{loops}: {exc}") from None
+        raise ExtrapolationError(f"{', '.join(loops)}: {exc}") from None
     if output is not None:
         result.write_csv(output)
     if plot is not None:
@@ -498,7 +516,7 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 # --- mrid report ---
 
 @main.command("report", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--model", default="bouc-wen", show_default=True,
               help="bouc-wen, spencer, bingham, dahl or tanh.")
@@ -516,7 +534,7 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
-def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
+def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
                    title: str | None, output: str) -> None:
     """One self-contained HTML identification report of LOOPS.
@@ -534,7 +552,7 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
     get_model(model)  # an unknown model name fails before any work
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
-        records = read_loops(loops, **loop_options)
+        records = read_loops(list(loops), **loop_options)
         bar.advance(message="loops read")
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,

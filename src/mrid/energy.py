@@ -39,7 +39,7 @@ from .loops.record import LoopRecord, RecordSet
 log = logging.getLogger("mrid")
 
 __all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table",
-           "energy_dissipated_per_cycle", "equivalent_damping", "loop_energy", "record_damping",
+           "energy_dissipated_per_cycle", "equivalent_damping", "loop_energy", "nominal_test", "record_damping",
            "shoelace_area"]
 
 #: units of the damping table's columns, by kind
@@ -163,6 +163,28 @@ class DampingRow:
     edc_std: float
     ceq: float
     ceq_std: float
+    nominal_test: str = ""
+
+
+def _two_figures(value: float) -> str:
+    return f"{float(f'{value:.2g}'):g}"
+
+
+def nominal_test(record: LoopRecord, segmentation: Segmentation | None = None) -> str:
+    """The nominal test condition of a record, the key records are grouped by in plots and summaries.
+
+    The record's ``nominal_test`` (a test id of its file run at several currents) when it
+    has one, else its
+    frequency [Hz] and amplitude [rad or m] rounded to 2 significant figures, each
+    the record's own when the file gives it, else measured from the steady cycles
+    (``"2 Hz, 0.25 rad"``): records at 1.99984 Hz and 2.00023 Hz are one test.
+    """
+    if record.metadata.get("nominal_test"):
+        return str(record.metadata["nominal_test"])
+    seg = segmentation if segmentation is not None else segment_cycles(record)
+    freq = record.frequency if record.frequency is not None else seg.measured_frequency
+    amp = record.amplitude if record.amplitude is not None else seg.amplitude
+    return f"{_two_figures(freq)} Hz, {_two_figures(amp)} {record.units['amplitude']}"
 
 
 def record_damping(record: LoopRecord | Segmentation, *, frequency_from: str = "given",
@@ -204,7 +226,7 @@ def record_damping(record: LoopRecord | Segmentation, *, frequency_from: str = "
         cycles_excluded=len(seg.cycles) - len(steady), edc=mean_edc,
         edc_std=float(edc.std(ddof=ddof)),
         ceq=float(equivalent_damping(mean_edc, seg.frequency, amplitude)),
-        ceq_std=float(np.std(ceqs, ddof=ddof)))
+        ceq_std=float(np.std(ceqs, ddof=ddof)), nominal_test=nominal_test(r, seg))
 
 
 class DampingTable:
@@ -222,7 +244,8 @@ class DampingTable:
     """
 
     columns = ("test", "current", "frequency", "measured_frequency", "amplitude",
-               "nominal_amplitude", "cycles_used", "cycles_excluded", "edc", "edc_std", "ceq", "ceq_std")
+               "nominal_amplitude", "cycles_used", "cycles_excluded", "edc", "edc_std", "ceq", "ceq_std",
+               "nominal_test")
 
     def __init__(self, rows: Sequence[DampingRow], kind: str,
                  segmentations: Sequence[Segmentation] = (),
@@ -239,6 +262,13 @@ class DampingTable:
 
     def __len__(self) -> int:
         return len(self.rows)
+
+    def groups(self) -> dict[str, list[DampingRow]]:
+        """Rows by nominal test (:func:`nominal_test`), each sorted by current, in order of first row."""
+        out: dict[str, list[DampingRow]] = {}
+        for row in self.rows:
+            out.setdefault(row.nominal_test, []).append(row)
+        return {k: sorted(v, key=lambda r: r.current) for k, v in out.items()}
 
     def column(self, name: str) -> np.ndarray:
         """One column as an array (``nominal_amplitude`` None -> NaN)."""
@@ -335,8 +365,8 @@ class DampingTable:
             g = fh.create_group("damping")
             g.attrs["equation"] = "ceq = edc / (2 pi^2 frequency amplitude^2) (seed Eq. 1)"
             for name in self.columns:
-                if name == "test":
-                    g.create_dataset(name, data=[r.test for r in self.rows],
+                if name in ("test", "nominal_test"):
+                    g.create_dataset(name, data=[getattr(r, name) for r in self.rows],
                                      dtype=h5py.string_dtype())
                     continue
                 d = g.create_dataset(name, data=self.column(name))

@@ -130,7 +130,7 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
     Notes
     -----
     Error bars are the standard deviation over the steady cycles of a record;
-    records of the same frequency and amplitude are joined by a line (seed Eq. 1:
+    records of one nominal test (:func:`mrid.energy.nominal_test`) are joined by a line (seed Eq. 1:
     C_eq = EDC / (2 pi^2 f A^2)).
     """
     units = table.units
@@ -149,13 +149,8 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
         if len(currents) > 1:
             sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"), norm=plt.Normalize(currents[0], currents[-1]))
             fig.colorbar(sm, ax=ax_loop, label="current [A]")
-        groups: dict[tuple[float, float], list[Any]] = {}
-        for row in table.rows:
-            key = (round(row.frequency, 6), round(row.amplitude, 3 if table.kind == "rotary" else 4))
-            groups.setdefault(key, []).append(row)
-        for (freq, _), rows in sorted(groups.items()):
-            rows = sorted(rows, key=lambda r: r.current)
-            label = f"{freq:g} Hz, {rows[0].amplitude:.3g} {disp_unit}"
+        groups = table.groups()  # by nominal test: 1.99984 Hz and 2.00023 Hz are one series
+        for label, rows in groups.items():
             cur = [r.current for r in rows]
             ax_edc.errorbar(cur, [r.edc for r in rows], yerr=[r.edc_std for r in rows], marker="o", ms=4,
                             capsize=3, label=label)

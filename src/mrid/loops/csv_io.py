@@ -224,7 +224,9 @@ def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float 
         name = test if test is not None and not several else (
             f"{test}@{cur:g}A" if test is not None else _current_name(cur, tol))
         counts[name] = counts.get(name, 0) + 1
-        out.append((rows, name if counts[name] == 1 else f"{name}#{counts[name]}", cur, test))
+        # a test id run at several currents names a nominal test; a one-record id does not
+        out.append((rows, name if counts[name] == 1 else f"{name}#{counts[name]}", cur,
+                    test if several else None))
     return out
 
 
