@@ -111,6 +111,9 @@ def require_fields(layout: Sequence[Column], required: Sequence[str], where: str
     loads = [f for f in LOAD_FIELD_KIND if f in fields]
     if not loads:
         missing.append("torque or force")
+    if missing == ["current"]:
+        raise LoopFormatError(f"{where}: missing column current; give --current I [A] (one file) "
+                              "or a --pattern with a (?P<current>...) group for the file names")
     if missing:
         raise missing_fields_error(where, line, layout, missing)
 

@@ -1,0 +1,380 @@
+"""Loop files written the way lab software and rigs write them (issue 10).
+
+One set of loops with a known C_eq is written by these tests in every layout a lab
+exports (header styles, separators, decimal commas, extra channels, a measured
+current, one file per current, a folder, BOM + CRLF, mm and kN, offsets); each must
+give the damping table of the canonical CSV within 1 % at every setpoint, with one
+record per setpoint.  Then every refusal: unmappable and ambiguous headers, a
+current that wanders, mixed kinds and disagreeing units across files.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from mrid.cli import main
+from mrid.energy import damping_table
+from mrid.exceptions import LoopFormatError
+from mrid.loops import read_loops, write_csv
+
+FREQ, AMP = 2.0, 0.2          # [Hz], [rad]
+FS = 400.0                     # [Hz]
+CURRENTS = (0.0, 0.5, 1.0)     # [A]
+SAMPLES = int(5.5 * FS / FREQ)  # 5.5 cycles per setpoint
+
+
+def c_of(current: float) -> float:
+    """Viscous coefficient of the test device [N*m*s/rad]: its exact C_eq (seed Eq. 1)."""
+    return 1.0 + 2.0 * current
+
+
+def frame(*, linear: bool = False) -> pd.DataFrame:
+    """The loops in SI, one continuous log: time [s], current [A], displacement, load."""
+    parts = []
+    for k, cur in enumerate(CURRENTS):
+        t = (k * SAMPLES + np.arange(SAMPLES)) / FS
+        x = AMP * np.sin(2 * np.pi * FREQ * t)
+        v = AMP * 2 * np.pi * FREQ * np.cos(2 * np.pi * FREQ * t)
+        scale = 1e-2 if linear else 1.0  # a linear damper: 2 mm stroke ... in m, load in N
+        c = c_of(cur) * (1e4 if linear else 1.0)
+        parts.append(pd.DataFrame({"time": t, "current": cur, "displacement": x * scale,
+                                   "load": c * v * scale}))
+    return pd.concat(parts, ignore_index=True)
+
+
+def ceqs(records) -> dict[float, float]:
+    table = damping_table(records)
+    assert len(table) == len(CURRENTS), [r.test for r in table.rows]
+    return {round(r.current, 2): r.ceq for r in table.rows}
+
+
+@pytest.fixture(scope="module")
+def canonical(tmp_path_factory):
+    """The canonical CSV (``name[unit]`` headers, SI) and its damping table."""
+    path = tmp_path_factory.mktemp("canonical") / "loops.csv"
+    df = frame().rename(columns={"time": "time[s]", "current": "current[A]",
+                                 "displacement": "displacement[rad]", "load": "torque[N*m]"})
+    df.to_csv(path, index=False)
+    table = ceqs(read_loops(path))
+    for cur, ceq in table.items():  # the known answer first
+        assert ceq == pytest.approx(c_of(cur), rel=2e-3)
+    return table
+
+
+def assert_same_table(records, canonical, scale: float = 1.0) -> None:
+    got = ceqs(records)
+    assert sorted(got) == sorted(canonical)
+    for cur, ceq in got.items():
+        assert ceq / scale == pytest.approx(canonical[cur], rel=0.01), cur
+
+
+def _rotary_deg(df: pd.DataFrame) -> pd.DataFrame:
+    out = df.copy()
+    out["displacement"] = np.degrees(out["displacement"])
+    return out
+
+
+def test_parentheses_units_degrees_and_newton_metres(tmp_path, canonical):
+    df = _rotary_deg(frame())
+    df.columns = ["Time (s)", "Current (A)", "Angle (deg)", "Torque (N·m)"]
+    path = tmp_path / "rig.csv"
+    df.to_csv(path, index=False, encoding="utf-8")
+    assert_same_table(read_loops(path), canonical)
+
+
+def test_suffix_units(tmp_path, canonical):
+    df = _rotary_deg(frame())
+    df["current"] = df["current"] * 1e3
+    df.columns = ["time_s", "current_mA", "angle_deg", "torque_Nm"]
+    path = tmp_path / "rig.csv"
+    df.to_csv(path, index=False)
+    rs = read_loops(path)
+    assert [r.test for r in rs] == ["0A", "0.5A", "1A"]
+    assert_same_table(rs, canonical)
+
+
+def test_semicolon_and_decimal_comma(tmp_path, canonical):
+    df = _rotary_deg(frame())
+    df.columns = ["Time [s]", "Coil current [A]", "theta [deg]", "Moment [Nm]"]
+    path = tmp_path / "excel.csv"
+    df.to_csv(path, index=False, sep=";", decimal=",")
+    assert ";" in path.read_text().splitlines()[1] and "," in path.read_text().splitlines()[3]
+    assert_same_table(read_loops(path), canonical)
+    assert_same_table(read_loops(path, sep=";", decimal=","), canonical)
+
+
+def test_tab_separated(tmp_path, canonical):
+    df = frame()
+    df.columns = ["t", "I", "x", "T"]
+    path = tmp_path / "rig.tsv"
+    df.to_csv(path, index=False, sep="\t")
+    assert_same_table(read_loops(path), canonical)
+
+
+def test_whitespace_separated_with_comments_and_quotes(tmp_path, canonical):
+    df = frame()
+    path = tmp_path / "rig.dat"
+    body = df.to_csv(index=False, sep=" ", header=False)
+    path.write_text("# exported by RigLab 3.2\n# operator: test\ntime current angle torque\n"
+                    + body.replace("\n", "\n# marker\n", 1))
+    assert_same_table(read_loops(path), canonical)
+    quoted = tmp_path / "quoted.csv"
+    df.rename(columns={"displacement": "position [rad]", "load": "torque [N*m]"}).to_csv(
+        quoted, index=False, quoting=1)  # csv.QUOTE_ALL
+    assert_same_table(read_loops(quoted), canonical)
+
+
+def test_extra_channels_and_index_column_are_ignored_and_listed(tmp_path, canonical, caplog):
+    df = frame()
+    df.columns = ["time[s]", "current[A]", "displacement[rad]", "torque[N*m]"]
+    df.insert(2, "temperature[degC]", 40.0)
+    df["coil voltage[V]"] = 12.0
+    path = tmp_path / "pandas.csv"
+    df.to_csv(path)  # with pandas' unnamed index column
+    with caplog.at_level(logging.INFO, logger="mrid"):
+        rs = read_loops(path)
+    assert_same_table(rs, canonical)
+    listed = [r.message for r in caplog.records if "ignored column" in r.message]
+    assert len(listed) == 1 and "'temperature[degC]' (column 4)" in listed[0] \
+        and "'coil voltage[V]'" in listed[0] and "column 1" in listed[0]
+
+
+def _measured(df: pd.DataFrame, seed: int = 3) -> pd.DataFrame:
+    """2 mA noise and a slow 1 mA drift on the current, as a rig logs it."""
+    out = df.copy()
+    rng = np.random.default_rng(seed)
+    n = len(out)
+    out["current"] = out["current"] + rng.normal(0, 2e-3, n) + np.linspace(0, 1e-3, n)
+    return out
+
+
+def test_measured_current_gives_one_record_per_setpoint(tmp_path, canonical, caplog):
+    df = _measured(frame())
+    path = tmp_path / "log.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    with caplog.at_level(logging.WARNING, logger="mrid"):
+        rs = read_loops(path)
+    assert not caplog.records  # 2 mA noise is well inside the 20 mA default tolerance
+    assert len(rs) == 3 and [r.n_samples for r in rs] == [SAMPLES] * 3
+    for r, cur in zip(rs, CURRENTS, strict=True):
+        assert r.current == pytest.approx(cur, abs=1.5e-3)
+        assert r.current == float(np.median(r.current_trace))
+        assert np.std(r.current_trace) == pytest.approx(2e-3, rel=0.15)  # the raw trace is kept
+    assert_same_table(rs, canonical)
+
+
+def test_measured_current_spread_beyond_tolerance_is_a_warning(tmp_path, caplog):
+    df = frame()
+    df["current"] = df["current"] + np.random.default_rng(1).normal(0, 3e-3, len(df))
+    path = tmp_path / "noisy.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    with caplog.at_level(logging.WARNING, logger="mrid"):
+        rs = read_loops(path, current_tolerance=0.012)
+    assert len(rs) == 3
+    spread = [r.message for r in caplog.records if "varies by" in r.message]
+    assert len(spread) == 3 and "tolerance 0.012 A" in spread[0] and "lines 2-" in spread[0]
+
+
+def test_current_that_wanders_between_setpoints_is_refused(tmp_path):
+    df = frame()
+    df["current"] = np.linspace(0, 1, len(df))  # a ramp, no plateau
+    path = tmp_path / "ramp.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    with pytest.raises(LoopFormatError, match=r"ramp\.csv: the current wanders between setpoints"):
+        read_loops(path)
+
+
+def test_one_file_per_current_together_glob_and_cli(tmp_path, canonical):
+    df = frame()
+    paths = []
+    for cur, part in df.groupby("current"):
+        p = tmp_path / f"run_{cur:g}A.csv"
+        part.rename(columns={"load": "torque"}).to_csv(p, index=False)
+        paths.append(p)
+    assert_same_table(read_loops(paths), canonical)
+    assert_same_table(read_loops(str(tmp_path / "run_*.csv")), canonical)
+    res = CliRunner().invoke(main, ["ceq", *map(str, paths), "--json"])
+    assert res.exit_code == 0, res.output
+    got = {round(r["current"], 2): r["ceq"] for r in __import__("json").loads(res.stdout)}
+    assert got == pytest.approx(canonical, rel=0.01)
+
+
+def test_files_without_current_column(tmp_path, canonical):
+    df = frame()
+    folder = tmp_path / "by_name"
+    folder.mkdir()
+    for cur, part in df.groupby("current"):
+        part.drop(columns="current").rename(columns={"load": "torque"}).to_csv(
+            folder / f"test_{cur:g}A.csv", index=False)
+    assert_same_table(read_loops(folder, pattern=r"test_(?P<current>[0-9.]+)A\.csv"), canonical)
+    one = folder / "test_0.5A.csv"
+    rs = read_loops(one, current=0.5)
+    assert len(rs) == 1 and rs[0].current == 0.5
+    with pytest.raises(LoopFormatError, match="missing column current; give --current"):
+        read_loops(one)
+    with pytest.raises(LoopFormatError, match="applies to one file"):
+        read_loops([one, folder / "test_1A.csv"], current=0.5)
+
+
+def test_folder_of_headed_files(tmp_path, canonical):
+    df = frame()
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    (folder / "README.md").write_text("rig notes\n")
+    for k, (_, part) in enumerate(df.groupby("current")):
+        sep = "\t" if k == 1 else ","
+        part.rename(columns={"time": "Time (s)", "load": "Torque (Nm)"}).to_csv(
+            folder / f"part{k}.{'tsv' if k == 1 else 'csv'}", index=False, sep=sep)
+    rs = read_loops(folder)
+    assert [r.test for r in rs] == ["part0", "part1", "part2"]
+    assert_same_table(rs, canonical)
+
+
+def test_bom_and_crlf(tmp_path, canonical):
+    df = frame().rename(columns={"time": "Time[s]", "load": "Torque[N*m]"})
+    text = df.to_csv(index=False, lineterminator="\r\n")
+    path = tmp_path / "windows.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert_same_table(read_loops(path), canonical)
+
+
+def test_linear_damper_in_mm_and_kn(tmp_path):
+    df = frame(linear=True)
+    canonical_path = tmp_path / "si.csv"
+    df.rename(columns={"displacement": "displacement[m]", "load": "force[N]"}).to_csv(
+        canonical_path, index=False)
+    reference = ceqs(read_loops(canonical_path))
+    for cur, ceq in reference.items():
+        assert ceq == pytest.approx(c_of(cur) * 1e4, rel=2e-3)  # [N*s/m]
+    rig = df.copy()
+    rig["displacement"] *= 1e3
+    rig["load"] *= 1e-3
+    path = tmp_path / "damper.csv"
+    rig.rename(columns={"displacement": "Stroke (mm)", "load": "Force (kN)"}).to_csv(path, index=False)
+    rs = read_loops(path)
+    assert rs.kind == "linear"
+    assert_same_table(rs, reference)
+
+
+def test_constant_offsets_on_displacement_and_torque(tmp_path, canonical):
+    df = frame()
+    df["displacement"] += 1.3
+    df["load"] -= 7.0
+    path = tmp_path / "offsets.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    assert_same_table(read_loops(path), canonical)
+
+
+def test_columns_and_rename_options(tmp_path, canonical):
+    df = frame()
+    df.insert(1, "Kanal 2", 0.0)
+    df.columns = ["Zeit", "Kanal 2", "Strom", "Weg", "Mz"]
+    path = tmp_path / "export.csv"
+    df.to_csv(path, index=False)
+    rs = read_loops(path, columns="time,skip,current,displacement,torque")
+    assert_same_table(rs, canonical)
+    rs = read_loops(path, rename=["Zeit=time", "Strom=current[A]", "Weg=angle", "Mz=torque[N*m]"])
+    assert_same_table(rs, canonical)
+    headerless = tmp_path / "raw.txt"
+    df.to_csv(headerless, index=False, header=False, sep=" ")
+    assert_same_table(read_loops(headerless, columns="time,skip,current,displacement,torque"),
+                      canonical)
+    with pytest.raises(LoopFormatError, match="has 5 columns, the columns option gives 4"):
+        read_loops(path, columns="time,current,displacement,torque")
+    with pytest.raises(LoopFormatError, match="--rename: no column 'strain'"):
+        read_loops(path, rename=["strain=torque"])
+
+
+# --- refusals ---
+
+def _write(tmp_path, name: str, header: str) -> str:
+    df = frame()
+    if len(header.split(",")) == 5:
+        df.insert(3, "copy", df["displacement"])
+    path = tmp_path / name
+    df.to_csv(path, index=False, header=header.split(","))
+    return str(path)
+
+
+def test_unmappable_header_lists_found_expected_and_the_unit_styles(tmp_path):
+    path = _write(tmp_path, "odd.csv", "Zeit (s),Strom (A),Weg (mm),Kraft (N)")
+    with pytest.raises(LoopFormatError) as info:
+        read_loops(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: line 1: cannot map the header")
+    assert "missing column time, current, displacement, torque or force" in msg
+    assert "'Zeit (s)' -> ignored" in msg and "expected time, current, displacement" in msg
+    assert "name[unit] (time[s]), name (unit) (Time (s)) or name_unit (time_s)" in msg
+
+
+def test_ambiguous_header_names_both_columns(tmp_path):
+    path = _write(tmp_path, "two.csv", "time,current,angle (deg),theta,torque")
+    with pytest.raises(LoopFormatError, match=r"ambiguous header: 'angle \(deg\)' \(column 3\) "
+                                              r"and 'theta' \(column 4\) both map to displacement"):
+        read_loops(path)
+
+
+def test_mixed_kinds_across_files(tmp_path):
+    rotary = _write(tmp_path, "a.csv", "time,current,angle,torque")
+    linear = _write(tmp_path, "b.csv", "time,current,position,force")
+    with pytest.raises(LoopFormatError, match=r"b\.csv: mixed kinds across files: .*a\.csv is "
+                                              r"rotary \(torque\), .*b\.csv is linear \(force\)"):
+        read_loops([rotary, linear])
+
+
+def test_units_that_disagree_across_files(tmp_path):
+    a = _write(tmp_path, "a.csv", "time,current,angle[deg],torque")
+    b = _write(tmp_path, "b.csv", "time,current,angle,torque")
+    with pytest.raises(LoopFormatError, match=r"b\.csv: units disagree across files: displacement "
+                                              r"is in 'rad' here but in 'deg' in .*a\.csv"):
+        read_loops([a, b])
+    c = _write(tmp_path, "c.csv", "time,current,angle[°],torque")
+    assert len(read_loops([a, c])) == 6  # deg and ° agree
+
+
+def test_cli_refusals_are_one_line(tmp_path):
+    path = _write(tmp_path, "odd.csv", "Zeit,Strom,Weg,Kraft")
+    res = CliRunner().invoke(main, ["ceq", path])
+    assert res.exit_code == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mrid: error: {path}: line 1: cannot map")
+    res = CliRunner().invoke(main, ["ceq", str(tmp_path / "nothing_*.csv")])
+    assert res.exit_code == 2 and "no file matches this pattern" in res.stderr
+
+
+def test_write_csv_keeps_the_measured_current(tmp_path):
+    df = _measured(frame())
+    path = tmp_path / "log.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    rs = read_loops(path)
+    back_path = tmp_path / "back.csv"
+    write_csv(rs, back_path)
+    back = read_loops(back_path)
+    for a, b in zip(rs, back, strict=True):
+        assert a.test == b.test and a.current == b.current
+        assert np.array_equal(a.current_trace, b.current_trace)
+
+
+def test_nominal_test_groups_records_of_one_condition(tmp_path):
+    """Five tests at one nominal frequency are one series, whatever their estimated frequency."""
+    parts = []
+    for k, cur in enumerate((0.0, 0.25, 0.5, 0.75, 1.0)):
+        f = FREQ * (1 + (k - 2) * 1.5e-4)  # the rig's 1.9994 ... 2.0006 Hz
+        t = np.arange(SAMPLES) / FS
+        x = AMP * np.sin(2 * np.pi * f * t)
+        v = AMP * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
+        parts.append(pd.DataFrame({"test": f"r{k}", "time": t, "current": cur,
+                                   "displacement": x, "torque": c_of(cur) * v}))
+    path = tmp_path / "runs.csv"
+    pd.concat(parts).to_csv(path, index=False)
+    table = damping_table(read_loops(path))
+    assert len({r.measured_frequency for r in table.rows}) == 5  # still reported per record
+    groups = table.groups()
+    assert list(groups) == ["2 Hz, 0.2 rad"] and len(groups["2 Hz, 0.2 rad"]) == 5
+    assert all(math.isclose(r.ceq, c_of(r.current), rel_tol=0.01) for r in table.rows)
