@@ -12,6 +12,10 @@ polled per task):
 1. ``mrid.loops.read_loops`` (pandas pyarrow engine, validation, grouping into
    records, SI conversion);
 2. ``pandas.read_csv(path)`` with the default engine (parsing only).
+
+Then the measured-current grouping (issue 10): ``mrid.loops.setpoints.group_setpoints``
+on 10 million samples of a logged current (10 setpoints, 2 mA noise, 1 mA drift),
+best of three after one warm-up call; target: under 1 s added to a load.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from pathlib import Path
 
 TARGET_SECONDS = 30.0
 TARGET_BYTES = 2 * 1024 ** 3
+TARGET_GROUPING_SECONDS = 1.0
 
 
 def make_csv(path: Path, rows: int, records: int = 10) -> None:
@@ -101,6 +106,25 @@ def measure(task: str, path: Path) -> dict:
     return {"task": task, "seconds": seconds, "peak_bytes": rss.peak, "rows": n}
 
 
+def measure_grouping(rows: int, setpoints: int = 10) -> dict:
+    """Seconds to cut a measured current of ``rows`` samples into its setpoints."""
+    import numpy as np
+
+    from mrid.loops.setpoints import group_setpoints
+
+    rng = np.random.default_rng(1)
+    current = (np.repeat(np.linspace(0.0, 1.0, setpoints), rows // setpoints)
+               + rng.normal(0.0, 2e-3, rows // setpoints * setpoints)
+               + np.linspace(0.0, 1e-3, rows // setpoints * setpoints))
+    group_setpoints(current)  # numba: compile or load the cached kernel
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        runs = group_setpoints(current)
+        times.append(time.perf_counter() - t0)
+    return {"seconds": min(times), "records": len(runs), "rows": current.shape[0]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=10_000_000)
@@ -146,6 +170,11 @@ def main() -> None:
     print(f"ratio read_loops / pandas.read_csv default: time "
           f"{mrid['seconds'] / base['seconds']:.2f}, peak RSS "
           f"{mrid['peak_bytes'] / base['peak_bytes']:.2f}")
+    grouping = measure_grouping(args.rows)
+    ok_g = grouping["seconds"] < TARGET_GROUPING_SECONDS
+    print(f"measured-current grouping: {grouping['rows']:,} rows -> {grouping['records']} records "
+          f"in {grouping['seconds']:.2f} s (target < {TARGET_GROUPING_SECONDS:.0f} s: "
+          f"{'OK' if ok_g else 'MISSED'})")
     print(f"peak RSS of the whole process (getrusage): "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / gib:.2f} GiB")
 

@@ -378,3 +378,43 @@ def test_nominal_test_groups_records_of_one_condition(tmp_path):
     groups = table.groups()
     assert list(groups) == ["2 Hz, 0.2 rad"] and len(groups["2 Hz, 0.2 rad"]) == 5
     assert all(math.isclose(r.ceq, c_of(r.current), rel_tol=0.01) for r in table.rows)
+
+
+def _bouc_wen_log(tmp_path, measured: bool):
+    """A Bouc-Wen device (n = 2) logged continuously over three setpoints, the current
+    clean or measured (2 mA noise, 1 mA drift)."""
+    from mrid.models._bouc_wen_kernels import z_path
+
+    fs, f, amp = 250.0, 1.0, 0.3
+    t = np.arange(int(4.5 * fs / f)) / fs
+    x = amp * np.sin(2 * np.pi * f * t)
+    v = np.gradient(x, t)
+    z = z_path(x, 1.0, 20.0, 10.0, 0.0)
+    rng = np.random.default_rng(11)
+    parts = []
+    for k, cur in enumerate(CURRENTS):
+        alpha, c = 2.0 + 4.0 * cur, 0.3 + 0.4 * cur
+        torque = c * v + alpha * z + rng.normal(0, 0.02, t.size)
+        parts.append(pd.DataFrame({"time[s]": t + k * t.size / fs, "current[A]": cur,
+                                   "angle[rad]": x, "torque[N*m]": torque}))
+    df = pd.concat(parts, ignore_index=True)
+    if measured:
+        df["current[A]"] = _measured(df.rename(columns={"current[A]": "current"}))["current"]
+    path = tmp_path / ("measured.csv" if measured else "clean.csv")
+    df.to_csv(path, index=False)
+    return path
+
+
+def test_fit_on_measured_current_matches_the_clean_fit(tmp_path):
+    import json
+
+    fits = {}
+    for measured in (False, True):
+        path = _bouc_wen_log(tmp_path, measured)
+        res = CliRunner().invoke(main, ["-q", "fit", str(path), "--json", "--starts", "2"])
+        assert res.exit_code == 0, res.output
+        fits[measured] = json.loads(res.stdout)
+    clean, noisy = fits[False], fits[True]
+    assert clean["nrmse"] < 0.05
+    assert noisy["nrmse"] == pytest.approx(clean["nrmse"], rel=0.02)
+    assert len(noisy["records"]) == len(clean["records"]) == 3

@@ -203,7 +203,7 @@ def _sub(rows: np.ndarray | slice, a: int, b: int) -> np.ndarray | slice:
 
 
 def _current_name(current: float, tolerance: float) -> str:
-    digits = max(0, int(-np.floor(np.log10(tolerance))) + 1)
+    digits = max(0, int(-np.floor(np.log10(tolerance))))  # 20 mA tolerance: 0.501 A -> '0.5A'
     return f"{round(current, digits):g}A"
 
 
