@@ -291,6 +291,72 @@ def _extremum(x: np.ndarray, a: int, b: int, sign: float) -> float:
     return sign * peak
 
 
+def _trigger(x: np.ndarray, hysteresis: float, name: str) -> tuple[float, float]:
+    """First crossing level and Schmitt half-band [displacement unit].
+
+    The band is the larger of ``hysteresis`` times the robust amplitude and 3 sigma of
+    the sample noise (robust sigma from second differences), at most half the amplitude.
+    """
+    lo, hi = np.percentile(x, [0.5, 99.5])
+    robust_amp = 0.5 * (hi - lo)
+    if not robust_amp > 1e-12 * max(1.0, abs(hi), abs(lo)):
+        raise SegmentationError(f"{name}: zero displacement amplitude (no cycles to analyse)")
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    sigma = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size else 0.0
+    h = min(max(hysteresis * robust_amp, 3.0 * sigma), 0.5 * robust_amp)
+    return float(0.5 * (hi + lo)), h
+
+
+def _crossings(t: np.ndarray, x: np.ndarray, level: float, h: float,
+               f_hint: float | None) -> tuple[float, list[int]]:
+    """Refined level and upward crossings, at most one per half period of ``f_hint``."""
+    ks = _upward_crossings(x, level, h)
+    if len(ks) >= 2:
+        # refine the level as the mean over the whole cycles, then recross
+        a, b = max(ks[0], 0), min(ks[-1], x.shape[0] - 1)
+        if b > a:
+            level = float(np.mean(x[a:b + 1]))
+            ks = _upward_crossings(x, level, h)
+    if f_hint and f_hint > 0 and len(ks) > 1:
+        # noise larger than the trigger band can add crossings: keep one per half period
+        kept = [ks[0]]
+        for k in ks[1:]:
+            if t[min(max(k, 0), t.shape[0] - 1)] - t[min(max(kept[-1], 0), t.shape[0] - 1)] \
+                    >= 0.5 / f_hint:
+                kept.append(k)
+        ks = kept
+    return level, ks
+
+
+def _classify(x: np.ndarray, kb: np.ndarray, bt: np.ndarray, bx: np.ndarray,
+              transient_cycles: int, ramp_tolerance: float,
+              period_tolerance: float) -> list[Cycle]:
+    """Full cycles between boundaries, each steady or excluded with its reason."""
+    durations = np.diff(bt)
+    median_period = float(np.median(durations))
+    amps = []
+    for i in range(len(kb) - 1):
+        a, b = kb[i] + 1, kb[i + 1] + 1
+        mx = max(_extremum(x, a, b, 1.0), bx[i], bx[i + 1])
+        mn = min(_extremum(x, a, b, -1.0), bx[i], bx[i + 1])
+        amps.append(0.5 * (mx - mn))
+    amps_arr = np.array(amps)
+    ref_amp = float(np.median(amps_arr))
+    cycles = []
+    for i, (amp, dur) in enumerate(zip(amps_arr, durations, strict=True)):
+        reason = ""
+        if i < transient_cycles:
+            reason = "transient (first cycle)" if transient_cycles == 1 else "transient"
+        elif amp < (1.0 - ramp_tolerance) * ref_amp:
+            reason = f"ramp (amplitude {100 * amp / ref_amp:.0f}% of the record's)"
+        elif abs(dur - median_period) > period_tolerance * median_period:
+            reason = f"irregular (duration {dur:.6g} s, period {median_period:.6g} s)"
+        cycles.append(Cycle(index=i, t_start=float(bt[i]), t_end=float(bt[i + 1]),
+                            k_start=int(kb[i]), k_end=int(kb[i + 1]), amplitude=float(amp),
+                            steady=not reason, reason=reason))
+    return cycles
+
+
 def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
                    transient_cycles: int = 1, hysteresis: float = HYSTERESIS,
                    ramp_tolerance: float = RAMP_TOLERANCE,
@@ -331,39 +397,12 @@ def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
         raise ValueError("transient_cycles must be >= 0")
     t, x, y = record.time, record.displacement, record.load
     name = f"{record.source}"
-    lo, hi = np.percentile(x, [0.5, 99.5])
-    robust_amp = 0.5 * (hi - lo)
-    if not robust_amp > 1e-12 * max(1.0, abs(hi), abs(lo)):
-        raise SegmentationError(f"{name}: zero displacement amplitude (no cycles to analyse)")
-    # trigger band: the larger of the asked fraction and 3 sigma of the sample noise
-    # (robust sigma from second differences), at most half the amplitude
-    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
-    sigma = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size else 0.0
-    h = min(max(hysteresis * robust_amp, 3.0 * sigma), 0.5 * robust_amp)
-    level = 0.5 * (hi + lo)
-    ks = _upward_crossings(x, level, h)
-    if len(ks) >= 2:
-        # refine the level as the mean over the whole cycles, then recross
-        a, b = max(ks[0], 0), min(ks[-1], x.shape[0] - 1)
-        if b > a:
-            level = float(np.mean(x[a:b + 1]))
-            ks = _upward_crossings(x, level, h)
+    level, h = _trigger(x, hysteresis, name)
     f_hint = frequency if frequency is not None else record.frequency
     if f_hint is None:
         f_hint = estimate_frequency(t, x)
-    if f_hint and f_hint > 0 and len(ks) > 1:
-        # noise larger than the trigger band can add crossings: keep one per half period
-        kept = [ks[0]]
-        for k in ks[1:]:
-            if t[min(max(k, 0), t.shape[0] - 1)] - t[min(max(kept[-1], 0), t.shape[0] - 1)] \
-                    >= 0.5 / f_hint:
-                kept.append(k)
-        ks = kept
-    points = []
-    for k in ks:
-        p = _boundary(t, x, y, k, level)
-        if p is not None:
-            points.append((k, p))
+    level, ks = _crossings(t, x, level, h, f_hint)
+    points = [(k, p) for k in ks if (p := _boundary(t, x, y, k, level)) is not None]
     if len(points) < 2:
         raise SegmentationError(
             f"{name}: shorter than one full cycle ({len(points)} upward crossing(s) of the "
@@ -372,28 +411,7 @@ def segment_cycles(record: LoopRecord, *, frequency: float | None = None,
     bt = np.array([p[0] for _, p in points])
     bx = np.array([p[1] for _, p in points])
     by = np.array([p[2] for _, p in points])
-    durations = np.diff(bt)
-    median_period = float(np.median(durations))
-    amps = []
-    for i in range(len(points) - 1):
-        a, b = kb[i] + 1, kb[i + 1] + 1
-        mx = max(_extremum(x, a, b, 1.0), bx[i], bx[i + 1])
-        mn = min(_extremum(x, a, b, -1.0), bx[i], bx[i + 1])
-        amps.append(0.5 * (mx - mn))
-    amps_arr = np.array(amps)
-    ref_amp = float(np.median(amps_arr))
-    cycles = []
-    for i, (amp, dur) in enumerate(zip(amps_arr, durations, strict=True)):
-        reason = ""
-        if i < transient_cycles:
-            reason = "transient (first cycle)" if transient_cycles == 1 else "transient"
-        elif amp < (1.0 - ramp_tolerance) * ref_amp:
-            reason = f"ramp (amplitude {100 * amp / ref_amp:.0f}% of the record's)"
-        elif abs(dur - median_period) > period_tolerance * median_period:
-            reason = f"irregular (duration {dur:.6g} s, period {median_period:.6g} s)"
-        cycles.append(Cycle(index=i, t_start=float(bt[i]), t_end=float(bt[i + 1]),
-                            k_start=int(kb[i]), k_end=int(kb[i + 1]), amplitude=float(amp),
-                            steady=not reason, reason=reason))
+    cycles = _classify(x, kb, bt, bx, transient_cycles, ramp_tolerance, period_tolerance)
     steady = [c for c in cycles if c.steady]
     if not steady:
         why = "; ".join(f"cycle {c.index}: {c.reason}" for c in cycles)

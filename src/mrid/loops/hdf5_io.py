@@ -158,17 +158,8 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
 
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise LoopFormatError(f"{where}: no such file")
-    if path.stat().st_size == 0:
-        raise LoopFormatError(f"{where}: empty file")
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
-        raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
     records = []
-    with fh:
+    with _open(path, where) as fh:
         file_kind = _attr_str(fh.attrs.get("kind", "")) or None
         groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
         if not groups:
@@ -177,60 +168,95 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
                                                   else "holds no record groups"))
         groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
-            gwhere = f"{where}:/{name}"
-            rkind = _attr_str(g.attrs.get("kind", file_kind or ""))
-            datasets: dict[str, Any] = {}
-            for dname, d in g.items():
-                if not isinstance(d, h5py.Dataset):
-                    continue
-                field = canonical_field(dname)
-                if field in ("torque", "force"):
-                    rkind = rkind or ("rotary" if field == "torque" else "linear")
-                    field = "load"
-                if field not in ("time", "displacement", "load", "velocity"):
-                    continue
-                datasets[field] = d
-            if not rkind:
-                raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
-                                      "torque/force dataset)")
-            if rkind not in UNITS:
-                raise LoopFormatError(f"{gwhere}: kind must be 'rotary' or 'linear', got {rkind!r}")
-            if kind is not None and rkind != kind:
-                raise LoopFormatError(f"{gwhere}: kind {kind!r} asked for, file holds {rkind!r}")
-            missing = [f for f in ("time", "displacement", "load") if f not in datasets]
-            if missing:
-                raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
-            arrays: dict[str, np.ndarray] = {}
-            for field, d in datasets.items():
-                try:
-                    arr = np.asarray(d[()], dtype=float)
-                except (OSError, TypeError, ValueError) as exc:
-                    raise LoopFormatError(f"{gwhere}/{field}: cannot read ({exc})") from None
-                unit = d.attrs.get("units")
-                factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
-                                   f"{gwhere}/{field}")
-                arrays[field] = arr * factor if factor != 1.0 else arr
-            test = _attr_str(g.attrs.get("test", name))
-            meta: dict[str, Any] = {}
-            if "metadata" in g.attrs:
-                try:
-                    meta = dict(json.loads(_attr_str(g.attrs["metadata"])))
-                except (ValueError, TypeError):
-                    raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not JSON") from None
-            meta.update(source=gwhere, file=where)
-            if "current" not in g.attrs:
-                raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
-            opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
-            if "amplitude" in opt and "units" in g.attrs:
-                try:
-                    unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
-                except (ValueError, AttributeError):
-                    raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
-                opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
-            records.append(LoopRecord(
-                time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
-                velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
-                kind=rkind,  # type: ignore[arg-type]
-                test=test, metadata=meta, **opt))
+            records.append(_record(g, name, where, file_kind, kind))
     return RecordSet(records, metadata={"source": where, "format": "hdf5",
                                         "units": dict(UNITS[records[0].kind])})
+
+
+def _open(path: Path, where: str) -> Any:
+    """The HDF5 file, open for reading: the one place a loop HDF5 file is opened."""
+    import h5py
+
+    if not path.is_file():
+        raise LoopFormatError(f"{where}: no such file")
+    if path.stat().st_size == 0:
+        raise LoopFormatError(f"{where}: empty file")
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
+
+
+def _group_datasets(g: Any, rkind: str) -> tuple[dict[str, Any], str]:
+    """The time/displacement/load/velocity datasets of a group, and its kind."""
+    import h5py
+
+    datasets: dict[str, Any] = {}
+    for dname, d in g.items():
+        if not isinstance(d, h5py.Dataset):
+            continue
+        field = canonical_field(dname)
+        if field in ("torque", "force"):
+            rkind = rkind or ("rotary" if field == "torque" else "linear")
+            field = "load"
+        if field in ("time", "displacement", "load", "velocity"):
+            datasets[field] = d
+    return datasets, rkind
+
+
+def _arrays_in_si(datasets: dict[str, Any], rkind: str, gwhere: str) -> dict[str, np.ndarray]:
+    arrays: dict[str, np.ndarray] = {}
+    for field, d in datasets.items():
+        try:
+            arr = np.asarray(d[()], dtype=float)
+        except (OSError, TypeError, ValueError) as exc:
+            raise LoopFormatError(f"{gwhere}/{field}: cannot read ({exc})") from None
+        unit = d.attrs.get("units")
+        factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
+                           f"{gwhere}/{field}")
+        arrays[field] = arr * factor if factor != 1.0 else arr
+    return arrays
+
+
+def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
+    """Frequency [Hz] and amplitude [SI] attributes of a group, when present."""
+    opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
+    if "amplitude" in opt and "units" in g.attrs:
+        try:
+            unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
+        except (ValueError, AttributeError):
+            raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
+        opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
+    return opt
+
+
+def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | None) -> LoopRecord:
+    """One record group as a LoopRecord in SI."""
+    gwhere = f"{where}:/{name}"
+    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")))
+    if not rkind:
+        raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
+                              "torque/force dataset)")
+    if rkind not in UNITS:
+        raise LoopFormatError(f"{gwhere}: kind must be 'rotary' or 'linear', got {rkind!r}")
+    if kind is not None and rkind != kind:
+        raise LoopFormatError(f"{gwhere}: kind {kind!r} asked for, file holds {rkind!r}")
+    missing = [f for f in ("time", "displacement", "load") if f not in datasets]
+    if missing:
+        raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
+    arrays = _arrays_in_si(datasets, rkind, gwhere)
+    meta: dict[str, Any] = {}
+    if "metadata" in g.attrs:
+        try:
+            meta = dict(json.loads(_attr_str(g.attrs["metadata"])))
+        except (ValueError, TypeError):
+            raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not JSON") from None
+    meta.update(source=gwhere, file=where)
+    if "current" not in g.attrs:
+        raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
+    return LoopRecord(
+        time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
+        velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
+        kind=rkind,  # type: ignore[arg-type]
+        test=_attr_str(g.attrs.get("test", name)), metadata=meta, **_conditions(g, rkind, gwhere))
