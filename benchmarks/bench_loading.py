@@ -15,7 +15,8 @@ polled per task):
 
 Then the measured-current grouping (issue 10): ``mrid.loops.setpoints.group_setpoints``
 on 10 million samples of a logged current (10 setpoints, 2 mA noise, 1 mA drift),
-best of three after one warm-up call; target: under 1 s added to a load.
+best of three after one warm-up call (wall and CPU time: the CPU time
+is the figure on a shared machine); target: under 1 s added to a load.
 """
 
 from __future__ import annotations
@@ -117,12 +118,14 @@ def measure_grouping(rows: int, setpoints: int = 10) -> dict:
                + rng.normal(0.0, 2e-3, rows // setpoints * setpoints)
                + np.linspace(0.0, 1e-3, rows // setpoints * setpoints))
     group_setpoints(current)  # numba: compile or load the cached kernel
-    times = []
+    times, cpu = [], []
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         runs = group_setpoints(current)
         times.append(time.perf_counter() - t0)
-    return {"seconds": min(times), "records": len(runs), "rows": current.shape[0]}
+        cpu.append(time.process_time() - c0)
+    return {"seconds": min(times), "cpu_seconds": min(cpu), "records": len(runs),
+            "rows": current.shape[0]}
 
 
 def main() -> None:
@@ -173,7 +176,8 @@ def main() -> None:
     grouping = measure_grouping(args.rows)
     ok_g = grouping["seconds"] < TARGET_GROUPING_SECONDS
     print(f"measured-current grouping: {grouping['rows']:,} rows -> {grouping['records']} records "
-          f"in {grouping['seconds']:.2f} s (target < {TARGET_GROUPING_SECONDS:.0f} s: "
+          f"in {grouping['seconds']:.2f} s wall, {grouping['cpu_seconds']:.2f} s CPU "
+          f"(target < {TARGET_GROUPING_SECONDS:.0f} s: "
           f"{'OK' if ok_g else 'MISSED'})")
     print(f"peak RSS of the whole process (getrusage): "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / gib:.2f} GiB")

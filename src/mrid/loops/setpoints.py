@@ -78,14 +78,22 @@ def _merge_ramps(starts: np.ndarray, n: int, min_samples: int) -> tuple[np.ndarr
 
 def _describe(current: np.ndarray, a: int, b: int) -> Setpoint:
     run = current[a:b]
-    tenth = max(1, (b - a) // 10)
-    lo, hi = np.percentile(run, [0.5, 99.5])
-    drift = float(np.median(run[-tenth:]) - np.median(run[:tenth]))
-    return Setpoint(a, b, float(np.median(run)), float(hi - lo), drift)
+    n = run.shape[0]
+    part = np.partition(run, [(n - 1) // 2, n // 2])
+    median = float(np.mean(part[[(n - 1) // 2, n // 2]]))  # exactly np.median(run)
+    # spread and drift only decide warnings: from an evenly strided sample of <= 20000
+    sub = run[::max(1, n // 20_000)]
+    lo, hi = np.percentile(sub, [0.5, 99.5])
+    tenth = max(1, sub.shape[0] // 10)
+    drift = float(np.median(sub[-tenth:]) - np.median(sub[:tenth]))
+    return Setpoint(a, b, median, float(hi - lo), drift)
 
 
 def _clean_steps(current: np.ndarray, tol: float) -> list[Setpoint] | None:
     """Runs of a noise-free current (constant between steps larger than ``tol``), else None."""
+    head = current[:10_001]
+    if 2 * np.count_nonzero(head[1:] != head[:-1]) > head.shape[0]:  # noisy from the start
+        return None
     steps = np.flatnonzero(np.diff(current)) + 1
     if 2 * steps.shape[0] > current.shape[0]:  # changes at most samples: a measured current
         return None
