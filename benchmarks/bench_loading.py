@@ -3,7 +3,7 @@
 Targets (issue 2): under 30 s and under 2 GB peak memory.  The baseline is a plain
 ``pandas.read_csv`` with the default (C) engine in the same process.
 
-    python benchmarks/bench_loading.py [--rows N] [--keep DIR]
+    python benchmarks/bench_loading.py [--rows N] [--keep DIR] [--baseline-src DIR]
 
 Writes the file with pyarrow into a temporary folder (removed afterwards), then
 measures in this process, alternately and twice each (best time, worst peak RSS
@@ -11,7 +11,11 @@ polled per task):
 
 1. ``mrid.loops.read_loops`` (pandas pyarrow engine, validation, grouping into
    records, SI conversion);
-2. ``pandas.read_csv(path)`` with the default engine (parsing only).
+2. ``pandas.read_csv(path)`` with the default engine (parsing only);
+3. with ``--baseline-src DIR`` (the ``src`` folder of another mrid checkout, e.g. the
+   previous release): that version's ``read_loops``, imported as ``mrid_baseline``
+   in this same process, so the ratio of the two readers is measured under the
+   same load.
 
 Then the measured-current grouping (issue 10): ``mrid.loops.setpoints.group_setpoints``
 on 10 million samples of a logged current (10 setpoints, 2 mA noise, 1 mA drift),
@@ -86,15 +90,31 @@ class PeakRSS:
         self.peak = max(self.peak, self.current())
 
 
+BASELINE: dict = {}
+
+
+def load_baseline(src: Path) -> None:
+    """Import ``src/mrid`` as the package ``mrid_baseline`` (its loops use relative imports)."""
+    import importlib
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "mrid_baseline", src / "mrid" / "__init__.py", submodule_search_locations=[str(src / "mrid")])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["mrid_baseline"] = module
+    spec.loader.exec_module(module)
+    BASELINE["read_loops"] = importlib.import_module("mrid_baseline.loops").read_loops
+
+
 def measure(task: str, path: Path) -> dict:
     """Seconds and peak RSS of one loading task, in this process."""
     gc.collect()
     with PeakRSS() as rss:
         t0 = time.perf_counter()
-        if task == "mrid":
+        if task in ("mrid", "baseline"):
             from mrid.loops import read_loops
 
-            rs = read_loops(path)
+            rs = (read_loops if task == "mrid" else BASELINE["read_loops"])(path)
             n = sum(r.n_samples for r in rs)
         else:
             import pandas as pd
@@ -132,8 +152,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=10_000_000)
     parser.add_argument("--keep", type=Path, help="write the CSV in this folder and keep it")
+    parser.add_argument("--baseline-src", type=Path,
+                        help="src folder of another mrid version to compare read_loops with")
     parser.add_argument("--write", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    tasks = ("mrid", "pandas") + (("baseline",) if args.baseline_src else ())
+    if args.baseline_src:
+        load_baseline(args.baseline_src)
     if args.write:
         make_csv(args.write, args.rows)
         return
@@ -152,13 +177,14 @@ def main() -> None:
         base_rss = PeakRSS.current()
         # alternate the two, twice: the first read in a fresh process pays for the
         # allocator's first touch of ~1 GB; report each task's best time, worst peak
-        runs = [measure(task, path) for task in ("mrid", "pandas", "mrid", "pandas")]
+        runs = [measure(task, path) for task in tasks + tasks]
         for r in runs:
             print(f"  {r['task']:7s} {r['seconds']:6.2f} s, "
                   f"peak RSS {r['peak_bytes'] / 2**30:.2f} GiB")
-        mrid, base = ({"seconds": min(r["seconds"] for r in runs if r["task"] == task),
+        best = {task: {"seconds": min(r["seconds"] for r in runs if r["task"] == task),
                        "peak_bytes": max(r["peak_bytes"] for r in runs if r["task"] == task)}
-                      for task in ("mrid", "pandas"))
+                for task in tasks}
+        mrid, base = best["mrid"], best["pandas"]
     gib = 2 ** 30
     ok_t = mrid["seconds"] < TARGET_SECONDS
     ok_m = mrid["peak_bytes"] < TARGET_BYTES
@@ -173,6 +199,12 @@ def main() -> None:
     print(f"ratio read_loops / pandas.read_csv default: time "
           f"{mrid['seconds'] / base['seconds']:.2f}, peak RSS "
           f"{mrid['peak_bytes'] / base['peak_bytes']:.2f}")
+    if "baseline" in best:
+        old = best["baseline"]
+        print(f"baseline read_loops ({args.baseline_src}): {old['seconds']:6.2f} s, peak RSS "
+              f"{old['peak_bytes'] / gib:.2f} GiB")
+        print(f"ratio read_loops / baseline read_loops: time {mrid['seconds'] / old['seconds']:.2f}, "
+              f"peak RSS {mrid['peak_bytes'] / old['peak_bytes']:.2f} (target <= 1.2 each)")
     grouping = measure_grouping(args.rows)
     ok_g = grouping["seconds"] < TARGET_GROUPING_SECONDS
     print(f"measured-current grouping: {grouping['rows']:,} rows -> {grouping['records']} records "
