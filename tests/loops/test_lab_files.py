@@ -418,3 +418,23 @@ def test_fit_on_measured_current_matches_the_clean_fit(tmp_path):
     assert clean["nrmse"] < 0.05
     assert noisy["nrmse"] == pytest.approx(clean["nrmse"], rel=0.02)
     assert len(noisy["records"]) == len(clean["records"]) == 3
+
+
+def test_cli_loop_options_reach_the_reader(tmp_path, canonical, caplog):
+    df = frame()
+    df.insert(1, "Temp", 25.0)
+    df.columns = ["Zeit", "Temp", "Strom", "Weg", "Mz"]
+    path = tmp_path / "export.txt"
+    df.to_csv(path, index=False, sep="\t", decimal=",")
+    runner = CliRunner()
+    with caplog.at_level(logging.INFO, logger="mrid"):
+        res = runner.invoke(main, ["-v", "ceq", str(path), "--json", "--sep", "tab", "--decimal",
+                                   ",", "--rename", "Zeit=time", "--rename", "Strom=current",
+                                   "--rename", "Weg=angle[rad]", "--rename", "Mz=T (N*m)",
+                                   "--current-tolerance", "0.05"])
+    assert res.exit_code == 0, res.output
+    got = {round(r["current"], 2): r["ceq"] for r in __import__("json").loads(res.stdout)}
+    assert got == pytest.approx(canonical, rel=0.01)
+    assert "ignored column(s) 'Temp' (column 2)" in caplog.text
+    res = runner.invoke(main, ["ceq", str(path), "--columns", "time,skip,current,displacement"])
+    assert res.exit_code == 2 and "has 5 columns, the columns option gives 4" in res.stderr

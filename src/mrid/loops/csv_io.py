@@ -105,9 +105,11 @@ def _constant(values: np.ndarray, where: str, column: str) -> float:
 def _read_fast(path: Path, dialect: Dialect, used: list[Column]) -> pd.DataFrame:
     """pyarrow engine (multi-threaded): every column, picked by position afterwards."""
     dtype = {dialect.first_fields[c.position]: str for c in used if c.field == "test"} or None
+    # encoding utf-8, not utf-8-sig: pyarrow skips a BOM itself, and pandas would
+    # otherwise transcode the whole file in Python first
     df = pd.read_csv(path, engine="pyarrow", sep=dialect.sep, header=0,
                      skiprows=dialect.header_line, dtype=dtype, decimal=dialect.decimal,
-                     encoding="utf-8-sig")
+                     encoding="utf-8")
     if df.shape[1] != len(dialect.first_fields):
         raise ValueError("the parser found another number of columns")
     df = df.iloc[:, [c.position for c in used]]

@@ -94,7 +94,7 @@ def _clean_steps(current: np.ndarray, tol: float) -> list[Setpoint] | None:
     head = current[:10_001]
     if 2 * np.count_nonzero(head[1:] != head[:-1]) > head.shape[0]:  # noisy from the start
         return None
-    steps = np.flatnonzero(np.diff(current)) + 1
+    steps = np.flatnonzero(current[1:] != current[:-1]) + 1
     if 2 * steps.shape[0] > current.shape[0]:  # changes at most samples: a measured current
         return None
     if np.any(np.abs(current[steps] - current[steps - 1]) <= tol):
