@@ -320,20 +320,21 @@ def test_ambiguous_header_names_both_columns(tmp_path):
         read_loops(path)
 
 
-def test_mixed_kinds_across_files(tmp_path):
-    rotary = _write(tmp_path, "a.csv", "time,current,angle,torque")
-    linear = _write(tmp_path, "b.csv", "time,current,position,force")
-    with pytest.raises(LoopFormatError, match=r"b\.csv: mixed kinds across files: .*a\.csv is "
-                                              r"rotary \(torque\), .*b\.csv is linear \(force\)"):
-        read_loops([rotary, linear])
-
-
-def test_units_that_disagree_across_files(tmp_path):
-    a = _write(tmp_path, "a.csv", "time,current,angle[deg],torque")
-    b = _write(tmp_path, "b.csv", "time,current,angle,torque")
-    with pytest.raises(LoopFormatError, match=r"b\.csv: units disagree across files: displacement "
-                                              r"is in 'rad' here but in 'deg' in .*a\.csv"):
+@pytest.mark.parametrize(("header_a", "header_b", "match"), [
+    ("time,current,angle,torque", "time,current,position,force",
+     r"b\.csv: mixed kinds across files: .*a\.csv is rotary \(torque\), .*b\.csv is linear \(force\)"),
+    ("time,current,angle[deg],torque", "time,current,angle,torque",
+     r"b\.csv: units disagree across files: displacement is in 'rad' here but in 'deg' in .*a\.csv"),
+], ids=["kinds", "units"])
+def test_files_read_together_must_agree(tmp_path, header_a, header_b, match):
+    a = _write(tmp_path, "a.csv", header_a)
+    b = _write(tmp_path, "b.csv", header_b)
+    with pytest.raises(LoopFormatError, match=match):
         read_loops([a, b])
+
+
+def test_degrees_and_the_degree_sign_agree(tmp_path):
+    a = _write(tmp_path, "a.csv", "time,current,angle[deg],torque")
     c = _write(tmp_path, "c.csv", "time,current,angle[°],torque")
     assert len(read_loops([a, c])) == 6  # deg and ° agree
 
