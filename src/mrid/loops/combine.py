@@ -1,8 +1,8 @@
 """Several record sets read together (``mrid ceq a.csv b.csv``, a folder of headed files).
 
 Convention: sets read together must be of one kind and agree on the unit of every
-field they both give as written in the files (``displacement[deg]`` in one file and
-``displacement[rad]`` or no unit in another is refused): one rig exports one way,
+field they both give as written in the text files (``displacement[deg]`` in one file
+and ``displacement[rad]`` or no unit in another is refused; HDF5 files store SI): one rig exports one way,
 and a disagreement is most often a header that lost its unit.  Test ids that
 collide across files are prefixed with the file's stem (``run_a/0.5A``).
 """
@@ -34,6 +34,8 @@ def _check_agree(sets: Sequence[RecordSet]) -> None:
             raise LoopFormatError(
                 f"{osource}: mixed kinds across files: {source} is {first.kind} "
                 f"({LOAD_NAME[first.kind]}), {osource} is {other.kind} ({LOAD_NAME[other.kind]})")
+        if {first.metadata.get("format"), other.metadata.get("format")} - {"csv", "directory"}:
+            continue  # HDF5 stores SI: its units say nothing about how a rig exported
         units_a = first.metadata.get("units") or {}
         units_b = other.metadata.get("units") or {}
         for field in sorted(set(units_a) & set(units_b)):
