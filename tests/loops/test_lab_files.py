@@ -439,3 +439,33 @@ def test_cli_loop_options_reach_the_reader(tmp_path, canonical, caplog):
     assert "ignored column(s) 'Temp' (column 2)" in caplog.text
     res = runner.invoke(main, ["ceq", str(path), "--columns", "time,skip,current,displacement"])
     assert res.exit_code == 2 and "has 5 columns, the columns option gives 4" in res.stderr
+
+
+def test_folder_of_device_runs_each_with_every_current(tmp_path, canonical):
+    """One file per run, each run through every setpoint: records per (run, setpoint)."""
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    for run in ("monday", "tuesday"):
+        frame().rename(columns={"load": "torque"}).to_csv(folder / f"{run}.csv", index=False)
+    rs = read_loops(folder)
+    assert [r.test for r in rs] == [f"{run}@{cur}" for run in ("monday", "tuesday")
+                                    for cur in ("0A", "0.5A", "1A")]
+    table = damping_table(rs)
+    assert sorted(table.groups()) == ["monday", "tuesday"]  # one series per run
+    for row in table.rows:
+        assert row.ceq == pytest.approx(canonical[round(row.current, 2)], rel=0.01)
+
+
+def test_hdf5_and_text_files_together(tmp_path, canonical):
+    from mrid.loops import write_hdf5
+
+    df = _rotary_deg(frame())
+    first = tmp_path / "first.csv"
+    df[df["current"] < 0.75].rename(columns={"displacement": "angle[deg]", "load": "torque"}).to_csv(
+        first, index=False)
+    last = read_loops(first)  # the same loops at 1 A, stored in SI by mrid
+    write_hdf5([r.with_(current=1.0, test="1A") for r in last if r.current == 0.5],
+               tmp_path / "last.h5")
+    rs = read_loops([first, tmp_path / "last.h5"])
+    assert [r.test for r in rs] == ["0A", "0.5A", "1A"]
+    assert damping_table(rs).rows[-1].ceq == pytest.approx(canonical[0.5], rel=0.01)
