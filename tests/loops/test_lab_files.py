@@ -21,7 +21,7 @@ from click.testing import CliRunner
 from mrid.cli import main
 from mrid.energy import damping_table
 from mrid.exceptions import LoopFormatError
-from mrid.loops import read_loops, write_csv
+from mrid.loops import read_loops, write_csv, write_hdf5
 
 FREQ, AMP = 2.0, 0.2          # [Hz], [rad]
 FS = 400.0                     # [Hz]
@@ -356,10 +356,11 @@ def test_write_csv_keeps_the_measured_current(tmp_path):
     rs = read_loops(path)
     back_path = tmp_path / "back.csv"
     write_csv(rs, back_path)
-    back = read_loops(back_path)
-    for a, b in zip(rs, back, strict=True):
-        assert a.test == b.test and a.current == b.current
-        assert np.array_equal(a.current_trace, b.current_trace)
+    write_hdf5(rs, tmp_path / "back.h5")
+    for back in (read_loops(back_path), read_loops(tmp_path / "back.h5")):
+        for a, b in zip(rs, back, strict=True):
+            assert a.test == b.test and a.current == b.current
+            assert np.array_equal(a.current_trace, b.current_trace)
 
 
 def test_nominal_test_groups_records_of_one_condition(tmp_path):
@@ -457,8 +458,6 @@ def test_folder_of_device_runs_each_with_every_current(tmp_path, canonical):
 
 
 def test_hdf5_and_text_files_together(tmp_path, canonical):
-    from mrid.loops import write_hdf5
-
     df = _rotary_deg(frame())
     first = tmp_path / "first.csv"
     df[df["current"] < 0.75].rename(columns={"displacement": "angle[deg]", "load": "torque"}).to_csv(

@@ -10,6 +10,7 @@ Layout (documented in ``docs/formats.md``)::
         displacement  float64 [rad] or [m]            attr units
         load          float64 [N*m] or [N]            attr units
         velocity      float64 [rad/s] or [m/s]        attr units (only when measured)
+        current_trace float64 [A]                     attr units (the measured current, if any)
 
 Readers accept ``torque``/``force`` (or any alias of the CSV reader) for ``load``
 and convert a dataset's ``units`` attribute to SI, so files written by other tools
@@ -118,6 +119,9 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                     continue
                 d = g.create_dataset(field, data=np.asarray(arr, dtype="<f8"), **dkw)
                 d.attrs["units"] = units[field]
+            if r.current_trace is not None:  # the measured current, when the record has it
+                d = g.create_dataset("current_trace", data=np.asarray(r.current_trace, "<f8"), **dkw)
+                d.attrs["units"] = "A"
 
 
 def _attr_str(value: Any) -> str:
@@ -196,11 +200,11 @@ def _group_datasets(g: Any, rkind: str) -> tuple[dict[str, Any], str]:
     for dname, d in g.items():
         if not isinstance(d, h5py.Dataset):
             continue
-        field = canonical_field(dname)
+        field = "current" if dname == "current_trace" else canonical_field(dname)
         if field in ("torque", "force"):
             rkind = rkind or ("rotary" if field == "torque" else "linear")
             field = "load"
-        if field in ("time", "displacement", "load", "velocity"):
+        if field in ("time", "displacement", "load", "velocity", "current"):
             datasets[field] = d
     return datasets, rkind
 
@@ -258,5 +262,6 @@ def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | No
     return LoopRecord(
         time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
         velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
+        current_trace=arrays.get("current"),
         kind=rkind,  # type: ignore[arg-type]
         test=_attr_str(g.attrs.get("test", name)), metadata=meta, **_conditions(g, rkind, gwhere))
