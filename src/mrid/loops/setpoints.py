@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exceptions import LoopFormatError
-from ._setpoint_kernel import setpoint_starts
 
 log = logging.getLogger("mrid")
 
@@ -143,6 +142,8 @@ def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, wher
     clean = _clean_steps(current, tol)
     if clean is not None:
         return clean
+    from ._setpoint_kernel import setpoint_starts  # numba, imported only for a measured current
+
     starts, ramp_samples = _merge_ramps(setpoint_starts(current, tol, PERSIST), n,
                                         min(min_samples, max(2, n // 2)))
     if ramp_samples > MAX_TRANSITION_SHARE * n:
