@@ -468,3 +468,18 @@ def test_hdf5_and_text_files_together(tmp_path, canonical):
     rs = read_loops([first, tmp_path / "last.h5"])
     assert [r.test for r in rs] == ["0A", "0.5A", "1A"]
     assert damping_table(rs).rows[-1].ceq == pytest.approx(canonical[0.5], rel=0.01)
+
+
+def test_current_drifting_within_a_record_is_a_warning(tmp_path, caplog):
+    df = frame()
+    per_record = np.tile(np.linspace(0.0, 0.014, SAMPLES), len(CURRENTS))  # 14 mA of 20 mA
+    df["current"] = df["current"] + per_record
+    path = tmp_path / "drift.csv"
+    df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    with caplog.at_level(logging.WARNING, logger="mrid"):
+        rs = read_loops(path)
+    assert len(rs) == 3
+    drifts = [r.message for r in caplog.records if "drifts" in r.message]
+    assert len(drifts) == 3 and "drift.csv: lines 2-" in drifts[0]
+    assert "tolerance 0.0203 A" in drifts[0]  # 2 % of the 1.014 A range
+    assert rs[1].current == pytest.approx(0.507, abs=1e-3)  # the median of the record
