@@ -11,6 +11,7 @@ import re
 from collections.abc import Mapping
 
 from ..exceptions import LoopFormatError, UnitError
+from ..units import UNITS as UNIT_TABLE
 from ..units import normalise_unit, refuse_mega, to_si
 
 #: canonical fields of a loop file
@@ -117,8 +118,10 @@ def si_factor(field: str, unit: str | None, kind: str, where: str) -> float:
             raise LoopFormatError(
                 f"{where}: mixed units: {field} in {unit!r} is a {other} unit but the load is "
                 f"{load} (a {kind} record)") from None
+        accepted = ", ".join(sorted({u for d in dimensions(field, kind) for u in UNIT_TABLE[d]}))
         raise LoopFormatError(
-            f"{where}: unit {unit!r} does not fit {field} of a {kind} record") from None
+            f"{where}: unit {unit!r} does not fit {field} of a {kind} record "
+            f"(accepted: {accepted})") from None
 
 
 def parse_units_option(units: str | Mapping[str, str] | None, where: str) -> dict[str, str]:
