@@ -56,6 +56,8 @@ _EXPORTS: dict[str, str] = {
     "run_scenarios": "mrid.validation",
     "sweep": "mrid.validation",
     "compare_paper": "mrid.validation",
+    # many devices (Dask)
+    "fit_many": "mrid.batch",
     # bundled data
     "load_seed_gearbox": "mrid.datasets",
     "load_utfsm": "mrid.datasets",

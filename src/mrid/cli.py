@@ -329,29 +329,60 @@ def _policy(clamp: bool, extrapolate: bool) -> str | None:
 _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
+_FIT_OPTION_NAMES = ("model", "shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+
+
+def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the fit options of ``mrid fit`` (model, shared, fix, ..., method) to a command.
+
+    The command receives ``method`` and ``fit_options``, a dict of keyword arguments
+    of :func:`mrid.fitting.fit_global` (see :func:`_fit_options`).
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        kwargs["fit_options"] = _fit_options(**{name: kwargs.pop(name) for name in _FIT_OPTION_NAMES})
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--model", default="bouc-wen", show_default=True,
+                      help="bouc-wen, spencer, bingham, dahl or tanh."),
+        click.option("--shared", metavar="NAMES",
+                      help="Parameters shared by all currents, comma-separated (default: the model's; "
+                           "Bouc-Wen: A,beta,gamma,n)."),
+        click.option("--fix", "fix", metavar="NAME=VALUE,...",
+                      help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
+                           "NAME=free frees a default."),
+        click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+                      show_default=True, help="Measured velocity when present, else Savitzky-Golay."),
+        click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
+                      help="Cycles of travel left out of the residual at the start of each record."),
+        click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
+                      help="Local trust-region searches from the best points of the start grid."),
+        click.option("--samples-per-cycle", type=click.IntRange(min=20),
+                      help="Decimate records to about this many samples per cycle (slow models, oversampled data)."),
+        click.option("--max-nfev", type=click.IntRange(min=1),
+                      help="Residual evaluations allowed per local search (default: 100 per searched parameter)."),
+        click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
+                      help="Current law written into the table."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _fit_options(model: str, shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
+                 samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
+    """The fit command's options as keyword arguments of :func:`mrid.fitting.fit_global`."""
+    return {"model": model, "shared": _name_list(shared), "fixed": _fixed_values(fix), "velocity": velocity,
+            "burn_in": burn_in, "n_starts": n_starts, "samples_per_cycle": samples_per_cycle,
+            "solver": None if max_nfev is None else {"max_nfev": max_nfev}}
+
+
 @main.command("fit", context_settings=CONTEXT_SETTINGS)
 @click.argument("loops", type=click.Path(path_type=str))
 @loop_input_options
-@click.option("--model", default="bouc-wen", show_default=True,
-              help="bouc-wen, spencer, bingham, dahl or tanh.")
-@click.option("--shared", metavar="NAMES",
-              help="Parameters shared by all currents, comma-separated (default: the model's; "
-                   "Bouc-Wen: A,beta,gamma,n).")
-@click.option("--fix", "fix", metavar="NAME=VALUE,...",
-              help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
-                   "NAME=free frees a default.")
-@click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
-              show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
-@click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
-              help="Cycles of travel left out of the residual at the start of each record.")
-@click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
-              help="Local trust-region searches from the best points of the start grid.")
-@click.option("--samples-per-cycle", type=click.IntRange(min=20),
-              help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
-@click.option("--max-nfev", type=click.IntRange(min=1),
-              help="Residual evaluations allowed per local search (default: 100 per searched parameter).")
-@click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
-              help="Current law written into the table.")
+@fit_model_options
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
@@ -360,10 +391,9 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
                    "torque/force-velocity loops, per-current parameters with the current law, residuals.")
 @click.pass_context
 @handle_errors
-def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
-                samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
-                as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
+def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], fit_options: dict[str, Any],
+                method: str, output: str | None, as_json: bool, plot: str | None,
+                figures_dir: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -377,10 +407,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(loops, **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
-        result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
-                            velocity=velocity, burn_in=burn_in, n_starts=n_starts,
-                            samples_per_cycle=samples_per_cycle,
-                            solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
+        result = fit_global(records, **fit_options, progress=bar)
     table = result.table(method=method)
     if output is not None:
         table.write(output)
@@ -495,6 +522,97 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
         click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)))
 
 
+# --- mrid batch ---
+
+@main.command("batch", context_settings=CONTEXT_SETTINGS)
+@click.argument("devices", nargs=-1, required=True, type=click.Path(path_type=str))
+@loop_input_options
+@fit_model_options
+@click.option("-o", "--output", "out_dir", metavar="OUTDIR", required=True,
+              help="Folder for <device>.json per device and summary.csv (created if needed).")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Worker processes of a local Dask cluster (default: the machine's cores; 1: in this process).")
+@click.option("--scheduler", metavar="ADDRESS", help="Use the running Dask scheduler at ADDRESS (tcp://host:8786).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as a JSON list of rows.")
+@click.option("--force", is_flag=True, help="Refit devices whose table is already in OUTDIR.")
+@click.option("--outlier-k", type=click.FloatRange(min=0, min_open=True), default=3.5, show_default=True,
+              help="Flag invariants beyond median +- K x MAD (scaled MAD) of the fleet.")
+@click.option("--plot", metavar="FIG", help="Invariants per device with the fleet band (.png, .pdf, .svg).")
+@click.pass_context
+@handle_errors
+def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: dict[str, Any],
+                  fit_options: dict[str, Any], method: str, out_dir: str, workers: int | None,
+                  scheduler: str | None, as_json: bool, force: bool, outlier_k: float, plot: str | None) -> None:
+    """Fit many devices the same way, in parallel on Dask, and flag the ones unlike the fleet.
+
+    Each DEVICE is a loop file or a folder read like LOOPS of mrid fit, and is fitted
+    as mrid fit fits it: OUTDIR/<device>.json (parameter table) and one row of
+    OUTDIR/summary.csv (status, error, NRMSE, gauge invariants per current, fit time,
+    source checksum, outlier flags).  A device whose table is in OUTDIR from the same
+    bytes and options is not fitted again (an interrupted batch resumes).  Exit status
+    1 when any device failed.
+    """
+    from . import batch
+
+    _check_folder(out_dir, "the output folder")
+    if workers is not None and scheduler is not None:
+        raise InputError("give --workers or --scheduler, not both")
+    batch.check_fit_options(fit_options)
+    batch.check_devices(devices)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)  # before the figure check: FIG may go inside OUTDIR
+    _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
+    quiet = (ctx.obj or {}).get("quiet", False) or as_json
+    with _batch_client(workers, scheduler, len(devices)) as client, \
+            _progress(quiet, "batch", total=len(devices)) as bar:
+        summary = batch.fit_many(devices, client, out_dir=out_dir, force=force, loop_options=loop_options,
+                                 method=method, outlier_k=outlier_k,
+                                 progress=lambda message: bar.advance(message=message), **fit_options)
+    if plot is not None and (summary["status"] == "ok").any():
+        from .fleet import plot_fleet
+
+        plot_fleet(summary, plot, k=outlier_k)
+    if as_json:
+        click.echo(summary.to_json(orient="records", indent=2))
+    else:
+        click.echo(_batch_text(summary, out_dir))
+    failed = int((summary["status"] != "ok").sum())
+    if failed:
+        _fail(f"{failed} of {len(summary)} device(s) failed (see {Path(out_dir) / batch.SUMMARY_NAME})", 1)
+
+
+def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:
+    """The Dask client of ``mrid batch`` (a context manager); a null context for in-process runs."""
+    import contextlib
+
+    from . import batch
+
+    if batch.dask_available():  # the cluster's own INFO chatter only with -vv
+        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
+        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+    if scheduler is not None:
+        return batch.connect(scheduler)
+    if not batch.dask_available():
+        click.echo(f"mrid: dask.distributed is not installed: fitting the devices one after another "
+                   f"in this process ({batch.INSTALL_HINT} for parallel workers)", err=True)
+        return contextlib.nullcontext()
+    import os
+
+    n = min(workers or os.cpu_count() or 1, n_devices)
+    return contextlib.nullcontext() if n == 1 else batch.local_client(n)
+
+
+def _batch_text(summary: Any, out_dir: str) -> str:
+    lines = [f"{'device':<24} {'status':<6} {'NRMSE':>8}  outlier in / error"]
+    for row in summary.to_dict("records"):
+        note = row["error"] if row["status"] != "ok" else row["outlier_in"]
+        nrmse = f"{row['nrmse[-]']:.3%}" if row["status"] == "ok" else "-"
+        lines.append(f"{row['device']:<24} {row['status']:<6} {nrmse:>8}  {note}".rstrip())
+    ok = int((summary["status"] == "ok").sum())
+    lines.append(f"{ok} of {len(summary)} ok, {int(summary['outlier'].sum())} outlier(s); "
+                 f"tables and summary.csv in {out_dir}")
+    return "\n".join(lines)
+
+
 # --- mrid report ---
 
 @main.command("report", context_settings=CONTEXT_SETTINGS)
@@ -512,13 +630,15 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 @click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
               help="Controller conventions of the closed-loop check (as mrid validate).")
 @click.option("--title", help="Report title (default: from the data file name).")
+@click.option("--fleet", metavar="SUMMARY.csv",
+              help="A mrid batch summary: add where this device's invariants sit in that fleet.")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str) -> None:
+                   title: str | None, output: str, fleet: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -532,6 +652,10 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
 
     _check_output(output, (".html", ".htm"), "the report")
     get_model(model)  # an unknown model name fails before any work
+    if fleet is not None:
+        from .fleet import fleet_section, read_summary
+
+        fleet_summary = read_summary(fleet)
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(loops, **loop_options)
@@ -539,6 +663,8 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"))
+        if fleet is not None:
+            report.sections.append(fleet_section(fleet_summary, report.fit))
         path = report.write(output)
         bar.advance(message="written")
     fit = report.fit

@@ -44,6 +44,7 @@ def sweep(
     grid: Mapping[str, Sequence[Any]] | None = None,
     cases: Sequence[Mapping[str, Any]] | None = None,
     errors: str = "raise",
+    client: Any = None,
     **options: Any,
 ):
     """Run many variants of one scenario in parallel and tabulate their metrics.
@@ -64,6 +65,9 @@ def sweep(
     errors : {"raise", "flag"}
         On a diverged case: raise :class:`~mrid.exceptions.SimulationError`, or keep
         it with ``status = "diverged"`` and NaN metrics (flagged, never silent).
+    client : distributed.Client, optional
+        Spread the cases over this Dask cluster in chunks (:func:`mrid.batch.sweep_on`);
+        the rows equal the serial sweep's.
     **options
         Options common to every case (as for :func:`~mrid.validation.simulate`).
 
@@ -76,6 +80,11 @@ def sweep(
     """
     import pandas as pd
 
+    if client is not None:  # the distribution lives in mrid.batch (Dask); each chunk comes back here
+        from ..batch import sweep_on
+
+        return sweep_on(client, table_or_model, trajectory, controller, grid=grid, cases=cases,
+                        errors=errors, **options)
     if errors not in ("raise", "flag"):
         raise InputError(f"errors must be 'raise' or 'flag', got {errors!r}")
     all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
