@@ -112,12 +112,23 @@ class WorkerSetup:
         self._limits = None
 
 
+#: ids of the clients whose workers already have the setup plugin
+_PREPARED: set[str] = set()
+
+
 def prepare_client(client: Any, *, warm_up: bool = True) -> Any:
-    """Register :class:`WorkerSetup` on ``client``'s workers (idempotent); returns the client."""
+    """Register :class:`WorkerSetup` on ``client``'s workers, once per client; returns the client.
+
+    :func:`map_tasks` (hence :func:`fit_many` and :func:`sweep_on`) calls it on any client
+    it is given, so a Client made by hand (e.g. on a dask-jobqueue cluster) is set up too.
+    """
+    if client.id in _PREPARED:
+        return client
     from distributed.diagnostics.plugin import WorkerPlugin
 
     plugin = type("MridWorkerSetup", (WorkerSetup, WorkerPlugin), {})(warm_up)
     client.register_plugin(plugin, name=WorkerSetup.name)
+    _PREPARED.add(client.id)
     return client
 
 
@@ -228,6 +239,7 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
         return []
     from distributed import as_completed
 
+    prepare_client(client)
     size = chunk or max(1, math.ceil(len(items) / (TASKS_PER_WORKER * n_workers(client))))
     if size < 1:
         raise InputError(f"chunk must be at least 1, got {size}")

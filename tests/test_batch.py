@@ -1,0 +1,104 @@
+"""mrid batch on a local Dask cluster of 2 workers: corrupt file, --scheduler, sweeps, a killed worker."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import numpy as np
+import pandas as pd
+import pytest
+from batch_devices import write_fleet
+from click.testing import CliRunner
+
+from mrid import batch
+from mrid.cli import main
+from mrid.fleet import read_summary
+from mrid.validation import sweep
+
+distributed = pytest.importorskip("distributed", reason="the test extra includes mrid[dask]")
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of 2 single-threaded worker processes, prepared as mrid prepares its own."""
+    with batch.local_client(2) as c:
+        yield c
+
+
+def test_workers_have_one_thread_and_the_kernels_loaded(client):
+    def probe():
+        import numba
+        from threadpoolctl import threadpool_info
+
+        return numba.get_num_threads(), {p["num_threads"] for p in threadpool_info()}
+
+    for numba_threads, blas_threads in client.run(probe).values():
+        assert numba_threads == 1 and blas_threads <= {1}
+    plugins = client.run(lambda dask_worker: sorted(dask_worker.plugins))
+    assert all(batch.WorkerSetup.name in names for names in plugins.values())
+
+
+def test_map_tasks_keeps_order_and_equals_the_serial_map(client):
+    items = list(np.linspace(0.0, 3.0, 23) + 0.0123)
+    arrived = []
+    out = batch.map_tasks(np.round, items, client=client, chunk=4, common={"decimals": 2},
+                          on_result=lambda k, r: arrived.append(k))
+    assert out == [np.round(x, decimals=2) for x in items]
+    assert sorted(arrived) == list(range(23))
+
+
+def test_scheduler_batch_with_one_corrupt_file(client, tmp_path):
+    paths = write_fleet(tmp_path / "in", 5, odd=1, corrupt="unit99.csv")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["batch", *map(str, paths), "-o", str(out), "--scheduler",
+                                    client.scheduler.address, "--starts", "2", "--json"])
+    assert res.exit_code == 1, res.output
+    assert "1 of 6 device(s) failed" in res.stderr
+    rows = json.loads(res.stdout)
+    assert [r["device"] for r in rows] == [p.stem for p in paths]
+    bad = [r for r in rows if r["status"] == "error"]
+    assert len(bad) == 1 and bad[0]["device"] == "unit99"
+    assert "unit99.csv" in bad[0]["error"] and "line" in bad[0]["error"] and "\n" not in bad[0]["error"]
+    for p in paths[:-1]:
+        table = json.loads((out / f"{p.stem}.json").read_text())
+        assert table["model"] == "bouc-wen" and len(table["rows"]) == 3
+    assert not (out / "unit99.json").exists()
+    summary = read_summary(out / "summary.csv")
+    assert list(summary["device"]) == [p.stem for p in paths]
+    assert summary.loc[summary["outlier"], "device"].tolist() == ["unit01"]  # the 1.6x unit, and only it
+    assert "yield_torque@0.5A[N*m]" in summary.columns and "fit_time[s]" in summary.columns
+
+
+def test_sweep_through_a_client_equals_the_serial_sweep(client):
+    grid = {"kp": [1.5, 2.0, 2.5, 3.0], "current_large": [0.5, 0.8, 1.0], "inertia": [0.9, 1.2]}
+    options = {"pid_units": "deg", "fc_units": "deg", "gearbox_units": "deg"}
+    serial = sweep(None, "step", "PID+IVD", grid=grid, **options)
+    parallel = batch.sweep_on(client, None, "step", "PID+IVD", grid=grid, chunk=5, **options)
+    pd.testing.assert_frame_equal(parallel, serial)
+    hooked = sweep(None, "step", "PID+IVD", grid=grid, client=client, **options)
+    pd.testing.assert_frame_equal(hooked, serial)
+    assert serial["overshoot_deg"].nunique() > 10  # the cases differ: the comparison means something
+
+
+def test_killed_worker_tasks_are_retried_and_every_device_appears_once(client, tmp_path):
+    paths = write_fleet(tmp_path / "in", 8, cycles=6.0, fs=800.0)
+    pids = client.run(os.getpid)
+    killed = []
+
+    def kill_a_busy_worker(message):
+        if killed:
+            return
+        busy = [addr for addr, keys in client.processing().items() if keys and addr in pids]
+        if busy:
+            os.kill(pids[busy[0]], signal.SIGKILL)
+            killed.append(busy[0])
+
+    summary = batch.fit_many(paths, client, out_dir=tmp_path / "out", n_starts=1, progress=kill_a_busy_worker)
+    assert killed, "no worker was busy when the first device finished"
+    assert sorted(summary["device"]) == sorted(p.stem for p in paths)
+    assert summary["device"].is_unique and (summary["status"] == "ok").all()
+    assert sorted(f.stem for f in (tmp_path / "out").glob("*.json")) == sorted(p.stem for p in paths)
+    assert len(read_summary(tmp_path / "out" / "summary.csv")) == len(paths)
+    assert np.all(summary["nrmse[-]"] < 0.02)
