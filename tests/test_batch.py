@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -102,3 +103,32 @@ def test_killed_worker_tasks_are_retried_and_every_device_appears_once(client, t
     assert sorted(f.stem for f in (tmp_path / "out").glob("*.json")) == sorted(p.stem for p in paths)
     assert len(read_summary(tmp_path / "out" / "summary.csv")) == len(paths)
     assert np.all(summary["nrmse[-]"] < 0.02)
+
+
+def _slurm_snippet() -> str:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scaling.md").read_text()
+    after = text.split("<!-- slurm-snippet", 1)[1]
+    return after.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_documented_slurm_snippet_runs_on_a_local_cluster(client, tmp_path, monkeypatch, capsys):
+    dask_jobqueue = pytest.importorskip("dask_jobqueue", reason="the dask extra includes dask-jobqueue")
+    real = dask_jobqueue.SLURMCluster
+    seen = {}
+
+    def local_in_place_of_slurm(**kwargs):
+        # the real class takes these arguments and writes this job script (no dashboard: CI ports)
+        with real(**kwargs, scheduler_options={"dashboard_address": ":0"}) as slurm:
+            seen["script"] = slurm.job_script()
+        monkeypatch.setattr(client.cluster, "scale", lambda n: seen.setdefault("scale", n))
+        return client.cluster
+
+    monkeypatch.setattr(dask_jobqueue, "SLURMCluster", local_in_place_of_slurm)
+    write_fleet(tmp_path / "units", 3)  # unit00.csv, unit01.csv, unit02.h5 (the snippet takes *.csv)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(_slurm_snippet(), "docs/scaling.md", "exec"), {})
+    assert "#SBATCH" in seen["script"] and "--nthreads 1" in seen["script"]
+    assert "export OMP_NUM_THREADS=1" in seen["script"] and seen["scale"] == 16
+    assert sorted(p.name for p in (tmp_path / "fits").iterdir()) == [
+        "summary.csv", "unit00.json", "unit01.json"]
+    assert "unit01" in capsys.readouterr().out

@@ -147,12 +147,22 @@ def test_two_devices_of_one_name_are_refused(fleet, tmp_path):
         fit_many(fleet, n_start=1)
 
 
-def test_report_places_the_device_in_its_fleet(fleet, tmp_path):
+def test_report_section_places_the_device_in_its_fleet(fleet, tmp_path):
+    from mrid import fit_global, read_loops
+    from mrid.fleet import fleet_section
+
     summary = fit_many(fleet, out_dir=tmp_path / "o", n_starts=1)
     assert summary["outlier"].tolist() == [False, False, False, True]  # unit03 has 1.6x the alpha
-    out = tmp_path / "r.html"
-    res = CliRunner().invoke(main, ["report", str(fleet[3]), "--starts", "1", "--fleet",
-                                    str(tmp_path / "o" / "summary.csv"), "-o", str(out)])
-    assert res.exit_code == 0, res.output
-    html = out.read_text()
-    assert "Place in the fleet" in html and "Against 3 other ok devices" in html and ">outlier<" in html
+    fit = fit_global(read_loops(fleet[3]), n_starts=1)
+    section = fleet_section(read_summary(tmp_path / "o" / "summary.csv"), fit)
+    assert section.key == "fleet" and "Against 3 other ok devices" in section.body  # itself left out
+    assert section.body.count(">outlier<") == 6  # yield torque and pre-yield stiffness at 3 currents
+    assert section.body.count(">within<") == 3  # the shape ratio, shared by all units
+
+
+def test_report_refuses_a_file_that_is_not_a_summary_before_fitting(fleet, tmp_path):
+    bogus = tmp_path / "s.csv"
+    bogus.write_text("time[s],torque[N*m]\n0,1\n")
+    res = CliRunner().invoke(main, ["report", str(fleet[0]), "--fleet", str(bogus), "-o", str(tmp_path / "r.html")])
+    assert res.exit_code == 2 and "s.csv: not a batch summary" in res.stderr
+    assert not (tmp_path / "r.html").exists()
