@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from batch_devices import write_fleet
 from click.testing import CliRunner
 
+from batch_devices import write_fleet
 from mrid import batch, fit_many
 from mrid.cli import main
 from mrid.exceptions import InputError

@@ -372,8 +372,36 @@ def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     return out
 
 
-def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *, out_dir: str | os.PathLike[str] | None = None,
-             force: bool = False, loop_options: Mapping[str, Any] | None = None, method: str = "pchip",
+def _plan(devices: Sequence[str], folder: Path | None, key: str):
+    """Rows of devices whose table in ``folder`` is current (else None), and (index, path, checksum) to fit."""
+    rows: list[dict[str, Any] | None] = [None] * len(devices)
+    todo = []
+    for k, path in enumerate(devices):
+        checksum = source_checksum(path)
+        previous = None if folder is None else _previous_row(folder / f"{device_name(path)}.json", checksum, key)
+        if previous is not None:
+            rows[k] = {**previous, "reused": True}
+        else:
+            todo.append((k, path, checksum))
+    return rows, todo
+
+
+def pending(paths: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str], *,
+            loop_options: Mapping[str, Any] | None = None, method: str = "pchip", **fit_options: Any) -> list[str]:
+    """The devices :func:`fit_many` would fit (not ``force``): those without a current table in ``out_dir``.
+
+    ``mrid batch`` sizes its cluster with it, and starts none for a batch that is done.
+    """
+    loop_options = {k: v for k, v in dict(loop_options or {}).items() if v is not None}
+    key = _options_key(loop_options, method, fit_options)
+    folder = Path(out_dir)
+    _, todo = _plan(check_devices(paths), folder if folder.is_dir() else None, key)
+    return [path for _, path, _ in todo]
+
+
+def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *,
+             out_dir: str | os.PathLike[str] | None = None, force: bool = False,
+             loop_options: Mapping[str, Any] | None = None, method: str = "pchip",
              outlier_k: float = 3.5, progress: Callable[[str], None] | None = None,
              **fit_options: Any):
     """Fit many devices the same way, on a Dask cluster when a client is given.
@@ -423,22 +451,17 @@ def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *, out
             raise InputError(f"{out_dir}: is a file, not an output folder")
         folder.mkdir(parents=True, exist_ok=True)
     key = _options_key(loop_options, method, fit_options)
-    rows: list[dict[str, Any] | None] = [None] * len(devices)
-    todo = []
-    for k, path in enumerate(devices):
-        checksum = source_checksum(path) if Path(path).exists() else None
-        previous = None if folder is None or force else _previous_row(folder / f"{device_name(path)}.json",
-                                                                       checksum, key)
-        if previous is not None:
-            rows[k] = {**previous, "reused": True}
-            (progress or (lambda message: None))(f"{previous['device']}: unchanged, not refitted")
-        else:
-            todo.append((k, path, checksum))
+    rows, todo = _plan(devices, None if force else folder, key)
+    say = progress or (lambda message: None)
+    for row in rows:
+        if row is not None:
+            say(f"{row['device']}: unchanged, not refitted")
     say = progress or (lambda message: None)
 
     def finished(index: int, outcome: dict[str, Any]) -> None:
         k, path, checksum = todo[index]
         row = {**outcome["row"], "reused": False}
+        row["error"] = row["error"].replace(path, str(paths[k]))  # the path as the user gave it
         if folder is not None and outcome["table"] is not None:
             table = outcome["table"]
             table.metadata["batch"] = {"source_checksum": checksum, "options_key": key, "row": _json_row(row)}
@@ -500,4 +523,4 @@ def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any 
 
 __all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect",
            "check_devices", "dask_available", "device_name", "fit_device", "fit_many", "local_client", "map_tasks",
-           "n_workers", "prepare_client", "source_checksum", "sweep_on"]
+           "n_workers", "pending", "prepare_client", "source_checksum", "sweep_on"]

@@ -558,11 +558,12 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
     if workers is not None and scheduler is not None:
         raise InputError("give --workers or --scheduler, not both")
     batch.check_fit_options(fit_options)
-    batch.check_devices(devices)
+    n_todo = len(devices) if force else len(batch.pending(devices, out_dir, loop_options=loop_options,
+                                                                method=method, **fit_options))
     Path(out_dir).mkdir(parents=True, exist_ok=True)  # before the figure check: FIG may go inside OUTDIR
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     quiet = (ctx.obj or {}).get("quiet", False) or as_json
-    with _batch_client(workers, scheduler, len(devices)) as client, \
+    with _batch_client(workers, scheduler, n_todo) as client, \
             _progress(quiet, "batch", total=len(devices)) as bar:
         summary = batch.fit_many(devices, client, out_dir=out_dir, force=force, loop_options=loop_options,
                                  method=method, outlier_k=outlier_k,
@@ -581,7 +582,8 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
 
 
 def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:
-    """The Dask client of ``mrid batch`` (a context manager); a null context for in-process runs."""
+    """The Dask client of ``mrid batch`` for ``n_devices`` to fit (a context manager); a null
+    context for in-process runs (dask missing, one worker or at most one device to fit)."""
     import contextlib
 
     from . import batch
@@ -598,7 +600,7 @@ def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) ->
     import os
 
     n = min(workers or os.cpu_count() or 1, n_devices)
-    return contextlib.nullcontext() if n == 1 else batch.local_client(n)
+    return contextlib.nullcontext() if n <= 1 else batch.local_client(n)
 
 
 def _batch_text(summary: Any, out_dir: str) -> str:

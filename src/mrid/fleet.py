@@ -212,7 +212,7 @@ def plot_fleet(summary: Any, path: str | os.PathLike[str] | None = None, *, k: f
                              sharex=True, squeeze=False)
     colours = plt.get_cmap("viridis")
     for ax, (name, cols) in zip(axes[:, 0], groups.items(), strict=True):
-        for j, (current, unit, col) in enumerate(sorted(cols)):
+        for j, (current, _unit, col) in enumerate(sorted(cols)):
             colour = colours(j / max(len(cols) - 1, 1))
             values = ok[col].to_numpy(dtype=float)
             med, low, high = robust_band(values, k)

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from batch_devices import write_fleet
 from click.testing import CliRunner
 
+from batch_devices import write_fleet
 from mrid import batch
 from mrid.cli import main
 from mrid.fleet import read_summary
