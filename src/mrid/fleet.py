@@ -243,7 +243,8 @@ def fleet_section(summary: Any, fit: Any, *, k: float = DEFAULT_K):
     from .report import Section, html_table
 
     source = getattr(fit, "source", None)
-    device = Path(source).stem if source else None
+    # named as mrid.batch.device_name names it
+    device = (Path(source).name if Path(source).is_dir() else Path(source).stem) if source else None
     table = fleet_position(summary, invariant_cells(fit), k=k, device=device)
     if table.empty:
         body = "<p>The fleet summary has no invariant this fit also has (different model or currents).</p>"
