@@ -166,3 +166,30 @@ def test_report_refuses_a_file_that_is_not_a_summary_before_fitting(fleet, tmp_p
     res = CliRunner().invoke(main, ["report", str(fleet[0]), "--fleet", str(bogus), "-o", str(tmp_path / "r.html")])
     assert res.exit_code == 2 and "s.csv: not a batch summary" in res.stderr
     assert not (tmp_path / "r.html").exists()
+
+
+def test_cli_batch_of_rig_folders_with_the_loop_options(tmp_path):
+    """Devices as folders of headerless rig files (angle in deg, names like 0x5A.txt), read with the loop options."""
+    from batch_devices import unit_records
+
+    devices = []
+    for k in range(2):
+        folder = tmp_path / f"damper{k}"
+        folder.mkdir()
+        for r in unit_records(seed=k):
+            rows = np.column_stack([r.time, np.degrees(r.displacement), r.load])
+            np.savetxt(folder / f"{r.current:g}A.txt".replace(".", "x", 1).replace("xtxt", ".txt"), rows,
+                       fmt="%.6f")
+        (folder / "README").write_text("rig export, columns t x[deg] T\n")
+        devices.append(folder)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["batch", *map(str, devices), "-o", str(out), "--workers", "1", "--starts", "1",
+                                    "--pattern", r"(?P<current>[0-9x]+)A\.txt", "--decimal-mark", "x",
+                                    "--columns", "time,displacement,torque", "--units", "displacement=deg",
+                                    "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    assert [r["device"] for r in rows] == ["damper0", "damper1"]
+    assert all(r["n_records"] == 3 and r["nrmse[-]"] < 0.02 for r in rows)
+    table = json.loads((out / "damper0.json").read_text())
+    assert [row["current"] for row in table["rows"]] == [0.0, 0.5, 1.0]
