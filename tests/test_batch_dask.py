@@ -132,3 +132,14 @@ def test_the_documented_slurm_snippet_runs_on_a_local_cluster(client, tmp_path, 
     assert sorted(p.name for p in (tmp_path / "fits").iterdir()) == [
         "summary.csv", "unit00.json", "unit01.json"]
     assert "unit01" in capsys.readouterr().out
+
+
+def test_a_diverged_case_is_flagged_or_raised_as_in_the_serial_sweep(client):
+    opts = {"kp": 0.0, "ki": 0.0, "kd": 0.0, "friction_comp_gain": 0.0, "max_position": 2.0,
+            "initial_velocity": -1.0}
+    grid = {"eq4": ["dissipative", "dissipative", "literal"]}  # the literal Eq. 4 runs away (see test_errors)
+    flagged = sweep(None, "step", "PID", grid=grid, errors="flag", client=client, chunk=1, **opts)
+    pd.testing.assert_frame_equal(flagged, sweep(None, "step", "PID", grid=grid, errors="flag", **opts))
+    assert flagged["status"].tolist() == ["ok", "ok", "diverged"]
+    with pytest.raises(Exception, match=r"^case 2 \(\{'eq4': 'literal'\}\) of the step sweep diverged at t = "):
+        sweep(None, "step", "PID", grid=grid, client=client, chunk=1, **opts)

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import InputError, MridError
+from .exceptions import InputError, MridError, SimulationError
 
 log = logging.getLogger("mrid.batch")
 
@@ -156,7 +156,8 @@ def local_client(n_workers: int | None = None, *, warm_up: bool = True, **cluste
     n = n_workers or os.cpu_count() or 1
     if n < 1:
         raise InputError(f"--workers must be at least 1, got {n}")
-    opts = {"n_workers": n, "threads_per_worker": 1, "processes": True, "dashboard_address": None,
+    # the scheduler serves HTTP even without a dashboard: on a free port, never a clash on 8787
+    opts = {"n_workers": n, "threads_per_worker": 1, "processes": True, "dashboard_address": ":0",
             "env": dict(WORKER_ENV), **cluster_options}
     with LocalCluster(**opts) as cluster, Client(cluster) as client:
         yield prepare_client(client, warm_up=warm_up)
@@ -512,13 +513,23 @@ def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any 
     all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
     if not all_cases:
         all_cases = [{}]
+    errors = options.pop("errors", "raise")
     workers = n_workers(client) if client is not None else 1
     size = chunk or max(MIN_SWEEP_CHUNK, math.ceil(len(all_cases) / (TASKS_PER_WORKER * workers)))
     chunks = [all_cases[s:s + size] for s in range(0, len(all_cases), size)]
+    # chunks flag divergence; raising is done here, so the message numbers the case in the whole sweep
     common = {"table_or_model": table_or_model, "trajectory": trajectory, "controller": controller,
-              "options": options}
+              "options": {**options, "errors": "flag" if errors == "raise" else errors}}
     frames = map_tasks(_sweep_chunk, chunks, client=client, chunk=1, common=common)
-    return pd.concat(frames, ignore_index=True)
+    rows = pd.concat(frames, ignore_index=True)
+    diverged = np.flatnonzero(rows["status"].to_numpy() != "ok")
+    if errors == "raise" and diverged.size:
+        first = int(diverged[0])
+        try:  # the serial sweep of that one case gives the exact message (time of failure)
+            _sweep_chunk([all_cases[first]], **{**common, "options": {**options, "errors": "raise"}})
+        except SimulationError as exc:
+            raise SimulationError(str(exc).replace("case 0 ", f"case {first} ", 1)) from None
+    return rows
 
 
 __all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect",
