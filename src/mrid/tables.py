@@ -80,7 +80,8 @@ class ParameterTable:
                  stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
-                 metadata: Mapping[str, Any] | None = None):
+                 metadata: Mapping[str, Any] | None = None,
+                 covariance: Mapping[str, Any] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -127,6 +128,98 @@ class ParameterTable:
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self.covariance = self._checked_covariance(covariance)
+
+    def _checked_covariance(self, covariance: Mapping[str, Any] | None) -> dict[str, Any] | None:
+        """``{"parameters": [labels], "matrix": (K, K) array}``; a label is ``name`` (shared) or ``name[row]``."""
+        if covariance is None:
+            return None
+        if not isinstance(covariance, Mapping):
+            raise TableError("parameter table: covariance must be an object with 'parameters' and 'matrix'")
+        labels = [str(n) for n in covariance.get("parameters") or []]
+        try:
+            matrix = np.asarray([[np.nan if v is None else v for v in row] for row in covariance.get("matrix") or []],
+                                dtype=float).reshape(len(labels), -1) if labels else np.zeros((0, 0))
+        except (TypeError, ValueError):
+            raise TableError("parameter table: covariance matrix is not a square array of numbers") from None
+        if matrix.shape != (len(labels), len(labels)):
+            raise TableError(f"parameter table: covariance is {matrix.shape[0]}x{matrix.shape[1]} "
+                             f"for {len(labels)} parameters")
+        for label in labels:
+            name, row = _split_label(label)
+            if name not in self.values or (row is not None and not 0 <= row < self.currents.size):
+                raise TableError(f"parameter table: covariance label {label!r} names no parameter of this table")
+        return {"parameters": labels, "matrix": matrix}
+
+    # ---- device (delegates to mrid.device) ----------------------------------------------
+    def simulate(self, time: Any, displacement: Any, current: Any, *, velocity: Any = None, coil: Any = None,
+                 **options: Any) -> np.ndarray:
+        """Load [N*m or N] along a displacement history [rad or m] under a current history [A].
+
+        See :func:`mrid.device.simulate` (options ``method``, ``out_of_range``, ``clamp``).
+        """
+        from .device import simulate
+
+        return simulate(self, time, displacement, current, velocity=velocity, coil=coil, **options)
+
+    def device(self, **options: Any):
+        """A stepping :class:`mrid.device.MRDevice` of this table's model (options as there)."""
+        from .device import MRDevice
+
+        return MRDevice(self, **options)
+
+    def current_for(self, time: Any, displacement: Any, load: Any, **options: Any) -> np.ndarray:
+        """Currents [A] that make the device follow ``load`` [N*m or N]; see :func:`mrid.device.current_for`."""
+        from .device import current_for
+
+        return current_for(self, time, displacement, load, **options)
+
+    def to_iosys(self, name: str | None = None, **options: Any):
+        """The model as a python-control ``NonlinearIOSystem``; see :func:`mrid.device.to_iosys`."""
+        from .device import to_iosys
+
+        return to_iosys(self, name, **options)
+
+    def sample(self, n: int, seed: int | None = None, *, max_tries: int = 100) -> list[ParameterTable]:
+        """``n`` admissible tables drawn from the fit's parameter covariance (multivariate normal).
+
+        Parameters
+        ----------
+        n : int
+            Number of parameter sets.
+        seed : int, optional
+            Seed of the random generator (numpy ``default_rng``).
+        max_tries : int
+            Draws allowed per accepted set before giving up [1].
+
+        Raises
+        ------
+        TableError
+            The table has no covariance, or too few draws are admissible.
+        """
+        if self.covariance is None or not self.covariance["parameters"]:
+            raise TableError("this parameter table has no covariance (it was not written by a fit)")
+        labels, cov = self.covariance["parameters"], self.covariance["matrix"]
+        mean = np.array([self.values[nm][0 if r is None else r] for nm, r in map(_split_label, labels)])
+        rng = np.random.default_rng(seed)
+        out: list[ParameterTable] = []
+        for _ in range(max_tries * max(n, 1)):
+            if len(out) == n:
+                break
+            draw = rng.multivariate_normal(mean, np.nan_to_num(cov), method="eigh")
+            values = {k: v.copy() for k, v in self.values.items()}
+            for label, value in zip(labels, draw, strict=True):
+                name, row = _split_label(label)
+                values[name][slice(None) if row is None else row] = value
+            try:
+                out.append(ParameterTable(self.model_name, self.currents, values, kind=self.kind,
+                                          method=self.method, out_of_range=self.out_of_range,
+                                          metadata=self.metadata))
+            except InputError:  # an inadmissible draw (outside bounds): rejected
+                continue
+        if len(out) < n:
+            raise TableError(f"only {len(out)} of {n} parameter sets drawn from the covariance are admissible")
+        return out
 
     # ---- access -------------------------------------------------------------------------
     @property
@@ -241,6 +334,10 @@ class ParameterTable:
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
+            **({"covariance": {"parameters": self.covariance["parameters"],
+                               "matrix": [[float(v) if math.isfinite(v) else None for v in row]
+                                          for row in self.covariance["matrix"]]}}
+               if self.covariance is not None else {}),
         }
 
     def _column_units(self) -> dict[str, str]:
@@ -310,7 +407,8 @@ class ParameterTable:
         try:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
-                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
+                       covariance=d.get("covariance"))
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -376,6 +474,17 @@ class ParameterTable:
     def __repr__(self) -> str:
         return (f"ParameterTable(model={self.model_name!r}, kind={self.kind!r}, "
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
+
+
+def _split_label(label: str) -> tuple[str, int | None]:
+    """``"alpha[2]"`` -> ("alpha", 2); ``"beta"`` -> ("beta", None)."""
+    name, _, rest = label.partition("[")
+    if not rest:
+        return name, None
+    try:
+        return name, int(rest.rstrip("]"))
+    except ValueError:
+        raise TableError(f"parameter table: covariance label {label!r} is not 'name' or 'name[row]'") from None
 
 
 def read_table(path: str | Path) -> ParameterTable:
