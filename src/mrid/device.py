@@ -602,4 +602,4 @@ def to_iosys(table, name: str | None = None, **options: Any):
     states = list(STATE_NAMES[table.model_name])
     return control.NonlinearIOSystem(updfcn if states else None, outfcn, name=name,
                                      inputs=["displacement", "velocity", "current"], outputs=["load"],
-                                     states=states or 0)
+                                     states=states or None)
