@@ -429,10 +429,14 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands.")
+@click.option("--seed", type=int, help="Seed of the --samples draws.")
 @handle_errors
 def predict_command(params: str, loops: str, loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
-                    output: str | None, as_json: bool, plot: str | None = None) -> None:
+                    output: str | None, as_json: bool, plot: str | None = None, samples: int = 0,
+                    seed: int | None = None) -> None:
     """Run a parameter table's model on each record's displacement and score the match.
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
@@ -449,7 +453,8 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     if records.kind != table.kind:
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
-        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in,
+                         samples=samples, seed=seed)
     except ExtrapolationError as exc:  # name the loop file the record comes from
         raise ExtrapolationError(f"{loops}: {exc}") from None
     if output is not None:

@@ -138,8 +138,10 @@ class ParameterTable:
             raise TableError("parameter table: covariance must be an object with 'parameters' and 'matrix'")
         labels = [str(n) for n in covariance.get("parameters") or []]
         try:
-            matrix = np.asarray([[np.nan if v is None else v for v in row] for row in covariance.get("matrix") or []],
-                                dtype=float).reshape(len(labels), -1) if labels else np.zeros((0, 0))
+            rows = covariance.get("matrix")
+            rows = [] if rows is None else rows
+            matrix = np.asarray([[np.nan if v is None else v for v in row] for row in rows], dtype=float)
+            matrix = matrix.reshape(len(rows), -1) if len(rows) else np.zeros((0, 0))
         except (TypeError, ValueError):
             raise TableError("parameter table: covariance matrix is not a square array of numbers") from None
         if matrix.shape != (len(labels), len(labels)):
@@ -334,7 +336,7 @@ class ParameterTable:
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
-            **({"covariance": {"parameters": self.covariance["parameters"],
+            **({"covariance": {"parameters": list(self.covariance["parameters"]),
                                "matrix": [[float(v) if math.isfinite(v) else None for v in row]
                                           for row in self.covariance["matrix"]]}}
                if self.covariance is not None else {}),

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ExtrapolationError
+from ..exceptions import ExtrapolationError, InputError
 from ..loops import LoopRecord, RecordSet
 from .problem import prepare_records
 from .result import RecordFit
@@ -21,10 +21,28 @@ class Prediction:
     records: list[RecordFit]
     out_of_range: str
     kind: str = "rotary"
+    #: per record, the predicted load of every parameter set drawn from the fit's
+    #: covariance, shape (samples, N) [N*m or N]; None without ``samples``
+    ensembles: list[np.ndarray] | None = None
+
+    def bands(self, percentiles: Sequence[float] = (5.0, 50.0, 95.0)) -> list[np.ndarray]:
+        """Per record, the pointwise percentiles of the ensemble, shape (len(percentiles), N) [N*m or N]."""
+        if self.ensembles is None:
+            raise InputError("this prediction has no ensemble (ask for samples)")
+        return [np.percentile(e, percentiles, axis=0) for e in self.ensembles]
 
     def summary(self) -> list[dict[str, Any]]:
-        """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max."""
-        return [r.summary() for r in self.records]
+        """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max.
+
+        With an ensemble also ``band_width_rms`` (RMS of the p95 - p05 width [N*m or N])
+        and ``measured_in_band`` (fraction of measured samples inside the band [1]).
+        """
+        out = [r.summary() for r in self.records]
+        if self.ensembles is not None:
+            for row, r, (lo, _, hi) in zip(out, self.records, self.bands(), strict=True):
+                row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
+                row["measured_in_band"] = float(np.mean((r.measured >= lo) & (r.measured <= hi)))
+        return out
 
     def write_csv(self, path, kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
@@ -38,6 +56,10 @@ class Prediction:
                                 f"displacement[{x_unit}]": r.displacement,
                                 f"measured[{load_unit}]": r.measured,
                                 f"predicted[{load_unit}]": r.predicted}) for r in self.records]
+        if self.ensembles is not None:
+            for frame, band in zip(frames, self.bands(), strict=True):
+                for name, col in zip(("p05", "p50", "p95"), band, strict=True):
+                    frame[f"predicted_{name}[{load_unit}]"] = col
         with atomic_path(path) as tmp:
             pd.concat(frames, ignore_index=True).to_csv(tmp, index=False, float_format="%.10g")
 
@@ -51,12 +73,19 @@ class Prediction:
         n = np.sqrt(np.mean([r.nrmse**2 for r in self.records]))
         m = np.mean([r.rmse_over_max for r in self.records])
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
+        if self.ensembles is not None:
+            unit = "N*m" if self.kind == "rotary" else "N"
+            lines.append(f"prediction band p05-p95 from {self.ensembles[0].shape[0]} parameter sets "
+                         "drawn from the fit's covariance:")
+            for row in self.summary():
+                lines.append(f"  {row['test']:<22s} RMS width {row['band_width_rms']:.5g} {unit}; "
+                             f"measured inside {row['measured_in_band']:.1%}")
         return "\n".join(lines)
 
 
 def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
             out_of_range: str | None = None, velocity: str = "auto", burn_in: float = 0.75,
-            smooth: str = "auto") -> Prediction:
+            smooth: str = "auto", samples: int = 0, seed: int | None = None) -> Prediction:
     """Model output at each record's current on its own displacement history.
 
     Parameters
@@ -69,14 +98,24 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         Current law and out-of-range policy (the table's defaults when omitted).
     velocity, burn_in, smooth
         As in :func:`mrid.fitting.fit_global`; the quality figures skip the burn-in.
+    samples : int
+        Number of parameter sets drawn from the table's covariance
+        (:meth:`ParameterTable.sample`) for prediction bands; 0 for none.
+    seed : int, optional
+        Seed of those draws.
 
     Raises
     ------
     ExtrapolationError
         A record's current lies outside the table and the policy is ``"refuse"``.
+    TableError
+        ``samples`` asked of a table without a covariance.
     """
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
+        raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
+    draws = table.sample(int(samples), seed) if samples else []
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
-    out = []
+    out, ensembles = [], []
     for r in prepared:
         try:
             model = table.model(r.current, method=method, out_of_range=out_of_range)
@@ -84,4 +123,7 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
         predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
         out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
-    return Prediction(out, out_of_range or table.out_of_range, table.kind)
+        if draws:
+            ensembles.append(np.array([d.model(r.current, method=method, out_of_range=out_of_range)
+                                       .torque(r.time, r.displacement, velocity=r.velocity) for d in draws]))
+    return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None)

@@ -108,6 +108,8 @@ class FitResult:
     units: dict[str, str]
     source: str | None = None
     warnings: list[str] = field(default_factory=list)
+    #: full covariance of the free parameters, labelled ``name`` (shared) or ``name[row]`` [SI]
+    covariance: dict[str, Any] | None = None
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -153,6 +155,7 @@ class FitResult:
                      sorted(layout.shared), problem.n_evaluations, elapsed, success, message, solver,
                      options, checksum, attempts, at_bounds, units, source)
         result.warnings = result._diagnose()
+        result.covariance = {"parameters": [n if g is None else f"{n}[{g}]" for n, g in slots], "matrix": cov}
         return result
 
     def _diagnose(self) -> list[str]:
@@ -239,7 +242,8 @@ class FitResult:
                 "fit_success": self.success}
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
-                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
+                                  covariance=self.covariance)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
