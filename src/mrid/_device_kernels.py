@@ -40,15 +40,42 @@ BOUC_WEN, DAHL, SPENCER, BINGHAM, TANH = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
-def law_values_into(params, knots, coef, vary, current):
-    """Evaluate the varying parameters' piecewise-cubic laws at ``current`` [A] into ``params``."""
+def law_values_into(params, knots, coef, vary, current, hint=0):
+    """Evaluate the varying parameters' piecewise-cubic laws at ``current`` [A] into ``params``.
+
+    ``hint`` is where the interval search starts (the last interval, for a current that
+    moves smoothly); the interval found is returned.
+    """
     m = coef.shape[2]
-    k = 0
+    k = min(max(hint, 0), m - 1)
+    while k > 0 and current < knots[k]:
+        k -= 1
     while k < m - 1 and current >= knots[k + 1]:
         k += 1
     d = current - knots[k]
     for j in vary:
         params[j] = ((coef[j, 0, k] * d + coef[j, 1, k]) * d + coef[j, 2, k]) * d + coef[j, 3, k]
+    return k
+
+
+@njit(cache=True, inline="always")
+def _saturation(A, beta, gamma, n):
+    """(A/(beta+gamma))**(1/n): the bound on |z| from zero (inf without saturation)."""
+    if not beta + gamma > 0.0:
+        return math.inf
+    return math.sqrt(A / (beta + gamma)) if n == 2.0 else (A / (beta + gamma)) ** (1.0 / n)
+
+
+@njit(cache=True, inline="always")
+def _bouc_wen_z(z, dx, A, beta, gamma, n, sat):
+    if n == 2.0:
+        zn = bouc_wen_step_z(z, dx, A, beta, gamma)
+    else:
+        zn = bouc_wen_step_z_general(z, dx, A, beta, gamma, n, GENERAL_N_TOL)
+    if gamma >= 0.0:
+        bound = max(abs(z), sat)
+        zn = min(max(zn, -bound), bound)
+    return zn
 
 
 @njit(cache=True)
@@ -58,16 +85,29 @@ def bouc_wen_advance(z, dx, A, beta, gamma, n):
     The clamp to ``max(|z|, (A/(beta+gamma))**(1/n))`` is the models' guard against
     rounding near the unstable fixed point (exact for gamma >= 0).
     """
-    if n == 2.0:
-        zn = bouc_wen_step_z(z, dx, A, beta, gamma)
-        sat = math.sqrt(A / (beta + gamma)) if beta + gamma > 0.0 else math.inf
-    else:
-        zn = bouc_wen_step_z_general(z, dx, A, beta, gamma, n, GENERAL_N_TOL)
-        sat = (A / (beta + gamma)) ** (1.0 / n) if beta + gamma > 0.0 else math.inf
-    if gamma >= 0.0:
-        bound = max(abs(z), sat)
-        zn = min(max(zn, -bound), bound)
-    return zn
+    return _bouc_wen_z(z, dx, A, beta, gamma, n, _saturation(A, beta, gamma, n))
+
+
+@njit(cache=True)
+def bouc_wen_simulate_into(out, state, knots, coef, vary, p, x, v, current):
+    """Bouc-Wen along a record, the same steps as :func:`device_step` with the state in registers."""
+    xp = state[0]
+    last = state[1]
+    z = state[2]
+    k = 0
+    sat = _saturation(p[2], p[3], p[4], p[5])
+    for i in range(x.shape[0]):
+        cur = current[i]
+        if cur != last:
+            k = law_values_into(p, knots, coef, vary, cur, k)
+            sat = _saturation(p[2], p[3], p[4], p[5])
+            last = cur
+        z = _bouc_wen_z(z, x[i] - xp, p[2], p[3], p[4], p[5], sat)
+        xp = x[i]
+        out[i] = p[1] * v[i] + p[0] * z
+    state[0] = xp
+    state[1] = last
+    state[2] = z
 
 
 @njit(cache=True)
@@ -176,3 +216,93 @@ def coil_lag_into(out, t, command, tau, initial):
     for i in range(1, t.shape[0]):
         cur += (command[i - 1] - cur) * (-math.expm1(-(t[i] - t[i - 1]) / tau))
         out[i] = cur
+
+
+@njit(cache=True)
+def first_bad_sample(t, x, v):
+    """Index of the first sample with a non-finite value or a time not after the last; -1 if none."""
+    for i in range(x.shape[0]):
+        if not (math.isfinite(t[i]) and math.isfinite(x[i]) and math.isfinite(v[i])):
+            return i
+        if i > 0 and not t[i] > t[i - 1]:
+            return i
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _cubic(c0, c1, c2, c3, d):
+    return ((c0 * d + c1) * d + c2) * d + c3
+
+
+@njit(cache=True)
+def linear_in_laws_current_for(knots, coef, ja, jb, wa, wb, load, lo, hi, last):
+    """The current in [lo, hi] where ``wa*p_ja(I) + wb*p_jb(I) = load``, exactly.
+
+    On each interval of the laws the left side is a cubic in I; it is split at its
+    stationary points into monotone pieces and every sign change is bisected to
+    rounding.  Of several roots the one nearest ``last`` [A] is returned; with none,
+    the candidate (piece end) whose value is nearest ``load``.
+    """
+    m = coef.shape[2]
+    pts = np.empty(4)
+    root, root_dist = math.nan, math.inf
+    near, near_err = lo, math.inf
+    for k in range(m):
+        a = max(knots[k] if k > 0 else -math.inf, lo)
+        b = min(knots[k + 1] if k < m - 1 else math.inf, hi)
+        if a > b:
+            continue
+        x0 = knots[k]
+        c0 = wa * coef[ja, 0, k] + wb * coef[jb, 0, k]
+        c1 = wa * coef[ja, 1, k] + wb * coef[jb, 1, k]
+        c2 = wa * coef[ja, 2, k] + wb * coef[jb, 2, k]
+        c3 = wa * coef[ja, 3, k] + wb * coef[jb, 3, k] - load
+        # stationary points of the cubic: 3 c0 d^2 + 2 c1 d + c2 = 0
+        npts = 0
+        pts[npts] = a
+        npts += 1
+        qa, qb, qc = 3.0 * c0, 2.0 * c1, c2
+        if qa != 0.0:
+            disc = qb * qb - 4.0 * qa * qc
+            if disc > 0.0:
+                s = math.sqrt(disc)
+                r1 = x0 + (-qb - s) / (2.0 * qa)
+                r2 = x0 + (-qb + s) / (2.0 * qa)
+                for r in (min(r1, r2), max(r1, r2)):
+                    if a < r < b:
+                        pts[npts] = r
+                        npts += 1
+        elif qb != 0.0:
+            r = x0 - qc / qb
+            if a < r < b:
+                pts[npts] = r
+                npts += 1
+        pts[npts] = b
+        npts += 1
+        for j in range(npts - 1):
+            p, q = pts[j], pts[j + 1]
+            gp = _cubic(c0, c1, c2, c3, p - x0)
+            gq = _cubic(c0, c1, c2, c3, q - x0)
+            for cand, g in ((p, gp), (q, gq)):
+                if abs(g) < near_err:
+                    near, near_err = cand, abs(g)
+            r = math.nan
+            if gp == 0.0:
+                r = p
+            elif gq == 0.0:
+                r = q
+            elif gp * gq < 0.0:
+                lo_, hi_, glo = p, q, gp
+                for _ in range(200):
+                    mid = 0.5 * (lo_ + hi_)
+                    if mid <= lo_ or mid >= hi_:
+                        break
+                    gm = _cubic(c0, c1, c2, c3, mid - x0)
+                    if (gm < 0.0) == (glo < 0.0):
+                        lo_, glo = mid, gm
+                    else:
+                        hi_ = mid
+                r = 0.5 * (lo_ + hi_)
+            if r == r and abs(r - last) < root_dist:
+                root, root_dist = r, abs(r - last)
+    return root if root == root else near

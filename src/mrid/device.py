@@ -230,7 +230,9 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     state = _initial_state(kind, float(x[0]) if x.size else 0.0)
     if x.size == 0:
         return out
-    if kind == K.SPENCER:
+    if kind == K.BOUC_WEN:
+        K.bouc_wen_simulate_into(out, state, laws.knots, laws.coef, laws.vary, laws.params.copy(), x, v, i)
+    elif kind == K.SPENCER:
         K.spencer_simulate_into(out, state, laws.knots, laws.coef, laws.vary, laws.params.copy(), t, x, v, i)
     else:
         K.simulate_into(out, kind, state, np.zeros(10), laws.knots, laws.coef, laws.vary, laws.params.copy(),
@@ -239,22 +241,24 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
 
 
 def _inputs(time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Contiguous float arrays, checked in one compiled pass (finite; time strictly increasing)."""
     from .exceptions import ModelError
 
     x = np.ascontiguousarray(displacement, dtype=float)
     t = np.ascontiguousarray(time, dtype=float)
     if x.ndim != 1 or t.shape != x.shape:
         raise ModelError(f"time {t.shape} and displacement {x.shape} must be one-dimensional and alike")
-    if not (np.isfinite(x).all() and np.isfinite(t).all()):
-        raise ModelError("time and displacement must be finite")
-    if x.size > 1 and not np.all(np.diff(t) > 0):
-        raise ModelError("time must be strictly increasing")
     if velocity is None:
         v = velocity_from_displacement(t, x) if x.size >= 2 else np.zeros_like(x)
     else:
         v = np.ascontiguousarray(velocity, dtype=float)
-        if v.shape != x.shape or not np.isfinite(v).all():
-            raise ModelError(f"velocity must be finite with the displacement's shape {x.shape}")
+        if v.shape != x.shape:
+            raise ModelError(f"velocity has shape {v.shape}, displacement {x.shape}")
+    bad = K.first_bad_sample(t, x, v)
+    if bad >= 0:
+        if bad > 0 and math.isfinite(t[bad]) and not t[bad] > t[bad - 1]:
+            raise ModelError(f"time must be strictly increasing (sample {bad})")
+        raise ModelError(f"time, displacement or velocity is not finite at sample {bad}")
     return t, x, v
 
 
@@ -427,17 +431,24 @@ class MRDevice:
         -----
         Bouc-Wen with shared A, beta, gamma, n: z after the step does not depend on the
         current, and the load ``c(I)*v + alpha(I)*z`` is a cubic in I on each interval of
-        the table, solved exactly.  Other models: the load is tabulated on 16 points per
+        the table, split into monotone pieces and solved to rounding (compiled).  Other models: the load is tabulated on 16 points per
         interval and each sign change refined by Brent's method (to 1e-12 A).
         """
         lo, hi = self._bounds(bounds)
         if lo == hi:
             return lo
-        if self._kind == K.BOUC_WEN and set(self._laws.vary.tolist()) <= {0, 1}:
-            roots, cands = self._bouc_wen_roots(load, displacement, velocity, lo, hi)
-        else:
-            roots, cands = self._bracketed_roots(load, displacement, velocity, dt, lo, hi)
         last = self._state[1] if math.isfinite(self._state[1]) else lo
+        law = self._laws
+        if self._kind == K.BOUC_WEN and set(law.vary.tolist()) <= {0, 1}:
+            p = self._params
+            z = K.bouc_wen_advance(self._state[2], displacement - self._state[0], p[2], p[3], p[4], p[5])
+            if self._policy == "refuse" and self.table.currents.size > 1:
+                self._current(lo), self._current(hi)  # bounds outside the table: refused as a step would be
+            elif self._policy == "clamp":
+                lo, hi = max(lo, self._lo), min(hi, self._hi)
+            return float(K.linear_in_laws_current_for(law.knots, law.coef, 0, 1, z, float(velocity), float(load),
+                                                      lo, hi, last))
+        roots, cands = self._bracketed_roots(load, displacement, velocity, dt, lo, hi)
         if roots:
             return float(min(roots, key=lambda r: (abs(r - last), r)))
         loads = self.loads_at(cands, displacement, velocity, dt)
@@ -448,25 +459,6 @@ class MRDevice:
         if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
             raise InputError(f"bounds must be finite currents (low, high) with low <= high [A], got {bounds!r}")
         return lo, hi
-
-    def _bouc_wen_roots(self, load, x, v, lo, hi):
-        p = self._params
-        z = float(K.bouc_wen_advance(self._state[2], x - self._state[0], p[2], p[3], p[4], p[5]))
-        law = self._laws
-        knots, m = law.knots, law.coef.shape[2]
-        edges = np.unique(np.clip(np.concatenate([[lo, hi], knots]), lo, hi))
-        roots, cands = [], list(edges)
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
-            k = int(min(max(np.searchsorted(knots, 0.5 * (a + b)) - 1, 0), m - 1))
-            g = v * law.coef[1, :, k] + z * law.coef[0, :, k]  # load cubic in d = I - knots[k]
-            g = g.copy()
-            g[3] -= load
-            for r in _real_roots(g):
-                cur = knots[k] + r
-                if a - 1e-12 <= cur <= b + 1e-12:
-                    roots.append(min(max(cur, a), b))
-            cands += [knots[k] + r for r in _real_roots(np.polyder(g)) if a < knots[k] + r < b]
-        return roots, np.array(cands)
 
     def _bracketed_roots(self, load, x, v, dt, lo, hi):
         from scipy.optimize import brentq
@@ -481,16 +473,6 @@ class MRDevice:
             roots.append(brentq(lambda c: float(self.loads_at([c], x, v, dt)[0]) - load, grid[j], grid[j + 1],
                                 xtol=1e-12))
         return roots, grid
-
-
-def _real_roots(c: np.ndarray) -> list[float]:
-    """Real roots of a polynomial given highest power first (leading zeros allowed)."""
-    c = np.trim_zeros(np.asarray(c, dtype=float), "f")
-    if c.size <= 1:
-        return []
-    r = np.roots(c)
-    scale = max(1.0, float(np.max(np.abs(r))) if r.size else 1.0)
-    return [float(x.real) for x in r if abs(x.imag) <= 1e-9 * scale]
 
 
 def current_for(table, time: Any, displacement: Any, load: Any, *, velocity: Any = None,
