@@ -33,6 +33,7 @@ def test_api_doc_runs(tmp_path, monkeypatch, capsys):
     plt.close("all")
     out = capsys.readouterr().out
     assert "refused:" in out and "overshoot" in out
+    assert "skyhook: RMS acceleration" in out and "torque band at peak" in out
     assert {p.name for p in tmp_path.iterdir()} >= {"params.json", "alpha_c.png", "loops.png", "closed_loop.png"}
 
 
