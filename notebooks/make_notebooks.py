@@ -242,10 +242,134 @@ print(f"lowest overshoot {best.overshoot_deg:.2f} deg at kp = {best.kp:.2f}, "
 assert (df["status"] == "ok").all()"""),
 ]
 
+SEMI_ACTIVE = [
+    ("md", """# 4. Semi-active control with the fitted gearbox in python-control
+
+The gearbox fitted to the bundled seed loops couples an inertia on a torsional spring
+to a base that rotates sinusoidally (a rotary quarter-car: the base is the road, the
+inertia the body).  `table.to_iosys()` turns the fitted, current-dependent Bouc-Wen
+model into a python-control `NonlinearIOSystem` (inputs displacement, velocity,
+current; output load; state z), which `control.interconnect` closes with the
+mechanics and a semi-active law.  Units: rad, rad/s, N*m, A, s."""),
+    ("code", """import control
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+import mrid
+
+table = mrid.fit_global(mrid.load_seed_gearbox()).table()
+gearbox = table.to_iosys(name="gearbox", clamp=True)
+gearbox"""),
+    ("md", """The mechanics: ``J phi'' = -k (phi - base) - T``, with the gearbox torque T acting on
+the relative rotation.  The law is on-off skyhook (the large current when the absolute
+velocity and the relative velocity have the same sign, i.e. when the dissipative
+device can push the way a damper to the sky would), smoothed over 1e-3 rad^2/s^2 so
+the ODE solver sees a continuous input."""),
+    ("code", """J, k_spring, i_max = 0.05, 20.0, 1.0          # [kg*m^2], [N*m/rad], [A]
+
+
+def arm_update(t, x, u, params):
+    phi, omega = x
+    base, base_velocity, load = u
+    return [omega, (-k_spring * (phi - base) - load) / J]
+
+
+def arm_output(t, x, u, params):
+    phi, omega = x
+    base, base_velocity, load = u
+    return [phi, omega, phi - base, omega - base_velocity, (-k_spring * (phi - base) - load) / J]
+
+
+arm = control.nlsys(arm_update, arm_output, name="arm", inputs=["base", "base_velocity", "load"],
+                    outputs=["phi", "omega", "displacement", "velocity", "acceleration"], states=["phi", "omega"])
+
+
+def controller(law):
+    if law == "skyhook":
+        def current(t, x, u, params):
+            omega, relative_velocity = u
+            return [i_max * 0.5 * (1.0 + np.tanh(omega * relative_velocity / 1e-3))]
+    else:
+        def current(t, x, u, params):
+            return [float(law)]
+    return control.nlsys(None, current, name="law", inputs=["omega", "velocity"], outputs=["current"])
+
+
+def closed_loop(law):
+    return control.interconnect([arm, gearbox, controller(law)], inplist=["base", "base_velocity"],
+                                outlist=["phi", "acceleration", "current", "load"])
+
+
+closed_loop("skyhook")"""),
+    ("code", """t = np.arange(0.0, 4.0, 1e-3)
+f = 3.0                                           # base frequency [Hz], near resonance (3.2 Hz)
+base = 0.2 * np.sin(2 * np.pi * f * t)
+base_velocity = 0.2 * 2 * np.pi * f * np.cos(2 * np.pi * f * t)
+responses = {}
+for law in (0.0, 1.0, "skyhook"):
+    responses[law] = control.input_output_response(
+        closed_loop(law), t, [base, base_velocity], X0=np.zeros(3),
+        solve_ivp_method="LSODA", solve_ivp_kwargs={"max_step": 1e-3})
+late = t >= 2.0
+summary = pd.DataFrame({
+    "RMS acceleration [rad/s^2]": {str(k): np.sqrt(np.mean(r.outputs[1][late] ** 2)) for k, r in responses.items()},
+    "peak angle [deg]": {str(k): np.rad2deg(np.max(np.abs(r.outputs[0][late]))) for k, r in responses.items()},
+    "mean current [A]": {str(k): np.mean(r.outputs[2][late]) for k, r in responses.items()},
+})
+summary.round(3)"""),
+    ("code", """fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
+for law, r in responses.items():
+    label = "skyhook" if law == "skyhook" else f"passive {law} A"
+    axes[0].plot(t, np.rad2deg(r.outputs[0]), label=label)
+    axes[1].plot(t, r.outputs[3], label=label)
+axes[0].set_ylabel("angle [deg]")
+axes[1].set_ylabel("gearbox torque [N*m]")
+axes[1].set_xlabel("time [s]")
+axes[0].legend(loc="upper right")
+axes[0].set_xlim(2.0, 3.0);"""),
+    ("md", """## The same loop with `device.step`
+
+A controller written as a loop steps the fitted device one sample at a time (its
+hysteretic state carried inside).  The python-control result above and this loop
+(semi-implicit Euler, 0.2 ms) agree."""),
+    ("code", """def stepped(tab, law, dt=2e-4, duration=4.0):
+    device = tab.device(clamp=True)
+    n = int(round(duration / dt))
+    phi = omega = 0.0
+    acc = np.empty(n)
+    for k in range(n):
+        tk = (k + 1) * dt
+        b = 0.2 * np.sin(2 * np.pi * f * tk)
+        bv = 0.2 * 2 * np.pi * f * np.cos(2 * np.pi * f * tk)
+        phi_next = phi + omega * dt
+        rel, rel_v = phi_next - b, omega - bv
+        current = i_max * 0.5 * (1.0 + np.tanh(omega * rel_v / 1e-3)) if law == "skyhook" else law
+        acc[k] = (-k_spring * rel - device.step(rel, rel_v, current, dt)) / J
+        omega += dt * acc[k]
+        phi = phi_next
+    return float(np.sqrt(np.mean(acc[n // 2:] ** 2)))
+
+
+loop_rms = stepped(table, "skyhook")
+ode_rms = summary.loc["skyhook", "RMS acceleration [rad/s^2]"]
+print(f"skyhook RMS acceleration: python-control {ode_rms:.3f}, device.step loop {loop_rms:.3f} rad/s^2")
+assert abs(loop_rms - ode_rms) <= 0.03 * ode_rms"""),
+    ("md", """## How sure is it?
+
+The table carries the fit's full parameter covariance; parameter sets drawn from it
+give the spread of the closed-loop figure (here from the step loop, 20 draws)."""),
+    ("code", """draws = table.sample(20, seed=0)
+spread = np.array([stepped(d, "skyhook", dt=5e-4) for d in draws])
+p05, p50, p95 = np.percentile(spread, [5, 50, 95])
+print(f"skyhook RMS acceleration over 20 parameter sets: p05 {p05:.3f}, p50 {p50:.3f}, p95 {p95:.3f} rad/s^2")"""),
+]
+
 NOTEBOOKS = {
     "01_seed_gearbox_characterisation.ipynb": SEED,
     "02_utfsm_identification.ipynb": UTFSM,
     "03_closed_loop.ipynb": CLOSED,
+    "04_semi_active_control.ipynb": SEMI_ACTIVE,
 }
 
 

@@ -12,7 +12,8 @@ nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ["01_seed_gearbox_characterisation.ipynb", "02_utfsm_identification.ipynb", "03_closed_loop.ipynb"]
+NAMES = ["01_seed_gearbox_characterisation.ipynb", "02_utfsm_identification.ipynb", "03_closed_loop.ipynb",
+         "04_semi_active_control.ipynb"]
 CELL_TIMEOUT = 240  # [s] per cell, generous for a loaded CI machine
 
 
