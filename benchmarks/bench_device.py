@@ -93,6 +93,7 @@ def main() -> None:
     own = best(lambda: model.torque(t, x, velocity=v))
     print(f"simulate, 1e6 samples, constant current:          {const * 1e3:8.1f} ms   "
           f"model(0.5).torque {own * 1e3:.1f} ms (ratio {const / own:.2f})")
+    print(f"  varying current against the model's own constant-current kernel: ratio {sim / own:.2f}")
 
     n = 100_000
     dev = table.device(displacement=x[0])

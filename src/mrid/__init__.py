@@ -51,6 +51,9 @@ _EXPORTS: dict[str, str] = {
     "fit_records": "mrid.fitting",
     "predict": "mrid.fitting",
     "FitResult": "mrid.fitting",
+    # the device in control studies
+    "MRDevice": "mrid.device",
+    "CoilLag": "mrid.device",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",
