@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from mrid.device import CoilLag, MRDevice
+from mrid.device import CoilLag
 from mrid.exceptions import ExtrapolationError, InputError
 from mrid.models import BoucWen, Dahl, spencer_1997_params
 from mrid.tables import ParameterTable, seed_table
@@ -72,40 +72,38 @@ def _stepped(t):
     return np.where(t < 0.6, 0.2, np.where(t < 1.3, 0.9, 0.45))
 
 
-def test_bouc_wen_under_a_stepped_current_equals_a_per_segment_reference():
-    # reference: each segment is a constant-current model started from the last z (models' public API)
-    table = _table("bouc-wen-shape")
-    t, x, v = _record("bouc-wen")
-    cur = _stepped(t)
-    ref = np.empty_like(x)
-    edges = np.flatnonzero(np.diff(cur)) + 1
-    z = 0.0
-    start = 0
-    for end in [*edges, t.size]:
-        m = table.model(cur[start])
-        s = max(start - 1, 0)
-        zz = m.z(x[s:end], z0=z)
-        seg = m.torque(t[s:end], x[s:end], velocity=v[s:end], z0=z)
-        ref[start:end] = seg[start - s:]
-        z = zz[-1]
-        start = end
-    assert _rel(table.simulate(t, x, cur, velocity=v), ref) <= 1e-12
+def _per_segment(table, t, x, v, cur, segment):
+    """Reference: each constant-current segment run by the models' public API from the last state.
 
-
-def test_dahl_under_a_stepped_current_equals_a_per_segment_reference():
-    table = _table("dahl")
-    t, x, v = _record("dahl")
-    cur = _stepped(t)
+    ``segment(params, t, x, v, z0) -> (load, z_end)`` over the samples of a segment and the
+    one before it.
+    """
     ref = np.empty_like(x)
     start, z = 0, 0.0
     for end in [*(np.flatnonzero(np.diff(cur)) + 1), t.size]:
-        p = table.at(cur[start])
         s = max(start - 1, 0)
-        _, basis = Dahl.design(t[s:end], x[s:end], v[s:end], state0=[z], sigma=p["sigma"])
-        seg = Dahl(**p).torque(t[s:end], x[s:end], v[s:end], state0=[z])
-        ref[start:end] = seg[start - s:]
-        z = basis[-1, 2]
+        load, z = segment(table.at(cur[start]), t[s:end], x[s:end], v[s:end], z)
+        ref[start:end] = load[start - s:]
         start = end
+    return ref
+
+
+def _bouc_wen_segment(p, t, x, v, z0):
+    m = BoucWen(**p)
+    return m.torque(t, x, velocity=v, z0=z0), m.z(x, z0=z0)[-1]
+
+
+def _dahl_segment(p, t, x, v, z0):
+    _, basis = Dahl.design(t, x, v, state0=[z0], sigma=p["sigma"])
+    return Dahl(**p).torque(t, x, v, state0=[z0]), basis[-1, 2]
+
+
+@pytest.mark.parametrize(("model", "segment"), [("bouc-wen-shape", _bouc_wen_segment), ("dahl", _dahl_segment)])
+def test_simulate_under_a_stepped_current_equals_a_per_segment_reference(model, segment):
+    table = _table(model)
+    t, x, v = _record(model)
+    cur = _stepped(t)
+    ref = _per_segment(table, t, x, v, cur, segment)
     assert _rel(table.simulate(t, x, cur, velocity=v), ref) <= 1e-12
 
 

@@ -102,7 +102,7 @@ def test_prediction_bands_contain_the_nominal_and_shrink_with_better_data():
         table = fit_global(recs, n_starts=1).table()
         pred = predict(table, recs, samples=200, seed=1)
         assert len(pred.ensembles) == 2 and pred.ensembles[0].shape[0] == 200
-        for r, (lo, mid, hi) in zip(pred.records, pred.bands(), strict=True):
+        for r, (lo, _mid, hi) in zip(pred.records, pred.bands(), strict=True):
             assert np.all(lo <= hi)
             inside = np.mean((r.predicted >= lo - 1e-12) & (r.predicted <= hi + 1e-12))
             assert inside >= 0.95

@@ -364,7 +364,8 @@ class MRDevice:
         if self._check and not (self._lo - 1e-12 <= current <= self._hi + 1e-12):
             if self._policy == "refuse":
                 raise ExtrapolationError(f"current {current:g} A is outside the table's range "
-                                         f"[{self._lo:g}, {self._hi:g}] A (ask for clamping or extrapolation explicitly)")
+                                         f"[{self._lo:g}, {self._hi:g}] A "
+                                         "(ask for clamping or extrapolation explicitly)")
             if self._policy == "clamp":
                 return min(max(current, self._lo), self._hi)
         if not math.isfinite(current):
@@ -431,8 +432,9 @@ class MRDevice:
         -----
         Bouc-Wen with shared A, beta, gamma, n: z after the step does not depend on the
         current, and the load ``c(I)*v + alpha(I)*z`` is a cubic in I on each interval of
-        the table, split into monotone pieces and solved to rounding (compiled).  Other models: the load is tabulated on 16 points per
-        interval and each sign change refined by Brent's method (to 1e-12 A).
+        the table, split into monotone pieces and solved to rounding (compiled).  Other
+        models: the load is tabulated on 16 points per interval and each sign change
+        refined by Brent's method (to 1e-12 A).
         """
         lo, hi = self._bounds(bounds)
         if lo == hi:
