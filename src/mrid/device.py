@@ -213,6 +213,15 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
         A current outside the table under the ``"refuse"`` policy.
     ModelError
         Time not strictly increasing, non-finite or mismatched arrays.
+
+    Notes
+    -----
+    Where the shape parameters of Bouc-Wen (A, beta, gamma, n) vary with current, z
+    carries over a current change as it is (the hysteretic state is physical, the
+    parameters are not); a fast jump to parameters whose unloading fixed point
+    ``(A/(beta - gamma))**(1/n)`` lies below the present |z| would make z diverge on the
+    next reversal, as the ODE does.  Fits with shared shape parameters (mrid's default)
+    cannot do this.
     """
     t, x, v = _inputs(time, displacement, velocity)
     i = np.asarray(current, dtype=float)
