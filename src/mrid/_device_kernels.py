@@ -136,6 +136,12 @@ def device_step(kind, state, scratch, knots, coef, vary, params, x, v, current, 
     [rad/s or m/s]) and updates ``state`` in place.  No checks: the current must be
     inside the law's range (or clamped by the caller) and ``dt >= 0``.
     """
+    return _step(kind, state, scratch, knots, coef, vary, params, x, v, current, dt)
+
+
+@njit(cache=True, inline="always")
+def _step(kind, state, scratch, knots, coef, vary, params, x, v, current, dt):
+    # inlined into the loops below: a call with array arguments costs reference counting
     if current != state[1]:
         law_values_into(params, knots, coef, vary, current)
         state[1] = current
@@ -170,8 +176,7 @@ def simulate_into(out, kind, state, scratch, knots, coef, vary, params, t, x, v,
     """``out[i]`` = the load after stepping sample i (sample 0 with dt = 0)."""
     for i in range(x.shape[0]):
         dt = t[i] - t[i - 1] if i > 0 else 0.0
-        out[i] = device_step(kind, state, scratch, knots, coef, vary, params, x[i], v[i],
-                             current[i], dt)
+        out[i] = _step(kind, state, scratch, knots, coef, vary, params, x[i], v[i], current[i], dt)
 
 
 @njit(cache=True)
