@@ -95,12 +95,16 @@ def bouc_wen_simulate_into(out, state, knots, coef, vary, p, x, v, current):
     last = state[1]
     z = state[2]
     k = 0
+    shape_varies = False
+    for j in vary:
+        shape_varies = shape_varies or j >= 2
     sat = _saturation(p[2], p[3], p[4], p[5])
     for i in range(x.shape[0]):
         cur = current[i]
         if cur != last:
             k = law_values_into(p, knots, coef, vary, cur, k)
-            sat = _saturation(p[2], p[3], p[4], p[5])
+            if shape_varies:
+                sat = _saturation(p[2], p[3], p[4], p[5])
             last = cur
         z = _bouc_wen_z(z, x[i] - xp, p[2], p[3], p[4], p[5], sat)
         xp = x[i]
