@@ -190,6 +190,11 @@ class FitResult:
         return cls(**fields, warnings=tuple(_diagnose(**fields)))
 
     # ---- derived quantities ----------------------------------------------------------------
+    def covariance_table(self) -> dict[str, Any]:
+        """The covariance as a table stores it: labels ``name`` (shared) or ``name[row]`` and the matrix [SI]."""
+        return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in self.slots],
+                "matrix": np.asarray(self.covariance, dtype=float)}
+
     def invariants(self) -> dict[str, dict[str, np.ndarray]] | None:
         """The model's gauge-invariant quantities per current, with standard errors.
 
@@ -236,7 +241,8 @@ class FitResult:
                 "fit_success": self.success}
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
-                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
+                                  covariance=self.covariance_table())
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
