@@ -51,6 +51,10 @@ _EXPORTS: dict[str, str] = {
     "fit_records": "mrid.fitting",
     "predict": "mrid.fitting",
     "FitResult": "mrid.fitting",
+    "fit_holdout": "mrid.crossval",
+    "cross_validate": "mrid.crossval",
+    "compare_models": "mrid.crossval",
+    "EnvelopeWarning": "mrid.envelope",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",

@@ -13,6 +13,10 @@ File formats (all round-trip exactly; see ``docs/formats.md``):
 * CSV — ``# key: <json>`` metadata lines, then a header whose columns carry their
   units in brackets (``alpha[N*m/rad]``); floats written with 17 significant digits.
 * HDF5 — one dataset per column, metadata as JSON in the root attributes.
+
+A fitted table also carries its operating envelope (:mod:`mrid.envelope`): per
+current, the fitted data's displacement range, peak velocity and frequency range,
+as the columns ``envelope_*`` with their units; tables without them still read.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
+from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
 from .exceptions import InputError, TableError
 
 FORMAT = "mrid-parameter-table"
@@ -73,6 +78,10 @@ class ParameterTable:
         Default policy for currents outside the table.
     metadata : mapping, optional
         Provenance: gauge, source checksum, solver settings, ... (JSON-safe).
+    envelope : mapping, optional
+        Operating envelope per current (:data:`mrid.envelope.ENVELOPE_COLUMNS`):
+        displacement min/max [rad or m], peak velocity [rad/s or m/s], frequency
+        min/max [Hz]; None for a table not fitted on data (e.g. the seed's Table 1).
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -80,7 +89,8 @@ class ParameterTable:
                  stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
-                 metadata: Mapping[str, Any] | None = None):
+                 metadata: Mapping[str, Any] | None = None,
+                 envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -123,6 +133,7 @@ class ParameterTable:
                 self.stderr[n] = np.asarray(v, dtype=float).ravel()
         self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.envelope = _check_envelope(envelope, cur)
         # a table whose every row is admissible gives admissible models
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
@@ -148,6 +159,19 @@ class ParameterTable:
     def units(self) -> dict[str, str]:
         """SI unit of every parameter for this table's kind."""
         return {p.name: concrete_unit(p.unit, self.kind) for p in self.model_class.parameters}
+
+    def envelope_excess(self, current: float, displacement: np.ndarray, velocity: np.ndarray | None = None,
+                        frequency: float | None = None) -> list[str]:
+        """What an input at ``current`` [A] does outside the fitted operating envelope (empty: inside).
+
+        ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``frequency`` [Hz];
+        see :func:`mrid.envelope.envelope_excess`.  Always empty for a table without
+        an envelope.
+        """
+        if self.envelope is None:
+            return []
+        limits = envelope_at(self.envelope, self.currents, float(current))
+        return envelope_excess(limits, displacement, velocity, frequency, kind=self.kind)
 
     def law(self, name: str, method: str | None = None) -> CurrentLaw:
         """The current law of parameter ``name`` (``method`` defaults to the table's)."""
@@ -225,7 +249,8 @@ class ParameterTable:
         values = {n: np.array([r[n] for r in rows]) for n in self.values}
         meta = dict(self.metadata, gauge=f"A = {A:g}")
         return ParameterTable(self.model_name, self.currents, values, quality=self.quality, kind=self.kind,
-                              method=self.method, out_of_range=self.out_of_range, metadata=meta)
+                              method=self.method, out_of_range=self.out_of_range, metadata=meta,
+                              envelope=self.envelope)
 
     # ---- serialisation ------------------------------------------------------------------
     def _header(self) -> dict[str, Any]:
@@ -246,13 +271,15 @@ class ParameterTable:
     def _column_units(self) -> dict[str, str]:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
         load = "N*m" if self.kind == "rotary" else "N"
-        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
+        envelope = {n: u[self.kind] for n, u in ENVELOPE_COLUMNS.items()}
+        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
         cols = [("current", self.currents)]
         cols += list(self.values.items())
         cols += [(f"{n}_stderr", v) for n, v in self.stderr.items() if np.any(np.isfinite(v))]
         cols += [(n, v) for n, v in self.quality.items()]
+        cols += list((self.envelope or {}).items())
         return cols
 
     def to_dict(self) -> dict[str, Any]:
@@ -307,10 +334,12 @@ class ParameterTable:
         values = {n: column(n) for n in names}
         stderr = {n: column(f"{n}_stderr") for n in names if f"{n}_stderr" in rows[0]}
         quality = {n: column(n) for n in QUALITY_COLUMNS if n in rows[0]}
+        envelope = {n: column(n) for n in ENVELOPE_COLUMNS if n in rows[0]} or None  # older files have none
         try:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
-                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
+                       envelope=envelope)
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -363,7 +392,8 @@ class ParameterTable:
     def report(self) -> str:
         """Aligned text: one row per current, units in the header."""
         units = self._column_units()
-        cols = [(n, v) for n, v in self._columns() if not n.endswith("_stderr")]
+        cols = [(n, v) for n, v in self._columns()
+                if not n.endswith("_stderr") and not n.startswith("envelope_")]
         head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
         cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
@@ -376,6 +406,25 @@ class ParameterTable:
     def __repr__(self) -> str:
         return (f"ParameterTable(model={self.model_name!r}, kind={self.kind!r}, "
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
+
+
+def _check_envelope(envelope: Mapping[str, Any] | None, currents: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The envelope columns as float arrays, one value per current; None when absent."""
+    if not envelope:
+        return None
+    missing = [n for n in ENVELOPE_COLUMNS if n not in envelope]
+    unknown = sorted(set(envelope) - set(ENVELOPE_COLUMNS))
+    if missing or unknown:
+        raise TableError(f"parameter table: envelope needs {', '.join(ENVELOPE_COLUMNS)}"
+                         + (f" (missing {', '.join(missing)})" if missing else "")
+                         + (f" (unknown {', '.join(unknown)})" if unknown else ""))
+    out = {}
+    for n in ENVELOPE_COLUMNS:
+        v = np.asarray(envelope[n], dtype=float).ravel()
+        if v.shape != currents.shape:
+            raise TableError(f"parameter table: column {n!r} has {v.size} values for {currents.size} currents")
+        out[n] = v
+    return out
 
 
 def read_table(path: str | Path) -> ParameterTable:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..envelope import warn_outside
 from ..exceptions import ExtrapolationError
 from ..loops import LoopRecord, RecordSet
 from .problem import prepare_records
@@ -16,15 +17,26 @@ from .result import RecordFit
 
 @dataclass
 class Prediction:
-    """Per-record match of a table's model to measured loops."""
+    """Per-record match of a table's model to measured loops.
+
+    ``outside`` lists, per record, what its input does outside the table's fitted
+    operating envelope (empty: inside; see :mod:`mrid.envelope`).
+    """
 
     records: list[RecordFit]
     out_of_range: str
     kind: str = "rotary"
+    outside: list[list[str]] = field(default_factory=list)
+
+    @property
+    def in_envelope(self) -> list[bool]:
+        """Per record: True when its input stays inside the table's operating envelope."""
+        return [not o for o in self.outside] if self.outside else [True] * len(self.records)
 
     def summary(self) -> list[dict[str, Any]]:
-        """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max."""
-        return [r.summary() for r in self.records]
+        """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max, in_envelope."""
+        return [{**r.summary(), "in_envelope": inside} for r, inside in zip(self.records, self.in_envelope,
+                                                                           strict=True)]
 
     def write_csv(self, path, kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
@@ -74,9 +86,15 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     ------
     ExtrapolationError
         A record's current lies outside the table and the policy is ``"refuse"``.
+
+    Warns
+    -----
+    EnvelopeWarning
+        One line per record whose displacement range, peak velocity or frequency
+        leaves the table's fitted operating envelope by more than 10 %.
     """
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
-    out = []
+    out, outside = [], []
     for r in prepared:
         try:
             model = table.model(r.current, method=method, out_of_range=out_of_range)
@@ -84,4 +102,7 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
         predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
         out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
-    return Prediction(out, out_of_range or table.out_of_range, table.kind)
+        excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
+        warn_outside(f"record {r.test!r} at {r.current:g} A", excess)
+        outside.append(excess)
+    return Prediction(out, out_of_range or table.out_of_range, table.kind, outside)

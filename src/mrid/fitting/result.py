@@ -221,6 +221,7 @@ class FitResult:
             net: the linear parameters are solved within their bounds).
         """
         from ..current_laws import METHODS, OUT_OF_RANGE
+        from ..envelope import envelope_from_records
         from ..tables import ParameterTable
 
         if method not in METHODS or out_of_range not in OUT_OF_RANGE:
@@ -237,9 +238,11 @@ class FitResult:
                 "source": self.source, "source_checksum": self.checksum, "solver": _json_safe(self.solver),
                 "fit": _json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
                 "fit_success": self.success}
+        envelope = envelope_from_records(self.records, self.currents)  # what the fit saw, per current
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
-                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
+                                  envelope=envelope)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None

@@ -1,0 +1,488 @@
+"""Held-out scoring, leave-one-group-out cross-validation and model comparison.
+
+Every fold is one call of the public fit (:func:`mrid.fitting.fit_global`) on the
+training records only, followed by :func:`mrid.fitting.predict` of the fitted table
+on the held-out records.  The folds run through one ``map_function(fit_fold, tasks)``
+call (the builtin :func:`map` by default), so any map-shaped scheduler (a Dask
+client's ``map`` + ``gather``, a process pool) can run them in parallel.
+
+Groups (``by``):
+
+* ``"test"`` — leave one *excitation* out: every record with the same nominal
+  displacement amplitude and frequency (all currents of one sine test) forms one
+  group.  Holding out a single record would leave the same excitation at the
+  neighbouring currents in the training set, which is not a test unlike the training
+  data.  The excitation comes from the reader's ``metadata["nominal"]`` when present,
+  else from the record's given ``amplitude`` and ``frequency``; records with neither
+  form one group each.
+* ``"record"`` — leave one record out.
+* ``"current"`` — leave one current out (all tests at it).
+
+Scores per held-out record: RMSE [N*m or N], NRMSE = RMSE / peak-to-peak of the
+measured load [-], RMSE / max|measured| [-], all past the burn-in.  Fold and overall
+means: NRMSE as the root mean square over records, RMSE/max as the plain mean (as
+:class:`mrid.fitting.Prediction` reports them).  A held-out current outside the
+training currents is predicted with the current law extrapolated (``"extrapolate"``).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .envelope import EnvelopeWarning
+from .exceptions import InputError
+from .loops import LoopRecord, RecordSet
+
+GROUPINGS = ("test", "record", "current")
+_BY_TEXT = {"test": "excitation (all its currents)", "group": "given group"}
+#: options of :func:`mrid.fitting.predict` that must match the fit's
+_PREDICT_OPTIONS = ("velocity", "burn_in", "smooth")
+
+
+# ---- grouping -------------------------------------------------------------------------------
+def excitation_label(record: LoopRecord) -> str:
+    """The nominal excitation of a record, e.g. ``"0.005m@3Hz"``; the test id when unknown."""
+    nominal = record.metadata.get("nominal") or {}
+    amp, freq = nominal.get("amplitude", record.amplitude), nominal.get("frequency", record.frequency)
+    if amp is None or freq is None:
+        return record.test
+    unit = "rad" if record.kind == "rotary" else "m"
+    return f"{float(f'{amp:.3g}'):g}{unit}@{float(f'{freq:.3g}'):g}Hz"
+
+
+def group_records(records: RecordSet, by: str) -> dict[str, list[str]]:
+    """Test ids per group, in order of first appearance.
+
+    Parameters
+    ----------
+    records : RecordSet
+        The loops.
+    by : {"test", "record", "current"}
+        One nominal excitation (all its currents), one record, or one current per group.
+    """
+    if by not in GROUPINGS:
+        raise InputError(f"by must be one of {', '.join(GROUPINGS)}, got {by!r}")
+    groups: dict[str, list[str]] = {}
+    for r in records:
+        key = {"test": excitation_label, "record": lambda rec: rec.test,
+               "current": lambda rec: f"{rec.current:g}A"}[by](r)
+        groups.setdefault(key, []).append(r.test)
+    return groups
+
+
+def select_holdout(records: RecordSet, spec: str | Sequence[str]) -> list[str]:
+    """Test ids named by a hold-out spec: test ids and/or ``current=<A>`` items.
+
+    ``"5mm3Hz0A,current=0.5"`` holds out the record ``5mm3Hz0A`` and every record
+    at 0.5 A.
+
+    Raises
+    ------
+    InputError
+        An unknown test id, a current with no record, or a spec that holds out every record.
+    """
+    items = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
+    if not items:
+        raise InputError("holdout: no test named")
+    tests = [r.test for r in records]
+    chosen: list[str] = []
+    for item in items:
+        key, sep, value = item.partition("=")
+        if sep and key.strip() == "current":
+            try:
+                cur = float(value)
+            except ValueError:
+                raise InputError(f"holdout: {value!r} is not a current in A") from None
+            hits = [r.test for r in records if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
+            if not hits:
+                raise InputError(f"holdout: no record at {cur:g} A (currents: "
+                                 f"{', '.join(f'{c:g}' for c in records.currents)} A)")
+        elif item in tests:
+            hits = [item]
+        else:
+            shown = ", ".join(tests[:8]) + (", ..." if len(tests) > 8 else "")
+            raise InputError(f"holdout: no test {item!r} (tests: {shown}; or current=<A>)")
+        chosen += [t for t in hits if t not in chosen]
+    if len(chosen) == len(records):
+        raise InputError("holdout: every record is held out, none is left to fit")
+    return chosen
+
+
+# ---- one fold -------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FoldTask:
+    """Everything one fold needs: the training and held-out records and the fit options."""
+
+    label: str
+    train: RecordSet
+    held_out: RecordSet
+    model: str
+    options: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class FoldResult:
+    """One fit without the held-out records and its scores on them.
+
+    Attributes
+    ----------
+    label : str
+        The held-out group.
+    fit : FitResult
+        The fit on the training records only.
+    prediction : Prediction
+        The fitted table's model on the held-out records.
+    train_tests, held_out_tests : list of str
+        Test ids fitted and scored.
+    """
+
+    label: str
+    fit: Any
+    prediction: Any
+    train_tests: list[str]
+    held_out_tests: list[str]
+
+    @property
+    def nrmse(self) -> float:
+        """Root mean square over the held-out records of their NRMSE [-]."""
+        return float(np.sqrt(np.mean([r.nrmse ** 2 for r in self.prediction.records])))
+
+    @property
+    def rmse_over_max(self) -> float:
+        """Mean over the held-out records of RMSE / max|measured| [-]."""
+        return float(np.mean([r.rmse_over_max for r in self.prediction.records]))
+
+    def report(self) -> str:
+        """The training fit's report, then the held-out scores (one line per record)."""
+        lines = [self.fit.fit_report(), "", f"[[Held out]] {len(self.held_out_tests)} record(s), "
+                 "not seen by the fit", self.prediction.report()]
+        outside = [f"    {r.test}: " + "; ".join(o) for r, o in zip(self.prediction.records, self.prediction.outside,
+                                                                      strict=True) if o]
+        if outside:
+            lines += ["outside the fitted operating envelope (+10 %):", *outside]
+        return "\n".join(lines)
+
+    def to_pandas(self):
+        """One row per held-out record: test, current [A], rmse [N*m or N], nrmse, rmse_over_max, r2, in_envelope."""
+        import pandas as pd
+
+        return pd.DataFrame(self.prediction.summary())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: label, train NRMSE and fit time, held-out scores per record and their means."""
+        return _json_safe({"fold": self.label, "train_tests": self.train_tests,
+                           "held_out_tests": self.held_out_tests, "train_nrmse": self.fit.nrmse,
+                           "fit_time_s": self.fit.elapsed, "n_parameters": len(self.fit.labels),
+                           "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
+                           "held_out": self.prediction.summary()})
+
+
+def fit_fold(task: FoldTask) -> FoldResult:
+    """Fit ``task.train`` with :func:`mrid.fitting.fit_global`, score ``task.held_out`` with :func:`predict`.
+
+    Envelope warnings of the held-out records are not raised here: they are kept
+    per record in ``prediction.outside`` (a held-out test is expected to leave it).
+    """
+    from .fitting import fit_global, predict
+
+    fit = fit_global(task.train, task.model, **task.options)
+    table = fit.table(out_of_range="extrapolate")
+    predict_options = {k: task.options[k] for k in _PREDICT_OPTIONS if k in task.options}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)
+        prediction = predict(table, task.held_out, **predict_options)
+    return FoldResult(task.label, fit, prediction, [r.test for r in task.train],
+                      [r.test for r in task.held_out])
+
+
+def _split(records: RecordSet, held_out: Sequence[str], label: str, model: str,
+           options: Mapping[str, Any]) -> FoldTask:
+    held = set(held_out)
+    train = RecordSet([r for r in records if r.test not in held], records.metadata)
+    test = RecordSet([r for r in records if r.test in held], records.metadata)
+    return FoldTask(label, train, test, model, dict(options))
+
+
+def fit_holdout(records: RecordSet | Sequence[LoopRecord], holdout: str | Sequence[str],
+                model: str = "bouc-wen", **options: Any) -> FoldResult:
+    """Fit without the held-out records and score them.
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        All loops.
+    holdout : str or sequence of str
+        Test ids and/or ``current=<A>`` items (:func:`select_holdout`).
+    model : str
+        Model name.
+    **options
+        Keyword arguments of :func:`mrid.fitting.fit_global`.
+
+    Returns
+    -------
+    FoldResult
+        The training fit and the held-out scores.
+    """
+    records = records if isinstance(records, RecordSet) else RecordSet(list(records))
+    chosen = select_holdout(records, holdout)
+    return fit_fold(_split(records, chosen, ",".join(chosen), model, options))
+
+
+# ---- cross-validation -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class CrossValidation:
+    """Leave-one-group-out cross-validation of one model (and setting).
+
+    Attributes
+    ----------
+    model : str
+        Model name.
+    by : str
+        Grouping (``"test"``, ``"record"`` or ``"current"``).
+    folds : list of FoldResult
+        One per group, in group order.
+    elapsed : float
+        Wall time of all folds [s].
+    label : str
+        Name of the setting (the model name unless given).
+    """
+
+    model: str
+    by: str
+    folds: list[FoldResult]
+    elapsed: float
+    label: str = ""
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def held_out_records(self) -> list[Any]:
+        """Every held-out record's match, fold by fold."""
+        return [r for f in self.folds for r in f.prediction.records]
+
+    @property
+    def nrmse(self) -> float:
+        """Root mean square over all held-out records of their NRMSE [-]."""
+        return float(np.sqrt(np.mean([r.nrmse ** 2 for r in self.held_out_records])))
+
+    @property
+    def rmse_over_max(self) -> float:
+        """Mean over all held-out records of RMSE / max|measured| [-]."""
+        return float(np.mean([r.rmse_over_max for r in self.held_out_records]))
+
+    def fold(self, label: str) -> FoldResult:
+        """The fold that held out group ``label``."""
+        for f in self.folds:
+            if f.label == label:
+                return f
+        raise KeyError(label)
+
+    def report(self) -> str:
+        """Aligned text: one line per fold, then the means."""
+        head = (f"{'held out':<22s} {'records':>7s} {'train NRMSE':>11s} {'NRMSE':>8s} "
+                f"{'RMSE/max':>8s} {'worst':>8s} {'fit[s]':>7s}")
+        lines = [f"cross-validation of {self.label or self.model} (leave one {_BY_TEXT.get(self.by, self.by)} out; "
+                 f"{len(self.folds)} folds, {self.elapsed:.1f} s)", head]
+        for f in self.folds:
+            worst = max(r.rmse_over_max for r in f.prediction.records)
+            lines.append(f"{f.label:<22s} {len(f.held_out_tests):7d} {f.fit.nrmse:11.4%} {f.nrmse:8.4%} "
+                         f"{f.rmse_over_max:8.4%} {worst:8.4%} {f.fit.elapsed:7.2f}")
+        lines.append(f"held-out NRMSE (rms over {len(self.held_out_records)} records) = {self.nrmse:.4%}; "
+                     f"mean held-out RMSE/max|measured| = {self.rmse_over_max:.4%}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe summary: settings, means and every fold."""
+        return _json_safe({"model": self.model, "label": self.label or self.model, "by": self.by,
+                           "options": self.options, "elapsed_s": self.elapsed,
+                           "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
+                           "folds": [f.to_dict() for f in self.folds]})
+
+    def to_pandas(self):
+        """One row per held-out record: fold, test, current [A], rmse [N*m or N], nrmse, rmse_over_max, r2."""
+        import pandas as pd
+
+        rows = []
+        for f in self.folds:
+            for rec in f.to_dict()["held_out"]:
+                rows.append({"model": self.label or self.model, "fold": f.label, **rec,
+                             "train_nrmse": f.fit.nrmse, "fit_time_s": f.fit.elapsed})
+        return pd.DataFrame(rows)
+
+
+def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *, by: str = "test",
+                   groups: Mapping[str, Sequence[str]] | None = None,
+                   map_function: Callable[[Callable, Iterable], Iterable] = map, label: str = "",
+                   **options: Any) -> CrossValidation:
+    """Leave-one-group-out cross-validation through the public fit.
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        All loops.
+    model : str
+        Model name.
+    by : {"test", "record", "current"}
+        Grouping (see the module notes; ``"test"`` leaves one excitation out).
+    groups : mapping of str to list of str, optional
+        Explicit folds (label -> held-out test ids) instead of ``by``; they need not
+        cover every record (e.g. only the hardest test held out).
+    map_function : callable
+        ``map_function(fit_fold, tasks)`` runs the folds; the builtin ``map`` by
+        default (any map-shaped parallel scheduler fits).
+    label : str
+        Name of this setting in reports (default: the model name).
+    **options
+        Keyword arguments of :func:`mrid.fitting.fit_global`, used by every fold.
+
+    Raises
+    ------
+    InputError
+        Fewer than two groups, or a group naming an unknown test.
+    """
+    records = records if isinstance(records, RecordSet) else RecordSet(list(records))
+    folds = dict(groups) if groups is not None else group_records(records, by)
+    if groups is None and len(folds) < 2:
+        raise InputError(f"cross-validation by {by}: the loops hold only one group ({next(iter(folds))})")
+    known = {r.test for r in records}
+    for name, tests in folds.items():
+        unknown = sorted(set(tests) - known)
+        if unknown:
+            raise InputError(f"fold {name!r}: no test {', '.join(unknown)}")
+        if len(set(tests)) == len(records):
+            raise InputError(f"fold {name!r} holds out every record")
+    tasks = [_split(records, tests, name, model, options) for name, tests in folds.items()]
+    t0 = _time.perf_counter()
+    results = list(map_function(fit_fold, tasks))
+    return CrossValidation(model, by if groups is None else "group", results, _time.perf_counter() - t0,
+                           label or model, _json_safe(options))
+
+
+# ---- model comparison -----------------------------------------------------------------------
+def information_criteria(fit: Any) -> tuple[float, float, int, int]:
+    """(AIC, BIC, number of free parameters k, number of samples n) of a fit.
+
+    Gaussian log-likelihood of the residuals normalised per record by the peak-to-peak
+    of its measured load (the fit's own objective, so records of different load weigh
+    alike): SSR = sum over records of n_r NRMSE_r^2; AIC = n ln(SSR/n) + 2k,
+    BIC = n ln(SSR/n) + k ln n.  Samples are treated as independent; densely sampled,
+    filtered loops are not, so both criteria penalise parameters too little: read them
+    with the cross-validated error beside them.
+    """
+    n = sum(int(r.mask.sum()) for r in fit.records)
+    ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in fit.records)
+    k = len(fit.labels)
+    loglik_term = n * math.log(max(ssr, 1e-300) / n)
+    return loglik_term + 2 * k, loglik_term + k * math.log(n), k, n
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One entry of a comparison: a label, a model and its fit options."""
+
+    label: str
+    model: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """A leaderboard of models (or settings), best cross-validated RMSE/max first.
+
+    Each row: label, model, n_parameters, train_nrmse [-], cv_nrmse [-],
+    cv_rmse_over_max [-], aic, bic, fit_time_s [s] (the fit on all records),
+    cv_time_s [s] (all folds).
+    """
+
+    by: str
+    rows: list[dict[str, Any]]
+    cross_validations: list[CrossValidation]
+
+    def report(self) -> str:
+        """Aligned text leaderboard."""
+        head = (f"{'model':<28s} {'params':>6s} {'train NRMSE':>11s} {'CV NRMSE':>9s} {'CV RMSE/max':>11s} "
+                f"{'AIC':>12s} {'BIC':>12s} {'fit[s]':>7s} {'CV[s]':>7s}")
+        lines = [f"model comparison (cross-validated: leave one {_BY_TEXT.get(self.by, self.by)} out)", head]
+        for r in self.rows:
+            lines.append(f"{r['label']:<28s} {r['n_parameters']:6d} {r['train_nrmse']:11.4%} {r['cv_nrmse']:9.4%} "
+                         f"{r['cv_rmse_over_max']:11.4%} {r['aic']:12.6g} {r['bic']:12.6g} "
+                         f"{r['fit_time_s']:7.2f} {r['cv_time_s']:7.1f}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: the leaderboard rows and every cross-validation."""
+        return _json_safe({"by": self.by, "leaderboard": self.rows,
+                           "cross_validations": [cv.to_dict() for cv in self.cross_validations]})
+
+    def to_pandas(self):
+        """The leaderboard as a DataFrame (one row per model, columns as :attr:`rows`)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.rows)
+
+
+def _candidate(item: str | Candidate | tuple) -> Candidate:
+    if isinstance(item, Candidate):
+        return item
+    if isinstance(item, str):
+        return Candidate(item, item)
+    return Candidate(*item)
+
+
+def compare_models(records: RecordSet | Sequence[LoopRecord],
+                   models: Sequence[str | Candidate | tuple[str, str, Mapping[str, Any]]], *,
+                   by: str = "test", groups: Mapping[str, Sequence[str]] | None = None,
+                   map_function: Callable[[Callable, Iterable], Iterable] = map, **options: Any) -> Comparison:
+    """Fit and cross-validate several models (or settings) on the same folds.
+
+    Parameters
+    ----------
+    records : RecordSet or sequence of LoopRecord
+        All loops.
+    models : sequence
+        Model names, or :class:`Candidate` / ``(label, model, options)`` entries for
+        settings of one model (e.g. per-current shape: ``shared=["A", "n"]``).
+    by, groups, map_function
+        As :func:`cross_validate`.
+    **options
+        Fit options common to every candidate (a candidate's own options override).
+    """
+    from .fitting import fit_global
+
+    records = records if isinstance(records, RecordSet) else RecordSet(list(records))
+    candidates = [_candidate(m) for m in models]
+    if not candidates:
+        raise InputError("compare: no model given")
+    rows, cvs = [], []
+    for c in candidates:
+        opts = {**options, **c.options}
+        fit = fit_global(records, c.model, **opts)
+        cv = cross_validate(records, c.model, by=by, groups=groups, map_function=map_function,
+                            label=c.label, **opts)
+        aic, bic, k, _ = information_criteria(fit)
+        rows.append({"label": c.label, "model": c.model, "n_parameters": k, "train_nrmse": fit.nrmse,
+                     "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
+                     "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed})
+        cvs.append(cv)
+    order = np.argsort([r["cv_rmse_over_max"] for r in rows], kind="stable")
+    return Comparison(cvs[0].by, [rows[k] for k in order], [cvs[k] for k in order])
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | set):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return _json_safe(obj.item())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    return obj

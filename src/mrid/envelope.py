@@ -1,0 +1,149 @@
+"""Operating envelope of a fitted table: the excitations its parameters were fitted on.
+
+A table fitted on sine tests up to 94 mm/s says nothing reliable at 140 mm/s.  The
+envelope records, per current, the fitted data's displacement range [rad or m], peak
+velocity [rad/s or m/s] and excitation-frequency range [Hz]; :func:`envelope_excess`
+names what an input does outside it by more than :data:`ENVELOPE_TOLERANCE`.
+
+Convention: an input leaves the envelope when its displacement range reaches beyond
+the fitted range by more than 10 % of the fitted range's width on either side, its
+peak |velocity| exceeds 1.1 x the fitted peak, or its frequency lies outside
+[f_min / 1.1, 1.1 f_max].  Between tabulated currents the envelope is the union of
+the two neighbouring rows (the fitted data nearest in current); outside the table,
+the end row.  A non-periodic input (no clear frequency) is not checked in frequency.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+#: relative margin before an input counts as outside the envelope [-]
+ENVELOPE_TOLERANCE = 0.10
+
+#: table column -> (quantity, unit by kind) for every envelope field
+ENVELOPE_COLUMNS: dict[str, dict[str, str]] = {
+    "envelope_displacement_min": {"rotary": "rad", "linear": "m"},
+    "envelope_displacement_max": {"rotary": "rad", "linear": "m"},
+    "envelope_velocity_peak": {"rotary": "rad/s", "linear": "m/s"},
+    "envelope_frequency_min": {"rotary": "Hz", "linear": "Hz"},
+    "envelope_frequency_max": {"rotary": "Hz", "linear": "Hz"},
+}
+
+
+class EnvelopeWarning(UserWarning):
+    """An input outside the operating envelope a table was fitted on (a prediction there is an extrapolation)."""
+
+
+def envelope_from_records(records: Sequence, currents: np.ndarray,
+                          frequencies: Sequence[float | None] | None = None) -> dict[str, np.ndarray]:
+    """Per-current envelope of fitted records.
+
+    Parameters
+    ----------
+    records : sequence
+        Objects with ``current`` [A], ``displacement`` [rad or m] and ``velocity``
+        [rad/s or m/s] arrays, and ``time`` [s] (loop records or fitted records).
+    currents : ndarray
+        The table's currents [A]; every current must have at least one record.
+    frequencies : sequence, optional
+        Excitation frequency of each record [Hz]; estimated from the displacement
+        (FFT peak) when omitted or None.
+
+    Returns
+    -------
+    dict of str to ndarray
+        One array per :data:`ENVELOPE_COLUMNS` entry, one value per current.
+    """
+    from .loops.cycles import estimate_frequency
+
+    freqs = list(frequencies) if frequencies is not None else [None] * len(records)
+    out = {name: np.full(currents.size, np.nan) for name in ENVELOPE_COLUMNS}
+    for g, cur in enumerate(currents):
+        rows = [(r, f) for r, f in zip(records, freqs, strict=True)
+                if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
+        if not rows:
+            continue
+        xs = np.concatenate([np.asarray(r.displacement, float) for r, _ in rows])
+        vs = np.concatenate([np.abs(np.asarray(r.velocity, float)) for r, _ in rows])
+        fs = [f if f else estimate_frequency(r.time, r.displacement) for r, f in rows]
+        fs = [f for f in fs if f and np.isfinite(f) and f > 0]
+        out["envelope_displacement_min"][g] = float(xs.min())
+        out["envelope_displacement_max"][g] = float(xs.max())
+        out["envelope_velocity_peak"][g] = float(vs.max())
+        if fs:
+            out["envelope_frequency_min"][g] = float(min(fs))
+            out["envelope_frequency_max"][g] = float(max(fs))
+    return out
+
+
+def envelope_at(envelope: Mapping[str, np.ndarray], currents: np.ndarray, current: float) -> dict[str, float]:
+    """The envelope at ``current`` [A]: the union of the neighbouring rows (the end row outside)."""
+    k = int(np.searchsorted(currents, current))
+    rows = [j for j in (k - 1, k) if 0 <= j < currents.size]
+    if k < currents.size and np.isclose(currents[k], current, rtol=0, atol=1e-9):
+        rows = [k]
+    pick = {name: np.asarray(envelope[name])[rows] for name in ENVELOPE_COLUMNS}
+    return {"envelope_displacement_min": float(np.nanmin(pick["envelope_displacement_min"])),
+            "envelope_displacement_max": float(np.nanmax(pick["envelope_displacement_max"])),
+            "envelope_velocity_peak": float(np.nanmax(pick["envelope_velocity_peak"])),
+            "envelope_frequency_min": _nan_reduce(np.nanmin, pick["envelope_frequency_min"]),
+            "envelope_frequency_max": _nan_reduce(np.nanmax, pick["envelope_frequency_max"])}
+
+
+def _nan_reduce(func, values: np.ndarray) -> float:
+    return float(func(values)) if np.any(np.isfinite(values)) else float("nan")
+
+
+def envelope_excess(limits: Mapping[str, float], displacement: np.ndarray, velocity: np.ndarray | None,
+                    frequency: float | None, *, kind: str = "linear",
+                    tolerance: float = ENVELOPE_TOLERANCE) -> list[str]:
+    """What an input does outside the envelope ``limits``; empty when it stays inside.
+
+    Parameters
+    ----------
+    limits : mapping
+        One row of the envelope (:func:`envelope_at`).
+    displacement : ndarray
+        Input displacement [rad or m].
+    velocity : ndarray, optional
+        Input velocity [rad/s or m/s]; not checked when None.
+    frequency : float, optional
+        Input excitation frequency [Hz]; not checked when None or 0.
+    kind : {"rotary", "linear"}
+        Selects the units in the messages.
+    tolerance : float
+        Relative margin [-] (default 10 %).
+
+    Returns
+    -------
+    list of str
+        One phrase per quantity outside, with the input's and the fitted values.
+    """
+    xu, vu = ENVELOPE_COLUMNS["envelope_displacement_min"][kind], ENVELOPE_COLUMNS["envelope_velocity_peak"][kind]
+    out = []
+    lo, hi = limits["envelope_displacement_min"], limits["envelope_displacement_max"]
+    x = np.asarray(displacement, float)
+    margin = tolerance * (hi - lo)
+    if np.isfinite(lo) and np.isfinite(hi) and (x.min() < lo - margin or x.max() > hi + margin):
+        out.append(f"displacement {x.min():.4g} to {x.max():.4g} {xu} (fitted {lo:.4g} to {hi:.4g} {xu})")
+    vmax = limits["envelope_velocity_peak"]
+    if velocity is not None and np.isfinite(vmax):
+        v = float(np.max(np.abs(velocity)))
+        if v > (1.0 + tolerance) * vmax:
+            out.append(f"peak velocity {v:.4g} {vu} ({v / vmax:.2f} x the fitted {vmax:.4g} {vu})")
+    fmin, fmax = limits["envelope_frequency_min"], limits["envelope_frequency_max"]
+    if frequency and np.isfinite(fmin) and np.isfinite(fmax):
+        if frequency < fmin / (1.0 + tolerance) or frequency > fmax * (1.0 + tolerance):
+            out.append(f"frequency {frequency:.4g} Hz (fitted {fmin:.4g} to {fmax:.4g} Hz)")
+    return out
+
+
+def warn_outside(where: str, excess: Sequence[str], stacklevel: int = 3) -> None:
+    """One :class:`EnvelopeWarning` line naming the record/input and what leaves the envelope."""
+    if excess:
+        warnings.warn(f"{where}: outside the fitted operating envelope by more than "
+                      f"{ENVELOPE_TOLERANCE:.0%}: " + "; ".join(excess) + " (the prediction extrapolates)",
+                      EnvelopeWarning, stacklevel=stacklevel)
