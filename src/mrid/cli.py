@@ -6,10 +6,12 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -352,6 +354,9 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
               help="Residual evaluations allowed per local search (default: 100 per searched parameter).")
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law written into the table.")
+@click.option("--holdout", metavar="TEST[,TEST...]",
+              help="Fit without these tests (test ids, or current=<A> for every test at a current) "
+                   "and score them: held-out RMSE/max|F| and NRMSE per test.")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
@@ -363,7 +368,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                 shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
                 samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
-                as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
+                as_json: bool, plot: str | None, figures_dir: str | None = None,
+                holdout: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -376,11 +382,18 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(loops, **loop_options)
+    scored = None
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
-        result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
-                            velocity=velocity, burn_in=burn_in, n_starts=n_starts,
-                            samples_per_cycle=samples_per_cycle,
-                            solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
+        options = {"shared": _name_list(shared), "fixed": _fixed_values(fix), "velocity": velocity,
+                   "burn_in": burn_in, "n_starts": n_starts, "samples_per_cycle": samples_per_cycle,
+                   "solver": None if max_nfev is None else {"max_nfev": max_nfev}, "progress": bar}
+        if holdout is not None:
+            from .crossval import fit_holdout
+
+            scored = fit_holdout(records, holdout, model, **options)
+            result = scored.fit
+        else:
+            result = fit_global(records, model, **options)
     table = result.table(method=method)
     if output is not None:
         table.write(output)
@@ -392,11 +405,145 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
         for path in _fit_figures(result, table, figures_dir):
             log.info("wrote %s", path)
     if as_json:
-        click.echo(json.dumps(result.summary(), indent=2, allow_nan=False))
+        summary = result.summary()
+        if scored is not None:
+            summary["holdout"] = scored.to_dict()["held_out"]
+        click.echo(json.dumps(summary, indent=2, allow_nan=False))
     else:
-        click.echo(result.fit_report())
+        click.echo(scored.report() if scored is not None else result.fit_report())
         click.echo("")
         click.echo(table.report())
+
+
+# --- mrid cv / compare ---
+
+def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
+    names = ("shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        o = {n: kwargs.pop(n) for n in names}
+        kwargs["fit_options"] = {"shared": _name_list(o["shared"]), "fixed": _fixed_values(o["fix"]),
+                                 "velocity": o["velocity"], "burn_in": o["burn_in"], "n_starts": o["n_starts"],
+                                 "samples_per_cycle": o["samples_per_cycle"],
+                                 "solver": None if o["max_nfev"] is None else {"max_nfev": o["max_nfev"]}}
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--by", type=click.Choice(["test", "record", "current"]), default="test", show_default=True,
+                     help="Fold groups: test = one excitation (amplitude and frequency) at all its "
+                          "currents; record = one record; current = every test at one current."),
+        click.option("--shared", metavar="NAMES", help="Parameters shared by all currents (as mrid fit)."),
+        click.option("--fix", "fix", metavar="NAME=VALUE,...", help="Hold parameters at values [SI] (as mrid fit)."),
+        click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+                     show_default=True),
+        click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True),
+        click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True),
+        click.option("--samples-per-cycle", type=click.IntRange(min=20),
+                     help="Decimate records to about this many samples per cycle (slow models)."),
+        click.option("--max-nfev", type=click.IntRange(min=1), help="Residual evaluations per local search."),
+        click.option("-o", "--output", metavar="OUT.csv", help="Write the results as CSV."),
+        click.option("--json", "as_json", is_flag=True, help="Print the results as JSON."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
+    """Write a result frame atomically; columns with a unit get it in brackets (``fit_time_s`` -> ``fit_time[s]``)."""
+    from ._atomic import atomic_path
+
+    frame = frame.rename(columns={c: f"{c.removesuffix('_' + u)}[{u}]" for c, u in units.items()
+                                  if c in frame.columns})
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.10g")
+
+
+@main.command("cv", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--model", default="bouc-wen", show_default=True,
+              help="bouc-wen, spencer, bingham, dahl or tanh.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def cv_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str, by: str,
+               output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leave-one-group-out cross-validation: fit without each group, score it.
+
+    Prints per fold the training NRMSE and the held-out NRMSE and RMSE/max|F| (mean
+    and worst record), then the means over all held-out records.  -o writes one row
+    per held-out record.
+    """
+    from .crossval import cross_validate
+    from .loops import read_loops
+
+    _check_output(output, (".csv",), "the results", (loops,))
+    records = read_loops(loops, **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
+        bar(f"cross-validating {model} by {by}")
+        result = cross_validate(records, model, by=by, **fit_options)
+    if output is not None:
+        _write_frame_csv(result.to_pandas(), output, {"current": "A", "rmse": _load_unit(records.kind),
+                                                      "fit_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+@main.command("compare", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--models", default="bouc-wen,spencer,tanh,dahl,bingham", show_default=True,
+              help="Models to compare, comma-separated.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def compare_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], models: str, by: str,
+                    output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
+
+    Every model is fitted on all the loops (train NRMSE, AIC, BIC, fit time) and
+    cross-validated on the same folds (--by); best cross-validated RMSE/max|F| first.
+    """
+    from .crossval import compare_models
+    from .loops import read_loops
+    from .models import get_model
+
+    _check_output(output, (".csv",), "the leaderboard", (loops,))
+    names = _name_list(models) or []
+    if not names:
+        raise click.BadParameter("no model given", param_hint="--models")
+    for name in names:
+        get_model(name)  # an unknown model fails before any work
+    if fit_options["shared"] is not None or fit_options["fixed"] is not None:
+        raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
+    records = read_loops(loops, **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
+        bar(f"comparing {', '.join(names)} by {by}")
+        result = compare_models(records, names, by=by, **fit_options)
+    if output is not None:
+        _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+def _load_unit(kind: str) -> str:
+    return "N*m" if kind == "rotary" else "N"
+
+
+@contextlib.contextmanager
+def _one_line_warnings(category: type[Warning]) -> Any:
+    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", category)
+        try:
+            yield
+        finally:
+            for w in caught:
+                if issubclass(w.category, category):
+                    click.echo(f"mrid: warning: {w.message}", err=True)
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
@@ -437,6 +584,7 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
     """
+    from .envelope import EnvelopeWarning
     from .fitting import predict
     from .loops import read_loops
     from .tables import read_table
@@ -449,7 +597,9 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     if records.kind != table.kind:
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
-        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+        with _one_line_warnings(EnvelopeWarning):
+            result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
+                             burn_in=burn_in)
     except ExtrapolationError as exc:  # name the loop file the record comes from
         raise ExtrapolationError(f"{loops}: {exc}") from None
     if output is not None:

@@ -22,7 +22,10 @@ Scores per held-out record: RMSE [N*m or N], NRMSE = RMSE / peak-to-peak of the
 measured load [-], RMSE / max|measured| [-], all past the burn-in.  Fold and overall
 means: NRMSE as the root mean square over records, RMSE/max as the plain mean (as
 :class:`mrid.fitting.Prediction` reports them).  A held-out current outside the
-training currents is predicted with the current law extrapolated (``"extrapolate"``).
+training currents is predicted with the end row's parameters (``out_of_range=
+"clamp"``, the default): continuing a current law past the data gave inadmissible
+parameters (negative damping at 0 A) on the UTFSM tests.  Pass ``"extrapolate"`` to
+score the extrapolated law instead.
 """
 
 from __future__ import annotations
@@ -125,6 +128,7 @@ class FoldTask:
     held_out: RecordSet
     model: str
     options: Mapping[str, Any]
+    out_of_range: str = "clamp"
 
 
 @dataclass(frozen=True)
@@ -193,7 +197,7 @@ def fit_fold(task: FoldTask) -> FoldResult:
     from .fitting import fit_global, predict
 
     fit = fit_global(task.train, task.model, **task.options)
-    table = fit.table(out_of_range="extrapolate")
+    table = fit.table(out_of_range=task.out_of_range)
     predict_options = {k: task.options[k] for k in _PREDICT_OPTIONS if k in task.options}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvelopeWarning)
@@ -203,15 +207,15 @@ def fit_fold(task: FoldTask) -> FoldResult:
 
 
 def _split(records: RecordSet, held_out: Sequence[str], label: str, model: str,
-           options: Mapping[str, Any]) -> FoldTask:
+           options: Mapping[str, Any], out_of_range: str = "clamp") -> FoldTask:
     held = set(held_out)
     train = RecordSet([r for r in records if r.test not in held], records.metadata)
     test = RecordSet([r for r in records if r.test in held], records.metadata)
-    return FoldTask(label, train, test, model, dict(options))
+    return FoldTask(label, train, test, model, dict(options), out_of_range)
 
 
 def fit_holdout(records: RecordSet | Sequence[LoopRecord], holdout: str | Sequence[str],
-                model: str = "bouc-wen", **options: Any) -> FoldResult:
+                model: str = "bouc-wen", *, out_of_range: str = "clamp", **options: Any) -> FoldResult:
     """Fit without the held-out records and score them.
 
     Parameters
@@ -222,6 +226,8 @@ def fit_holdout(records: RecordSet | Sequence[LoopRecord], holdout: str | Sequen
         Test ids and/or ``current=<A>`` items (:func:`select_holdout`).
     model : str
         Model name.
+    out_of_range : {"clamp", "extrapolate", "refuse"}
+        Current law outside the training currents (see the module notes).
     **options
         Keyword arguments of :func:`mrid.fitting.fit_global`.
 
@@ -232,7 +238,7 @@ def fit_holdout(records: RecordSet | Sequence[LoopRecord], holdout: str | Sequen
     """
     records = records if isinstance(records, RecordSet) else RecordSet(list(records))
     chosen = select_holdout(records, holdout)
-    return fit_fold(_split(records, chosen, ",".join(chosen), model, options))
+    return fit_fold(_split(records, chosen, ",".join(chosen), model, options, out_of_range))
 
 
 # ---- cross-validation -----------------------------------------------------------------------
@@ -319,7 +325,7 @@ class CrossValidation:
 def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *, by: str = "test",
                    groups: Mapping[str, Sequence[str]] | None = None,
                    map_function: Callable[[Callable, Iterable], Iterable] = map, label: str = "",
-                   **options: Any) -> CrossValidation:
+                   out_of_range: str = "clamp", **options: Any) -> CrossValidation:
     """Leave-one-group-out cross-validation through the public fit.
 
     Parameters
@@ -338,6 +344,8 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
         default (any map-shaped parallel scheduler fits).
     label : str
         Name of this setting in reports (default: the model name).
+    out_of_range : {"clamp", "extrapolate", "refuse"}
+        Current law outside a fold's training currents (see the module notes).
     **options
         Keyword arguments of :func:`mrid.fitting.fit_global`, used by every fold.
 
@@ -357,7 +365,7 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
             raise InputError(f"fold {name!r}: no test {', '.join(unknown)}")
         if len(set(tests)) == len(records):
             raise InputError(f"fold {name!r} holds out every record")
-    tasks = [_split(records, tests, name, model, options) for name, tests in folds.items()]
+    tasks = [_split(records, tests, name, model, options, out_of_range) for name, tests in folds.items()]
     t0 = _time.perf_counter()
     results = list(map_function(fit_fold, tasks))
     return CrossValidation(model, by if groups is None else "group", results, _time.perf_counter() - t0,
