@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mrid.datasets import load_utfsm
+from mrid.envelope import EnvelopeWarning
 from mrid.fitting import fit_global, predict
 
 
@@ -39,5 +40,8 @@ def test_spencer_beats_the_thesis_on_held_out_tests(utfsm):
     res = fit_global(train, "spencer", samples_per_cycle=100, n_starts=1)
     bw = fit_global(train, "bouc-wen", samples_per_cycle=100)
     assert _mean_rmse_over_max(res) < 0.10 < _mean_rmse_over_max(bw)
-    scored = predict(res.table(method="linear"), held)
+    with pytest.warns(EnvelopeWarning) as caught:  # 5 Hz was never fitted: one warning per such record
+        scored = predict(res.table(method="linear"), held)
+    assert [str(w.message).split(":")[0] for w in caught] == ["record '2mm5Hz0A' at 0 A", "record '2mm5Hz1A' at 1 A"]
+    assert scored.in_envelope == [True, True, False, False]  # 25mm0x5Hz inside, 2mm5Hz outside
     assert float(np.mean([r.rmse_over_max for r in scored.records])) < 0.12

@@ -1,0 +1,143 @@
+"""Operating envelope: stored with the table (exact round trips, old files), flags inside and outside."""
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from mrid.cli import main
+from mrid.envelope import ENVELOPE_COLUMNS, EnvelopeWarning, envelope_at, envelope_excess, envelope_from_records
+from mrid.exceptions import TableError
+from mrid.fitting import fit_global, predict
+from mrid.loops import LoopRecord, RecordSet, write_loops
+from mrid.models import get_model
+from mrid.tables import ParameterTable, read_table
+
+DAMPER = {"alpha": (2.0e5, 1.2e6), "c": (1500.0, 9000.0)}  # N/m, N*s/m at 0 and 1 A
+
+
+def _sine(amplitude, frequency, current, cycles=4.0, fs=2000.0, test=None, noise=0.01, seed=0):
+    """A linear damper's force under a sine stroke [m, Hz], made with the Bouc-Wen model (1 % noise)."""
+    t = np.arange(0.0, cycles / frequency, 1.0 / fs)
+    x = amplitude * np.sin(2 * np.pi * frequency * t)
+    v = amplitude * 2 * np.pi * frequency * np.cos(2 * np.pi * frequency * t)
+    k = current
+    params = {"alpha": DAMPER["alpha"][0] + k * (DAMPER["alpha"][1] - DAMPER["alpha"][0]),
+              "c": DAMPER["c"][0] + k * (DAMPER["c"][1] - DAMPER["c"][0]), "beta": 3e5, "gamma": 3e5}
+    f = np.asarray(get_model("bouc-wen")(**params).torque(t, x, velocity=v))
+    f = f + np.random.default_rng(seed).normal(0, noise * np.abs(f).max(), f.size)
+    return LoopRecord(t, x, f, current, kind="linear", velocity=v, test=test or f"{amplitude * 1e3:g}mm{current:g}A",
+                      frequency=frequency)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    records = RecordSet([_sine(a, 1.0, i, seed=s) for s, (a, i) in
+                         enumerate([(0.010, 0.0), (0.005, 0.0), (0.010, 1.0), (0.005, 1.0)])])
+    return records, fit_global(records, "bouc-wen").table()
+
+
+def test_table_records_what_the_fit_saw(fitted):
+    records, table = fitted
+    env = table.envelope
+    assert set(env) == set(ENVELOPE_COLUMNS)
+    np.testing.assert_allclose(env["envelope_displacement_max"], 0.010, rtol=1e-6)
+    np.testing.assert_allclose(env["envelope_displacement_min"], -0.010, rtol=1e-6)
+    np.testing.assert_allclose(env["envelope_velocity_peak"], 0.010 * 2 * np.pi, rtol=1e-9)
+    np.testing.assert_allclose(env["envelope_frequency_min"], 1.0, rtol=1e-3)
+    np.testing.assert_allclose(env["envelope_frequency_max"], 1.0, rtol=1e-3)
+    units = table.to_dict()["units"]
+    assert units["envelope_displacement_min"] == "m" and units["envelope_velocity_peak"] == "m/s"
+    assert units["envelope_frequency_max"] == "Hz"
+
+
+@pytest.mark.parametrize("suffix", [".json", ".csv", ".h5"])
+def test_envelope_round_trips_exactly(fitted, tmp_path, suffix):
+    _, table = fitted
+    back = read_table(table.write(tmp_path / f"t{suffix}"))
+    for name in ENVELOPE_COLUMNS:
+        np.testing.assert_array_equal(back.envelope[name], table.envelope[name])
+    if suffix == ".csv":
+        head = [line for line in (tmp_path / "t.csv").read_text().splitlines() if not line.startswith("#")][0]
+        assert "envelope_velocity_peak[m/s]" in head and "envelope_frequency_min[Hz]" in head
+
+
+def test_a_table_without_an_envelope_still_reads_and_never_warns(fitted, tmp_path):
+    _, table = fitted
+    d = table.to_dict()
+    for row in d["rows"]:
+        for name in ENVELOPE_COLUMNS:
+            del row[name]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(d))
+    old = read_table(path)
+    assert old.envelope is None
+    assert old.envelope_excess(0.5, np.array([-1.0, 1.0]), np.array([100.0]), 50.0) == []
+    d["rows"][0]["envelope_velocity_peak"] = 0.1  # a partial envelope is refused, by name
+    for row in d["rows"][1:]:
+        row["envelope_velocity_peak"] = 0.1
+    with pytest.raises(TableError, match="envelope needs .*missing envelope_displacement_min"):
+        ParameterTable.from_dict(d)
+
+
+def test_flags_on_inputs_inside_and_outside(fitted):
+    records, table = fitted
+    inside = _sine(0.009, 1.05, 0.5, test="inside", seed=7)        # smaller stroke, same speed range
+    edge = _sine(0.0105, 1.0, 0.5, test="edge", seed=8)            # +5 %: inside the 10 % margin
+    fast = _sine(0.010, 1.5, 1.0, test="fast", seed=9)             # 1.5 x the peak velocity and frequency
+    long_stroke = _sine(0.013, 0.8, 0.0, test="long", seed=10)     # 30 % beyond the stroke, same velocity
+    with pytest.warns(EnvelopeWarning) as caught:
+        result = predict(table, RecordSet([inside, edge, fast, long_stroke]))
+    assert result.in_envelope == [True, True, False, False]
+    messages = [str(w.message) for w in caught]
+    assert len(messages) == 2  # one line per record outside
+    assert "record 'fast' at 1 A" in messages[0] and "peak velocity" in messages[0] and "1.50 x" in messages[0]
+    assert "frequency 1.5 Hz" in messages[0]
+    assert "record 'long' at 0 A" in messages[1] and "displacement -0.013 to 0.013 m" in messages[1]
+    assert "peak velocity" not in messages[1]
+    assert [r["in_envelope"] for r in result.summary()] == [True, True, False, False]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert predict(table, RecordSet([records[0]])).in_envelope == [True]  # the fitted data: silent
+
+
+def test_envelope_between_currents_is_the_union_of_the_neighbours():
+    currents = np.array([0.0, 1.0])
+    env = {"envelope_displacement_min": np.array([-0.01, -0.02]), "envelope_displacement_max": [0.01, 0.02],
+           "envelope_velocity_peak": [0.1, 0.05], "envelope_frequency_min": [1.0, math.nan],
+           "envelope_frequency_max": [2.0, math.nan]}
+    mid = envelope_at(env, currents, 0.5)
+    assert mid["envelope_displacement_min"] == -0.02 and mid["envelope_velocity_peak"] == 0.1
+    assert envelope_at(env, currents, 1.0)["envelope_velocity_peak"] == 0.05
+    assert envelope_at(env, currents, 3.0)["envelope_displacement_max"] == 0.02  # beyond: the end row
+    assert math.isnan(envelope_at(env, currents, 1.0)["envelope_frequency_min"])
+    # no frequency on record, or a non-periodic input: the frequency is not checked
+    assert envelope_excess(envelope_at(env, currents, 1.0), np.array([0.0, 0.01]), None, 9.0) == []
+    assert envelope_excess(envelope_at(env, currents, 0.0), np.array([0.0, 0.01]), None, None) == []
+    # 10 % of the width: 0.002 beyond [-0.01, 0.01] is the limit
+    row = envelope_at(env, currents, 0.0)
+    assert envelope_excess(row, np.array([-0.0119, 0.0119]), np.array([0.109]), 2.19) == []
+    assert len(envelope_excess(row, np.array([-0.0121, 0.0]), np.array([0.111]), 0.9)) == 3
+
+
+def test_envelope_from_records_estimates_a_missing_frequency():
+    r = _sine(0.01, 2.0, 0.0)
+    env = envelope_from_records([r.with_(frequency=None)], np.array([0.0]))
+    assert env["envelope_frequency_min"][0] == pytest.approx(2.0, rel=1e-3)
+
+
+def test_predict_json_carries_in_envelope_and_warns_in_one_line(fitted, tmp_path):
+    _, table = fitted
+    params = table.write(tmp_path / "t.json")
+    loops = tmp_path / "loops.csv"
+    write_loops(RecordSet([_sine(0.009, 1.0, 0.5, test="inside"), _sine(0.010, 1.5, 1.0, test="fast")]), loops)
+    res = CliRunner().invoke(main, ["predict", str(params), str(loops), "--json"])
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    warned = [x for x in lines if x.startswith("mrid: warning:")]
+    assert len(warned) == 1 and "record 'fast' at 1 A: outside the fitted operating envelope" in warned[0]
+    body = json.loads("\n".join(x for x in lines if not x.startswith("mrid: warning:")))
+    assert [r["in_envelope"] for r in body] == [True, False]
