@@ -246,6 +246,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
     the layout of the seed's Table 2.
     """
+    from .envelope import EnvelopeWarning
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
 
@@ -258,7 +259,8 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
-            results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+            with _one_line_warnings(EnvelopeWarning):
+                results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
         except InputError as exc:  # a table the arm cannot use: say which file
             if params is None:
                 raise
@@ -662,13 +664,16 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 @click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
               help="Controller conventions of the closed-loop check (as mrid validate).")
 @click.option("--title", help="Report title (default: from the data file name).")
+@click.option("--compare", "compare_models_", metavar="MODELS",
+              help="Add a cross-validated leaderboard of these models (as mrid compare; leave one "
+                   "excitation out), e.g. bouc-wen,tanh,dahl.")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str) -> None:
+                   title: str | None, output: str, compare_models_: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -682,13 +687,23 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
 
     _check_output(output, (".html", ".htm"), "the report")
     get_model(model)  # an unknown model name fails before any work
+    candidates = _name_list(compare_models_) or []
+    for name in candidates:
+        get_model(name)
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(loops, **loop_options)
         bar.advance(message="loops read")
+        comparison = None
+        if candidates:
+            from .crossval import compare_models
+
+            bar(f"comparing {', '.join(candidates)}")
+            comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
+                                        n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
-                              advance=lambda stage: bar.advance(message=f"{stage} done"))
+                              advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
         path = report.write(output)
         bar.advance(message="written")
     fit = report.fit

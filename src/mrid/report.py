@@ -20,6 +20,7 @@ import html
 import io
 import logging
 import math
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import write_text_atomic
+from .envelope import EnvelopeWarning
 from .exceptions import MridError
 
 log = logging.getLogger("mrid.report")
@@ -394,6 +396,29 @@ def _parameter_table_section(table: Any) -> str:
             + html_table(head, rows))
 
 
+def envelope_section(table: Any) -> str:
+    """The fitted operating envelope per current (what the table may be trusted on), as an HTML table."""
+    env = table.envelope
+    if env is None:
+        return "<p>This table carries no operating envelope.</p>"
+    units = table.to_dict()["units"]
+    names = list(env)
+    head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
+    rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
+    return ("<p>The excitations the table was fitted on; <code>mrid predict</code> warns (and "
+            "<code>--json</code> flags <code>in_envelope: false</code>) for an input beyond them by more "
+            "than 10 %.</p>\n" + html_table(head, rows))
+
+
+def comparison_section(comparison: Any) -> str:
+    """A model comparison (:func:`mrid.compare_models`) as an HTML leaderboard."""
+    head = ["model", "parameters", "train NRMSE", "CV NRMSE", "CV RMSE/max", "AIC", "BIC", "fit [s]"]
+    rows = [[r["label"], r["n_parameters"], _sig(r["train_nrmse"]), _sig(r["cv_nrmse"]),
+             _sig(r["cv_rmse_over_max"]), r["aic"], r["bic"], r["fit_time_s"]] for r in comparison.rows]
+    return (f"<p>Cross-validated leaving one {_e(comparison.by)} out (each fold fitted without its "
+            "held-out records); best cross-validated RMSE/max first.</p>\n" + html_table(head, rows))
+
+
 def _validation_skip_reason(table: Any) -> str | None:
     if table.model_name != "bouc-wen":
         return (f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
@@ -458,7 +483,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
                  method: str = "pchip", preset: str = "seed",
                  progress: Callable[[str], None] | None = None,
-                 advance: Callable[[str], None] | None = None) -> Report:
+                 advance: Callable[[str], None] | None = None, comparison: Any = None) -> Report:
     """Run the identification chain on loops and assemble the report.
 
     Parameters
@@ -481,6 +506,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Receives stage messages (also the fit's).
     advance : callable, optional
         Called with the stage name after each of :data:`STAGES`.
+    comparison : Comparison, optional
+        A model comparison (:func:`mrid.compare_models`) to show as a leaderboard.
 
     Returns
     -------
@@ -546,13 +573,16 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     step(STAGES[3])
 
     say("closed-loop validation")
-    results, reference, claims, note, cl_fig = None, None, [], "", ""
+    results, reference, claims, note, cl_fig, beyond = None, None, [], "", "", []
     reason = _validation_skip_reason(table)
     if reason is None:
         from .validation import compare_paper, run_scenarios
 
         try:
-            results = run_scenarios(table, "all", preset=preset, record_every=10)
+            with warnings.catch_warnings(record=True) as outside:  # the arm may drive the gearbox beyond its fit
+                warnings.simplefilter("always", EnvelopeWarning)
+                results = run_scenarios(table, "all", preset=preset, record_every=10)
+            beyond = [str(w.message) for w in outside if issubclass(w.category, EnvelopeWarning)]
             reference = run_scenarios(None, "all", preset=preset, record_every=10)
             claims = compare_paper(results).claims
             cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
@@ -561,7 +591,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
             results, note = None, f"the simulation failed: {exc}"
     else:
         note = reason
-    validation_html = _validation_section(results, reference, note, claims, cl_fig)
+    validation_html = "".join(f'<div class="note">{_e(m)}</div>' for m in beyond) \
+        + _validation_section(results, reference, note, claims, cl_fig)
     step(STAGES[4])
 
     sections = [
@@ -570,6 +601,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Section("damping", "Damping table", damping_html),
         Section("fit", "Fit report", fit_html),
         Section("parameters", "Parameter table", table_html),
+        Section("envelope", "Operating envelope", envelope_section(table)),
+        *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
         Section("figures", "Figures", figures_html),
         Section("validation", "Closed-loop validation", validation_html),
     ]

@@ -228,9 +228,20 @@ def simulate(
         Bad options, or controller currents outside the table's range without ``clamp``.
     SimulationError
         The simulation diverged.
+
+    Warns
+    -----
+    EnvelopeWarning
+        The gearbox's angle range or peak speed leaves the table's fitted operating
+        envelope (at the run's mean current) by more than 10 % (one line per run).
     """
-    return run(
-        make_case(
-            table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options
-        )
-    )
+    case = make_case(table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options)
+    response = run(case)
+    if hasattr(table_or_model, "envelope_excess"):  # a fitted table knows what it was fitted on
+        from ..envelope import warn_outside
+
+        scale = unit_scale(case.conventions.gearbox_units)
+        excess = table_or_model.envelope_excess(float(np.mean(response.current)), response.position * scale,
+                                                response.velocity * scale)
+        warn_outside(f"closed loop {case.trajectory.name} ({case.controller.mode})", excess)
+    return response

@@ -1,0 +1,214 @@
+"""Generate ``docs/generalisation.md``: how well each model predicts UTFSM tests it was not fitted on.
+
+Run from the repository root::
+
+    python docs/make_generalisation_report.py                  # all settings (~10 min on 1 core)
+    python docs/make_generalisation_report.py --budget 120     # skip settings expected to overrun
+
+Every setting (a model and its fit options) is fitted on all 30 UTFSM tests (train
+error, AIC/BIC, fit time) and cross-validated leaving one *excitation* out: the five
+currents of one amplitude/frequency pair form one fold (:func:`mrid.crossval.cross_validate`,
+``by="test"``), so a fold's held-out excitation is absent from training at every
+current.  The fold that holds out 5 mm / 3 Hz (94 mm/s peak, the fastest test in the
+data) is the hardest case and is reported on its own.
+
+Runtime budget: each setting declares its expected cost (seconds on one free core,
+measured when this script was written); ``--budget S`` skips settings whose expected
+cost exceeds S seconds and says so in the page.  Spencer runs on records decimated to
+100 samples per cycle with one local search per fit (the full-rate fit takes about
+2 minutes per fold today).  Every number in the page is computed; nothing is typed
+by hand except the explanations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mrid import __version__
+from mrid.crossval import Candidate, compare_models
+from mrid.datasets import load_utfsm, utfsm_path
+
+OUT = Path(__file__).with_name("generalisation.md")
+HARDEST = "0.005m@3Hz"
+
+#: (candidate, expected seconds for the full fit plus six folds on one free core)
+SETTINGS: list[tuple[Candidate, float]] = [
+    (Candidate("bouc-wen", "bouc-wen"), 15.0),
+    (Candidate("bouc-wen, per-current shape", "bouc-wen", {"shared": ["A", "n"]}), 30.0),
+    (Candidate("tanh", "tanh"), 8.0),
+    (Candidate("dahl", "dahl"), 5.0),
+    (Candidate("bingham", "bingham"), 4.0),
+    (Candidate("spencer (100 samples/cycle)", "spencer", {"samples_per_cycle": 100, "n_starts": 1}), 900.0),
+]
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.2f} %"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|",
+            *["| " + " | ".join(r) + " |" for r in rows]]
+
+
+def time_cli_cv() -> float:
+    """Wall time of ``mrid -q cv <utfsm> --model bouc-wen`` in a fresh interpreter [s] (imports included)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "from mrid.cli import main; main()", "-q", "cv", str(utfsm_path()),
+                    "--model", "bouc-wen"], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def leaderboard_section(comparison) -> list[str]:
+    rows = []
+    for r, cv in zip(comparison.rows, comparison.cross_validations, strict=True):
+        hard = cv.fold(HARDEST)
+        rows.append([r["label"], str(r["n_parameters"]), _pct(r["train_nrmse"]), _pct(r["cv_nrmse"]),
+                     _pct(r["cv_rmse_over_max"]), _pct(hard.rmse_over_max),
+                     _pct(max(x.rmse_over_max for x in hard.prediction.records)),
+                     f"{r['aic']:.6g}", f"{r['bic']:.6g}", f"{r['fit_time_s']:.2f}", f"{r['cv_time_s']:.1f}"])
+    return _table(["setting", "params", "train NRMSE", "CV NRMSE", "CV RMSE/max", "5mm3Hz RMSE/max",
+                   "5mm3Hz worst", "AIC", "BIC", "fit [s]", "CV [s]"], rows)
+
+
+def folds_section(comparison) -> list[str]:
+    cvs = comparison.cross_validations
+    labels = [f.label for f in cvs[0].folds]
+    rows = [[lab] + [_pct(cv.fold(lab).rmse_over_max) for cv in cvs] for lab in labels]
+    return _table(["held-out excitation"] + [cv.label for cv in cvs], rows)
+
+
+def hardest_section(comparison) -> list[str]:
+    cvs = comparison.cross_validations
+    tests = cvs[0].fold(HARDEST).held_out_tests
+    rows = []
+    for k, test in enumerate(tests):
+        recs = [cv.fold(HARDEST).prediction.records[k] for cv in cvs]
+        inside = cvs[0].fold(HARDEST).prediction.in_envelope[k]
+        rows.append([test, f"{recs[0].current:g}", "yes" if inside else "no"] + [_pct(r.rmse_over_max) for r in recs])
+    return _table(["held-out test", "current [A]", "inside envelope"] + [cv.label for cv in cvs], rows)
+
+
+def write_page(comparison, skipped: list[str], cli_seconds: float | None, elapsed: float, records) -> str:
+    best = comparison.rows[0]
+    best_cv = comparison.cross_validations[0]
+    hard_best = min(comparison.cross_validations, key=lambda cv: cv.fold(HARDEST).rmse_over_max)
+    peak = max(float(np.max(np.abs(r.velocity))) for r in records)
+    hard_tests = set(best_cv.fold(HARDEST).held_out_tests)
+    hard_peak = max(float(np.max(np.abs(r.velocity))) for r in records if r.test in hard_tests)
+    rest = [r for r in records if r.test not in hard_tests]
+    next_fastest = max(rest, key=lambda r: float(np.max(np.abs(r.velocity))))
+    next_peak = float(np.max(np.abs(next_fastest.velocity)))
+    thesis_met = hard_best.fold(HARDEST).rmse_over_max <= 0.081
+    nominal = next(r for r in records if r.test in hard_tests).metadata.get("nominal", {})
+    nominal_peak = 2 * np.pi * nominal.get("amplitude", np.nan) * nominal.get("frequency", np.nan)
+    overfit = [r["label"] for r in comparison.rows[1:] if r["aic"] < best["aic"]]
+    lines = [
+        "# Generalisation on the real UTFSM damper",
+        "",
+        f"Generated by `docs/make_generalisation_report.py` (mrid {__version__}); do not edit by hand.",
+        f"Total run time {elapsed:.0f} s.",
+        "",
+        "## What is measured",
+        "",
+        f"The bundled UTFSM tests ({len(records)} records: 6 sine excitations x 5 currents, 0-1 A, peak "
+        f"velocity up to {1e3 * peak:.0f} mm/s) are fitted by each setting below and cross-validated "
+        "**leaving one excitation out**: one fold holds out all five currents of one amplitude/frequency "
+        "pair, fits the other 25 records with `mrid.fit_global` and predicts the held-out five with the "
+        "fitted table (`mrid cv LOOPS --by test`).  Leaving out a single record would keep the same "
+        "excitation at the neighbouring currents in training; leaving out the excitation is the case "
+        "that matters for a device driven by an unseen motion.",
+        "",
+        "Errors are RMSE / max|F| of the held-out force past the burn-in (mean over records) and NRMSE "
+        "(RMSE / peak-to-peak, root mean square over records).  AIC and BIC come from the fit on all 30 "
+        "tests (`mrid.crossval.information_criteria`: Gaussian likelihood of the per-record normalised "
+        "residuals, samples treated as independent, so they penalise parameters too little on these "
+        "densely sampled loops: read them beside the cross-validated error).",
+        "",
+        "The thesis that recorded these data also scored unseen sine tests at about 126 mm/s and an "
+        "earthquake-type record; those tests are **not in this repository**.  The fold that holds out "
+        f"5 mm / 3 Hz ({HARDEST}, {1e3 * hard_peak:.0f} mm/s measured peak; nominal 2 pi A f = "
+        f"{1e3 * nominal_peak:.0f} mm/s) is the proxy for \"faster "
+        f"than anything in training\" used here: the fastest training record of that fold is "
+        f"{next_fastest.test} at {1e3 * next_peak:.0f} mm/s, so the held-out tests run at "
+        f"{hard_peak / next_peak:.2f} x the fitted peak velocity and leave the fitted operating envelope "
+        "(10 % margin) in velocity and frequency.",
+        "",
+        "## Leaderboard (best cross-validated RMSE/max first)",
+        "",
+        *leaderboard_section(comparison),
+        "",
+        f"Best cross-validated setting: **{best['label']}**, mean held-out RMSE/max "
+        f"{_pct(best['cv_rmse_over_max'])} (train NRMSE {_pct(best['train_nrmse'])}).  "
+        f"On the hardest fold ({HARDEST}) the best is **{hard_best.label}** at "
+        f"{_pct(hard_best.fold(HARDEST).rmse_over_max)} mean RMSE/max.",
+        "",
+        "## Held-out RMSE/max per fold",
+        "",
+        *folds_section(comparison),
+        "",
+        f"## The hardest case: {HARDEST} held out",
+        "",
+        *hardest_section(comparison),
+        "",
+        "## Reading the numbers",
+        "",
+        f"- What this predicts for unseen fast tests: with the best setting ({best_cv.label}) a sine test "
+        f"faster than the training data is predicted at about {_pct(best_cv.fold(HARDEST).rmse_over_max)} "
+        "RMSE/max|F| (the 5 mm / 3 Hz fold).  The thesis reached 0.072 and 0.081 on its two 126 mm/s "
+        "tests with a 12-parameter Spencer model; "
+        + (f"{hard_best.label} reaches that level on the proxy fold." if thesis_met else
+           "no setting here reaches that on the proxy fold (best: "
+           f"{_pct(hard_best.fold(HARDEST).rmse_over_max)}), and the target stays open until the offset, "
+           "the constraints (beta = gamma) and the laws in current of issue 11 items 1-3 are in the fit."),
+        "- A lower AIC than the cross-validated best together with a worse cross-validated error is "
+        "the signature of fitting the training loops rather than the device: "
+        + (", ".join(overfit) + " show it here." if overfit else "no setting shows it here."),
+    ]
+    if cli_seconds is not None:
+        lines.append(f"- Speed: `mrid -q cv mr_damper_utfsm.h5 --model bouc-wen` (6 folds, a fresh process, "
+                     f"imports included) took {cli_seconds:.1f} s; the target is under 30 s.")
+    if skipped:
+        lines += ["", "## Skipped (runtime budget)", "", *[f"- {s}" for s in skipped]]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=float("inf"),
+                        help="Skip settings expected to take longer than this many seconds.")
+    parser.add_argument("--no-cli-timing", action="store_true", help="Do not time mrid cv in a subprocess.")
+    parser.add_argument("-o", "--output", type=Path, default=OUT)
+    parser.add_argument("--cache", type=Path,
+                        help="Pickle of the computed comparison: written after computing, read instead of "
+                             "computing when it exists (to re-render the page only).")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    records = load_utfsm()
+    chosen = [c for c, cost in SETTINGS if cost <= args.budget]
+    skipped = [f"{c.label}: expected {cost:.0f} s > budget {args.budget:g} s" for c, cost in SETTINGS
+               if cost > args.budget]
+    if args.cache is not None and args.cache.exists():
+        comparison, cli_seconds, elapsed = pickle.loads(args.cache.read_bytes())
+    else:
+        comparison = compare_models(records, chosen, by="test")
+        cli_seconds = None if args.no_cli_timing else time_cli_cv()
+        elapsed = time.perf_counter() - t0
+        if args.cache is not None:
+            args.cache.write_bytes(pickle.dumps((comparison, cli_seconds, elapsed)))
+    page = write_page(comparison, skipped, cli_seconds, elapsed, records)
+    args.output.write_text(page, encoding="utf-8")
+    print(comparison.report())
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
