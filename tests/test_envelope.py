@@ -141,3 +141,44 @@ def test_predict_json_carries_in_envelope_and_warns_in_one_line(fitted, tmp_path
     assert len(warned) == 1 and "record 'fast' at 1 A: outside the fitted operating envelope" in warned[0]
     body = json.loads("\n".join(x for x in lines if not x.startswith("mrid: warning:")))
     assert [r["in_envelope"] for r in body] == [True, False]
+
+
+def test_the_validator_warns_once_per_run_beyond_the_fitted_envelope():
+    from mrid.datasets import load_seed_gearbox
+    from mrid.tables import seed_table
+    from mrid.validation import simulate
+
+    table = fit_global(load_seed_gearbox()).table()  # fitted on +/-10 deg (0.349 rad span) at 1 Hz
+    with pytest.warns(EnvelopeWarning) as caught:
+        simulate(table, "stair", "PID")  # +/-10 deg steps about 0: a span near 40 deg
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith("closed loop stair (PID): outside the fitted operating envelope")
+    assert "angle span" in message and "x the fitted 0.3491 rad" in message and "peak velocity" not in message
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulate(table, "step", "PID")  # a 10 deg step, at most 0.33 rad/s: inside
+        simulate(seed_table(), "stair", "PID")  # a published table has no envelope: nothing to say
+
+
+def test_report_sections_render_the_envelope_and_a_comparison(fitted):
+    from mrid.crossval import compare_models
+    from mrid.report import comparison_section, envelope_section
+
+    records, table = fitted
+    html = envelope_section(table)
+    assert html.count("<tr>") == 1 + table.currents.size
+    assert "velocity peak [m/s]" in html and "frequency min [Hz]" in html
+    assert "no operating envelope" in envelope_section(read_table_without_envelope(table))
+    comparison = compare_models(records, ["bouc-wen", "bingham"], by="current")
+    html = comparison_section(comparison)
+    first, second = (r["label"] for r in comparison.rows)
+    assert html.count("<tr>") == 3 and html.index(f">{first}</td>") < html.index(f">{second}</td>")
+
+
+def read_table_without_envelope(table):
+    d = table.to_dict()
+    for row in d["rows"]:
+        for name in ENVELOPE_COLUMNS:
+            row.pop(name)
+    return ParameterTable.from_dict(d)

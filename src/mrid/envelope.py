@@ -8,7 +8,9 @@ names what an input does outside it by more than :data:`ENVELOPE_TOLERANCE`.
 Convention: an input leaves the envelope when its displacement range reaches beyond
 the fitted range by more than 10 % of the fitted range's width on either side, its
 peak |velocity| exceeds 1.1 x the fitted peak, or its frequency lies outside
-[f_min / 1.1, 1.1 f_max].  Between tabulated currents the envelope is the union of
+[f_min / 1.1, 1.1 f_max].  For a rotary device (no end stops: an angle offset changes
+nothing in the models) the displacement check compares the swept span (max - min)
+with 1.1 x the fitted span instead of absolute angles.  Between tabulated currents the envelope is the union of
 the two neighbouring rows (the fitted data nearest in current); outside the table,
 the end row.  A non-periodic input (no clear frequency) is not checked in frequency.
 """
@@ -127,7 +129,10 @@ def envelope_excess(limits: Mapping[str, float], displacement: np.ndarray, veloc
     lo, hi = limits["envelope_displacement_min"], limits["envelope_displacement_max"]
     x = np.asarray(displacement, float)
     margin = tolerance * (hi - lo)
-    if np.isfinite(lo) and np.isfinite(hi) and (x.min() < lo - margin or x.max() > hi + margin):
+    if kind == "rotary":
+        if np.isfinite(hi - lo) and np.ptp(x) > (1.0 + tolerance) * (hi - lo):
+            out.append(f"angle span {np.ptp(x):.4g} {xu} ({np.ptp(x) / (hi - lo):.2f} x the fitted {hi - lo:.4g} {xu})")
+    elif np.isfinite(lo) and np.isfinite(hi) and (x.min() < lo - margin or x.max() > hi + margin):
         out.append(f"displacement {x.min():.4g} to {x.max():.4g} {xu} (fitted {lo:.4g} to {hi:.4g} {xu})")
     vmax = limits["envelope_velocity_peak"]
     if velocity is not None and np.isfinite(vmax):
