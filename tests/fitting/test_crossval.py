@@ -9,8 +9,15 @@ from synthetic_bouc_wen import make_loops, seed_truth_dict
 
 import mrid.crossval as cv_module
 from mrid.cli import main
-from mrid.crossval import (compare_models, cross_validate, excitation_label, fit_holdout, group_records,
-                           information_criteria, select_holdout)
+from mrid.crossval import (
+    compare_models,
+    cross_validate,
+    excitation_label,
+    fit_holdout,
+    group_records,
+    information_criteria,
+    select_holdout,
+)
 from mrid.exceptions import InputError
 from mrid.fitting import fit_global, predict
 from mrid.loops import RecordSet, write_loops
