@@ -481,8 +481,10 @@ def cv_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mod
     """
     from .crossval import cross_validate
     from .loops import read_loops
+    from .models import get_model
 
     _check_output(output, (".csv",), "the results", (loops,))
+    get_model(model)  # an unknown model name fails before any work
     records = read_loops(loops, **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
         bar(f"cross-validating {model} by {by}")

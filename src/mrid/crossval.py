@@ -30,6 +30,7 @@ score the extrapolated law instead.
 
 from __future__ import annotations
 
+import json
 import math
 import time as _time
 import warnings
@@ -483,14 +484,6 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
 
 
 def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, Mapping):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | set):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _json_safe(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _json_safe(obj.item())
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    return obj
+    """Plain JSON types (numpy values as lists and floats, NaN and infinities as None)."""
+    text = json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    return json.loads(text, parse_constant=lambda _: None)
