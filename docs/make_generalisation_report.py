@@ -23,6 +23,7 @@ by hand except the explanations.
 from __future__ import annotations
 
 import argparse
+import os
 import pickle
 import subprocess
 import sys
@@ -58,12 +59,13 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
             *["| " + " | ".join(r) + " |" for r in rows]]
 
 
-def time_cli_cv() -> float:
-    """Wall time of ``mrid -q cv <utfsm> --model bouc-wen`` in a fresh interpreter [s] (imports included)."""
+def time_cli_cv() -> tuple[float, float]:
+    """Wall time of ``mrid -q cv <utfsm> --model bouc-wen`` in a fresh interpreter [s] (imports included),
+    and the machine's 1-minute load average just after."""
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", "from mrid.cli import main; main()", "-q", "cv", str(utfsm_path()),
                     "--model", "bouc-wen"], check=True, capture_output=True)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, os.getloadavg()[0]
 
 
 def leaderboard_section(comparison) -> list[str]:
@@ -96,7 +98,7 @@ def hardest_section(comparison) -> list[str]:
     return _table(["held-out test", "current [A]", "inside envelope"] + [cv.label for cv in cvs], rows)
 
 
-def reading_section(comparison, cli_seconds: float | None) -> list[str]:
+def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list[str]:
     """The conclusions, each computed from the comparison."""
     best, best_cv = comparison.rows[0], comparison.cross_validations[0]
     hard_best = min(comparison.cross_validations, key=lambda cv: cv.fold(HARDEST).rmse_over_max)
@@ -117,20 +119,25 @@ def reading_section(comparison, cli_seconds: float | None) -> list[str]:
              + (", ".join(overfit) + " show it here." if overfit else "no setting shows it here.")]
     shared, free = rows.get("bouc-wen"), rows.get("bouc-wen, per-current shape")
     if shared and free:
-        better = ("generalises better" if free["cv_rmse_over_max"] < shared["cv_rmse_over_max"]
-                  else "does not generalise better")
+        gap = 100 * (shared["cv_rmse_over_max"] - free["cv_rmse_over_max"])
+        better = (f"generalises better by {gap:.2f} points" if gap > 0.5 else
+                  f"generalises about as well ({gap:+.2f} points)" if gap > -0.5 else
+                  f"generalises worse by {-gap:.2f} points")
         lines.append(f"- Shape per current (beta, gamma free at every current: {free['n_parameters']} values "
                      f"against {shared['n_parameters']}) fits the training tests to "
                      f"{_pct(free['train_nrmse'])} NRMSE against {_pct(shared['train_nrmse'])} and {better}: "
                      f"{_pct(free['cv_rmse_over_max'])} cross-validated RMSE/max against "
                      f"{_pct(shared['cv_rmse_over_max'])}.")
     if cli_seconds is not None:
+        seconds, load = cli_seconds
         lines.append(f"- Speed: `mrid -q cv mr_damper_utfsm.h5 --model bouc-wen` (6 folds, a fresh process, "
-                     f"imports included) took {cli_seconds:.1f} s on this machine; the target is under 30 s.")
+                     f"imports included) took {seconds:.1f} s here, with a 1-minute load average of {load:.1f} "
+                     "on 2 cores (other jobs running); the target is under 30 s.  `python "
+                     "benchmarks/bench_crossval.py` measures it against one fit in the same process.")
     return lines
 
 
-def write_page(comparison, skipped: list[str], cli_seconds: float | None, elapsed: float, records) -> str:
+def write_page(comparison, skipped: list[str], cli_seconds: tuple[float, float] | None, elapsed: float, records) -> str:
     best = comparison.rows[0]
     best_cv = comparison.cross_validations[0]
     hard_best = min(comparison.cross_validations, key=lambda cv: cv.fold(HARDEST).rmse_over_max)
