@@ -29,7 +29,9 @@ def seed():
 def scenarios(seed):
     from mrid.validation import run_scenarios
 
-    return run_scenarios(seed[2].table(), ["step", "disturbance"], preset="seed", record_every=20)
+    # the seed preset reads the rad-fitted table's displacement in deg: beyond its fitted envelope
+    with pytest.warns(mrid.EnvelopeWarning):
+        return run_scenarios(seed[2].table(), ["step", "disturbance"], preset="seed", record_every=20)
 
 
 def _check_units(fig):

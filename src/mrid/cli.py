@@ -409,7 +409,10 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     if as_json:
         summary = result.summary()
         if scored is not None:
-            summary["holdout"] = scored.to_dict()["held_out"]
+            held = scored.to_dict()
+            summary["holdout"] = held["held_out"]
+            summary["holdout_nrmse"] = held["held_out_nrmse"]
+            summary["holdout_rmse_over_max"] = held["held_out_rmse_over_max"]
         click.echo(json.dumps(summary, indent=2, allow_nan=False))
     else:
         click.echo(scored.report() if scored is not None else result.fit_report())

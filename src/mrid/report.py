@@ -583,6 +583,9 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                 warnings.simplefilter("always", EnvelopeWarning)
                 results = run_scenarios(table, "all", preset=preset, record_every=10)
             beyond = [str(w.message) for w in outside if issubclass(w.category, EnvelopeWarning)]
+            for w in outside:  # any other warning goes on as it came
+                if not issubclass(w.category, EnvelopeWarning):
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
             reference = run_scenarios(None, "all", preset=preset, record_every=10)
             claims = compare_paper(results).claims
             cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",

@@ -170,6 +170,7 @@ def test_cli_cv_compare_and_holdout(device, tmp_path):
     d = json.loads(res.output)
     assert [r["test"] for r in d["holdout"]] == ["0.12rad_0.5A"] and d["holdout"][0]["rmse_over_max"] < 0.03
     assert "0.12rad_0.5A" not in [r["test"] for r in d["records"]]
+    assert d["holdout_rmse_over_max"] == d["holdout"][0]["rmse_over_max"]
     res = runner.invoke(main, ["-q", "fit", str(loops), "--holdout", "nope"])
     assert res.exit_code == 2 and "mrid: error: holdout: no test 'nope'" in res.output
     res = runner.invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen,bingham", "--by", "current",
