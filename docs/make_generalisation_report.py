@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from mrid import __version__
-from mrid.crossval import Candidate, Comparison, compare_models
+from mrid.crossval import Candidate, Comparison, compare_models, leaderboard_row
 from mrid.datasets import load_utfsm, utfsm_path
 
 OUT = Path(__file__).with_name("generalisation.md")
@@ -226,7 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     for c in chosen:
         path = args.cache / f"{c.label.replace(' ', '_').replace('/', '_')}.pkl" if args.cache else None
         if path is not None and path.exists():
-            results.append(pickle.loads(path.read_bytes()))
+            row, cv = pickle.loads(path.read_bytes())
+            if "n_samples" not in row:  # cached before AIC/BIC were scored at the full rate: refit once
+                row = leaderboard_row(records, c, cv)
+                path.write_bytes(pickle.dumps((row, cv)))
+            results.append((row, cv))
         elif args.only is None or args.only in c.label:
             one = compare_models(records, [c], by="test")
             results.append((one.rows[0], one.cross_validations[0]))

@@ -374,9 +374,21 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
 
 
 # ---- model comparison -----------------------------------------------------------------------
-def information_criteria(fit: Any) -> tuple[float, float, int, int]:
-    """(AIC, BIC, number of free parameters k, number of samples n) of a fit.
+def information_criteria(record_fits: Sequence[Any], n_parameters: int) -> tuple[float, float, int]:
+    """(AIC, BIC, number of samples n) of a model's match to records.
 
+    Parameters
+    ----------
+    record_fits : sequence of RecordFit
+        Measured and modelled load per record (a fit's ``records``, or a
+        :func:`mrid.fitting.predict` of the full-rate records: use the latter to compare
+        models fitted on differently decimated data, since the criteria are comparable
+        only on the same samples).
+    n_parameters : int
+        Free parameters of the fit, k.
+
+    Notes
+    -----
     Gaussian log-likelihood of the residuals normalised per record by the peak-to-peak
     of its measured load (the fit's own objective, so records of different load weigh
     alike): SSR = sum over records of n_r NRMSE_r^2; AIC = n ln(SSR/n) + 2k,
@@ -384,11 +396,31 @@ def information_criteria(fit: Any) -> tuple[float, float, int, int]:
     filtered loops are not, so both criteria penalise parameters too little: read them
     with the cross-validated error beside them.
     """
-    n = sum(int(r.mask.sum()) for r in fit.records)
-    ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in fit.records)
-    k = len(fit.labels)
+    n = sum(int(r.mask.sum()) for r in record_fits)
+    ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in record_fits)
     loglik_term = n * math.log(max(ssr, 1e-300) / n)
-    return loglik_term + 2 * k, loglik_term + k * math.log(n), k, n
+    return loglik_term + 2 * n_parameters, loglik_term + n_parameters * math.log(n), n
+
+
+def leaderboard_row(records: RecordSet, candidate: Candidate, cv: CrossValidation, **options: Any) -> dict[str, Any]:
+    """One leaderboard row: fit ``candidate`` on all records, score it at the full sample rate.
+
+    Train NRMSE, AIC and BIC come from the fitted table's prediction of every record at
+    its full rate (the same samples for every candidate, however its fit was decimated).
+    """
+    from .fitting import fit_global, predict
+
+    opts = {**options, **candidate.options}
+    fit = fit_global(records, candidate.model, **opts)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)  # the fitted records: inside by construction
+        full = predict(fit.table(), records, **{k: opts[k] for k in _PREDICT_OPTIONS if k in opts})
+    k = len(fit.labels)
+    aic, bic, n = information_criteria(full.records, k)
+    return {"label": candidate.label, "model": candidate.model, "n_parameters": k,
+            "train_nrmse": float(np.sqrt(np.mean([r.nrmse ** 2 for r in full.records]))),
+            "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
+            "n_samples": n, "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed}
 
 
 @dataclass(frozen=True)
@@ -404,8 +436,9 @@ class Candidate:
 class Comparison:
     """A leaderboard of models (or settings), best cross-validated RMSE/max first.
 
-    Each row: label, model, n_parameters, train_nrmse [-], cv_nrmse [-],
-    cv_rmse_over_max [-], aic, bic, fit_time_s [s] (the fit on all records),
+    Each row: label, model, n_parameters, train_nrmse [-] (the fit on all records,
+    scored at the full sample rate), cv_nrmse [-], cv_rmse_over_max [-], aic, bic,
+    n_samples (those AIC/BIC count), fit_time_s [s] (the fit on all records),
     cv_time_s [s] (all folds).
     """
 
@@ -462,22 +495,15 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
     **options
         Fit options common to every candidate (a candidate's own options override).
     """
-    from .fitting import fit_global
-
     records = records if isinstance(records, RecordSet) else RecordSet(list(records))
     candidates = [_candidate(m) for m in models]
     if not candidates:
         raise InputError("compare: no model given")
     rows, cvs = [], []
     for c in candidates:
-        opts = {**options, **c.options}
-        fit = fit_global(records, c.model, **opts)
         cv = cross_validate(records, c.model, by=by, groups=groups, map_function=map_function,
-                            label=c.label, **opts)
-        aic, bic, k, _ = information_criteria(fit)
-        rows.append({"label": c.label, "model": c.model, "n_parameters": k, "train_nrmse": fit.nrmse,
-                     "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
-                     "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed})
+                            label=c.label, **{**options, **c.options})
+        rows.append(leaderboard_row(records, c, cv, **options))
         cvs.append(cv)
     order = np.argsort([r["cv_rmse_over_max"] for r in rows], kind="stable")
     return Comparison(cvs[0].by, [rows[k] for k in order], [cvs[k] for k in order])

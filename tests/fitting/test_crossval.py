@@ -146,11 +146,17 @@ def test_information_criteria_and_leaderboard(device):
     labels = [r["label"] for r in comparison.rows]
     assert labels == ["bouc-wen", "bingham"]  # Bouc-Wen data: the Bouc-Wen model predicts best
     bw = fit_global(device, "bouc-wen")
-    aic, bic, k, n = information_criteria(bw)
+    k = len(bw.labels)
+    aic, bic, n = information_criteria(bw.records, k)
     ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in bw.records)
-    assert k == len(bw.labels) == 8  # alpha, c at 3 currents; beta, gamma shared
+    assert k == 8  # alpha, c at 3 currents; beta, gamma shared
     assert aic == pytest.approx(n * np.log(ssr / n) + 2 * k) and bic - aic == pytest.approx(k * (np.log(n) - 2))
-    assert comparison.rows[0]["aic"] == pytest.approx(aic)
+    # the leaderboard scores the fitted table at the full rate: the fit's own samples here
+    row = next(r for r in comparison.rows if r["label"] == "bouc-wen")
+    assert row["n_samples"] == n and row["aic"] == pytest.approx(aic, rel=1e-9)
+    # ... and with a decimated fit, still on every sample (criteria comparable across settings)
+    decimated = compare_models(device, [("bw/50", "bouc-wen", {"samples_per_cycle": 50})], by="current")
+    assert decimated.rows[0]["n_samples"] == n
     assert set(comparison.to_pandas().columns) >= {"n_parameters", "train_nrmse", "cv_rmse_over_max", "aic",
                                                     "bic", "fit_time_s"}
     assert "model comparison" in comparison.report()
