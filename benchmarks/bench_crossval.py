@@ -57,7 +57,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     out = {"warm_up_s": warm_up, "fit_best_s": min(fits), "cv_best_s": min(cvs),
            "cv_median_s": statistics.median(cvs), "folds": folds, "ratio_cv_over_fit": min(cvs) / min(fits),
            "cli_cv_s": cli, "target_s": TARGET_S}
-    print(f"Bouc-Wen on the 30 UTFSM tests, leave one {args.by} out ({folds} folds)")
+    what = "excitation (all its currents)" if args.by == "test" else args.by
+    print(f"Bouc-Wen on the 30 UTFSM tests, leave one {what} out ({folds} folds)")
     print(f"  first fit (numba load/compile included)  {warm_up:8.2f} s")
     print(f"  baseline: one fit on all 30 tests        {min(fits):8.2f} s")
     print(f"  mrid.crossval.cross_validate             {min(cvs):8.2f} s (median {statistics.median(cvs):.2f} s)")

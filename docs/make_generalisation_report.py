@@ -111,9 +111,9 @@ def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list
              "RMSE/max|F| (the 5 mm / 3 Hz fold).  The thesis reached 0.072 and 0.081 on its two 126 mm/s "
              "tests with a 12-parameter Spencer model; "
              + (f"{hard_best.label} reaches that level on the proxy fold ({_pct(hard)})." if hard <= 0.081 else
-                f"no setting here reaches that on the proxy fold (best: {hard_best.label}, {_pct(hard)}), and "
-                "the target stays open until the offset, the constraints (beta = gamma) and the laws in "
-                "current of issue 11 items 1-3 are in the fit."),
+                f"no setting here reaches that on the proxy fold (best: {hard_best.label}, {_pct(hard)}); the "
+                "target stays open, and the offset, the constraints (beta = gamma) and the laws in current "
+                "inside the fit (issue 11 items 1-3, not built yet) are the settings left to try."),
              "- A lower AIC than the cross-validated best together with a worse cross-validated error is "
              "the signature of fitting the training loops rather than the device: "
              + (", ".join(overfit) + " show it here." if overfit else "no setting shows it here.")]
@@ -167,8 +167,10 @@ def write_page(comparison, skipped: list[str], cli_seconds: tuple[float, float] 
         "that matters for a device driven by an unseen motion.",
         "",
         "Errors are RMSE / max|F| of the held-out force past the burn-in (mean over records) and NRMSE "
-        "(RMSE / peak-to-peak, root mean square over records).  AIC and BIC come from the fit on all 30 "
-        "tests (`mrid.crossval.information_criteria`: Gaussian likelihood of the per-record normalised "
+        "(RMSE / peak-to-peak, root mean square over records).  Train NRMSE, AIC and BIC come from the fit "
+        "on all 30 tests, its table run on every record at the full sample rate "
+        f"({best.get('n_samples', 0)} samples for every setting, whatever the fit's decimation; "
+        "`mrid.crossval.information_criteria`: Gaussian likelihood of the per-record normalised "
         "residuals, samples treated as independent, so they penalise parameters too little on these "
         "densely sampled loops: read them beside the cross-validated error).",
         "",
