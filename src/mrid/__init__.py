@@ -54,6 +54,10 @@ _EXPORTS: dict[str, str] = {
     # the device in control studies
     "MRDevice": "mrid.device",
     "CoilLag": "mrid.device",
+    "fit_holdout": "mrid.crossval",
+    "cross_validate": "mrid.crossval",
+    "compare_models": "mrid.crossval",
+    "EnvelopeWarning": "mrid.envelope",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",

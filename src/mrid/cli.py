@@ -6,10 +6,12 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -262,6 +264,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
     the layout of the seed's Table 2.
     """
+    from .envelope import EnvelopeWarning
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
 
@@ -274,7 +277,8 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
-            results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+            with _one_line_warnings(EnvelopeWarning):
+                results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
         except InputError as exc:  # a table the arm cannot use: say which file
             if params is None:
                 raise
@@ -401,6 +405,9 @@ def _fit_options(model: str, shared: str | None, fix: str | None, velocity: str,
 @loops_argument
 @loop_input_options
 @fit_model_options
+@click.option("--holdout", metavar="TEST[,TEST...]",
+              help="Fit without these tests (test ids, or current=<A> for every test at a current) "
+                   "and score them: held-out RMSE/max|F| and NRMSE per test.")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
@@ -411,7 +418,7 @@ def _fit_options(model: str, shared: str | None, fix: str | None, velocity: str,
 @handle_errors
 def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], fit_options: dict[str, Any],
                 method: str, output: str | None, as_json: bool, plot: str | None,
-                figures_dir: str | None = None) -> None:
+                figures_dir: str | None = None, holdout: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -424,8 +431,15 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(list(loops), **loop_options)
+    scored = None
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
-        result = fit_global(records, **fit_options, progress=bar)
+        if holdout is not None:
+            from .crossval import fit_holdout
+
+            scored = fit_holdout(records, holdout, **fit_options, progress=bar)
+            result = scored.fit
+        else:
+            result = fit_global(records, **fit_options, progress=bar)
     table = result.table(method=method)
     if output is not None:
         table.write(output)
@@ -437,11 +451,148 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
         for path in _fit_figures(result, table, figures_dir):
             log.info("wrote %s", path)
     if as_json:
-        click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+        summary = result.to_dict()
+        if scored is not None:
+            held = scored.to_dict()
+            summary["holdout"] = held["held_out"]
+            summary["holdout_nrmse"] = held["held_out_nrmse"]
+            summary["holdout_rmse_over_max"] = held["held_out_rmse_over_max"]
+        click.echo(json.dumps(summary, indent=2, allow_nan=False))
     else:
-        click.echo(result.report())
+        click.echo(scored.report() if scored is not None else result.report())
         click.echo("")
         click.echo(table.report())
+
+
+# --- mrid cv / compare ---
+
+def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
+    names = ("shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        fit_options = _fit_options(model="", **{n: kwargs.pop(n) for n in names})
+        fit_options.pop("model")  # cv and compare name their model(s) themselves
+        kwargs["fit_options"] = fit_options
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--by", type=click.Choice(["test", "record", "current"]), default="test", show_default=True,
+                     help="Fold groups: test = one excitation (amplitude and frequency) at all its "
+                          "currents; record = one record; current = every test at one current."),
+        click.option("--shared", metavar="NAMES", help="Parameters shared by all currents (as mrid fit)."),
+        click.option("--fix", "fix", metavar="NAME=VALUE,...", help="Hold parameters at values [SI] (as mrid fit)."),
+        click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+                     show_default=True),
+        click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True),
+        click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True),
+        click.option("--samples-per-cycle", type=click.IntRange(min=20),
+                     help="Decimate records to about this many samples per cycle (slow models)."),
+        click.option("--max-nfev", type=click.IntRange(min=1), help="Residual evaluations per local search."),
+        click.option("-o", "--output", metavar="OUT.csv", help="Write the results as CSV."),
+        click.option("--json", "as_json", is_flag=True, help="Print the results as JSON."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
+    """Write a result frame atomically; columns with a unit get it in brackets (``fit_time_s`` -> ``fit_time[s]``)."""
+    from ._atomic import atomic_path
+
+    frame = frame.rename(columns={c: f"{c.removesuffix('_' + u)}[{u}]" for c, u in units.items()
+                                  if c in frame.columns})
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.10g")
+
+
+@main.command("cv", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--model", default="bouc-wen", show_default=True,
+              help="bouc-wen, spencer, bingham, dahl or tanh.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str, by: str,
+               output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leave-one-group-out cross-validation: fit without each group, score it.
+
+    Prints per fold the training NRMSE and the held-out NRMSE and RMSE/max|F| (mean
+    and worst record), then the means over all held-out records.  -o writes one row
+    per held-out record.
+    """
+    from .crossval import cross_validate
+    from .loops import read_loops
+    from .models import get_model
+
+    _check_output(output, (".csv",), "the results", (loops,))
+    get_model(model)  # an unknown model name fails before any work
+    records = read_loops(list(loops), **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
+        bar(f"cross-validating {model} by {by}")
+        result = cross_validate(records, model, by=by, **fit_options)
+    if output is not None:
+        _write_frame_csv(result.to_pandas(), output, {"current": "A", "rmse": _load_unit(records.kind),
+                                                      "fit_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+@main.command("compare", context_settings=CONTEXT_SETTINGS)
+@click.argument("loops", type=click.Path(path_type=str))
+@loop_input_options
+@click.option("--models", default="bouc-wen,spencer,tanh,dahl,bingham", show_default=True,
+              help="Models to compare, comma-separated.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], models: str, by: str,
+                    output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
+
+    Every model is fitted on all the loops (train NRMSE, AIC, BIC, fit time) and
+    cross-validated on the same folds (--by); best cross-validated RMSE/max|F| first.
+    """
+    from .crossval import compare_models
+    from .loops import read_loops
+    from .models import get_model
+
+    _check_output(output, (".csv",), "the leaderboard", (loops,))
+    names = _name_list(models) or []
+    if not names:
+        raise click.BadParameter("no model given", param_hint="--models")
+    for name in names:
+        get_model(name)  # an unknown model fails before any work
+    if fit_options["shared"] is not None or fit_options["fixed"] is not None:
+        raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
+    records = read_loops(list(loops), **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
+        bar(f"comparing {', '.join(names)} by {by}")
+        result = compare_models(records, names, by=by, **fit_options)
+    if output is not None:
+        _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+def _load_unit(kind: str) -> str:
+    return "N*m" if kind == "rotary" else "N"
+
+
+@contextlib.contextmanager
+def _one_line_warnings(category: type[Warning]) -> Any:
+    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", category)
+        try:
+            yield
+        finally:
+            for w in caught:
+                if issubclass(w.category, category):
+                    click.echo(f"mrid: warning: {w.message}", err=True)
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
@@ -486,6 +637,7 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
     """
+    from .envelope import EnvelopeWarning
     from .fitting import predict
     from .loops import read_loops
     from .tables import read_table
@@ -498,8 +650,9 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
     if records.kind != table.kind:
         raise InputError(f"{', '.join(loops)}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
-        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in,
-                         samples=samples, seed=seed)
+        with _one_line_warnings(EnvelopeWarning):
+            result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
+                             burn_in=burn_in, samples=samples, seed=seed)
     except ExtrapolationError as exc:  # name the loop file the record comes from
         raise ExtrapolationError(f"{', '.join(loops)}: {exc}") from None
     if output is not None:
@@ -657,13 +810,17 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 @click.option("--title", help="Report title (default: from the data file name).")
 @click.option("--fleet", metavar="SUMMARY.csv",
               help="A mrid batch summary: add where this device's invariants sit in that fleet.")
+@click.option("--compare", "compare_models_", metavar="MODELS",
+              help="Add a cross-validated leaderboard of these models (as mrid compare; leave one "
+                   "excitation out), e.g. bouc-wen,tanh,dahl.")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str, fleet: str | None = None) -> None:
+                   title: str | None, output: str, fleet: str | None = None,
+                   compare_models_: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -681,13 +838,23 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
         from .fleet import fleet_section, read_summary
 
         fleet_summary = read_summary(fleet)
+    candidates = _name_list(compare_models_) or []
+    for name in candidates:
+        get_model(name)
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(list(loops), **loop_options)
         bar.advance(message="loops read")
+        comparison = None
+        if candidates:
+            from .crossval import compare_models
+
+            bar(f"comparing {', '.join(candidates)}")
+            comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
+                                        n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
-                              advance=lambda stage: bar.advance(message=f"{stage} done"))
+                              advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
         if fleet is not None:
             report.sections.append(fleet_section(fleet_summary, report.fit))
         path = report.write(output)

@@ -19,6 +19,7 @@ import datetime as _dt
 import html
 import logging
 import math
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import write_text_atomic
+from .envelope import EnvelopeWarning
 from .exceptions import MridError
 from .plotting import figure_png
 from .units import KIND_UNITS, LOAD_NAME
@@ -184,7 +186,8 @@ class Report:
             ``energy_warnings`` (messages about the loops), ``validation`` and
             ``validation_reference`` (ScenarioResults of the table and of the seed's
             Table 1, or None), ``validation_note`` (why the check was skipped),
-            ``title``, ``method`` (the table's current law, for captions),
+            ``validation_warnings`` (the closed loop leaving the operating envelope),
+            ``comparison`` (a model comparison, :func:`mrid.compare_models`), ``title``, ``method`` (the table's current law, for captions),
             ``progress`` (receives stage messages).
         """
         return _from_results(cls, records, fit, table, **kwargs)
@@ -403,6 +406,29 @@ def _parameter_table_section(table: Any) -> str:
             + html_table(head, rows))
 
 
+def envelope_section(table: Any) -> str:
+    """The fitted operating envelope per current (what the table may be trusted on), as an HTML table."""
+    env = table.envelope
+    if env is None:
+        return "<p>This table carries no operating envelope.</p>"
+    units = table.to_dict()["units"]
+    names = list(env)
+    head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
+    rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
+    return ("<p>The excitations the table was fitted on; <code>mrid predict</code> warns (and "
+            "<code>--json</code> flags <code>in_envelope: false</code>) for an input beyond them by more "
+            "than 10 %.</p>\n" + html_table(head, rows))
+
+
+def comparison_section(comparison: Any) -> str:
+    """A model comparison (:func:`mrid.compare_models`) as an HTML leaderboard."""
+    head = ["model", "parameters", "train NRMSE", "CV NRMSE", "CV RMSE/max", "AIC", "BIC", "fit [s]"]
+    rows = [[r["label"], r["n_parameters"], _sig(r["train_nrmse"]), _sig(r["cv_nrmse"]),
+             _sig(r["cv_rmse_over_max"]), r["aic"], r["bic"], r["fit_time_s"]] for r in comparison.rows]
+    return (f"<p>Cross-validated leaving one {_e(comparison.by)} out (each fold fitted without its "
+            "held-out records); best cross-validated RMSE/max first.</p>\n" + html_table(head, rows))
+
+
 def _validation_skip_reason(table: Any) -> str | None:
     if table.model_name != "bouc-wen":
         return (f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
@@ -467,7 +493,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
                  method: str = "pchip", preset: str = "seed",
                  progress: Callable[[str], None] | None = None,
-                 advance: Callable[[str], None] | None = None) -> Report:
+                 advance: Callable[[str], None] | None = None, comparison: Any = None) -> Report:
     """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
 
     Parameters
@@ -490,6 +516,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Receives stage messages (also the fit's).
     advance : callable, optional
         Called with the stage name after each of :data:`STAGES`.
+    comparison : Comparison, optional
+        A model comparison (:func:`mrid.compare_models`) to show as a leaderboard.
 
     Returns
     -------
@@ -525,10 +553,11 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     table = fit.table(method=method)
     step(STAGES[2])
     say("closed-loop validation")
-    results, reference, note = _closed_loop(table, preset)
+    results, reference, note, beyond = _closed_loop(table, preset)
     report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
                                  energy_warnings=energy_warnings, validation=results,
-                                 validation_reference=reference, validation_note=note, title=title,
+                                 validation_reference=reference, validation_note=note,
+                                 validation_warnings=beyond, comparison=comparison, title=title,
                                  method=method, progress=say)
     step(STAGES[3])
     step(STAGES[4])
@@ -537,18 +566,25 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     return report
 
 
-def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, str]:
-    """(the table's scenarios, the seed Table 1's, a note) of the closed-loop check; None when skipped."""
+def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, str, list[str]]:
+    """(the table's scenarios, the seed Table 1's, a note, envelope warnings) of the closed-loop
+    check; None when skipped."""
     reason = _validation_skip_reason(table)
     if reason is not None:
-        return None, None, reason
+        return None, None, reason, []
     from .validation import run_scenarios
 
     try:
-        return (run_scenarios(table, "all", preset=preset, record_every=10),
-                run_scenarios(None, "all", preset=preset, record_every=10), "")
+        with warnings.catch_warnings(record=True) as caught:  # the arm may drive the gearbox beyond its fit
+            warnings.simplefilter("always", EnvelopeWarning)
+            results = run_scenarios(table, "all", preset=preset, record_every=10)
+        for w in caught:  # any other warning goes on as it came
+            if not issubclass(w.category, EnvelopeWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        beyond = [str(w.message) for w in caught if issubclass(w.category, EnvelopeWarning)]
+        return results, run_scenarios(None, "all", preset=preset, record_every=10), "", beyond
     except MridError as exc:
-        return None, None, f"the simulation failed: {exc}"
+        return None, None, f"the simulation failed: {exc}", []
 
 
 def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
@@ -588,6 +624,7 @@ def _closed_loop_html(results: Any, reference: Any, note: str) -> str:
 def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any = None,
                   damping_error: str | None = None, energy_warnings: Sequence[str] = (),
                   validation: Any = None, validation_reference: Any = None, validation_note: str = "",
+                  validation_warnings: Sequence[str] = (), comparison: Any = None,
                   title: str | None = None, method: str = "pchip",
                   progress: Callable[[str], None] | None = None) -> Report:
     say = progress or (lambda msg: None)
@@ -602,9 +639,12 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("damping", "Damping table", _damping_section(damping, damping_error)),
         Section("fit", "Fit report", _fit_section(fit)),
         Section("parameters", "Parameter table", _parameter_table_section(table)),
+        Section("envelope", "Operating envelope", envelope_section(table)),
+        *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
         Section("figures", "Figures", _figures_section(damping, fit, method, u)),
         Section("validation", "Closed-loop validation",
-                _closed_loop_html(validation, validation_reference, validation_note)),
+                "".join(f'<div class="note">{_e(m)}</div>' for m in validation_warnings)
+                + _closed_loop_html(validation, validation_reference, validation_note)),
     ]
     return cls(title, sections, records, damping, fit, table, validation, validation_note)
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..envelope import warn_outside
 from ..exceptions import ExtrapolationError, InputError
 from ..jsonsafe import json_safe
 from ..loops import LoopRecord, RecordSet
@@ -18,7 +19,11 @@ from .result import RecordFit
 
 @dataclass(frozen=True)
 class Prediction:
-    """Per-record match of a table's model to measured loops."""
+    """Per-record match of a table's model to measured loops.
+
+    ``outside`` lists, per record, what its input does outside the table's fitted
+    operating envelope (empty: inside; see :mod:`mrid.envelope`).
+    """
 
     records: list[RecordFit]
     out_of_range: str
@@ -26,6 +31,13 @@ class Prediction:
     #: per record, the predicted load of every parameter set drawn from the fit's
     #: covariance, shape (samples, N) [N*m or N]; None without ``samples``
     ensembles: list[np.ndarray] | None = None
+    #: per record, what its input does outside the table's operating envelope (empty: inside)
+    outside: list[list[str]] = field(default_factory=list)
+
+    @property
+    def in_envelope(self) -> list[bool]:
+        """Per record: True when its input stays inside the table's operating envelope."""
+        return [not o for o in self.outside] if self.outside else [True] * len(self.records)
 
     def bands(self, percentiles: Sequence[float] = (5.0, 50.0, 95.0)) -> list[np.ndarray]:
         """Per record, the pointwise percentiles of the ensemble, shape (len(percentiles), N) [N*m or N]."""
@@ -35,12 +47,13 @@ class Prediction:
 
     def summary(self) -> list[dict[str, Any]]:
         """The ``"records"`` list of :meth:`to_dict`: test, current [A], rmse [N*m or N], nrmse,
-        r2, rmse_over_max.
+        r2, rmse_over_max, in_envelope.
 
         With an ensemble also ``band_width_rms`` (RMS of the p95 - p05 width [N*m or N])
         and ``measured_in_band`` (fraction of measured samples inside the band [1]).
         """
-        out = [r.to_dict() for r in self.records]
+        out = [{**r.to_dict(), "in_envelope": inside} for r, inside in zip(self.records, self.in_envelope,
+                                                                           strict=True)]
         if self.ensembles is not None:
             for row, r, (lo, _, hi) in zip(out, self.records, self.bands(), strict=True):
                 row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
@@ -129,12 +142,18 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         A record's current lies outside the table and the policy is ``"refuse"``.
     TableError
         ``samples`` asked of a table without a covariance.
+
+    Warns
+    -----
+    EnvelopeWarning
+        One line per record whose displacement range, peak velocity or frequency
+        leaves the table's fitted operating envelope by more than 10 %.
     """
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
         raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
     draws = table.sample(int(samples), seed) if samples else []
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
-    out, ensembles = [], []
+    out, ensembles, outside = [], [], []
     for r in prepared:
         try:
             model = table.model(r.current, method=method, out_of_range=out_of_range)
@@ -145,4 +164,7 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         if draws:
             ensembles.append(np.array([d.model(r.current, method=method, out_of_range=out_of_range)
                                        .torque(r.time, r.displacement, velocity=r.velocity) for d in draws]))
-    return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None)
+        excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
+        warn_outside(f"record {r.test!r} at {r.current:g} A", excess)
+        outside.append(excess)
+    return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside)

@@ -223,6 +223,7 @@ class FitResult:
             net: the linear parameters are solved within their bounds).
         """
         from ..current_laws import METHODS, OUT_OF_RANGE
+        from ..envelope import envelope_from_records
         from ..tables import ParameterTable
 
         if method not in METHODS or out_of_range not in OUT_OF_RANGE:
@@ -239,10 +240,11 @@ class FitResult:
                 "source": self.source, "source_checksum": self.checksum, "solver": json_safe(self.solver),
                 "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
                 "fit_success": self.success}
+        envelope = envelope_from_records(self.records, self.currents)  # what the fit saw, per current
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
                                   kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
-                                  covariance=self.covariance_table())
+                                  covariance=self.covariance_table(), envelope=envelope)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
