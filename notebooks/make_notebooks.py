@@ -146,10 +146,15 @@ print(sp.fit_report())"""),
 
 `predict` runs each table's model on the held-out displacement histories (at the
 full sampling rate) and scores RMSE / max|measured force|."""),
-    ("code", """rows = []
+    ("code", """import warnings
+
+rows = []
 predictions = {}
 for name, fit in (("Bouc-Wen", bw), ("Spencer", sp)):
-    pred = mrid.predict(fit.table(), held_out)
+    with warnings.catch_warnings(record=True) as outside:  # held-out excitations leave the fitted envelope
+        warnings.simplefilter("always", mrid.EnvelopeWarning)
+        pred = mrid.predict(fit.table(), held_out)
+    print(f"{name}: {len(outside)} held-out record(s) outside the fitted operating envelope")
     predictions[name] = pred
     rows.append({"model": name,
                  "train RMSE/max [%]": 100 * np.mean([r.rmse_over_max for r in fit.records]),
@@ -200,8 +205,19 @@ end."""),
     ("code", """fit = mrid.fit_global(mrid.load_seed_gearbox())
 table = fit.table()
 print(table.report())"""),
-    ("code", """fitted = run_scenarios(table, "all", preset="si", record_every=10)
-reference = run_scenarios(None, "all", preset="si", record_every=10)
+    ("md", """The stair and pick-and-place moves sweep about twice the angle span of the seed
+loops (10 deg amplitude), so the fitted table says the arm leaves its operating
+envelope there: the closed loop extrapolates the model.  The warnings are shown once
+here and then silenced."""),
+    ("code", """import warnings
+
+with warnings.catch_warnings(record=True) as outside:
+    warnings.simplefilter("always", mrid.EnvelopeWarning)
+    fitted = run_scenarios(table, "all", preset="si", record_every=10)
+for w in outside:
+    print(w.message)
+warnings.simplefilter("ignore", mrid.EnvelopeWarning)  # said once above"""),
+    ("code", """reference = run_scenarios(None, "all", preset="si", record_every=10)
 cmp = pd.DataFrame({
     "fitted overshoot [deg]": [r["overshoot_deg"] for r in fitted.records()],
     "Table 1 overshoot [deg]": [r["overshoot_deg"] for r in reference.records()],

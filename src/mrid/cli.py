@@ -509,7 +509,7 @@ def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
 
 
 @main.command("cv", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--model", default="bouc-wen", show_default=True,
               help="bouc-wen, spencer, bingham, dahl or tanh.")
@@ -528,7 +528,7 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
     from .loops import read_loops
     from .models import get_model
 
-    _check_output(output, (".csv",), "the results", (loops,))
+    _check_output(output, (".csv",), "the results", loops)
     get_model(model)  # an unknown model name fails before any work
     records = read_loops(list(loops), **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
@@ -541,7 +541,7 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
 
 
 @main.command("compare", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--models", default="bouc-wen,spencer,tanh,dahl,bingham", show_default=True,
               help="Models to compare, comma-separated.")
