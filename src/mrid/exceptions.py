@@ -51,3 +51,8 @@ class FitError(ComputationError):
 
 class SimulationError(ComputationError):
     """A closed-loop simulation diverged or produced non-finite values."""
+
+
+class IntegrationWarning(RuntimeWarning):
+    """An adaptive integrator accepted steps at its step-size floor or iteration cap
+    (the result may be less accurate than its tolerance)."""

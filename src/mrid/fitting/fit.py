@@ -12,6 +12,7 @@ import numpy as np
 
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
+from .jacobian import projected_jacobian
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts
@@ -43,6 +44,10 @@ SKETCH_PER_CYCLE = 50
 def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     """The same problem on decimated paths: about SKETCH_SAMPLES samples per record, but
     never fewer than SKETCH_PER_CYCLE per excitation cycle."""
+    # issue 12: a model whose cost is set by its own time scales (an adaptive integrator,
+    # e.g. Spencer) gains nothing from a sketch; it would only add a polishing search
+    if not getattr(layout.model_class, "decimation_pays", True):
+        return problem
     steps = []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
@@ -99,6 +104,14 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         kws["max_nfev"] = NFEV_PER_PARAMETER * (len(coords.names) + 1)
     if not coords.names:
         return None, np.zeros(0)
+    # issue 12: the exact variable-projection Jacobian from the model's sensitivities
+    # (mrid.fitting.jacobian): solver={"jac": "auto"} (default) uses it where it pays,
+    # "exact" always, "2-point"/"3-point" never (lmfit's finite differences)
+    jac = projected_jacobian(problem, coords, kws.pop("jac", "auto"))
+    if isinstance(jac, str):
+        kws["jac"] = jac
+    elif jac is not None:
+        kws["Dfun"] = lambda p: jac(np.array([p[n].value for n in coords.names]))
     result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
     u = np.array([result.params[n].value for n in coords.names])
     return result, u

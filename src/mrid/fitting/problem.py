@@ -256,13 +256,18 @@ class VarProProblem:
                     offset = offset + basis[:, j] * self.layout.fixed[n]
             yield r, offset, basis[:, keep]
 
-    def solve(self, theta: Mapping[tuple[str, int | None], float]):
-        """Linear coefficients and the per-record (offset, basis) at given nonlinear values."""
+    def solve(self, theta: Mapping[tuple[str, int | None], float], designs=None):
+        """Linear coefficients and the per-record (offset, basis) at given nonlinear values.
+
+        ``designs``, optional: the per-record ``(record, offset, basis)`` already computed
+        (the exact Jacobian, :mod:`mrid.fitting.jacobian`, gets them with its tangents).
+        """
         m = len(self.lambda_slots)
         normal = np.zeros((m, m))
         rhs = np.zeros(m)
+        source = self._designs(theta) if designs is None else designs
         designs = []
-        for k, (r, offset, basis) in enumerate(self._designs(theta)):
+        for k, (r, offset, basis) in enumerate(source):
             if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(basis))):
                 return None, None
             w2 = r.weight * r.weight

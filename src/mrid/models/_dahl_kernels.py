@@ -28,3 +28,27 @@ def dahl_z_path_into(out: np.ndarray, x: np.ndarray, sigma: float, z0: float) ->
                 w = w - (1.0 - w) * math.expm1(-sigma * abs(dx))
                 z = s * w
         out[i] = z
+
+
+@njit(cache=True, nogil=True)
+def dahl_z_tangent_into(out: np.ndarray, dout: np.ndarray, x: np.ndarray, sigma: float,
+                        z0: float) -> None:
+    """z along ``x`` (as :func:`dahl_z_path_into`) and dz/dsigma into ``dout``.
+
+    From ``w1 = 1 - (1 - w) e``, ``e = exp(-sigma h)``: ``dw1 = e dw + (1 - w) h e dsigma``.
+    """
+    z = z0
+    dz = 0.0
+    for i in range(x.shape[0]):
+        if i > 0:
+            dx = x[i] - x[i - 1]
+            if dx != 0.0:
+                s = 1.0 if dx > 0.0 else -1.0
+                w = s * z
+                h = abs(dx)
+                em1 = math.expm1(-sigma * h)
+                dz = s * ((1.0 + em1) * (s * dz) + (1.0 - w) * h * (1.0 + em1))
+                w = w - (1.0 - w) * em1
+                z = s * w
+        out[i] = z
+        dout[i] = dz

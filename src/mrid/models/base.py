@@ -128,6 +128,10 @@ def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
     if not np.isfinite(arr).all():
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise ModelError(f"{name} is not finite ({float(arr[i])}) at sample {i}")
+    # issue 12: always a read-only view, so that the numba kernels see one array type
+    # (a readonly and a writable input would compile every kernel twice on a first run)
+    arr = arr.view()
+    arr.flags.writeable = False
     return arr
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from ..exceptions import ModelError
 from ._bouc_wen_general import torque_path_general_into
 from ._bouc_wen_kernels import torque_batch_into, torque_path_into, z_path_into
+from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, _as_series
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
@@ -215,6 +216,18 @@ class BoucWen(HysteresisModel):
         basis[:, 0] = v
         basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
         return np.zeros(x.shape[0]), basis
+
+    @classmethod
+    def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
+                             state0: Any = None, **nonlinear_params: float):
+        """:meth:`design` and its exact derivatives with respect to the nonlinear
+        parameters named in ``wrt`` (A, beta, gamma; n = 2 only), see
+        :mod:`mrid.models._sensitivities`."""
+        p = cls._design_params(nonlinear_params)
+        _, x, v = cls._inputs(time, displacement, velocity)
+        z0 = float(cls._state0(state0)[0])
+        cls._check_z0(z0, p)
+        return bouc_wen_sensitivities(x, v, z0, p, tuple(wrt))
 
     # -- gauge and invariants ------------------------------------------------------
     def to_gauge(self, A: float = 1.0) -> BoucWen:

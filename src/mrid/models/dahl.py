@@ -7,6 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ._dahl_kernels import dahl_z_path_into
+from ._sensitivities import dahl_sensitivities
 from .base import HysteresisModel, ParameterSpec
 
 
@@ -90,3 +91,12 @@ class Dahl(HysteresisModel):
         _, x, v = cls._inputs(time, displacement, velocity)
         z = cls._zpath(x, p["sigma"], float(cls._state0(state0)[0]))
         return np.zeros(x.shape[0]), np.column_stack([x, v, z, np.ones_like(x)])
+
+    @classmethod
+    def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
+                             state0: Any = None, **nonlinear_params: float):
+        """:meth:`design` and its exact derivative with respect to ``sigma`` [1/rad]
+        (:mod:`mrid.models._sensitivities`)."""
+        p = cls._design_params(nonlinear_params)
+        _, x, v = cls._inputs(time, displacement, velocity)
+        return dahl_sensitivities(x, v, float(cls._state0(state0)[0]), p, tuple(wrt))

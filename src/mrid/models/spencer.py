@@ -7,6 +7,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..exceptions import ModelError
+import warnings
+
+from ..exceptions import IntegrationWarning
+from ._sensitivities import spencer_sensitivities
 from ._spencer_kernels import spencer_path_into
 from .base import HysteresisModel, ParameterSpec
 from .bouc_wen import _check_beta_gamma
@@ -76,6 +80,15 @@ def spencer_1997_params(u: float = 0.0) -> dict[str, float]:
                             t["c1b"])
     p.update({k: t[k] for k in ("k0", "k1", "x0", "A", "beta", "gamma", "n")})
     return p
+
+
+def _warn_floor(floor_steps: int, t: np.ndarray) -> None:
+    """Say that the integrator accepted steps at its step-size floor (it cannot meet tol)."""
+    if floor_steps:
+        span = f"{t[0]:g}-{t[-1]:g} s" if t.size else "empty"
+        warnings.warn(f"Spencer: the integrator accepted {floor_steps} step(s) at its step-size "
+                      f"floor on the record spanning {span} (the model is too stiff there for "
+                      "the tolerance)", IntegrationWarning, stacklevel=3)
 
 
 class Spencer(HysteresisModel):
@@ -163,6 +176,9 @@ class Spencer(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("k1",)
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
+    #: the integrator's step count is set by the model's time scales, not by the sampling:
+    #: fitting a decimated sketch first saves nothing (read by mrid.fitting)
+    decimation_pays: ClassVar[bool] = False
 
     @classmethod
     def _check_admissible(cls, p: dict[str, float]) -> None:
@@ -210,14 +226,30 @@ class Spencer(HysteresisModel):
         out = np.empty_like(x)
         if x.shape[0] == 0:
             return out
-        state = np.empty(2)
+        state = np.zeros(3)
         spencer_path_into(out, t, x, v, p["alpha"], p["c0"], p["c1"], p["k0"], k1, p["x0"],
                           p["A"], p["beta"], p["gamma"], p["n"], y0, z0, tol, state)
+        _warn_floor(int(state[2]), t)
         return out
 
     @classmethod
     def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206
         return cls._run(t, x, v, state0, p, p["k1"])
+
+    @classmethod
+    def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
+                             state0: Any = None, **nonlinear_params: float):
+        """:meth:`design` and its exact derivatives with respect to the nonlinear
+        parameters named in ``wrt`` (any but k1), see :mod:`mrid.models._sensitivities`."""
+        p = cls._design_params(nonlinear_params)
+        t, x, v = cls._inputs(time, displacement, velocity)
+        if state0 is None:
+            y0, z0 = (float(x[0]) if x.shape[0] else 0.0), 0.0
+        else:
+            y0, z0 = (float(s) for s in cls._state0(state0))
+        *design, floor = spencer_sensitivities(t, x, v, y0, z0, p, tuple(wrt), SPENCER_TOL)
+        _warn_floor(floor, t)
+        return tuple(design)
 
     @classmethod
     def design(

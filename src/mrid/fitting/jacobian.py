@@ -1,0 +1,193 @@
+"""The exact Jacobian of the variable-projection residual, from the models' sensitivities.
+
+The residual of :class:`~mrid.fitting.problem.VarProProblem` is, stacked over records
+and restricted to the samples after the burn-in,
+
+    r(theta) = W (y - o(theta) - Phi(theta) lambda(theta)),   lambda = Phi_w^+ W (y - o),
+
+with ``Phi_w = W Phi`` the weighted design (linear parameters shared across records or
+per current, so ``Phi`` is block-sparse).  Its derivative with respect to one
+nonlinear value theta_s is the full Golub-Pereyra form (Golub & Pereyra, SIAM J.
+Numer. Anal. 10 (1973) 413, doi:10.1137/0710036)
+
+    dr/dtheta_s = -P_perp a_s - (Phi_w^+)^T (W dPhi/dtheta_s)^T r,
+    a_s = W (do/dtheta_s + dPhi/dtheta_s lambda),   P_perp = I - Phi_w Phi_w^+ .
+
+mrid uses the full form, not Kaufman's approximation (which drops the second term):
+the second term is what makes the Jacobian exact at a non-zero residual (the real
+damper's NRMSE is 4 %), it costs one m-vector per column here (m = a few linear
+parameters), and an exact Jacobian keeps the trust-region search's convergence test
+and the covariance lmfit derives from ``J^T J`` consistent with the residual.
+Linear parameters held at a bound by the bounded solve are treated as constants.
+
+Structure: each record is simulated once, with tangents only for the nonlinear values
+that can change it (the shared ones and those of its own current); records run on a
+thread pool (the tangent kernels release the GIL).  ``design_sensitivities`` is the
+model's hook (contract in :mod:`mrid.models._sensitivities`); a model without it, or a
+case it does not cover, is differentiated record by record by central differences.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ..exceptions import InputError
+
+#: relative step of the central differences for models without sensitivities and for
+#: the search-coordinate map (smooth closed forms: error ~ step^2)
+FD_STEP = 1e-6
+
+
+def _workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+class ProjectedJacobian:
+    """Callable ``u -> d residual / d u`` for a problem and its search coordinates."""
+
+    def __init__(self, problem, coords, threads: int | None = None):
+        self.problem = problem
+        self.coords = coords
+        layout = problem.layout
+        self.model = layout.model_class
+        self.slot_index = {s: k for k, s in enumerate(problem.theta_slots)}
+        self.linear_names = list(self.model.linear)
+        self.keep = [self.linear_names.index(n) for n in layout.linear]
+        self.threads = _workers() if threads is None else threads
+        self.n_evaluations = 0
+
+    # -- one record --------------------------------------------------------------------
+    def _record(self, r, theta):
+        """(offset, basis, d_offset, d_basis, slots) of one record, kept columns only."""
+        layout = self.problem.layout
+        nl = layout.nonlinear_for_group(theta, r.group)
+        nl_only = {k: v for k, v in nl.items() if k not in self.linear_names}
+        wrt = tuple(layout.nonlinear)
+        slots = [self.slot_index[(n, None) if n in layout.shared else (n, r.group)] for n in wrt]
+        hook = getattr(self.model, "design_sensitivities", None)
+        try:
+            if hook is None:
+                raise NotImplementedError
+            offset, basis, d_off, d_bas = hook(r.time, r.displacement, r.velocity, wrt, **nl_only)
+        except NotImplementedError:
+            offset, basis, d_off, d_bas = self._central(r, nl_only, wrt)
+        basis = np.asarray(basis, dtype=float).reshape(r.time.size, -1)
+        offset = np.array(offset, dtype=float)
+        for j, n in enumerate(self.linear_names):  # fixed linear parameters move into the offset
+            if n in layout.fixed:
+                offset += basis[:, j] * layout.fixed[n]
+                d_off = d_off + d_bas[:, j, :] * layout.fixed[n]
+        return offset, basis[:, self.keep], d_off, d_bas[:, self.keep, :], slots
+
+    def _central(self, r, nl, wrt):
+        """Design derivatives by central differences (models without sensitivities)."""
+        design = self.model.design
+        offset, basis = design(r.time, r.displacement, r.velocity, **nl)
+        basis = np.asarray(basis, dtype=float).reshape(r.time.size, -1)
+        d_off = np.zeros((r.time.size, len(wrt)))
+        d_bas = np.zeros((*basis.shape, len(wrt)))
+        for j, n in enumerate(wrt):
+            h = FD_STEP * max(abs(nl[n]), float(self.problem.layout.specs[n].scale) or 1.0)
+            op, bp = design(r.time, r.displacement, r.velocity, **{**nl, n: nl[n] + h})
+            om, bm = design(r.time, r.displacement, r.velocity, **{**nl, n: nl[n] - h})
+            d_off[:, j] = (np.asarray(op) - np.asarray(om)) / (2 * h)
+            d_bas[:, :, j] = (np.asarray(bp).reshape(basis.shape) - np.asarray(bm).reshape(basis.shape)) / (2 * h)
+        return np.broadcast_to(np.asarray(offset, dtype=float), (r.time.size,)), basis, d_off, d_bas
+
+    def _records(self, theta):
+        recs = self.problem.records
+        if self.threads > 1 and len(recs) > 1:
+            with ThreadPoolExecutor(self.threads) as pool:
+                return list(pool.map(lambda r: self._record(r, theta), recs))
+        return [self._record(r, theta) for r in recs]
+
+    # -- the projected Jacobian --------------------------------------------------------
+    def theta_jacobian(self, theta) -> np.ndarray | None:
+        """d residual / d theta [n_residuals, n_theta]; None where the model is not finite."""
+        problem = self.problem
+        parts = self._records(theta)
+        designs = [(r, p[0], p[1]) for r, p in zip(problem.records, parts, strict=True)]
+        lam, _ = problem.solve(theta, designs=designs)
+        if lam is None or not all(np.isfinite(p[2]).all() and np.isfinite(p[3]).all() for p in parts):
+            return None
+        res = problem.residual_from(lam, [(o, b) for _, o, b in designs])
+        n_theta, m = len(problem.theta_slots), len(problem.lambda_slots)
+        a = np.zeros((problem.n_residuals, n_theta))
+        g = np.zeros((m, n_theta))
+        phi = np.zeros((problem.n_residuals, m))
+        row = 0
+        for k, (r, (_, basis, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
+            f, w, cols = r.first, r.weight, problem._cols[k]
+            rows = slice(row, row + r.n_used)
+            phi[rows, cols] = w * basis[f:]
+            a[rows, slots] = w * (d_off[f:] + np.einsum("nmk,m->nk", d_bas[f:], lam[cols]))
+            g[np.ix_(cols, slots)] += w * np.einsum("nmk,n->mk", d_bas[f:], res[rows])
+            row += r.n_used
+        free = ~_at_bounds(lam, problem._lam_lower, problem._lam_upper)
+        jac = -a
+        if free.any():
+            q, rr = np.linalg.qr(phi[:, free])
+            jac += q @ (q.T @ a)
+            jac -= q @ np.linalg.solve(rr.T, g[free])
+        return jac
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        """d residual / d u at the search vector u [n_residuals, len(u)]."""
+        self.n_evaluations += 1
+        theta = self.coords.to_values(u)
+        jt = self.theta_jacobian(theta)
+        if jt is None:  # the residual is a constant wall there
+            return np.zeros((self.problem.n_residuals, len(u)))
+        return jt @ coordinate_jacobian(self.coords.to_values, self.problem.theta_slots, u)
+
+
+def _at_bounds(lam: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Linear coefficients the bounded solve left on a bound (held constant)."""
+    tol = 1e-12 * np.maximum(np.abs(lam), 1e-300)
+    return (np.isfinite(lower) & (lam <= lower + tol)) | (np.isfinite(upper) & (lam >= upper - tol))
+
+
+def coordinate_jacobian(to_values: Callable, slots, u: np.ndarray) -> np.ndarray:
+    """d theta / d u [n_theta, len(u)] of the search-coordinate map, by central differences.
+
+    The map (logs, ratios) is a smooth closed form, so the error is ~FD_STEP^2 relative;
+    differencing it keeps this module independent of how coordinates are defined.
+    """
+    out = np.zeros((len(slots), u.size))
+    for i in range(u.size):
+        h = FD_STEP * max(1.0, abs(float(u[i])))
+        up, um = u.copy(), u.copy()
+        up[i] += h
+        um[i] -= h
+        vp, vm = to_values(up), to_values(um)
+        out[:, i] = [(vp[s] - vm[s]) / (2 * h) for s in slots]
+    return out
+
+
+#: search coordinates from which the exact Jacobian pays under ``jac="auto"``: with one or
+#: two (the Bouc-Wen pair) finite differences cost one or two residuals, about what the
+#: tangent run costs, and skipping it saves compiling the tangent kernel on a first run
+EXACT_MIN_PARAMETERS = 3
+
+
+def projected_jacobian(problem, coords, mode: str = "auto"):
+    """The Jacobian to give the trust-region search.
+
+    ``mode`` ``"auto"``: the exact Jacobian (:class:`ProjectedJacobian`) when the model
+    has sensitivities and there are at least :data:`EXACT_MIN_PARAMETERS` search
+    coordinates, else None (finite differences); ``"exact"``: the exact Jacobian
+    whenever the model has sensitivities (per-record central differences of the design
+    otherwise); ``"2-point"`` / ``"3-point"``: returned as is, for lmfit/scipy.
+    """
+    if mode in ("2-point", "3-point", "cs"):
+        return mode
+    if mode not in ("auto", "exact"):
+        raise InputError(f"solver jac must be 'auto', 'exact', '2-point' or '3-point', got {mode!r}")
+    has = getattr(problem.layout.model_class, "design_sensitivities", None) is not None
+    if mode == "auto" and (not has or len(coords.names) < EXACT_MIN_PARAMETERS):
+        return None
+    return ProjectedJacobian(problem, coords)
