@@ -9,6 +9,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from . import _numba_cache
+
+_numba_cache.configure()  # before numba is imported: a cache directory that can be written
+
 __version__ = "0.1.0"
 
 # public name -> module that defines it

@@ -28,6 +28,11 @@ Dormand-Prince 5(4) step with error control (relative
 tolerance ``tol`` on q, r and the path lengths); the zero crossing is located by the
 quadrature, so the switch of gamma's sign is exact to that tolerance.
 
+A step that the error control cannot make accurate enough is accepted at the
+step-size floor (or the integration stops at the iteration cap); the path kernel counts
+the samples where that happened and :class:`~mrid.models.BoucWen` warns
+(:class:`~mrid.exceptions.IntegrationWarning`).
+
 Conditions: A > 0, beta + gamma > 0 (or beta = gamma = 0, z = z0 + A*x), n >= 1, and
 |z0| below the unloading branch's unstable fixed point (A/(beta - gamma))**(1/n) when
 beta > gamma.
@@ -52,6 +57,8 @@ _B1, _B3, _B4, _B5, _B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 /
 _E1, _E3, _E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
 _E5, _E6, _E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
 
+#: iteration cap of one adaptive integration
+_MAX_STEPS = 1_000_000
 #: |b w^n / A| below which the series near w = 0 are used (relative error ~ eps^3)
 _SERIES_EPS = 1e-4
 #: an unloading step whose r ends within this (relative) margin of 0 is redone exactly
@@ -95,13 +102,18 @@ def _rhs(mode: int, y: float, s: float, kappa: float, sigma: float, n: float,
 def _dopri(mode: int, y: float, s0: float, s1: float, dt0: float, rtol: float, atol: float,
            kappa: float, sigma: float, n: float, A: float, b_load: float,
            b_unload: float) -> tuple[float, float]:
-    """Integrate dy/ds = rhs from s0 to s1 (s1 > s0); return (y(s1), last step size)."""
+    """Integrate dy/ds = rhs from s0 to s1 (s1 > s0); return (y(s1), status).
+
+    ``status`` is 0, or has bit 1 set when a step failing the error test was accepted
+    at the step-size floor ``1e-14 * span`` and bit 2 when the iteration cap stopped
+    the integration before s1.
+    """
     span = s1 - s0
     s = s0
     dt = min(dt0, span)
     k1 = _rhs(mode, y, s, kappa, sigma, n, A, b_load, b_unload)
-    last = dt
-    for _ in range(1_000_000):
+    status = 0
+    for _ in range(_MAX_STEPS):
         if s >= s1:
             break
         if s + dt > s1 or s + dt * 1.0000001 >= s1:
@@ -121,15 +133,18 @@ def _dopri(mode: int, y: float, s0: float, s1: float, dt0: float, rtol: float, a
         sc = atol + rtol * max(abs(y), abs(y_new))
         ratio = err / sc
         if ratio <= 1.0 or dt <= 1e-14 * span:
+            if ratio > 1.0:
+                status |= 1
             s += dt
             y = y_new
             k1 = k7
-            last = dt
             fac = 5.0 if ratio == 0.0 else min(5.0, 0.9 * ratio ** -0.2)
             dt *= fac
         else:
             dt *= max(0.2, 0.9 * ratio ** -0.2)
-    return y, max(last, dt)
+    if s < s1:
+        status |= 2
+    return y, status
 
 
 @njit(cache=True, inline="always")
@@ -156,19 +171,20 @@ def _series_distance(w: float, A: float, b: float, n: float) -> float:
 
 
 @njit(cache=True)
-def _load(w: float, h: float, A: float, b_load: float, n: float, tol: float) -> float:
-    """Advance w >= 0 over path length h on the loading branch."""
+def _load(w: float, h: float, A: float, b_load: float, n: float,
+          tol: float) -> tuple[float, int]:
+    """Advance w >= 0 over path length h on the loading branch; (w, integrator status)."""
     if w == 0.0:
         # |w|^n is not smooth at 0 for non-integer n: start with the series
         delta = (_SERIES_EPS / (b_load * A ** (n - 1.0))) ** (1.0 / n)
         if h <= delta:
-            return _series_from_zero(h, A, b_load, n)
+            return _series_from_zero(h, A, b_load, n), 0
         w = _series_from_zero(delta, A, b_load, n)
         h -= delta
     w_star = (A / b_load) ** (1.0 / n)
     u = w / w_star
     if u == 1.0 or h <= 0.0:
-        return w
+        return w, 0
     kappa = A / w_star
     if u < 1.0:
         sigma = 1.0
@@ -177,56 +193,66 @@ def _load(w: float, h: float, A: float, b_load: float, n: float, tol: float) -> 
         sigma = -1.0
         e = u - 1.0
     q0 = -math.log(e)
-    q, _ = _dopri(_LOAD_Q, q0, 0.0, h, h, tol, tol, kappa, sigma, n, A, b_load, 0.0)
-    return w_star * (1.0 - sigma * math.exp(-q))
+    q, st = _dopri(_LOAD_Q, q0, 0.0, h, h, tol, tol, kappa, sigma, n, A, b_load, 0.0)
+    return w_star * (1.0 - sigma * math.exp(-q)), st
+
+
+@njit(cache=True)
+def _advance_w_status(w: float, h: float, A: float, beta: float, gamma: float, n: float,
+                      tol: float) -> tuple[float, int]:
+    """:func:`advance_w_general` and the integrators' status bits (see :func:`_dopri`)."""
+    if h <= 0.0:
+        return w, 0
+    b_load = beta + gamma
+    b_unload = beta - gamma
+    if b_load == 0.0 and b_unload == 0.0:
+        return w + A * h, 0  # beta = gamma = 0: dz/dx = A
+    if w >= 0.0:
+        return _load(w, h, A, b_load, n, tol)
+    st = 0
+    w_scale = (A / b_load) ** (1.0 / n)
+    if b_unload > 0.0:
+        w_star = (A / b_unload) ** (1.0 / n)
+        u = -w / w_star
+        if u >= 1.0 and u <= 1.0 + 1e-9:
+            return -w_star, 0  # on the unstable fixed point up to rounding: stays there
+        if u > 1.0:  # beyond the unstable fixed point: diverges, integrate as is
+            y, st = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
+                           b_load, b_unload)
+            return y, st
+        kappa = A / w_star
+        r0 = -math.log1p(-u)
+        # common case first: the step ends before w reaches 0 (r stays > 0)
+        r, st = _dopri(_UNLOAD_R, r0, 0.0, h, h, tol, tol, kappa, 1.0, n, A, b_load, b_unload)
+        if r > _CROSSING_MARGIN * max(r0, 1.0):
+            return w_star * math.expm1(-r), st
+        if b_unload * abs(w) ** n <= _SERIES_EPS * A:
+            dist = _series_distance(w, A, b_unload, n)
+        else:
+            dist, st2 = _dopri(_QUAD_R, 0.0, 0.0, r0, r0, tol, tol / kappa, kappa, 1.0, n, A,
+                               b_load, b_unload)
+            st |= st2
+        if dist >= h:
+            return w_star * math.expm1(-max(r, 0.0)), st
+    else:
+        if -b_unload * abs(w) ** n <= _SERIES_EPS * A:
+            dist = _series_distance(w, A, b_unload, n)
+        else:
+            dist, st = _dopri(_QUAD_W, 0.0, w, 0.0, -w, tol, tol * w_scale / A, 0.0, 0.0, n,
+                              A, b_load, b_unload)
+        if dist >= h:
+            y, st2 = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
+                            b_load, b_unload)
+            return min(y, 0.0), st | st2
+    wl, st2 = _load(0.0, h - dist, A, b_load, n, tol)
+    return wl, st | st2
 
 
 @njit(cache=True)
 def advance_w_general(w: float, h: float, A: float, beta: float, gamma: float, n: float,
                       tol: float) -> float:
     """Advance w = sign(dx)*z over a path length h >= 0 (seed Eq. 3, exponent n)."""
-    if h <= 0.0:
-        return w
-    b_load = beta + gamma
-    b_unload = beta - gamma
-    if b_load == 0.0 and b_unload == 0.0:
-        return w + A * h  # beta = gamma = 0: dz/dx = A
-    if w >= 0.0:
-        return _load(w, h, A, b_load, n, tol)
-    w_scale = (A / b_load) ** (1.0 / n)
-    if b_unload > 0.0:
-        w_star = (A / b_unload) ** (1.0 / n)
-        u = -w / w_star
-        if u >= 1.0 and u <= 1.0 + 1e-9:
-            return -w_star  # on the unstable fixed point up to rounding: stays there
-        if u > 1.0:  # beyond the unstable fixed point: diverges, integrate as is
-            y, _ = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
-                          b_load, b_unload)
-            return y
-        kappa = A / w_star
-        r0 = -math.log1p(-u)
-        # common case first: the step ends before w reaches 0 (r stays > 0)
-        r, _ = _dopri(_UNLOAD_R, r0, 0.0, h, h, tol, tol, kappa, 1.0, n, A, b_load, b_unload)
-        if r > _CROSSING_MARGIN * max(r0, 1.0):
-            return w_star * math.expm1(-r)
-        if b_unload * abs(w) ** n <= _SERIES_EPS * A:
-            dist = _series_distance(w, A, b_unload, n)
-        else:
-            dist, _ = _dopri(_QUAD_R, 0.0, 0.0, r0, r0, tol, tol / kappa, kappa, 1.0, n, A,
-                             b_load, b_unload)
-        if dist >= h:
-            return w_star * math.expm1(-max(r, 0.0))
-    else:
-        if -b_unload * abs(w) ** n <= _SERIES_EPS * A:
-            dist = _series_distance(w, A, b_unload, n)
-        else:
-            dist, _ = _dopri(_QUAD_W, 0.0, w, 0.0, -w, tol, tol * w_scale / A, 0.0, 0.0, n, A,
-                             b_load, b_unload)
-        if dist >= h:
-            y, _ = _dopri(_RAW_W, w, 0.0, h, h, tol, tol * w_scale, 0.0, 0.0, n, A,
-                          b_load, b_unload)
-            return min(y, 0.0)
-    return _load(0.0, h - dist, A, b_load, n, tol)
+    return _advance_w_status(w, h, A, beta, gamma, n, tol)[0]
 
 
 @njit(cache=True)
@@ -240,11 +266,15 @@ def step_z_general(z: float, dx: float, A: float, beta: float, gamma: float, n: 
     return z
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def torque_path_general_into(out: np.ndarray, x: np.ndarray, v: np.ndarray, alpha: float,
                              c: float, A: float, beta: float, gamma: float, n: float,
-                             z0: float, tol: float, torque: bool) -> None:
-    """Fill ``out`` with c*v + alpha*z (``torque`` true) or z along the path ``x``."""
+                             z0: float, tol: float, torque: bool) -> int:
+    """Fill ``out`` with c*v + alpha*z (``torque`` true) or z along the path ``x``.
+
+    Returns the number of samples whose step hit an integrator's step-size floor or
+    iteration cap (0 when every step met the tolerance); the caller warns.
+    """
     m = x.shape[0]
     z = z0
     b_load = beta + gamma
@@ -253,8 +283,18 @@ def torque_path_general_into(out: np.ndarray, x: np.ndarray, v: np.ndarray, alph
     z_bound = max(abs(z0), (A / b_load) ** (1.0 / n)) if b_load > 0.0 else math.inf
     if gamma < 0.0:
         z_bound = math.inf
+    flagged = 0
     for i in range(m):
         if i > 0:
-            z = step_z_general(z, x[i] - x[i - 1], A, beta, gamma, n, tol)
+            dx = x[i] - x[i - 1]
+            st = 0
+            if dx > 0.0:
+                z, st = _advance_w_status(z, dx, A, beta, gamma, n, tol)
+            elif dx < 0.0:
+                w, st = _advance_w_status(-z, -dx, A, beta, gamma, n, tol)
+                z = -w
+            if st:
+                flagged += 1
             z = min(max(z, -z_bound), z_bound)
         out[i] = c * v[i] + alpha * z if torque else z
+    return flagged

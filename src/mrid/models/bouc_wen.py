@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ..exceptions import ModelError
-from ._bouc_wen_general import torque_path_general_into
+from ..exceptions import IntegrationWarning, ModelError
 from ._bouc_wen_kernels import torque_batch_into, torque_path_into, z_path_into
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, _as_series
@@ -177,8 +177,15 @@ class BoucWen(HysteresisModel):
             else:
                 z_path_into(out, x, p["A"], p["beta"], p["gamma"], z0)
         else:
-            torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"], p["gamma"],
-                                     p["n"], z0, GENERAL_N_TOL, torque)
+            from ._bouc_wen_general import torque_path_general_into  # first use only
+
+            flagged = torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"],
+                                               p["gamma"], p["n"], z0, GENERAL_N_TOL, torque)
+            if flagged:
+                warnings.warn(f"BoucWen (n = {p['n']:g}): the integrator hit its step-size "
+                              f"floor or iteration cap at {flagged} of {x.shape[0]} samples "
+                              "(the result may miss the tolerance)", IntegrationWarning,
+                              stacklevel=3)
         return out
 
     @classmethod

@@ -11,7 +11,6 @@ import warnings
 
 from ..exceptions import IntegrationWarning
 from ._sensitivities import spencer_sensitivities
-from ._spencer_kernels import spencer_path_into
 from .base import HysteresisModel, ParameterSpec
 from .bouc_wen import _check_beta_gamma
 
@@ -226,6 +225,8 @@ class Spencer(HysteresisModel):
         out = np.empty_like(x)
         if x.shape[0] == 0:
             return out
+        from ._spencer_kernels import spencer_path_into  # imported on first use (issue 12)
+
         state = np.zeros(3)
         spencer_path_into(out, t, x, v, p["alpha"], p["c0"], p["c1"], p["k0"], k1, p["x0"],
                           p["A"], p["beta"], p["gamma"], p["n"], y0, z0, tol, state)
