@@ -112,7 +112,10 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         kws["jac"] = jac
     elif jac is not None:
         kws["Dfun"] = lambda p: jac(np.array([p[n].value for n in coords.names]))
-    result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
+    # an exact Jacobian makes J^T J of an unidentified direction (a freed gauge) exactly
+    # singular; lmfit's uncertainty estimate then takes sqrt of a negative number
+    with np.errstate(invalid="ignore"):
+        result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
     u = np.array([result.params[n].value for n in coords.names])
     return result, u
 
