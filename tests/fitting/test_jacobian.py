@@ -48,13 +48,17 @@ def _check(problem, coords, theta, threads=2, step=1e-7):
     return jac
 
 
-def test_bouc_wen_jacobian_matches_central_differences(loops):
+def test_bouc_wen_jacobian_matches_central_differences(loops, monkeypatch):
+    import mrid.fitting.jacobian as jacobian
+
+    monkeypatch.setattr(jacobian, "PARALLEL_MIN_SAMPLES", 0)  # these small records too
     problem, coords = _problem(loops, "bouc-wen")
     # away from the optimum (beta 30 % high, gamma large): residual well above the noise
     theta = {("beta", None): 1.7e5, ("gamma", None): 2.0e4}
     serial = _check(problem, coords, theta, threads=1)
     parallel = _check(problem, coords, theta, threads=2)
-    np.testing.assert_array_equal(serial, parallel)
+    np.testing.assert_array_equal(serial, parallel)  # same numbers, whatever the threads
+    assert jacobian._POOL is not None and jacobian._POOL._max_workers == 2
 
 
 def test_jacobian_with_free_gauge_and_fixed_linear_parameter(loops):

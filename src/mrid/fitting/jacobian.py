@@ -42,8 +42,30 @@ from ..exceptions import InputError
 FD_STEP = 1e-6
 
 
+#: total samples from which records are evaluated on the thread pool (below, the pool's
+#: overhead, ~0.1 ms per call, is more than the work)
+PARALLEL_MIN_SAMPLES = 20_000
+
+_POOL: ThreadPoolExecutor | None = None
+
+
 def _workers() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
+
+
+def map_records(fn: Callable, records, threads: int | None = None) -> list:
+    """``[fn(r) for r in records]``, on a persistent thread pool when it pays.
+
+    The model kernels are compiled ``nogil=True``, so records run in parallel; the
+    order of the results, and each result, is the same as the serial loop's.
+    """
+    global _POOL
+    threads = _workers() if threads is None else threads
+    if threads <= 1 or len(records) < 2 or sum(r.time.size for r in records) < PARALLEL_MIN_SAMPLES:
+        return [fn(r) for r in records]
+    if _POOL is None or _POOL._max_workers != threads:
+        _POOL = ThreadPoolExecutor(threads, thread_name_prefix="mrid-records")
+    return list(_POOL.map(fn, records))
 
 
 class ProjectedJacobian:
@@ -99,11 +121,7 @@ class ProjectedJacobian:
         return np.broadcast_to(np.asarray(offset, dtype=float), (r.time.size,)), basis, d_off, d_bas
 
     def _records(self, theta):
-        recs = self.problem.records
-        if self.threads > 1 and len(recs) > 1:
-            with ThreadPoolExecutor(self.threads) as pool:
-                return list(pool.map(lambda r: self._record(r, theta), recs))
-        return [self._record(r, theta) for r in recs]
+        return map_records(lambda r: self._record(r, theta), self.problem.records, self.threads)
 
     # -- the projected Jacobian --------------------------------------------------------
     def theta_jacobian(self, theta) -> np.ndarray | None:

@@ -23,6 +23,7 @@ import numpy as np
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
+from .jacobian import map_records
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
 #: parameters held fixed unless freed: the Bouc-Wen gauge (Ma et al. 2004) and its exponent
@@ -240,14 +241,22 @@ class VarProProblem:
         model = self.layout.model_class
         linear_names = list(model.linear)
         keep = [linear_names.index(n) for n in self.layout.linear]
-        for r in self.records:
+
+        def design(r):
             nl = self.layout.nonlinear_for_group(theta, r.group)
             nl_only = {k: v for k, v in nl.items() if k not in linear_names}
-            n = r.time.size
             try:
-                offset, basis = model.design(r.time, r.displacement, r.velocity, **nl_only)
+                return model.design(r.time, r.displacement, r.velocity, **nl_only)
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
+                return None
+
+        # issue 12: records on a thread pool where it pays (the kernels release the GIL)
+        for r, out in zip(self.records, map_records(design, self.records), strict=True):
+            n = r.time.size
+            if out is None:
                 offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
+            else:
+                offset, basis = out
             basis = np.asarray(basis, dtype=float).reshape(n, -1)
             offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
             # fixed linear parameters move into the offset

@@ -131,7 +131,7 @@ def step_z(z: float, dx: float, A: float, beta: float, gamma: float) -> float:
     return z
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def z_path_into(
     out: np.ndarray, x: np.ndarray, A: float, beta: float, gamma: float, z0: float
 ) -> None:
@@ -183,7 +183,7 @@ def _z_recurrence(out, x, A, beta, gamma, z0, v, alpha, c, torque):
         out[i] = c * v[i] + alpha * z if torque else z
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def torque_path_into(
     out: np.ndarray, x: np.ndarray, v: np.ndarray, alpha: float, c: float, A: float,
     beta: float, gamma: float, z0: float,

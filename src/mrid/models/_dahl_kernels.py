@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def dahl_z_path_into(out: np.ndarray, x: np.ndarray, sigma: float, z0: float) -> None:
     """Fill ``out`` with z at the samples of the displacement path ``x`` (z[0] = z0)."""
     z = z0
