@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ..exceptions import ModelError
-import warnings
-
-from ..exceptions import IntegrationWarning
+from ..exceptions import IntegrationWarning, ModelError
 from ._sensitivities import spencer_sensitivities
 from .base import HysteresisModel, ParameterSpec
 from .bouc_wen import _check_beta_gamma
