@@ -69,7 +69,7 @@ def _distance_to_zero(w: float, A: float, b: float) -> float:
     return q * math.atan(y) / y
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _advance_unloading(w: float, h: float, A: float, b_load: float, b_unload: float) -> float:
     """Advance w < 0 exactly over h >= 0, crossing to the loading branch if it reaches 0.
 
