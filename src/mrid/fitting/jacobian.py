@@ -49,6 +49,15 @@ PARALLEL_MIN_SAMPLES = 20_000
 _POOL: ThreadPoolExecutor | None = None
 
 
+def _forget_pool() -> None:
+    global _POOL
+    _POOL = None  # a forked child has no threads: it makes its own pool
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
 def _workers() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
