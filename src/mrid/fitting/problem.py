@@ -23,6 +23,7 @@ import numpy as np
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
+from .jacobian import map_records
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
 
@@ -251,14 +252,22 @@ class VarProProblem:
         model = self.layout.model_class
         linear_names = list(model.linear)
         keep = [linear_names.index(n) for n in self.layout.linear]
-        for r in self.records:
+
+        def design(r):
             nl = self.layout.nonlinear_for_group(theta, r.group)
             nl_only = {k: v for k, v in nl.items() if k not in linear_names}
-            n = r.time.size
             try:
-                offset, basis = model.design(r.time, r.displacement, r.velocity, **nl_only)
+                return model.design(r.time, r.displacement, r.velocity, **nl_only)
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
+                return None
+
+        # issue 12: records on a thread pool where it pays (the kernels release the GIL)
+        for r, out in zip(self.records, map_records(design, self.records), strict=True):
+            n = r.time.size
+            if out is None:
                 offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
+            else:
+                offset, basis = out
             basis = np.asarray(basis, dtype=float).reshape(n, -1)
             offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
             # fixed linear parameters move into the offset
@@ -267,13 +276,18 @@ class VarProProblem:
                     offset = offset + basis[:, j] * self.layout.fixed[n]
             yield r, offset, basis[:, keep]
 
-    def solve(self, theta: Mapping[tuple[str, int | None], float]):
-        """Linear coefficients and the per-record (offset, basis) at given nonlinear values."""
+    def solve(self, theta: Mapping[tuple[str, int | None], float], designs=None):
+        """Linear coefficients and the per-record (offset, basis) at given nonlinear values.
+
+        ``designs``, optional: the per-record ``(record, offset, basis)`` already computed
+        (the exact Jacobian, :mod:`mrid.fitting.jacobian`, gets them with its tangents).
+        """
         m = len(self.lambda_slots)
         normal = np.zeros((m, m))
         rhs = np.zeros(m)
+        source = self._designs(theta) if designs is None else designs
         designs = []
-        for k, (r, offset, basis) in enumerate(self._designs(theta)):
+        for k, (r, offset, basis) in enumerate(source):
             if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(basis))):
                 return None, None
             w2 = r.weight * r.weight

@@ -138,6 +138,10 @@ def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
     if not np.isfinite(arr).all():
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise ModelError(f"{name} is not finite ({float(arr[i])}) at sample {i}")
+    # issue 12: always a read-only view, so that the numba kernels see one array type
+    # (a readonly and a writable input would compile every kernel twice on a first run)
+    arr = arr.view()
+    arr.flags.writeable = False
     return arr
 
 
@@ -258,6 +262,12 @@ class HysteresisModel:
     search: ClassVar[tuple[SearchTransform, ...]] = ()
     #: SI units (rotary) of the quantities :meth:`invariants_of` returns
     invariant_units: ClassVar[Mapping[str, str]] = {}
+    #: whether fitting a decimated sketch first pays (False when the integrator's step
+    #: count is set by the model's own time scales, not by the sampling)
+    decimation_pays: ClassVar[bool] = True
+    #: exact derivatives of the design for the outer search: a classmethod with the
+    #: contract of :mod:`mrid.models._sensitivities`, or None (central differences)
+    design_sensitivities: ClassVar[Any] = None
 
     @classmethod
     def warm_start_model(cls, free: set[str]) -> str | None:

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
 
-from ..exceptions import ModelError
-from ._bouc_wen_general import torque_path_general_into
+from ..exceptions import IntegrationWarning, ModelError
 from ._bouc_wen_kernels import step_z, torque_batch_into, torque_path_into, z_path_into
+from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
 
 __all__ = ["GRID_RATIOS", "RATIO_MAX", "BetaGammaSearch", "BoucWen", "bouc_wen_invariants",
@@ -265,8 +266,15 @@ class BoucWen(HysteresisModel):
             else:
                 z_path_into(out, x, p["A"], p["beta"], p["gamma"], z0)
         else:
-            torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"], p["gamma"],
-                                     p["n"], z0, GENERAL_N_TOL, torque)
+            from ._bouc_wen_general import torque_path_general_into  # first use only
+
+            flagged = torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"],
+                                               p["gamma"], p["n"], z0, GENERAL_N_TOL, torque)
+            if flagged:
+                warnings.warn(f"BoucWen (n = {p['n']:g}): the integrator hit its step-size "
+                              f"floor or iteration cap at {flagged} of {x.shape[0]} samples "
+                              "(the result may miss the tolerance)", IntegrationWarning,
+                              stacklevel=3)
         return out
 
     @classmethod
@@ -304,6 +312,18 @@ class BoucWen(HysteresisModel):
         basis[:, 0] = v
         basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
         return np.zeros(x.shape[0]), basis
+
+    @classmethod
+    def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
+                             state0: Any = None, **nonlinear_params: float):
+        """:meth:`design` and its exact derivatives with respect to the nonlinear
+        parameters named in ``wrt`` (A, beta, gamma; n = 2 only), see
+        :mod:`mrid.models._sensitivities`."""
+        p = cls._design_params(nonlinear_params)
+        _, x, v = cls._inputs(time, displacement, velocity)
+        z0 = float(cls._state0(state0)[0])
+        cls._check_z0(z0, p)
+        return bouc_wen_sensitivities(x, v, z0, p, tuple(wrt))
 
     # -- gauge and invariants ------------------------------------------------------
     def to_gauge(self, A: float = 1.0) -> BoucWen:
