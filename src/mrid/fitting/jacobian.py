@@ -148,7 +148,7 @@ class ProjectedJacobian:
         phi = np.zeros((problem.n_residuals, m))
         row = 0
         for k, (r, (_, basis, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
-            f, w, cols = r.first, r.weight, problem._cols[k]
+            f, w, cols = r.first, r.weight, problem.columns[k]
             rows = slice(row, row + r.n_used)
             phi[rows, cols] = w * basis[f:]
             a[rows, slots] = w * (d_off[f:] + np.einsum("nmk,m->nk", d_bas[f:], lam[cols]))
