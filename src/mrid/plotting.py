@@ -501,6 +501,60 @@ def save_scenario_figures(results: Any, directory: str | Path) -> list[Path]:
     return paths
 
 
-__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_fit", "plot_parameters",
+def plot_ensemble(ensemble: Any, path: str | os.PathLike[str] | None = None, *, traces: int = 200,
+                  record_every: int = 10) -> Any:
+    """The closed loop of an :class:`~mrid.validation.ArmEnsemble` with its uncertainty.
+
+    Top: the nominal arm position [deg] with the p05-p95 band of the drawn parameter
+    sets (from the first ``traces`` draws, simulated again with traces every
+    ``record_every`` samples) and the reference.  Bottom: histograms of the samples'
+    overshoot [deg], settling time [s] and motor energy [J], with the nominal value
+    (solid) and the p05 / p95 of the samples (dashed).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None (saved atomically).
+    """
+    import numpy as np
+
+    band = ensemble.position_band(traces=traces, record_every=record_every)
+    pct = ensemble.percentiles()
+    counts = ensemble.counts()
+    colour = _COLORS.get(ensemble.mode, MODEL_COLOUR)
+    with _styled() as plt:
+        fig = plt.figure(figsize=(10.0, 6.0), layout="constrained")
+        grid = fig.add_gridspec(2, 3, height_ratios=[1.4, 1.0])
+        ax = fig.add_subplot(grid[0, :])
+        t = band["time"]
+        ax.plot(t, band["reference"] * DEG_PER_RAD, color=LAW_COLOUR, lw=1, ls="--", label="reference")
+        ax.fill_between(t, band["p05"] * DEG_PER_RAD, band["p95"] * DEG_PER_RAD, color=colour, alpha=0.3,
+                        lw=0, label=f"p05-p95 of {min(traces, counts['samples'])} draws")
+        ax.plot(t, band["nominal"] * DEG_PER_RAD, color=colour, lw=1.1, label=f"{ensemble.mode}, nominal")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("arm position [deg]")
+        ax.set_title(f"{ensemble.scenario}: {counts['samples']} parameter sets from the fit's covariance")
+        ax.legend(loc="best")
+        hists = (("overshoot_deg", "overshoot [deg]", "reached"), ("settling_s", "settling time [s]", "settled"),
+                 ("energy_j", "motor energy [J]", None))
+        for col, (metric, label, counted) in enumerate(hists):
+            axh = fig.add_subplot(grid[1, col])
+            values = ensemble.samples[metric].to_numpy(float)
+            values = values[np.isfinite(values)]
+            if values.size:
+                axh.hist(values, bins=30, color=colour, alpha=0.6)
+            axh.axvline(ensemble.nominal[metric], color="k", lw=1.2, label="nominal")
+            for q in ("p05", "p95"):
+                axh.axvline(pct[f"{metric}_{q}"], color="k", lw=0.9, ls="--", label="p05 / p95" if q == "p05" else None)
+            axh.set_xlabel(label)
+            axh.set_ylabel("samples [1]")
+            if counted is not None:
+                axh.set_title(f"{counts[counted + '_samples']}/{counts['samples']} {counted}", fontsize=9)
+            if col == 0:
+                axh.legend(loc="best")
+    return _finish(fig, path)
+
+
+__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_ensemble", "plot_fit", "plot_parameters",
            "plot_residuals", "plot_response", "plot_scenario", "plot_velocity_loops",
            "save_scenario_figures"]
