@@ -250,17 +250,22 @@ _VALIDATE_PRESETS = ("seed", "si")
               help="Print the seed's Table 2 beside mrid's numbers.")
 @click.option("--clamp", is_flag=True,
               help="Clamp controller currents outside the table's range instead of failing.")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Parameter sets drawn from the fit's covariance: p05/p50/p95 of every metric.")
+@click.option("--seed", type=int, help="Seed of the --samples draws.")
 @click.pass_context
 @handle_errors
 def validate_command(ctx: click.Context, params: str | None, scenario: str, preset: str, as_json: bool,
-                     plot_dir: str | None, compare_paper: bool, clamp: bool) -> None:
+                     plot_dir: str | None, compare_paper: bool, clamp: bool, samples: int = 0,
+                     seed: int | None = None) -> None:
     """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
 
     PARAMS is a parameter table file (mrid table, SI); without it the seed's Table 1
     is used under the preset's reading (which constants are A, beta, gamma; the
     displacement unit it was identified in).  The preset's controller conventions
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
-    the layout of the seed's Table 2.
+    the layout of the seed's Table 2.  With --samples N, also the p05, p50 and p95
+    of each metric over N parameter sets drawn from the table's covariance.
     """
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
@@ -271,6 +276,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
         from .tables import read_table
 
         table = read_table(params)
+    draws = _ensemble_draws(params, table, samples, seed)
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
@@ -280,13 +286,19 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                 raise
             raise type(exc)(f"{params}: {exc}") from None
     comparison = _compare(results) if compare_paper else None
+    ensembles = _run_ensembles(ctx, results, table, draws, seed, as_json)
     if plot_dir is not None:
         from .plotting import save_scenario_figures
 
         for path in save_scenario_figures(results, plot_dir):
             log.info("wrote %s", path)
+        _save_ensemble_figures(ensembles, plot_dir)
     if as_json:
         records = results.records()
+        if ensembles:
+            from .validation.ensemble import add_percentiles
+
+            records = add_percentiles(records, ensembles)
         if comparison is not None:
             paper = {(r["scenario"], r["mode"], r["metric"]): r["paper"] for r in comparison.rows}
             for rec in records:
@@ -296,9 +308,48 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
         click.echo(json.dumps(records, indent=2))
         return
     click.echo(results.report())
+    if ensembles:
+        from .validation.ensemble import ensemble_lines
+
+        click.echo("")
+        click.echo("\n".join(ensemble_lines(list(ensembles.values()))))
     if comparison is not None:
         click.echo("")
         click.echo(comparison.report())
+
+
+def _ensemble_draws(params: str | None, table: Any, samples: int, seed: int | None) -> list[Any] | None:
+    """The parameter sets of ``validate --samples`` (None without it); the error names the file."""
+    if not samples:
+        return None
+    from .validation.ensemble import draw_parameter_sets
+
+    if table is None:
+        raise InputError("--samples needs a fitted parameter table (PARAMS); the seed's Table 1 has no covariance")
+    try:
+        return draw_parameter_sets(table, samples, seed)
+    except InputError as exc:
+        raise type(exc)(f"{params}: --samples: {exc}") from None
+
+
+def _run_ensembles(ctx: click.Context, results: Any, table: Any, draws: list[Any] | None, seed: int | None,
+                   quiet: bool) -> dict[Any, Any]:
+    """One ensemble per (scenario, mode) of ``results`` over ``draws`` ({} without --samples)."""
+    if draws is None:
+        return {}
+    from .validation import scenario_ensembles
+
+    with _progress((ctx.obj or {}).get("quiet", False) or quiet, "validate") as bar:
+        bar(f"running {len(draws)} parameter sets x {len(results.responses)} case(s)")
+        return scenario_ensembles(results, table, draws=draws, seed=seed)
+
+
+def _save_ensemble_figures(ensembles: dict[Any, Any], directory: str) -> None:
+    """``ensemble_<scenario>_<mode>.png`` per ensemble into ``directory``."""
+    for (scen, mode), ens in ensembles.items():
+        path = Path(directory) / f"ensemble_{scen}_{mode.replace('+', '-')}.png"
+        ens.plot(path)
+        log.info("wrote %s", path)
 
 
 # --- mrid fit / predict / table ---
