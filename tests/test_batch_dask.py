@@ -143,3 +143,24 @@ def test_a_diverged_case_is_flagged_or_raised_as_in_the_serial_sweep(client):
     assert flagged["status"].tolist() == ["ok", "ok", "diverged"]
     with pytest.raises(Exception, match=r"^case 2 \(\{'eq4': 'literal'\}\) of the step sweep diverged at t = "):
         sweep(None, "step", "PID", grid=grid, client=client, chunk=1, **opts)
+
+
+def test_an_ensemble_through_a_client_equals_the_serial_ensemble(client):
+    from mrid.fitting import fit_global
+    from mrid.loops import LoopRecord, RecordSet
+    from mrid.models import BoucWen
+    from mrid.validation import simulate_ensemble, step
+
+    t = np.arange(0.0, 2.0, 1.0 / 500.0)
+    x = np.deg2rad(10.0) * np.sin(2 * np.pi * t)
+    rng = np.random.default_rng(0)
+    records = [LoopRecord(t, x, (load := BoucWen(alpha=a, c=c, A=4.9999, beta=26882.807, gamma=1.0).torque(t, x))
+                          + rng.normal(0.0, 0.05 * np.max(np.abs(load)), t.size), i, test=f"r{i}", frequency=1.0)
+               for i, a, c in ((0.0, 100.0, 0.103), (1.0, 159.5, 0.322))]
+    table = fit_global(RecordSet(records), n_starts=1).table()
+    kwargs = dict(samples=59, seed=3, pid_units="deg", fc_units="deg")
+    traj = step(target_deg=10.0, duration=1.0)
+    spread = simulate_ensemble(table, traj, "PID+IVD", client=client, chunk=20, **kwargs)  # 3 tasks
+    serial = simulate_ensemble(table, traj, "PID+IVD", **kwargs)
+    pd.testing.assert_frame_equal(spread.to_pandas(), serial.to_pandas())
+    assert spread.to_dict() == serial.to_dict()  # nominal, percentiles (NaN as None), counts

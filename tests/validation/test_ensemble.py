@@ -113,7 +113,7 @@ def test_percentiles_are_over_the_samples_that_have_the_metric(sparse):
 
 def test_the_same_seed_gives_identical_percentiles(sparse, ensemble):
     again = simulate_ensemble(sparse, "step", "PID+IVD", samples=200, seed=1, **SEED_UNITS)
-    assert again.percentiles() == ensemble.percentiles()
+    assert again.to_dict() == ensemble.to_dict()  # NaN-safe: percentiles, counts, nominal
     other = simulate_ensemble(sparse, "step", "PID+IVD", samples=200, seed=2, **SEED_UNITS)
     assert other.percentiles() != ensemble.percentiles()
 

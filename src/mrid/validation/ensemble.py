@@ -215,7 +215,7 @@ def ensemble_lines(ensembles: Sequence[ArmEnsemble]) -> list[str]:
 
 def ensemble_from_draws(table: ParameterTable, draws: Sequence[ParameterTable], trajectory: Trajectory | str,
                         controller: Controller | str = "PID+IVD", *, seed: int | None = None,
-                        client: Any = None, **options: Any) -> ArmEnsemble:
+                        client: Any = None, chunk: int | None = None, **options: Any) -> ArmEnsemble:
     """The ensemble of given parameter sets (see :func:`simulate_ensemble`).
 
     The nominal table is case 0 of the same sweep as the draws; a nominal run that
@@ -224,7 +224,8 @@ def ensemble_from_draws(table: ParameterTable, draws: Sequence[ParameterTable], 
     """
     traj = build(trajectory) if isinstance(trajectory, str) else trajectory
     cases = [{"table": t} for t in (table, *draws)]
-    rows = sweep(None, traj, controller, cases=cases, errors="flag", client=client, **options)
+    spread = {} if client is None or chunk is None else {"chunk": int(chunk)}  # cases per Dask task
+    rows = sweep(None, traj, controller, cases=cases, errors="flag", client=client, **spread, **options)
     rows = rows.drop(columns=["table"])
     if rows["status"].iloc[0] != "ok":
         sweep(None, traj, controller, cases=cases[:1], **options)  # raises with the time of failure
@@ -235,7 +236,7 @@ def ensemble_from_draws(table: ParameterTable, draws: Sequence[ParameterTable], 
 
 
 def simulate_ensemble(table: ParameterTable, trajectory: Trajectory | str, controller: Controller | str = "PID+IVD",
-                      *, samples: int, seed: int | None = None, client: Any = None,
+                      *, samples: int, seed: int | None = None, client: Any = None, chunk: int | None = None,
                       **options: Any) -> ArmEnsemble:
     """Run the seed's arm with ``samples`` parameter sets drawn from the table's covariance.
 
@@ -253,7 +254,10 @@ def simulate_ensemble(table: ParameterTable, trajectory: Trajectory | str, contr
     seed : int, optional
         Seed of the draws: the same seed gives the same draws and percentiles.
     client : distributed.Client, optional
-        Run the sweep on this Dask cluster (:func:`mrid.batch.sweep_on`).
+        Run the sweep on this Dask cluster (:func:`mrid.batch.sweep_on`); the result
+        equals the serial one.
+    chunk : int, optional
+        Cases per Dask task (default: :func:`mrid.batch.sweep_on`'s); only with ``client``.
     **options
         Options of :func:`~mrid.validation.simulate`, shared by every run.
 
@@ -271,7 +275,8 @@ def simulate_ensemble(table: ParameterTable, trajectory: Trajectory | str, contr
         The nominal table's run diverged.
     """
     draws = draw_parameter_sets(table, samples, seed)
-    return ensemble_from_draws(table, draws, trajectory, controller, seed=seed, client=client, **options)
+    return ensemble_from_draws(table, draws, trajectory, controller, seed=seed, client=client, chunk=chunk,
+                               **options)
 
 
 def scenario_ensembles(results: Any, table: ParameterTable, *, samples: int | None = None,
