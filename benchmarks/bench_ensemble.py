@@ -74,8 +74,8 @@ def main() -> None:
     print(f"  simulate_ensemble (draws + one sweep)   {t_ens:7.2f} s   target < 10 s: "
           f"{'met' if t_ens < 10.0 else 'NOT met'}")
     print(f"    of which drawing {n} parameter sets    {t_draw:7.2f} s")
-    print(f"  baseline: loop of simulate, traces      {t_loop + t_draw:7.2f} s   ratio {(t_loop + t_draw) / t_ens:5.2f}x")
-    print(f"  baseline: loop of simulate, no traces   {t_bare + t_draw:7.2f} s   ratio {(t_bare + t_draw) / t_ens:5.2f}x")
+    for label, t_base in (("traces", t_loop + t_draw), ("no traces", t_bare + t_draw)):
+        print(f"  baseline: loop of simulate, {label:10s}  {t_base:7.2f} s   ratio {t_base / t_ens:5.2f}x")
     print(f"  largest metric difference ensemble vs loop: {diff:.3g}")
     pct = ens.percentiles()
     print(f"  overshoot p05/p50/p95 {pct['overshoot_deg_p05']:.4f} / {pct['overshoot_deg_p50']:.4f} / "

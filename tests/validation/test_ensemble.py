@@ -14,7 +14,7 @@ from mrid.cli import main
 from mrid.exceptions import InputError, TableError
 from mrid.fitting import fit_global
 from mrid.tables import seed_table
-from mrid.validation import simulate, simulate_ensemble, step
+from mrid.validation import simulate, simulate_ensemble
 from mrid.validation.ensemble import METRICS, PERCENTILES, percentile_key
 
 
@@ -153,7 +153,9 @@ def test_the_figure_draws_the_position_band(ensemble, tmp_path):
 # --- mrid validate --samples -------------------------------------------------------------
 
 def test_cli_json_has_the_percentile_keys_and_repeats_with_the_seed(params_file):
-    args = ["validate", params_file, "--scenario", "step", "--samples", "25", "--seed", "4", "--json"]
+    # the seed preset's controller units (deg) whatever the default: the arm reaches its target
+    args = ["validate", params_file, "--preset", "seed", "--scenario", "step", "--samples", "25", "--seed", "4",
+            "--json"]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 0, res.output
 
@@ -174,8 +176,8 @@ def test_cli_json_has_the_percentile_keys_and_repeats_with_the_seed(params_file)
 
 
 def test_cli_text_prints_the_ensemble_table_and_figures(params_file, tmp_path):
-    res = CliRunner().invoke(main, ["validate", params_file, "--scenario", "step", "--samples", "8",
-                                    "--plot", str(tmp_path)])
+    res = CliRunner().invoke(main, ["validate", params_file, "--preset", "seed", "--scenario", "step",
+                                    "--samples", "8", "--plot", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert "Ensemble: 8 parameter sets drawn from the fit's covariance (no seed)" in res.output
     assert "8/8 reached" in res.output

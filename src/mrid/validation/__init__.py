@@ -5,7 +5,8 @@ Modules, one job each: :mod:`.plant` (arm, gearbox parameters from a table),
 :mod:`.conventions` (unstated units and forms, presets), :mod:`._kernel` (the numba
 integrator with online metrics), :mod:`.response` (metrics and the response object),
 :mod:`.simulate`, :mod:`.batch` (sweeps), :mod:`.ensemble` (the fit's uncertainty in the
-loop), :mod:`.scenarios` (Table 2, comparison with the seed); its figures are in :mod:`mrid.plotting`.  See ``docs/validation.md``.
+loop), :mod:`.scenarios` (Table 2, comparison with the seed); its figures are in
+:mod:`mrid.plotting`.  See ``docs/validation.md``.
 """
 
 from .batch import expand_grid, sweep
