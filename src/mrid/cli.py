@@ -264,8 +264,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     is used under the preset's reading (which constants are A, beta, gamma; the
     displacement unit it was identified in).  The preset's controller conventions
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
-    the layout of the seed's Table 2.  With --samples N, also the p05, p50 and p95
-    of each metric over N parameter sets drawn from the table's covariance.
+    the layout of the seed's Table 2.
     """
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
