@@ -97,6 +97,10 @@ def test_the_nominal_and_every_sample_are_the_validator_s_own_runs(sparse, ensem
         assert df["overshoot_deg"][k] == mk.overshoot_deg and df["energy_j"][k] == mk.motor_energy
     # the draws differ: the spread is real, not one table repeated
     assert df["energy_j"].std() > 0.0
+    # the drawn parameters sit beside the metrics (for sensitivities)
+    assert df["alpha[1]"][57] == ensemble.draws[57].values["alpha"][1]
+    assert df["beta"][3] == ensemble.draws[3].values["beta"][0]
+    assert df["alpha[1]"].std() > 0.0
 
 
 def test_percentiles_are_over_the_samples_that_have_the_metric(sparse):

@@ -84,7 +84,9 @@ class ArmEnsemble:
         The nominal table's metrics (:data:`METRICS`, NaN where undefined).
     samples : pandas.DataFrame
         One row per draw: ``sample``, ``status`` (``ok``/``diverged``), the sweep's
-        metric columns (NaN where a sample has no value) and per-event columns.
+        metric columns (NaN where a sample has no value), per-event columns, and the
+        drawn value of each parameter of the covariance, named by its label
+        (``alpha[0]``: alpha at the table's first current; units in ``table.units``).
     options : dict
         The simulation options shared by every run.
     """
@@ -232,7 +234,19 @@ def ensemble_from_draws(table: ParameterTable, draws: Sequence[ParameterTable], 
     nominal = {m: float(rows[m].iloc[0]) for m in METRICS}
     samples = rows.iloc[1:].reset_index(drop=True)
     samples.insert(0, "sample", np.arange(len(samples)))
+    for label, values in _drawn_values(table, draws).items():
+        samples[label] = values
     return ArmEnsemble(table, tuple(draws), traj, controller, seed, nominal, samples, dict(options))
+
+
+def _drawn_values(table: ParameterTable, draws: Sequence[ParameterTable]) -> dict[str, np.ndarray]:
+    """Each covariance label (``alpha[0]``: row 0 of alpha; ``beta``: a shared value) -> its drawn values."""
+    out = {}
+    for label in (table.covariance or {}).get("parameters", []):
+        name, _, row = label.partition("[")
+        k = int(row[:-1]) if row else 0
+        out[label] = np.array([d.values[name][k] for d in draws], dtype=float)
+    return out
 
 
 def simulate_ensemble(table: ParameterTable, trajectory: Trajectory | str, controller: Controller | str = "PID+IVD",
