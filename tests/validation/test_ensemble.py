@@ -17,6 +17,11 @@ from mrid.tables import seed_table
 from mrid.validation import simulate, simulate_ensemble
 from mrid.validation.ensemble import METRICS, PERCENTILES, percentile_key
 
+# The ensembles run fitted tables under the seed preset, whose PID error in degrees drives
+# the arm faster than the synthetic loops went: the envelope warning is due and is tested
+# in tests/test_envelope.py, not here.
+pytestmark = pytest.mark.filterwarnings("ignore::mrid.envelope.EnvelopeWarning")
+
 
 def _synthetic():
     """The fitting tests' synthetic-loop helpers (tests/fitting is not a package)."""
