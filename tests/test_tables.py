@@ -83,7 +83,7 @@ def test_json_has_rows_with_paper_names(tmp_path):
     assert set(d["rows"][0]) >= {"current", "alpha", "c", "A", "beta", "gamma"}
     assert d["units"]["c"] == "N*m*s/rad" and d["units"]["current"] == "A"
     assert d["mrid_version"] and d["format_version"] == 1
-    assert d["model_equations"].startswith("seed Eq. 2-3: T = c*v + alpha*z")
+    assert d["model_equations"].startswith("seed Eq. 2-3 with a load offset: T = c*v + alpha*z + f0")
 
 
 @pytest.mark.parametrize("model", ["bouc-wen", "spencer", "bingham", "dahl", "tanh"])

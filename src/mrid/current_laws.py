@@ -130,3 +130,134 @@ class CurrentLaw:
             elif out_of_range != "extrapolate":
                 raise InputError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
         return np.asarray(self._law(i), dtype=float)  # type: ignore[attr-defined]
+
+
+# ---- laws fitted inside the fit: the law's coefficients are the fitted parameters -----------
+
+#: law forms accepted by ``fit_global(laws=...)`` / ``mrid fit --law NAME=FORM``
+FIT_LAWS = ("linear", "poly1", "poly2", "poly3", "exp")
+
+
+@dataclass(frozen=True)
+class LawForm:
+    """A parametric current law p(I) whose coefficients a fit estimates.
+
+    ``"poly<d>"`` (``"linear"`` = ``poly1``): ``p(I) = sum_k p_I<k> * I**k``, every
+    coefficient linear.  ``"exp"``: the saturating ``p(I) = p_p0 + p_p1*(1 - exp(-I/p_Is))``
+    (Yang et al. 2004), linear in ``p_p0``, ``p_p1`` and nonlinear in the rate
+    current ``p_Is`` [A].  Coefficient names are ``<parameter>_<suffix>``.
+
+    Parameters
+    ----------
+    form : str
+        One of :data:`FIT_LAWS`.
+    """
+
+    form: str
+
+    def __post_init__(self) -> None:
+        if self.form not in FIT_LAWS:
+            raise InputError(f"unknown law {self.form!r} (expected one of {', '.join(FIT_LAWS)})")
+
+    @property
+    def degree(self) -> int:
+        """Polynomial degree (``exp``: -1)."""
+        return 1 if self.form == "linear" else (int(self.form[4:]) if self.form.startswith("poly") else -1)
+
+    @property
+    def suffixes(self) -> tuple[str, ...]:
+        """Coefficient suffixes, in coefficient order."""
+        if self.form == "exp":
+            return ("p0", "p1", "Is")
+        return tuple(f"I{k}" for k in range(self.degree + 1))
+
+    @property
+    def linear(self) -> tuple[bool, ...]:
+        """Which coefficients the law is linear in (the rate current of ``exp`` is not)."""
+        return (True, True, False) if self.form == "exp" else (True,) * (self.degree + 1)
+
+    def coefficient_unit(self, k: int, unit: str) -> str:
+        """Unit of coefficient ``k`` for a parameter in ``unit``."""
+        if self.form == "exp":
+            return "A" if k == 2 else unit
+        if k == 0:
+            return unit
+        return f"{unit}/A" if k == 1 else f"{unit}/A^{k}"
+
+    def weights(self, current: float | np.ndarray, nonlinear: dict[int, float]) -> np.ndarray:
+        """d p / d (linear coefficients) at ``current`` [A], given the nonlinear ones by index."""
+        i = np.asarray(current, dtype=float)
+        if self.form == "exp":
+            return np.stack([np.ones_like(i), 1.0 - np.exp(-i / nonlinear[2])])
+        return np.stack([i**k for k in range(self.degree + 1)])
+
+    def value(self, current: float | np.ndarray, coefficients: np.ndarray | list) -> np.ndarray:
+        """p(I) from all coefficients, in coefficient order [parameter's unit]."""
+        c = [float(v) for v in coefficients]
+        lin = [v for v, is_lin in zip(c, self.linear, strict=True) if is_lin]
+        nl = {k: v for k, (v, is_lin) in enumerate(zip(c, self.linear, strict=True)) if not is_lin}
+        return np.tensordot(lin, self.weights(current, nl), axes=1)
+
+    def start(self, currents: np.ndarray, values: np.ndarray) -> list[float]:
+        """Coefficients fitted to per-current values (least squares; a start for the fit)."""
+        if currents.size < len(self.suffixes):
+            raise InputError(f"law {self.form!r} has {len(self.suffixes)} coefficients but the fit "
+                             f"has {currents.size} current(s)")
+        if self.form != "exp":
+            return [float(v) for v in np.polynomial.polynomial.polyfit(currents, values, self.degree)]
+        best = None
+        span = float(currents[-1] - currents[0]) or 1.0
+        for i_s in span * np.array([0.1, 0.3, 1.0, 3.0]):
+            w = self.weights(currents, {2: i_s}).T
+            lin, res, *_ = np.linalg.lstsq(w, values, rcond=None)
+            cost = float(np.sum((w @ lin - values) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, [float(lin[0]), float(lin[1]), float(i_s)])
+        return best[1]
+
+
+class FittedLaw:
+    """A parameter's law in current with fitted coefficients, evaluated exactly.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name.
+    form : str
+        One of :data:`FIT_LAWS`.
+    coefficients : sequence of float
+        In :attr:`LawForm.suffixes` order [SI, see :meth:`LawForm.coefficient_unit`].
+    currents : tuple of float
+        The fitted current range (lowest, highest) [A]; outside it the law refuses
+        unless ``out_of_range`` asks otherwise.
+    """
+
+    def __init__(self, name: str, form: str, coefficients, currents) -> None:
+        self.name = name
+        self.form = LawForm(form)
+        self.coefficients = np.asarray(coefficients, dtype=float)
+        if self.coefficients.shape != (len(self.form.suffixes),) or not np.all(np.isfinite(self.coefficients)):
+            raise InputError(f"parameter {name!r}: law {form!r} needs {len(self.form.suffixes)} finite "
+                             f"coefficients, got {list(np.atleast_1d(coefficients))}")
+        self.currents = np.array([float(currents[0]), float(currents[-1])])
+
+    def __call__(self, current: np.ndarray | float, out_of_range: str = "refuse") -> np.ndarray:
+        """Value(s) at ``current`` [A] (the same policies as :class:`CurrentLaw`)."""
+        i = np.atleast_1d(np.asarray(current, dtype=float))
+        lo, hi = self.currents
+        outside = (i < lo - 1e-12) | (i > hi + 1e-12)
+        if outside.any():
+            if out_of_range == "refuse":
+                raise ExtrapolationError(
+                    f"current {float(i[outside][0]):g} A is outside the table's range [{lo:g}, {hi:g}] A "
+                    "(ask for clamping or extrapolation explicitly)")
+            if out_of_range == "clamp":
+                i = np.clip(i, lo, hi)
+            elif out_of_range != "extrapolate":
+                raise InputError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
+        return np.asarray(self.form.value(i, self.coefficients), dtype=float)
+
+    def to_dict(self) -> dict:
+        """JSON-safe: ``{"form", "coefficients": {suffix: value}}``."""
+        return {"form": self.form.form,
+                "coefficients": dict(zip(self.form.suffixes, map(float, self.coefficients), strict=True))}

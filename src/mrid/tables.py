@@ -109,6 +109,8 @@ class ParameterTable:
                              f"{model!r} (its parameters: {', '.join(names)})")
         self.values: dict[str, np.ndarray] = {}
         for name in names:
+            if name not in values and name == cls.load_offset and cls.spec(name).default == 0.0:
+                values = {**values, name: np.zeros(cur.shape)}  # no offset column: the seed's f0 = 0
             if name not in values:
                 raise TableError(f"parameter table: column {name!r} of model {model!r} is missing")
             v = np.asarray(values[name], dtype=float).ravel()
@@ -312,6 +314,10 @@ class ParameterTable:
             except (TypeError, ValueError):
                 raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
 
+        # tables of release 1 have no load-offset column: their Eq. 2 had none (f0 = 0)
+        offset = mcls.load_offset
+        if offset in names and offset not in rows[0] and mcls.spec(offset).default == 0.0:
+            rows = [{**row, offset: 0.0} for row in rows]
         missing = [n for n in ("current", *names) if n not in rows[0]]
         if missing:
             raise TableError(f"{source}: column(s) {', '.join(missing)} of model {model!r} are missing "
@@ -493,6 +499,8 @@ def seed_table(reading: str = "text-order", gauge_A: float | None = None) -> Par
     names = [p.name for p in _model_class("bouc-wen").parameters]
     if "n" in names:
         values["n"] = np.full(n, 2.0)
+    if "f0" in names:
+        values["f0"] = np.zeros(n)  # the seed's Eq. 2 has no offset
     table = ParameterTable("bouc-wen", seed.TABLE1_CURRENT, values, kind="rotary", method="pchip",
                            metadata={"source": "seed paper, Table 1", "reading": reading,
                                      "gauge": f"A = {A:g} (as printed)",

@@ -155,7 +155,7 @@ def test_design_reproduces_torque(name):
 
 
 def test_bouc_wen_design_contract():
-    assert BoucWen.linear == ("c", "alpha")
+    assert BoucWen.linear == ("c", "alpha", "f0")
     t, x = _cycles(0.02, 2.0, 100, 1)
     v = np.cos(t)
     offset, basis = BoucWen.design(t, x, v, A=A_T, beta=BETA_T, gamma=GAMMA_T)

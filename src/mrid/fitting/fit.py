@@ -137,6 +137,8 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
 
 def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = None, *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
+               per_current: Sequence[str] | None = None, constraints: Mapping[str, str] | None = None,
+               laws: Mapping[str, str] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
                samples_per_cycle: int | None = None, n_starts: int = 3,
                starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
@@ -159,6 +161,20 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         Parameters held at a value [SI].  The model's gauge
         (:attr:`~mrid.models.HysteresisModel.gauge`; Bouc-Wen: ``A = 1`` and ``n = 2``)
         is fixed by default; pass ``{"A": None}`` to free one (A is then unidentifiable).
+        ``{"f0": 0.0}`` gives the seed's Eq. 2 exactly (no load offset).
+    per_current : sequence of str, optional
+        Parameters given one value per current although the model shares them by
+        default (e.g. ``["f0"]``: an offset that changes with current).
+    constraints : mapping of str to str, optional
+        Nonlinear parameters tied to an expression of other nonlinear parameters, in
+        lmfit's ``expr`` language: ``{"gamma": "beta"}``.  Evaluated at every current.
+    laws : mapping of str to str, optional
+        Parameters given a law in current inside the fit, name -> one of
+        :data:`mrid.current_laws.FIT_LAWS` (``{"alpha": "poly2", "gamma": "exp"}``):
+        the law's coefficients are fitted (with standard errors and correlations)
+        and the table evaluates the law exactly.  A law on a linear parameter keeps
+        it linear (only ``exp``'s rate current is searched).  A constrained or lawed
+        fit starts from the unconstrained fit of the same loops.
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -201,12 +217,13 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     # the fit's matrices are tall and thin (samples x a few parameters): threaded BLAS
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
-        return _fit_global(records, model, shared=shared, fixed=fixed, velocity=velocity,
+        return _fit_global(records, model, shared=shared, fixed=fixed, per_current=per_current,
+                           constraints=constraints, laws=laws, velocity=velocity,
                            burn_in=burn_in, smooth=smooth, samples_per_cycle=samples_per_cycle,
                            n_starts=n_starts, starts=starts, solver=solver, progress=progress)
 
 
-def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, samples_per_cycle, n_starts,
+def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth, samples_per_cycle, n_starts,
                 starts, solver, progress) -> FitResult:
     from ..models import DEFAULT_MODEL, get_model
 
@@ -220,10 +237,17 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           samples_per_cycle=samples_per_cycle)
-    layout = Layout.build(model_class, currents.size, shared, fixed)
+    layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
+                          constraints=constraints, laws=laws, currents=currents)
     problem = VarProProblem(layout, prepared)
     coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
+    if (layout.ties or layout.laws) and starts is None:
+        say("start from the unconstrained fit")
+        starts = [_unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
+                                        per_current=per_current, velocity=velocity, burn_in=burn_in,
+                                        smooth=smooth, samples_per_cycle=samples_per_cycle,
+                                        n_starts=n_starts, solver=solver), {}]
 
     # coarse grid, then local trust-region searches from the best distinct points
     seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
@@ -261,8 +285,31 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         elapsed=elapsed, solver={k: v for k, v in solver_opts.items()},
         options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth,
                  "samples_per_cycle": samples_per_cycle, "n_starts": n_starts,
-                 "shared": sorted(layout.shared), "fixed": layout.fixed},
+                 "shared": sorted(layout.shared), "fixed": layout.fixed,
+                 "constraints": {n: t.expr for n, t in layout.ties.items()},
+                 "laws": {n: law.form for n, law in layout.laws.items()}},
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+
+
+def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, shared, fixed, per_current,
+                          **options: Any) -> dict[str, Any]:
+    """Starting values for a tied or lawed fit: the same fit without ties and laws.
+
+    Lawed parameters (and the other parameters of a search transform that holds
+    one, so that the model's search coordinates still apply) are fitted per current;
+    each law's coefficients start from a least-squares fit of the law to those values.
+    """
+    free = set(layout.laws)
+    for tr in layout.model_class.search:
+        if free & set(tr.params):
+            free |= set(tr.params)
+    pre = fit_global(records, model, shared=shared, fixed=fixed,
+                     per_current=sorted(set(per_current or ()) | free), **options)
+    out: dict[str, Any] = {n: v for n, v in pre.values.items() if n not in layout.fixed}
+    for n, law in layout.laws.items():
+        for c, v in zip(layout.law_coefficients[n], law.start(pre.currents, pre.values[n]), strict=True):
+            out[c] = v
+    return {n: (v[0] if n in layout.shared else v) if isinstance(v, np.ndarray) else v for n, v in out.items()}
 
 
 def fit_records(records: RecordSet | Sequence[LoopRecord], model: str | None = None,

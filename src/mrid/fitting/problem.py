@@ -23,6 +23,8 @@ import numpy as np
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
+from ..current_laws import LawForm
+from .derived import Tie, law_coefficient_specs
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
 
@@ -148,7 +150,13 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
 
 @dataclass
 class Layout:
-    """Which parameters are fixed, shared across currents or per current; linear or not."""
+    """Which parameters are fixed, shared, per current, tied or given a law; linear or not.
+
+    ``linear`` and ``nonlinear`` list the *free* names: the model's free parameters
+    and the coefficients of laws (``alpha_I0``, ``gamma_Is``, ...), whose specs are
+    in ``specs`` too.  Tied and lawed parameters are derived from them at each
+    current (:mod:`mrid.fitting.derived`).
+    """
 
     model_class: type
     n_groups: int
@@ -157,37 +165,55 @@ class Layout:
     linear: list[str]
     nonlinear: list[str]
     specs: dict[str, object] = field(default_factory=dict)
+    currents: np.ndarray | None = None
+    ties: dict[str, Tie] = field(default_factory=dict)
+    laws: dict[str, LawForm] = field(default_factory=dict)
+    #: parameter -> its law's coefficient names, in coefficient order
+    law_coefficients: dict[str, list[str]] = field(default_factory=dict)
 
     @classmethod
     def build(cls, model_class: type, n_groups: int, shared: Sequence[str] | None,
-              fixed: Mapping[str, float] | None) -> Layout:
+              fixed: Mapping[str, float] | None, *, per_current: Sequence[str] | None = None,
+              constraints: Mapping[str, str] | None = None, laws: Mapping[str, str] | None = None,
+              currents: np.ndarray | None = None) -> Layout:
         specs = {p.name: p for p in model_class.parameters}
         names = list(specs)
-        fixed_d = {k: float(v) for k, v in model_class.gauge.items()}
-        for k, v in (fixed or {}).items():
-            if k not in specs:
-                raise InputError(f"fixed: {k!r} is not a parameter of model {model_class.name!r} "
-                                 f"(its parameters: {', '.join(names)})")
-            if v is None:
-                fixed_d.pop(k, None)  # None frees a gauge default
-            else:
-                try:
-                    fixed_d[k] = specs[k].check(v, model_class.__name__)
-                except InputError as exc:  # a non-finite value or one outside the bounds
-                    raise InputError(f"fixed: {exc}") from None
-        if shared is None:
-            shared_s = {n for n, p in specs.items() if not p.per_current}
-        else:
-            unknown = sorted(set(shared) - set(names))
-            if unknown:
-                raise InputError(f"shared: {', '.join(map(repr, unknown))} is not a parameter of model "
-                                 f"{model_class.name!r} (its parameters: {', '.join(names)})")
-            shared_s = set(shared)
+        fixed_d = _fixed(model_class, specs, fixed)
+        shared_s = _shared(model_class, specs, shared, per_current)
         if n_groups == 1:
             shared_s = set(names)
-        linear = [n for n in model_class.linear if n not in fixed_d]
-        nonlinear = [n for n in names if n not in fixed_d and n not in model_class.linear]
-        return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs)
+        law_d = {n: LawForm(f) for n, f in (laws or {}).items()}
+        for n in law_d:
+            _check_name(model_class, specs, n, "law")
+            if n in fixed_d:
+                raise InputError(f"law: {n!r} is fixed; a fixed parameter takes no law (free it: --fix {n}=free)")
+        if law_d and currents is None:
+            raise InputError("law: the fit's currents are needed to build the laws")
+        derived = set(law_d) | set(constraints or {})
+        free_nl = [n for n in names if n not in fixed_d and n not in model_class.linear]
+        ties = {}
+        for n, expr in (constraints or {}).items():
+            _check_name(model_class, specs, n, "constraint")
+            if n in model_class.linear:
+                raise InputError(f"constraint: {n!r} is solved by linear least squares; only nonlinear "
+                                 f"parameters ({', '.join(free_nl)}) can be tied")
+            if n in law_d:
+                raise InputError(f"constraint: {n!r} has a law; give it a law or a tie, not both")
+            ties[n] = Tie.parse(n, expr, {m for m in free_nl if m not in ties and m != n
+                                          and m not in (constraints or {})})
+        linear = [n for n in model_class.linear if n not in fixed_d and n not in derived]
+        nonlinear = [n for n in free_nl if n not in derived]
+        law_coefs: dict[str, list[str]] = {}
+        for n, law in law_d.items():
+            for spec, is_lin in law_coefficient_specs(n, law, specs[n], currents, n in model_class.linear):
+                specs[spec.name] = spec
+                shared_s.add(spec.name)
+                (linear if is_lin else nonlinear).append(spec.name)
+                law_coefs.setdefault(n, []).append(spec.name)
+        shared_s -= set(law_d)
+        shared_s -= {n for n, t in ties.items() if not set(t.names) <= shared_s}
+        return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs,
+                   None if currents is None else np.asarray(currents, dtype=float), ties, law_d, law_coefs)
 
     # --- the nonlinear vector theta -------------------------------------------------------
     def _slots(self, names: list[str]) -> list[tuple[str, int | None]]:
@@ -205,26 +231,79 @@ class Layout:
         """Slots of the linear coefficients (solved exactly inside the residual)."""
         return self._slots(self.linear)
 
+    def law_value(self, name: str, group: int, coefficient_values: Mapping[str, float]) -> float:
+        """A lawed parameter's value at one current group, from its coefficients' values."""
+        coefs = [coefficient_values[c] for c in self.law_coefficients[name]]
+        return float(self.laws[name].value(self.currents[group], coefs))
+
     def values_per_group(self, theta: Mapping[tuple[str, int | None], float],
                          lam: np.ndarray) -> dict[str, np.ndarray]:
-        """Every parameter's value at every current group (fixed and shared ones repeat) [SI]."""
+        """Every model parameter's value at every current group (fixed and shared ones repeat) [SI]."""
         lam_d = dict(zip(self.lambda_slots(), (float(v) for v in lam), strict=True))
+        free = {**theta, **lam_d}
+        coef = {n: free[(n, None)] for names in self.law_coefficients.values() for n in names}
         out = {}
-        for n in self.specs:
+        for n in self.model_class.parameter_names():
             if n in self.fixed:
                 out[n] = np.full(self.n_groups, self.fixed[n])
-                continue
-            src = theta if n in self.nonlinear else lam_d
-            keys = [(n, None)] * self.n_groups if n in self.shared else [(n, g) for g in range(self.n_groups)]
-            out[n] = np.array([src[k] for k in keys])
-        return out
+            elif n in self.laws:
+                out[n] = np.array([self.law_value(n, g, coef) for g in range(self.n_groups)])
+            elif n not in self.ties:
+                keys = [(n, None)] * self.n_groups if n in self.shared else [(n, g) for g in range(self.n_groups)]
+                out[n] = np.array([free[k] for k in keys])
+        for n, tie in self.ties.items():
+            out[n] = np.array([tie.evaluate({m: out[m][g] for m in tie.names}) for g in range(self.n_groups)])
+        return {n: out[n] for n in self.model_class.parameter_names()}
 
     def nonlinear_for_group(self, theta_values: Mapping[tuple[str, int | None], float], group: int) -> dict[str, float]:
-        """Fixed and nonlinear parameter values that apply to one current group."""
+        """Fixed and nonlinear model-parameter values that apply to one current group."""
         out = dict(self.fixed)
+        model_linear = self.model_class.linear
         for n in self.nonlinear:
-            out[n] = theta_values[(n, None)] if n in self.shared else theta_values[(n, group)]
+            if n in self.specs and n in self.model_class.parameter_names():
+                out[n] = theta_values[(n, None)] if n in self.shared else theta_values[(n, group)]
+        if self.laws:
+            coef = {n: theta_values[(n, None)] for n in self.nonlinear if (n, None) in theta_values}
+            for n in self.laws:
+                if n not in model_linear:
+                    out[n] = self.law_value(n, group, coef)
+        for n, tie in self.ties.items():
+            out[n] = tie.evaluate(out)
         return out
+
+
+def _check_name(model_class: type, specs: Mapping, name: str, what: str) -> None:
+    if name not in specs:
+        raise InputError(f"{what}: {name!r} is not a parameter of model {model_class.name!r} "
+                         f"(its parameters: {', '.join(specs)})")
+
+
+def _fixed(model_class: type, specs: Mapping, fixed: Mapping[str, float | None] | None) -> dict[str, float]:
+    """The model's gauge, updated by the user's ``fixed`` (None frees a gauge default)."""
+    fixed_d = {k: float(v) for k, v in model_class.gauge.items()}
+    for k, v in (fixed or {}).items():
+        _check_name(model_class, specs, k, "fixed")
+        if v is None:
+            fixed_d.pop(k, None)
+        else:
+            try:
+                fixed_d[k] = specs[k].check(v, model_class.__name__)
+            except InputError as exc:  # a non-finite value or one outside the bounds
+                raise InputError(f"fixed: {exc}") from None
+    return fixed_d
+
+
+def _shared(model_class: type, specs: Mapping, shared: Sequence[str] | None,
+            per_current: Sequence[str] | None) -> set[str]:
+    """Parameters with one value for all currents: the model's default or ``shared``, minus ``per_current``."""
+    names = list(specs)
+    for label, given in (("shared", shared), ("per_current", per_current)):
+        unknown = sorted(set(given or ()) - set(names))
+        if unknown:
+            raise InputError(f"{label}: {', '.join(map(repr, unknown))} is not a parameter of model "
+                             f"{model_class.name!r} (its parameters: {', '.join(names)})")
+    out = {n for n, p in specs.items() if not p.per_current} if shared is None else set(shared)
+    return out - set(per_current or ())
 
 
 class VarProProblem:
@@ -236,24 +315,53 @@ class VarProProblem:
         self.theta_slots = layout.theta_slots()
         self.lambda_slots = layout.lambda_slots()
         self._lam_index = {s: k for k, s in enumerate(self.lambda_slots)}
-        #: per record, the global columns of the linear coefficients its basis columns fit
-        self.columns = []
+        #: per record, the global columns of the linear coefficients its basis columns fit, and
+        #: for each of the model's linear parameters the (local column, law, coefficient) it feeds
+        self.columns, self._feeds = [], []
         for r in records:
-            cols = [self._lam_index[(n, None) if n in layout.shared else (n, r.group)] for n in layout.linear]
+            cols: list[int] = []
+            feeds = []
+            for n in layout.model_class.linear:
+                if n in layout.fixed:
+                    feeds.append([])
+                    continue
+                names = [c for c in layout.law_coefficients.get(n, [n]) if c in layout.linear]
+                entry = []
+                for k, c in enumerate(names):
+                    col = self._lam_index[(c, None) if c in layout.shared else (c, r.group)]
+                    if col not in cols:
+                        cols.append(col)
+                    entry.append((cols.index(col), n if n in layout.laws else None, k))
+                feeds.append(entry)
             self.columns.append(np.array(cols, dtype=int))
+            self._feeds.append(feeds)
         self.n_residuals = int(sum(r.n_used for r in records))
         specs = layout.specs
-        self._lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
-        self._lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
+        self.lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
+        self.lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
         self.n_evaluations = 0
+
+    def _mix(self, k: int, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
+        """(model's linear parameters x record k's columns): their values = mix @ lam[columns[k]]."""
+        layout = self.layout
+        mix = np.zeros((len(self._feeds[k]), self.columns[k].size))
+        for j, entry in enumerate(self._feeds[k]):
+            for col, law, kk in entry:
+                if law is None:
+                    mix[j, col] = 1.0
+                    continue
+                form = layout.laws[law]
+                names = layout.law_coefficients[law]
+                nl = {i: theta[(c, None)] for i, c in enumerate(names) if not form.linear[i]}
+                mix[j, col] = form.weights(layout.currents[self.records[k].group], nl)[kk]
+        return mix
 
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
         model = self.layout.model_class
         linear_names = list(model.linear)
-        keep = [linear_names.index(n) for n in self.layout.linear]
-        for r in self.records:
+        for k, r in enumerate(self.records):
             nl = self.layout.nonlinear_for_group(theta, r.group)
-            nl_only = {k: v for k, v in nl.items() if k not in linear_names}
+            nl_only = {key: v for key, v in nl.items() if key not in linear_names}
             n = r.time.size
             try:
                 offset, basis = model.design(r.time, r.displacement, r.velocity, **nl_only)
@@ -262,10 +370,10 @@ class VarProProblem:
             basis = np.asarray(basis, dtype=float).reshape(n, -1)
             offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
             # fixed linear parameters move into the offset
-            for j, n in enumerate(linear_names):
-                if n in self.layout.fixed:
-                    offset = offset + basis[:, j] * self.layout.fixed[n]
-            yield r, offset, basis[:, keep]
+            for j, name in enumerate(linear_names):
+                if name in self.layout.fixed:
+                    offset = offset + basis[:, j] * self.layout.fixed[name]
+            yield r, offset, basis @ self._mix(k, theta)
 
     def solve(self, theta: Mapping[tuple[str, int | None], float]):
         """Linear coefficients and the per-record (offset, basis) at given nonlinear values."""
@@ -291,7 +399,7 @@ class VarProProblem:
         m_s, r_s = normal / np.outer(scale, scale), rhs / scale
         lam_s, *_ = np.linalg.lstsq(m_s, r_s, rcond=1e-13)
         lam = lam_s / scale
-        if np.any(lam < self._lam_lower) or np.any(lam > self._lam_upper):
+        if np.any(lam < self.lam_lower) or np.any(lam > self.lam_upper):
             lam = self._bounded(m_s, r_s, scale)
         return lam, designs
 
@@ -308,7 +416,7 @@ class VarProProblem:
         w = np.clip(w, 1e-13 * max(float(w.max()), 1e-300), None)
         a = (vecs * np.sqrt(w)).T  # a^T a = M
         b = (vecs.T @ r_s) / np.sqrt(w)
-        sol = lsq_linear(a, b, bounds=(self._lam_lower * scale, self._lam_upper * scale), method="bvls")
+        sol = lsq_linear(a, b, bounds=(self.lam_lower * scale, self.lam_upper * scale), method="bvls")
         return sol.x / scale
 
     def residual_from(self, lam: np.ndarray, designs) -> np.ndarray:

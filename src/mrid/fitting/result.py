@@ -11,10 +11,15 @@ import numpy as np
 
 from ..exceptions import FitError, ModelError, TableError
 from ..jsonsafe import json_safe
+from .diagnostics import data_scales, residual_warnings, value_warnings
 from .problem import Layout, PreparedRecord, VarProProblem
 
 Slot = tuple[str, int | None]
+#: a correlation above this warns when one of the pair is also poorly fixed ...
 CORRELATION_WARNING = 0.99
+#: ... i.e. has a relative standard error above this (a strong correlation between two
+#: well-fixed values, such as the seed's beta and gamma at 0.2 % and 0.8 %, is no fault)
+CORRELATED_RELATIVE_ERROR = 0.1
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,14 @@ class FitResult:
         (delta method with the full covariance); None for a model without any.
     source : str or None
         Where the records came from.
+    laws : dict
+        Laws in current fitted inside the fit: parameter -> ``{"form", "coefficients",
+        "stderr"}`` (coefficients named ``<parameter>_<suffix>``, units in
+        ``coefficient_units``; their correlations are in ``correlation``).
+    constraints : dict
+        Tied parameters: name -> expression (lmfit's ``expr`` language).
+    coefficient_units : dict
+        SI unit of every law coefficient (rotary spelling).
     warnings : tuple of str
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
     """
@@ -154,6 +167,9 @@ class FitResult:
     units: dict[str, str]
     invariant_values: dict[str, dict[str, np.ndarray]] | None = None
     source: str | None = None
+    laws: dict[str, dict[str, Any]] | None = None
+    constraints: dict[str, str] | None = None
+    coefficient_units: dict[str, str] | None = None
     warnings: tuple[str, ...] = ()
 
     # ---- construction -------------------------------------------------------------------
@@ -173,10 +189,20 @@ class FitResult:
             corr = cov / np.outer(sd, sd) if cov.size else cov
         values = layout.values_per_group(theta, lam)
         sd_slot = dict(zip(slots, sd, strict=True))
-        stderr = {n: np.full(currents.size, np.nan) if n in layout.fixed else
+        values_at = _values_at(layout, problem, theta, lam)
+        derived = _delta_method(values_at, slots, cov, lambda v: {n: v[n] for n in (*layout.ties, *layout.laws)})
+        stderr = {n: np.full(currents.size, np.nan) if n in layout.fixed else derived[n]["stderr"]
+                  if n in derived else
                   np.array([sd_slot[(n, None) if n in layout.shared else (n, g)] for g in range(currents.size)])
                   for n in values}
+        slot_sd = dict(zip(slots, sd, strict=True))
+        free_values = {**theta, **dict(zip(problem.lambda_slots, map(float, lam), strict=True))}
+        laws = {n: {"form": layout.laws[n].form,
+                    "coefficients": {c: float(free_values[(c, None)]) for c in layout.law_coefficients[n]},
+                    "stderr": {c: float(slot_sd[(c, None)]) for c in layout.law_coefficients[n]}}
+                for n in layout.laws}
         success = bool(lmfit_result.success) if lmfit_result is not None else True
+        slot_values = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
         fields = dict(
             model=model, kind=kind, currents=currents, values=values, stderr=stderr, slots=slots,
             labels=[_slot_label(s, currents) for s in slots], covariance=cov, correlation=corr,
@@ -186,8 +212,16 @@ class FitResult:
             solver=solver, options=options, checksum=checksum, attempts=attempts,
             at_bounds=_at_bounds(coords, lmfit_result),
             units={p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters},
-            invariant_values=_invariants(layout.model_class, values, slots, cov), source=source)
-        return cls(**fields, warnings=tuple(_diagnose(**fields)))
+            invariant_values=_invariants(layout.model_class, values_at, slots, cov), source=source,
+            laws=laws, constraints={n: t.expr for n, t in layout.ties.items()},
+            coefficient_units={c: layout.specs[c].unit for cs in layout.law_coefficients.values() for c in cs})
+        warnings = _diagnose(**fields, relative_error=np.abs(sd) / np.maximum(np.abs(slot_values), 1e-300))
+        warnings += value_warnings(values, stderr, layout.fixed, _linear_at_bounds(problem, lam, currents),
+                                   layout.model_class.load_offset)
+        warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
+        load_unit = concrete_unit("N*m", kind)
+        warnings += residual_warnings(records, layout.model_class, layout.fixed, sorted(layout.shared), load_unit)
+        return cls(**fields, warnings=tuple(warnings))
 
     # ---- derived quantities ----------------------------------------------------------------
     def invariants(self) -> dict[str, dict[str, np.ndarray]] | None:
@@ -350,30 +384,31 @@ def _pm(v: float, se: float) -> str:
     return f" +/- {se:.3g}{rel}"
 
 
-def _diagnose(*, correlation: np.ndarray, labels: list[str], at_bounds: list[str],
-              values: dict[str, np.ndarray], stderr: dict[str, np.ndarray], fixed: dict[str, float],
+def _diagnose(*, correlation: np.ndarray, labels: list[str], at_bounds: list[str], relative_error: np.ndarray,
               success: bool, message: str, **_: Any) -> list[str]:
-    """The fit's warnings: strong correlations, coordinates at bounds, poor identification."""
+    """The solver's warnings: correlated, poorly fixed pairs; search coordinates at bounds."""
     out = []
     k = len(labels)
     for i in range(k):
         for j in range(i + 1, k):
             c = correlation[i, j]
-            if math.isfinite(c) and abs(c) > CORRELATION_WARNING:
+            worst = max(relative_error[i], relative_error[j])
+            if math.isfinite(c) and abs(c) > CORRELATION_WARNING and not worst <= CORRELATED_RELATIVE_ERROR:
                 out.append(f"{labels[i]} and {labels[j]} are correlated ({c:+.4f}): "
                            "the data fix a combination of them better than either (see their standard errors)")
     for name in at_bounds:
         out.append(f"{name} is at a bound of its search range")
-    for n, v in values.items():
-        if n in fixed:
-            continue
-        se = stderr[n]
-        bad = np.isfinite(se) & (se > np.abs(v))
-        if bad.any():
-            out.append(f"{n}: standard error exceeds the value at {int(bad.sum())} current(s): "
-                       "poorly identified")
     if not success:
         out.append(f"solver: {message}")
+    return out
+
+
+def _linear_at_bounds(problem: VarProProblem, lam: np.ndarray, currents: np.ndarray) -> list[str]:
+    """Labels of the linear coefficients solved onto a finite bound (e.g. c = 0)."""
+    out = []
+    for slot, v, lo, hi in zip(problem.lambda_slots, lam, problem.lam_lower, problem.lam_upper, strict=True):
+        if any(math.isfinite(b) and abs(v - b) <= 1e-9 * max(abs(b), 1.0) for b in (lo, hi)):
+            out.append(_slot_label(slot, currents))
     return out
 
 
@@ -391,30 +426,42 @@ def _at_bounds(coords: Any, lmfit_result: Any) -> list[str]:
     return out
 
 
-def _invariants(model_class: type, values: dict[str, np.ndarray], slots: list[Slot],
-                cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
-    """The model's invariants per current; standard errors by the delta method, full covariance.
+def _values_at(layout: Layout, problem: VarProProblem, theta: Mapping[Slot, float], lam: np.ndarray):
+    """Every parameter per current as a function of a step ``h`` along free slot ``j``."""
+    p_theta = len(problem.theta_slots)
+    base = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
 
-    The gradient with respect to every free value (a shared one moves all currents)
-    is taken by central differences with a relative step of 1e-6.
+    def at(j: int | None = None, h: float = 0.0) -> dict[str, np.ndarray]:
+        x = base.copy()
+        if j is not None:
+            x[j] += h
+        th = dict(zip(problem.theta_slots, x[:p_theta], strict=True))
+        return layout.values_per_group(th, x[p_theta:])
+
+    at.base = base  # type: ignore[attr-defined]
+    return at
+
+
+def _delta_method(values_at: Any, slots: list[Slot], cov: np.ndarray, fn: Any) -> dict[str, dict[str, np.ndarray]]:
+    """``fn(values)`` (name -> array over currents) with standard errors by the delta method.
+
+    The gradient with respect to every free value is taken by central differences
+    with a relative step of 1e-6; the full covariance carries the correlations.
     """
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        base = model_class.invariants_of(values)
+        base = fn(values_at())
         if not base:
-            return None
-        n_cur = next(iter(values.values())).size
+            return {}
+        n_cur = next(iter(values_at().values())).size
         grads = {k: np.zeros((n_cur, len(slots))) for k in base}
-        for j, (name, g) in enumerate(slots):
-            ref = values[name] if g is None else values[name][g]
-            h = 1e-6 * max(float(np.max(np.abs(ref))), 1e-12)
-            sel = np.ones(n_cur, bool) if g is None else np.arange(n_cur) == g
-            shifted = [{**values, name: values[name] + sign * h * sel} for sign in (1.0, -1.0)]
+        for j in range(len(slots)):
+            h = 1e-6 * max(abs(float(values_at.base[j])), 1e-12)
             try:
-                up, down = (model_class.invariants_of(v) for v in shifted)
+                up, down = fn(values_at(j, h)), fn(values_at(j, -h))
             except ModelError:
                 up = down = {k: np.full(n_cur, np.nan) for k in base}
             for k in base:
-                grads[k][:, j] = (up[k] - down[k]) / (2.0 * h)
+                grads[k][:, j] = (np.asarray(up[k]) - np.asarray(down[k])) / (2.0 * h)
         out = {}
         for k, v in base.items():
             gk = np.nan_to_num(grads[k], nan=np.nan, posinf=np.nan, neginf=np.nan)
@@ -422,6 +469,12 @@ def _invariants(model_class: type, values: dict[str, np.ndarray], slots: list[Sl
             out[k] = {"value": np.broadcast_to(v, (n_cur,)).astype(float),
                       "stderr": np.sqrt(np.clip(var, 0.0, None))}
     return out
+
+
+def _invariants(model_class: type, values_at: Any, slots: list[Slot],
+                cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
+    """The model's invariants per current; standard errors by the delta method, full covariance."""
+    return _delta_method(values_at, slots, cov, model_class.invariants_of) or None
 
 
 def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:

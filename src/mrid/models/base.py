@@ -18,7 +18,10 @@ and, next to its equations, what a fit needs to know about it (read by
   parameters for the search (their coordinates, bounds and start grid);
 * ``warm_start_model`` / ``warm_starts``: a simpler model whose quick fit gives starts;
 * ``invariants_of``: gauge-invariant quantities, vectorised over currents;
-* ``check_admissible``: the admissible region (a ModelError outside it).
+* ``check_admissible``: the admissible region (a ModelError outside it);
+* ``load_offset``: the parameter carrying an additive load offset (``f0``);
+* ``fit_diagnostics``: warnings about a fitted shape (degenerate hysteresis, a
+  smoothing or yield scale outside the data's range), by the user's parameter names.
 
 Instances validate their parameters on construction (unknown names and values
 outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
@@ -256,6 +259,11 @@ class HysteresisModel:
     gauge: ClassVar[Mapping[str, float]] = {}
     #: re-parametrisations of the nonlinear parameters for the search
     search: ClassVar[tuple[SearchTransform, ...]] = ()
+    #: the parameter that carries an additive load offset (``"f0"``), None for a model
+    #: without one; a model whose equations already hold an offset names that parameter
+    #: (Spencer: ``"x0"`` of ``k1*(x - x0)``) so that none is added twice.  Diagnostics
+    #: read it: an offset consistent with 0 is an answer, not a poorly identified value.
+    load_offset: ClassVar[str | None] = None
     #: SI units (rotary) of the quantities :meth:`invariants_of` returns
     invariant_units: ClassVar[Mapping[str, str]] = {}
 
@@ -282,6 +290,24 @@ class HysteresisModel:
         Models without a gauge return an empty dict.
         """
         return {}
+
+    @classmethod
+    def fit_diagnostics(cls, values: Mapping[str, np.ndarray], currents: np.ndarray,
+                        scales: Mapping[str, np.ndarray]) -> list[str]:
+        """Warnings about a fitted shape, in the user's parameter names (none by default).
+
+        Parameters
+        ----------
+        values : mapping of str to ndarray
+            Every parameter at every fitted current [SI].
+        currents : ndarray
+            The fitted currents [A].
+        scales : mapping of str to ndarray
+            Per current, from the fitted data: ``amplitude`` (half peak-to-peak
+            displacement) [rad or m], ``top_velocity`` [rad/s or m/s], ``step`` (median
+            displacement change between samples) [rad or m].
+        """
+        return []
 
     def __init__(self, **params: float) -> None:
         self._params = self._validated(params)

@@ -56,6 +56,18 @@ class Bingham(HysteresisModel):
                       "velocity scale of the smoothed sign (0: exact sign)"),
     )
     linear: ClassVar[tuple[str, ...]] = ("f_c", "c0", "f0")
+    load_offset: ClassVar[str | None] = "f0"
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A smoothing velocity above the data's top velocity: the friction never saturates."""
+        vs, top = np.asarray(values["v_smooth"], dtype=float), scales["top_velocity"]
+        bad = vs > top
+        if not bad.any():
+            return []
+        k = int(np.flatnonzero(bad)[0])
+        return [f"v_smooth = {vs[k]:.3g} is above the data's top velocity {top[k]:.3g}: "
+                "tanh(v/v_smooth) never saturates, so f_c acts as a second viscous term"]
 
     @classmethod
     def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206

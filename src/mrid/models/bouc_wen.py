@@ -78,6 +78,56 @@ class BetaGammaSearch(SearchTransform):
         return 1e-3 * abs(values[0] + values[1])
 
 
+#: unloading stiffness over the elastic slope above which a Bouc-Wen shape is degenerate
+UNLOADING_RATIO_MAX = 10.0
+
+
+def _where(currents: np.ndarray, mask: np.ndarray, values: np.ndarray) -> str:
+    """``"at 0.5, 1 A"`` for the currents flagged, or ``""`` when the value is shared."""
+    if np.all(values == values[0]):
+        return ""
+    return " at " + ", ".join(f"{i:g}" for i in currents[mask]) + " A"
+
+
+def bouc_wen_shape_warnings(values: Any, currents: np.ndarray, scales: Any, *,
+                            yield_scale: bool = True) -> list[str]:
+    """Degenerate Bouc-Wen shapes and yield displacements outside the data's range.
+
+    Unloading from saturation (z^n = A/(beta+gamma)) has the slope dz/dx =
+    A*2*gamma/(beta+gamma), the elastic slope at z = 0 is A: a ratio 2*gamma/(beta+gamma)
+    above :data:`UNLOADING_RATIO_MAX` (beta below -0.8*gamma, beta + gamma near 0
+    against gamma) makes z collapse at every reversal.  The yield displacement
+    ``(A/(beta+gamma))**(1/n)`` [rad or m] beyond the data's amplitude means z never
+    saturates (alpha and beta + gamma trade off); below the displacement step between
+    samples it saturates within one sample (a friction element, not a smooth loop).
+    """
+    b, g, A, n = (np.asarray(values[k], dtype=float) for k in ("beta", "gamma", "A", "n"))
+    bsum = b + g
+    out = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(bsum > 0, 2.0 * g / np.where(bsum > 0, bsum, 1.0), np.inf)
+        x_y = np.where(bsum > 0, (A / np.where(bsum > 0, bsum, 1.0)) ** (1.0 / n), np.inf)
+    bad = ratio > UNLOADING_RATIO_MAX
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        out.append(f"degenerate hysteresis shape{_where(currents, bad, ratio)}: the unloading stiffness is "
+                   f"2*gamma/(beta + gamma) = {ratio[k]:.3g} times the elastic slope (beta = "
+                   f"{b[k] / g[k]:.3g} gamma, beta + gamma near 0): z collapses at every reversal "
+                   "(a tie such as --constrain gamma=beta keeps the shape regular)")
+    if not yield_scale:
+        return out
+    for test, word, what in ((x_y > scales["amplitude"], "above the data's amplitude",
+                              "z never saturates, alpha and beta + gamma trade off"),
+                             (x_y < scales["step"], "below the displacement step between samples",
+                              "z saturates within one sample")):
+        if test.any():
+            k = int(np.flatnonzero(test)[0])
+            out.append(f"yield displacement (A/(beta + gamma))^(1/n) = {x_y[k]:.3g}"
+                       f"{_where(currents, test, x_y)} is {word} ({scales['amplitude'][k]:.3g} "
+                       f"amplitude, {scales['step'][k]:.3g} step): {what}")
+    return out
+
+
 def bouc_wen_invariants(params: Any) -> dict[str, np.ndarray]:
     """Gauge invariants of the Bouc-Wen hysteretic part, vectorised (any n).
 
@@ -121,6 +171,10 @@ class BoucWen(HysteresisModel):
         Coefficient of ``|v|*z*|z|**(n-1)`` [rad^-n] (linear: [m^-n]).
     n : float
         Exponent of the transition from pre-yield to post-yield [1]; n = 2 in the seed.
+    f0 : float
+        Additive load offset [N*m] (linear: [N]): a gas-spring preload or a load-cell
+        zero error.  Not in the seed's Eq. 2 (f0 = 0 gives it exactly); fitted by
+        default, one value for all currents.
 
     Notes
     -----
@@ -128,7 +182,7 @@ class BoucWen(HysteresisModel):
 
     .. math::
 
-        T = c\,\dot\varphi + \alpha z \qquad (2)
+        T = c\,\dot\varphi + \alpha z + f_0 \qquad (2)
 
         \dot z = -\gamma|\dot\varphi|\,z|z|^{n-1} - \beta\dot\varphi|z|^n
                  + A\dot\varphi \qquad (3)
@@ -147,7 +201,8 @@ class BoucWen(HysteresisModel):
     samples, so z does not depend on the sampling rate or on the velocity array.
     For other n an adaptive Dormand-Prince integrator in non-stiff variables
     (:mod:`mrid.models._bouc_wen_general`, tolerance :data:`GENERAL_N_TOL`) is used.
-    The velocity only enters Eq. 2.
+    The velocity only enters Eq. 2.  f0 is a constant added to the output (the seed's
+    Eq. 2 is the case f0 = 0).
 
     **Admissible parameters**: A > 0, gamma >= 0, beta + gamma >= 0 (beta may be
     negative: with -gamma <= beta <= gamma this is the classical bounded region of
@@ -173,7 +228,7 @@ class BoucWen(HysteresisModel):
     """
 
     name: ClassVar[str] = "bouc-wen"
-    equations: ClassVar[str] = ("seed Eq. 2-3: T = c*v + alpha*z, "
+    equations: ClassVar[str] = ("seed Eq. 2-3 with a load offset: T = c*v + alpha*z + f0 (f0 = 0 in the seed), "
                                 "dz/dt = -gamma*|v|*z*|z|^(n-1) - beta*v*|z|^n + A*v")
     parameters: ClassVar[tuple[ParameterSpec, ...]] = (
         ParameterSpec("alpha", "N*m/rad", 100.0, 0.0, 1e9, 100.0, True,
@@ -188,8 +243,11 @@ class BoucWen(HysteresisModel):
                       "coefficient of |v|*z*|z|^(n-1) (Eq. 3, seed convention)"),
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False,
                       "exponent of the pre-/post-yield transition (Eq. 3: n = 2)"),
+        ParameterSpec("f0", "N*m", 0.0, -1e9, 1e9, 1.0, False,
+                      "additive load offset (preload, sensor zero error); 0 in the seed's Eq. 2"),
     )
-    linear: ClassVar[tuple[str, ...]] = ("c", "alpha")
+    linear: ClassVar[tuple[str, ...]] = ("c", "alpha", "f0")
+    load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
     #: the gauge A = 1 (Ma et al. 2004) and the seed's exponent n = 2, unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
@@ -201,6 +259,11 @@ class BoucWen(HysteresisModel):
     def invariants_of(cls, params: Any) -> dict[str, np.ndarray]:
         """:func:`bouc_wen_invariants` of the values (arrays over currents) [SI]."""
         return bouc_wen_invariants(params)
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """:func:`bouc_wen_shape_warnings`: unloading slope and yield displacement."""
+        return bouc_wen_shape_warnings(values, currents, scales)
 
     # -- evaluation ----------------------------------------------------------------
     def torque(
@@ -271,14 +334,17 @@ class BoucWen(HysteresisModel):
 
     @classmethod
     def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206
-        return cls._path(x, v, p["alpha"], p["c"], float(state0[0]), p, torque=True)
+        out = cls._path(x, v, p["alpha"], p["c"], float(state0[0]), p, torque=True)
+        if p["f0"] != 0.0:
+            out += p["f0"]
+        return out
 
     @classmethod
     def design(
         cls, time: Any, displacement: Any, velocity: Any = None, *, state0: Any = None,
         **nonlinear_params: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Offset (zeros) and basis ``[v, z]`` of the linear parameters ``(c, alpha)``.
+        """Offset (zeros) and basis ``[v, z, 1]`` of the linear parameters ``(c, alpha, f0)``.
 
         Parameters
         ----------
@@ -294,15 +360,16 @@ class BoucWen(HysteresisModel):
         offset : numpy.ndarray
             Zeros, shape (N,) [N*m].
         basis : numpy.ndarray
-            Shape (N, 2): velocity [rad/s] and z [rad], so that
-            ``torque = basis @ [c, alpha]``.
+            Shape (N, 3): velocity [rad/s], z [rad] and ones [1], so that
+            ``torque = basis @ [c, alpha, f0]``.
         """
         p = cls._design_params(nonlinear_params)
         t, x, v = cls._inputs(time, displacement, velocity)
         s0 = cls._state0(state0)
-        basis = np.empty((x.shape[0], 2))
+        basis = np.empty((x.shape[0], 3))
         basis[:, 0] = v
         basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
+        basis[:, 2] = 1.0
         return np.zeros(x.shape[0]), basis
 
     # -- gauge and invariants ------------------------------------------------------

@@ -55,7 +55,19 @@ class Dahl(HysteresisModel):
                       "rate of the Dahl variable per unit displacement"),
     )
     linear: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0")
+    load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A Dahl displacement scale 1/sigma above the data's amplitude: z never saturates."""
+        x_s, amp = 1.0 / np.asarray(values["sigma"], dtype=float), scales["amplitude"]
+        bad = x_s > amp
+        if not bad.any():
+            return []
+        k = int(np.flatnonzero(bad)[0])
+        return [f"displacement scale 1/sigma = {x_s[k]:.3g} is above the data's amplitude {amp[k]:.3g}: "
+                "z never saturates, so f_d acts as a stiffness"]
 
     @staticmethod
     def _zpath(x: np.ndarray, sigma: float, z0: float) -> np.ndarray:

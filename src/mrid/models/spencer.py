@@ -9,7 +9,7 @@ import numpy as np
 from ..exceptions import ModelError
 from ._spencer_kernels import spencer_path_into
 from .base import HysteresisModel, ParameterSpec, SearchTransform
-from .bouc_wen import BetaGammaSearch, _check_beta_gamma, bouc_wen_invariants
+from .bouc_wen import BetaGammaSearch, _check_beta_gamma, bouc_wen_invariants, bouc_wen_shape_warnings
 
 #: relative tolerance of the Rosenbrock integrator (global error about 1e-9 of the peak
 #: force against Radau with Spencer's parameters; about 2x faster than 1e-10)
@@ -162,6 +162,8 @@ class Spencer(HysteresisModel):
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False, "Bouc-Wen exponent"),
     )
     linear: ClassVar[tuple[str, ...]] = ("k1",)
+    #: k1*(x - x0) already holds the offset -k1*x0: no f0 is added on top of it
+    load_offset: ClassVar[str | None] = "x0"
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
     #: the Bouc-Wen gauge of z: A = 1 and n = 2 unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
@@ -175,6 +177,11 @@ class Spencer(HysteresisModel):
     def invariants_of(cls, params: Any) -> dict[str, np.ndarray]:
         """The Bouc-Wen invariants of z's part (:func:`~mrid.models.bouc_wen.bouc_wen_invariants`)."""
         return bouc_wen_invariants(params)
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """The Bouc-Wen unloading-slope check on z (z lives in x - y, so no yield-scale check)."""
+        return bouc_wen_shape_warnings(values, currents, scales, yield_scale=False)
 
     @classmethod
     def warm_start_model(cls, free: set[str]) -> str | None:

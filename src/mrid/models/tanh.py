@@ -56,6 +56,20 @@ class HyperbolicTangent(HysteresisModel):
         ParameterSpec("f0", "N*m", 0.0, -1e9, 1e9, 1.0, False, "offset torque"),
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "k", "alpha", "f0")
+    load_offset: ClassVar[str | None] = "f0"
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A tanh velocity scale 1/beta above the data's top velocity: z never saturates."""
+        beta, top = np.asarray(values["beta"], dtype=float), scales["top_velocity"]
+        with np.errstate(divide="ignore"):
+            v_s = 1.0 / beta
+        bad = v_s > top
+        if not bad.any():
+            return []
+        k = int(np.flatnonzero(bad)[0])
+        return [f"velocity scale 1/beta = {v_s[k]:.3g} is above the data's top velocity {top[k]:.3g}: "
+                "tanh never saturates, so alpha acts as a second viscous term"]
 
     @staticmethod
     def _z(x: np.ndarray, v: np.ndarray, beta: float, delta: float) -> np.ndarray:
