@@ -133,7 +133,9 @@ def test_tables_carry_units(seed_report):
 
 def test_fit_warnings_and_uncertainties_shown(seed_report):
     text = seed_report[0].read_text(encoding="utf-8")
-    assert "beta and gamma are correlated" in text  # the fit's warning
+    assert "No warnings: no systematic residual" in text  # the bundled seed fit is clean
+    assert "warning(s) about the fit" not in text
+    assert "C(beta, gamma) = -0.99" in text  # the strong, harmless correlation is still reported
     assert "[[Per-current parameters]]" in text  # full fit report
     assert "+/-" in text
 

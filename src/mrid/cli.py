@@ -10,7 +10,7 @@ import functools
 import json
 import logging
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -319,6 +319,17 @@ def _fixed_values(value: str | None) -> dict[str, float | None] | None:
     return out
 
 
+def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
+    """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty."""
+    out = {}
+    for item in items:
+        name, sep, rhs = item.partition("=")
+        if not sep or not name.strip() or not rhs.strip():
+            raise click.BadParameter(f"{item!r} is not NAME=EXPRESSION", param_hint=hint)
+        out[name.strip()] = rhs.strip()
+    return out or None
+
+
 def _policy(clamp: bool, extrapolate: bool) -> str | None:
     if clamp and extrapolate:
         raise click.BadParameter("give --clamp or --extrapolate, not both")
@@ -340,6 +351,14 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @click.option("--fix", "fix", metavar="NAME=VALUE,...",
               help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
                    "NAME=free frees a default.")
+@click.option("--per-current", "per_current", metavar="NAMES",
+              help="Parameters fitted per current although the model shares them (e.g. f0).")
+@click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
+              help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. gamma=beta; "
+                   "repeatable.")
+@click.option("--law", "law", metavar="NAME=FORM,...",
+              help="Fit a parameter's law in current inside the fit: linear, poly1-3 or exp "
+                   "(e.g. alpha=poly2,c=linear).")
 @click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
               show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
 @click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
@@ -361,7 +380,8 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @click.pass_context
 @handle_errors
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
+                shared: str | None, fix: str | None, per_current: str | None, constrain: tuple[str, ...],
+                law: str | None, velocity: str, burn_in: float, n_starts: int,
                 samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
                 as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
@@ -378,6 +398,9 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     records = read_loops(loops, **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
         result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
+                            per_current=_name_list(per_current),
+                            constraints=_assignments(constrain, "--constrain"),
+                            laws=_assignments(law.split(",") if law else (), "--law"),
                             velocity=velocity, burn_in=burn_in, n_starts=n_starts,
                             samples_per_cycle=samples_per_cycle,
                             solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)

@@ -324,7 +324,15 @@ def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
     lo, hi = table.current_range
     lines.append(f"Its parameter table covers {lo:g}-{hi:g} A ({cur.size} currents) with a {table.method} "
                  "current law.")
-    return "<p>" + " ".join(lines) + "</p>"
+    return _fit_warnings_html(fit) + "<p>" + " ".join(lines) + "</p>"
+
+
+def _fit_warnings_html(fit: Any) -> str:
+    """The fit's warnings (what the model misses, degenerate shapes, bounds), first thing in the report."""
+    if not fit.warnings:
+        return ""
+    items = "".join(f"<li>{_e(w)}</li>" for w in fit.warnings)
+    return f'<div class="warn"><b>{len(fit.warnings)} warning(s) about the fit</b><ul>{items}</ul></div>'
 
 
 def _damping_section(damping: Any, damping_error: str | None) -> str:
@@ -352,8 +360,9 @@ def _fit_section(fit: Any) -> str:
         items = "".join(f"<li>{_e(w)}</li>" for w in fit.warnings)
         out.append(f'<div class="warn"><b>Warnings</b><ul>{items}</ul></div>')
     else:
-        out.append('<div class="note">No warnings: no parameter at a bound, no correlation above 0.99, '
-                   "every standard error below its value.</div>")
+        out.append('<div class="note">No warnings: no systematic residual, no degenerate shape, no parameter '
+                   "at a bound, no poorly fixed correlated pair, every standard error below its value, "
+                   "every smoothing or yield scale inside the data's range.</div>")
     # parameters with uncertainties
     rows = []
     for n, v in fit.values.items():

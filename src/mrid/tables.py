@@ -28,7 +28,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
-from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
+from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .exceptions import InputError, TableError
 from .units import KIND_UNITS
 
@@ -74,6 +74,12 @@ class ParameterTable:
         Default policy for currents outside the table.
     metadata : mapping, optional
         Provenance: gauge, source checksum, solver settings, ... (JSON-safe).
+    laws : mapping, optional
+        Laws in current fitted inside the fit (:func:`mrid.fitting.fit_global`,
+        ``laws=``): parameter -> ``{"form": "poly2", "coefficients": {"I0": ..., ...}}``
+        (coefficient suffixes of :class:`mrid.current_laws.LawForm`, SI).  Those
+        parameters are evaluated by their law, exactly, whatever ``method``; the
+        tabulated values must agree with the law at the tabulated currents.
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -81,7 +87,7 @@ class ParameterTable:
                  stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
-                 metadata: Mapping[str, Any] | None = None):
+                 metadata: Mapping[str, Any] | None = None, laws: Mapping[str, Any] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -130,6 +136,22 @@ class ParameterTable:
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
+
+    def _fitted_law(self, name: str, d: Any) -> FittedLaw:
+        """A stored law, checked against the tabulated values of its parameter."""
+        if name not in self.values:
+            raise TableError(f"parameter table: law for {name!r}, which is not a parameter of {self.model_name!r}")
+        try:
+            form, coefs = d["form"], d["coefficients"]
+            values = [coefs.get(k, coefs.get(f"{name}_{k}")) for k in _suffixes(form)]
+            law = FittedLaw(name, form, [np.nan if v is None else v for v in values], self.current_range)
+        except (TypeError, KeyError, AttributeError, ValueError, InputError) as exc:
+            raise TableError(f"parameter table: the law of {name!r} is not readable ({exc})") from None
+        expected = law(self.currents)
+        if not np.allclose(expected, self.values[name], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(expected).max())):
+            raise TableError(f"parameter table: the values of {name!r} do not follow its stored {form} law")
+        return law
 
     # ---- access -------------------------------------------------------------------------
     @property
@@ -198,7 +220,8 @@ class ParameterTable:
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
                                  "fit at least two currents")
             return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
-        return {n: self.law(n, method)(i, policy) for n in self.values}
+        return {n: self.fitted_laws[n](i, policy) if n in self.fitted_laws else self.law(n, method)(i, policy)
+                for n in self.values}
 
     def at(self, current: float, **kwargs: Any) -> dict[str, float]:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
@@ -235,8 +258,16 @@ class ParameterTable:
                 values[n][k] = new[n]
                 stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
         meta = dict(self.metadata, gauge=f"A = {A:g}")
+        laws = {}
+        for n, law in self.fitted_laws.items():  # the gauge factor is the same at every current (A shared)
+            row = {m: float(v[0]) for m, v in self.values.items()}
+            factor = self._gauge_factor(row, self.model_class(**row).to_gauge(A).params, n, A)
+            scaled = {k: v * factor if law.form.linear[i] else v
+                      for i, (k, v) in enumerate(law.to_dict()["coefficients"].items())}
+            laws[n] = {"form": law.form.form, "coefficients": scaled}
         return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
-                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta)
+                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
+                              laws=laws)
 
     def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
@@ -259,6 +290,7 @@ class ParameterTable:
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
+            "laws": {n: law.to_dict() for n, law in self.fitted_laws.items()},
         }
 
     def _column_units(self) -> dict[str, str]:
@@ -332,7 +364,8 @@ class ParameterTable:
         try:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
-                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
+                       laws=d.get("laws") or {})
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -391,6 +424,9 @@ class ParameterTable:
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
         lines = [f"model: {self.model_name} ({self.kind}); interpolation: {self.method}; "
                  f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
+        for n, law in self.fitted_laws.items():
+            coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
+            lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
         lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
         return "\n".join(lines)
@@ -398,6 +434,12 @@ class ParameterTable:
     def __repr__(self) -> str:
         return (f"ParameterTable(model={self.model_name!r}, kind={self.kind!r}, "
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
+
+
+def _suffixes(form: str) -> tuple[str, ...]:
+    from .current_laws import LawForm
+
+    return LawForm(form).suffixes
 
 
 def read_table(path: str | Path) -> ParameterTable:

@@ -267,10 +267,11 @@ class FitResult:
         meta = {"gauge": ", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none",
                 "source": self.source, "source_checksum": self.checksum, "solver": json_safe(self.solver),
                 "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
-                "fit_success": self.success}
+                "fit_success": self.success, "constraints": self.constraints or {}}
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
-                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta)
+                                  kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
+                                  laws=self.laws)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
@@ -290,7 +291,8 @@ class FitResult:
             "invariants": inv, "nrmse": self.nrmse, "records": [r.to_dict() for r in self.records],
             "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
-            "attempts": self.attempts,
+            "attempts": self.attempts, "laws": self.laws or {}, "constraints": self.constraints or {},
+            "coefficient_units": {c: _concrete(u, self.kind) for c, u in (self.coefficient_units or {}).items()},
         })
 
     def summary(self) -> dict[str, Any]:
@@ -334,15 +336,24 @@ class FitResult:
             if n in self.shared or n in self.fixed:
                 v, se = float(self.values[n][0]), float(self.stderr[n][0])
                 tag = " (fixed)" if n in self.fixed else _pm(v, se)
+                if n in (self.constraints or {}):
+                    tag += f" (tied: {n} = {self.constraints[n]})"
                 lines.append(f"    {n:<8s} = {_fmt(v)}{tag} [{self.units[n]}]")
         per = [n for n in self.values if n not in self.shared and n not in self.fixed]
         if per:
             lines.append("[[Per-current parameters]]")
             for n in per:
-                lines.append(f"    {n} [{self.units[n]}]:")
+                how = f" (law {self.laws[n]['form']})" if n in (self.laws or {}) else (
+                    f" (tied: {n} = {self.constraints[n]})" if n in (self.constraints or {}) else "")
+                lines.append(f"    {n} [{self.units[n]}]{how}:")
                 for g, i in enumerate(cur):
                     v, se = self.values[n][g], self.stderr[n][g]
                     lines.append(f"      {i:8.4g} A: {_fmt(v)}{_pm(v, se)}")
+        for n, law in (self.laws or {}).items():
+            lines.append(f"[[Current law]] {n} = {_law_text(law['form'], n)} [{self.units[n]}]")
+            for c, v in law["coefficients"].items():
+                unit = _concrete(self.coefficient_units[c], self.kind)
+                lines.append(f"    {c:<10s} = {_fmt(v)}{_pm(v, law['stderr'][c])} [{unit}]")
         inv = self.invariants()
         if inv is not None:
             lines.append("[[Gauge invariants]]")
@@ -375,6 +386,20 @@ class FitResult:
 
     def __str__(self) -> str:
         return self.report()
+
+
+def _law_text(form: str, n: str) -> str:
+    """A law's formula in its coefficient names."""
+    if form == "exp":
+        return f"{n}_p0 + {n}_p1*(1 - exp(-I/{n}_Is))"
+    degree = 1 if form == "linear" else int(form[4:])
+    return " + ".join(f"{n}_I{k}" + ("" if k == 0 else "*I" if k == 1 else f"*I^{k}") for k in range(degree + 1))
+
+
+def _concrete(unit: str, kind: str) -> str:
+    from ..tables import concrete_unit
+
+    return concrete_unit(unit, kind)
 
 
 def _pm(v: float, se: float) -> str:
