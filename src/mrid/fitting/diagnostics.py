@@ -1,7 +1,8 @@
 """Diagnostics that speak: what a fitted model misses, said in the user's parameter names.
 
 Model-agnostic checks on the residuals (a record's mean residual beyond 3 standard
-errors of the mean, a residual correlated with displacement or velocity) and on the
+errors of the mean, a residual correlated with displacement or velocity beyond
+:data:`MIN_CORRELATION`) and on the
 values (a standard error above the value, a linear parameter at a bound); the model's
 own checks (a degenerate hysteresis shape, a smoothing or yield scale outside the
 data's range) come from its hook :meth:`mrid.models.HysteresisModel.fit_diagnostics`.
@@ -22,8 +23,9 @@ import numpy as np
 
 #: standard errors of the mean beyond which a record's mean residual is systematic
 MEAN_SIGMAS = 3.0
-#: a residual-regressor correlation is reported when above this and 3/sqrt(n_eff)
-MIN_CORRELATION = 0.2
+#: a residual correlated with displacement or velocity beyond this (it explains more than
+#: 9 % of the residual's variance) and beyond 3/sqrt(n) says the model misses a term
+MIN_CORRELATION = 0.3
 
 
 def effective_sample_size(e: np.ndarray) -> float:
@@ -71,7 +73,8 @@ def residual_warnings(records: Sequence[Any], model_class: type, fixed: Mapping[
             out.append(f"{label}: systematic residual, mean {mean:+.4g} {load_unit} "
                        f"({abs(mean) / sem:.1f} standard errors of the mean, n_eff = {n_eff:.0f}): "
                        + _offset_hint(model_class, fixed, shared))
-        limit = max(MIN_CORRELATION, MEAN_SIGMAS / np.sqrt(n_eff))
+        # the regressor is deterministic: only the noise is random, and white noise gives |r| ~ 1/sqrt(n)
+        limit = max(MIN_CORRELATION, MEAN_SIGMAS / np.sqrt(e.size))
         for what, series, term in (("displacement", r.displacement, "a stiffness"),
                                    ("velocity", r.velocity, "a velocity term")):
             s = series[m]
