@@ -320,8 +320,11 @@ def _fixed_values(value: str | None) -> dict[str, float | None] | None:
 
 
 def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
-    """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty."""
-    out = {}
+    """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty (the model's
+    defaults), {} for ``none``."""
+    out: dict[str, str] = {}
+    if list(items) == ["none"]:
+        return out
     for item in items:
         name, sep, rhs = item.partition("=")
         if not sep or not name.strip() or not rhs.strip():
@@ -355,10 +358,10 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
               help="Parameters fitted per current although the model shares them (e.g. f0).")
 @click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
               help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. gamma=beta; "
-                   "repeatable.")
+                   "repeatable; 'none' drops the model's default ties.")
 @click.option("--law", "law", metavar="NAME=FORM,...",
               help="Fit a parameter's law in current inside the fit: linear, poly1-3 or exp "
-                   "(e.g. alpha=poly2,c=linear).")
+                   "(e.g. alpha=poly2,c=linear); 'none' drops the model's default laws.")
 @click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
               show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
 @click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,

@@ -168,13 +168,15 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     constraints : mapping of str to str, optional
         Nonlinear parameters tied to an expression of other nonlinear parameters, in
         lmfit's ``expr`` language: ``{"gamma": "beta"}``.  Evaluated at every current.
+        None applies the model's ``default_constraints``; ``{}`` none.
     laws : mapping of str to str, optional
         Parameters given a law in current inside the fit, name -> one of
         :data:`mrid.current_laws.FIT_LAWS` (``{"alpha": "poly2", "gamma": "exp"}``):
         the law's coefficients are fitted (with standard errors and correlations)
         and the table evaluates the law exactly.  A law on a linear parameter keeps
         it linear (only ``exp``'s rate current is searched).  A constrained or lawed
-        fit starts from the unconstrained fit of the same loops.
+        fit starts from the unconstrained fit of the same loops.  None applies the
+        model's ``default_laws``; ``{}`` none.
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -237,6 +239,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           samples_per_cycle=samples_per_cycle)
+    constraints = dict(model_class.default_constraints) if constraints is None else constraints
+    laws = dict(model_class.default_laws) if laws is None else laws
     layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
                           constraints=constraints, laws=laws, currents=currents)
     problem = VarProProblem(layout, prepared)
@@ -303,7 +307,7 @@ def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, sha
     for tr in layout.model_class.search:
         if free & set(tr.params):
             free |= set(tr.params)
-    pre = fit_global(records, model, shared=shared, fixed=fixed,
+    pre = fit_global(records, model, shared=shared, fixed=fixed, constraints={}, laws={},
                      per_current=sorted(set(per_current or ()) | free), **options)
     out: dict[str, Any] = {n: v for n, v in pre.values.items() if n not in layout.fixed}
     for n, law in layout.laws.items():

@@ -20,6 +20,8 @@ and, next to its equations, what a fit needs to know about it (read by
 * ``invariants_of``: gauge-invariant quantities, vectorised over currents;
 * ``check_admissible``: the admissible region (a ModelError outside it);
 * ``load_offset``: the parameter carrying an additive load offset (``f0``);
+* ``default_constraints`` / ``default_laws``: ties and laws in current applied by a
+  fit unless the user gives others (none in the bundled models);
 * ``fit_diagnostics``: warnings about a fitted shape (degenerate hysteresis, a
   smoothing or yield scale outside the data's range), by the user's parameter names.
 
@@ -264,6 +266,11 @@ class HysteresisModel:
     #: (Spencer: ``"x0"`` of ``k1*(x - x0)``) so that none is added twice.  Diagnostics
     #: read it: an offset consistent with 0 is an answer, not a poorly identified value.
     load_offset: ClassVar[str | None] = None
+    #: ties a fit applies unless the user gives others (name -> lmfit ``expr``); none by
+    #: default, so a plain fit is the model as published (docs/fitting.md, "Defaults")
+    default_constraints: ClassVar[Mapping[str, str]] = {}
+    #: laws in current a fit applies unless the user gives others (name -> law form)
+    default_laws: ClassVar[Mapping[str, str]] = {}
     #: SI units (rotary) of the quantities :meth:`invariants_of` returns
     invariant_units: ClassVar[Mapping[str, str]] = {}
 
