@@ -117,19 +117,24 @@ class CurrentLaw:
     def __call__(self, current: np.ndarray | float, out_of_range: str = "refuse") -> np.ndarray:
         """Value(s) at ``current`` [A] under the given out-of-range policy."""
         i = np.atleast_1d(np.asarray(current, dtype=float))
-        lo, hi = float(self.currents[0]), float(self.currents[-1])
-        outside = (i < lo - 1e-12) | (i > hi + 1e-12)
-        if outside.any() and not self.constant:
-            if out_of_range == "refuse":
-                bad = float(i[outside][0])
-                raise ExtrapolationError(
-                    f"current {bad:g} A is outside the table's range [{lo:g}, {hi:g}] A "
-                    "(ask for clamping or extrapolation explicitly)")
-            if out_of_range == "clamp":
-                i = np.clip(i, lo, hi)
-            elif out_of_range != "extrapolate":
-                raise InputError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
+        if not self.constant:
+            i = _within_range(i, float(self.currents[0]), float(self.currents[-1]), out_of_range)
         return np.asarray(self._law(i), dtype=float)  # type: ignore[attr-defined]
+
+
+def _within_range(i: np.ndarray, lo: float, hi: float, out_of_range: str) -> np.ndarray:
+    """Currents [A] after the out-of-range policy: refused, clamped or left to extrapolate."""
+    outside = (i < lo - 1e-12) | (i > hi + 1e-12)
+    if outside.any():
+        if out_of_range == "refuse":
+            raise ExtrapolationError(
+                f"current {float(i[outside][0]):g} A is outside the table's range [{lo:g}, {hi:g}] A "
+                "(ask for clamping or extrapolation explicitly)")
+        if out_of_range == "clamp":
+            return np.clip(i, lo, hi)
+        if out_of_range != "extrapolate":
+            raise InputError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
+    return i
 
 
 # ---- laws fitted inside the fit: the law's coefficients are the fitted parameters -----------
@@ -244,17 +249,7 @@ class FittedLaw:
     def __call__(self, current: np.ndarray | float, out_of_range: str = "refuse") -> np.ndarray:
         """Value(s) at ``current`` [A] (the same policies as :class:`CurrentLaw`)."""
         i = np.atleast_1d(np.asarray(current, dtype=float))
-        lo, hi = self.currents
-        outside = (i < lo - 1e-12) | (i > hi + 1e-12)
-        if outside.any():
-            if out_of_range == "refuse":
-                raise ExtrapolationError(
-                    f"current {float(i[outside][0]):g} A is outside the table's range [{lo:g}, {hi:g}] A "
-                    "(ask for clamping or extrapolation explicitly)")
-            if out_of_range == "clamp":
-                i = np.clip(i, lo, hi)
-            elif out_of_range != "extrapolate":
-                raise InputError(f"out_of_range must be one of {', '.join(OUT_OF_RANGE)}, got {out_of_range!r}")
+        i = _within_range(i, float(self.currents[0]), float(self.currents[1]), out_of_range)
         return np.asarray(self.form.value(i, self.coefficients), dtype=float)
 
     def to_dict(self) -> dict:

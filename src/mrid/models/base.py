@@ -180,6 +180,21 @@ def velocity_from_displacement(time: Any, displacement: Any) -> np.ndarray:
     return out
 
 
+def scale_warning(label: str, scale: Any, limit: Any, what: str, consequence: str) -> list[str]:
+    """One warning when a fitted scale exceeds the data's ``limit`` at some current, else none.
+
+    For :meth:`HysteresisModel.fit_diagnostics`: ``label`` names the scale in the
+    user's parameters (``"v_smooth"``, ``"1/beta"``), ``what`` the data's limit
+    (``"top velocity"``), ``consequence`` what the fit then does.
+    """
+    scale, limit = np.asarray(scale, dtype=float), np.asarray(limit, dtype=float)
+    bad = scale > limit
+    if not bad.any():
+        return []
+    k = int(np.flatnonzero(bad)[0])
+    return [f"{label} = {scale[k]:.3g} is above the data's {what} {limit[k]:.3g}: {consequence}"]
+
+
 class SearchTransform:
     """A joint re-parametrisation of some of a model's nonlinear parameters for the fit.
 

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 def _sign(v: np.ndarray, v_smooth: float) -> np.ndarray:
@@ -61,13 +61,8 @@ class Bingham(HysteresisModel):
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
         """A smoothing velocity above the data's top velocity: the friction never saturates."""
-        vs, top = np.asarray(values["v_smooth"], dtype=float), scales["top_velocity"]
-        bad = vs > top
-        if not bad.any():
-            return []
-        k = int(np.flatnonzero(bad)[0])
-        return [f"v_smooth = {vs[k]:.3g} is above the data's top velocity {top[k]:.3g}: "
-                "tanh(v/v_smooth) never saturates, so f_c acts as a second viscous term"]
+        return scale_warning("v_smooth", values["v_smooth"], scales["top_velocity"], "top velocity",
+                             "tanh(v/v_smooth) never saturates, so f_c acts as a second viscous term")
 
     @classmethod
     def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ._dahl_kernels import dahl_z_path_into
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 class Dahl(HysteresisModel):
@@ -61,13 +61,8 @@ class Dahl(HysteresisModel):
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
         """A Dahl displacement scale 1/sigma above the data's amplitude: z never saturates."""
-        x_s, amp = 1.0 / np.asarray(values["sigma"], dtype=float), scales["amplitude"]
-        bad = x_s > amp
-        if not bad.any():
-            return []
-        k = int(np.flatnonzero(bad)[0])
-        return [f"displacement scale 1/sigma = {x_s[k]:.3g} is above the data's amplitude {amp[k]:.3g}: "
-                "z never saturates, so f_d acts as a stiffness"]
+        return scale_warning("displacement scale 1/sigma", 1.0 / np.asarray(values["sigma"], dtype=float),
+                             scales["amplitude"], "amplitude", "z never saturates, so f_d acts as a stiffness")
 
     @staticmethod
     def _zpath(x: np.ndarray, sigma: float, z0: float) -> np.ndarray:

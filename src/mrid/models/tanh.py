@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 class HyperbolicTangent(HysteresisModel):
@@ -61,15 +61,10 @@ class HyperbolicTangent(HysteresisModel):
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
         """A tanh velocity scale 1/beta above the data's top velocity: z never saturates."""
-        beta, top = np.asarray(values["beta"], dtype=float), scales["top_velocity"]
         with np.errstate(divide="ignore"):
-            v_s = 1.0 / beta
-        bad = v_s > top
-        if not bad.any():
-            return []
-        k = int(np.flatnonzero(bad)[0])
-        return [f"velocity scale 1/beta = {v_s[k]:.3g} is above the data's top velocity {top[k]:.3g}: "
-                "tanh never saturates, so alpha acts as a second viscous term"]
+            v_s = 1.0 / np.asarray(values["beta"], dtype=float)
+        return scale_warning("velocity scale 1/beta", v_s, scales["top_velocity"], "top velocity",
+                             "tanh never saturates, so alpha acts as a second viscous term")
 
     @staticmethod
     def _z(x: np.ndarray, v: np.ndarray, beta: float, delta: float) -> np.ndarray:
