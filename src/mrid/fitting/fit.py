@@ -163,20 +163,14 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         is fixed by default; pass ``{"A": None}`` to free one (A is then unidentifiable).
         ``{"f0": 0.0}`` gives the seed's Eq. 2 exactly (no load offset).
     per_current : sequence of str, optional
-        Parameters given one value per current although the model shares them by
-        default (e.g. ``["f0"]``: an offset that changes with current).
-    constraints : mapping of str to str, optional
-        Nonlinear parameters tied to an expression of other nonlinear parameters, in
-        lmfit's ``expr`` language: ``{"gamma": "beta"}``.  Evaluated at every current.
-        None applies the model's ``default_constraints``; ``{}`` none.
-    laws : mapping of str to str, optional
-        Parameters given a law in current inside the fit, name -> one of
-        :data:`mrid.current_laws.FIT_LAWS` (``{"alpha": "poly2", "gamma": "exp"}``):
-        the law's coefficients are fitted (with standard errors and correlations)
-        and the table evaluates the law exactly.  A law on a linear parameter keeps
-        it linear (only ``exp``'s rate current is searched).  A constrained or lawed
-        fit starts from the unconstrained fit of the same loops.  None applies the
-        model's ``default_laws``; ``{}`` none.
+        Parameters fitted per current although the model shares them (``["f0"]``).
+    constraints, laws : mapping of str to str, optional
+        Ties of nonlinear parameters to expressions of others in lmfit's ``expr``
+        language (``{"gamma": "beta"}``), and laws in current fitted inside the fit
+        (``{"alpha": "poly2"}``, forms :data:`mrid.current_laws.FIT_LAWS`; the
+        coefficients are fitted, the table evaluates the law exactly); both start from
+        the unconstrained fit.  None applies the model's ``default_constraints`` /
+        ``default_laws``, ``{}`` none (docs/fitting.md).
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -194,10 +188,8 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     starts : mapping or list of mappings, optional
         Starting values of nonlinear parameters overriding the model defaults [SI]:
         name -> scalar or one value per current; a list gives several start sets.
-        A model that declares a warm-start model (Spencer: Bouc-Wen) starts by
-        default from a quick fit of that model to the same data
-        (:meth:`~mrid.models.HysteresisModel.warm_starts`), which puts it near the
-        data without hand tuning.
+        A model with a warm-start model (Spencer: Bouc-Wen) starts by default from a
+        quick fit of that model (:meth:`~mrid.models.HysteresisModel.warm_starts`).
     solver : mapping, optional
         Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
         (defaults: :data:`DEFAULT_SOLVER`).
@@ -220,13 +212,13 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit_global(records, model, shared=shared, fixed=fixed, per_current=per_current,
-                           constraints=constraints, laws=laws, velocity=velocity,
-                           burn_in=burn_in, smooth=smooth, samples_per_cycle=samples_per_cycle,
-                           n_starts=n_starts, starts=starts, solver=solver, progress=progress)
+                           constraints=constraints, laws=laws, velocity=velocity, burn_in=burn_in,
+                           smooth=smooth, samples_per_cycle=samples_per_cycle, n_starts=n_starts,
+                           starts=starts, solver=solver, progress=progress)
 
 
-def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth, samples_per_cycle, n_starts,
-                starts, solver, progress) -> FitResult:
+def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth,
+                samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
     from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()

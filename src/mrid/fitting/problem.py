@@ -20,10 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..current_laws import LawForm
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
-from ..current_laws import LawForm
 from .derived import Tie, law_coefficient_specs
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
