@@ -333,6 +333,40 @@ def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
     return out or None
 
 
+def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the options that set what a fit fits (--fix, --per-current, --constrain, --law).
+
+    The command receives them as ``model_options``, keyword arguments of
+    :func:`mrid.fitting.fit_global` (``fixed``, ``per_current``, ``constraints``, ``laws``).
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        law = kwargs.pop("law")
+        kwargs["model_options"] = {
+            "fixed": _fixed_values(kwargs.pop("fix")), "per_current": _name_list(kwargs.pop("per_current")),
+            "constraints": _assignments(kwargs.pop("constrain"), "--constrain"),
+            "laws": _assignments(law.split(",") if law else (), "--law")}
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--fix", "fix", metavar="NAME=VALUE,...",
+                     help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
+                          "NAME=free frees a default; f0=0 is the seed's Eq. 2 (no load offset)."),
+        click.option("--per-current", "per_current", metavar="NAMES",
+                     help="Parameters fitted per current although the model shares them (e.g. f0)."),
+        click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
+                     help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. "
+                          "gamma=beta; repeatable; 'none' drops the model's default ties."),
+        click.option("--law", "law", metavar="NAME=FORM,...",
+                     help="Fit a parameter's law in current inside the fit: linear, poly1-3 or exp "
+                          "(e.g. alpha=poly2,c=linear); 'none' drops the model's default laws."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
 def _policy(clamp: bool, extrapolate: bool) -> str | None:
     if clamp and extrapolate:
         raise click.BadParameter("give --clamp or --extrapolate, not both")
@@ -351,17 +385,7 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @click.option("--shared", metavar="NAMES",
               help="Parameters shared by all currents, comma-separated (default: the model's; "
                    "Bouc-Wen: A,beta,gamma,n).")
-@click.option("--fix", "fix", metavar="NAME=VALUE,...",
-              help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
-                   "NAME=free frees a default.")
-@click.option("--per-current", "per_current", metavar="NAMES",
-              help="Parameters fitted per current although the model shares them (e.g. f0).")
-@click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
-              help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. gamma=beta; "
-                   "repeatable; 'none' drops the model's default ties.")
-@click.option("--law", "law", metavar="NAME=FORM,...",
-              help="Fit a parameter's law in current inside the fit: linear, poly1-3 or exp "
-                   "(e.g. alpha=poly2,c=linear); 'none' drops the model's default laws.")
+@fit_model_options
 @click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
               show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
 @click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
@@ -383,8 +407,7 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 @click.pass_context
 @handle_errors
 def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                shared: str | None, fix: str | None, per_current: str | None, constrain: tuple[str, ...],
-                law: str | None, velocity: str, burn_in: float, n_starts: int,
+                shared: str | None, model_options: dict[str, Any], velocity: str, burn_in: float, n_starts: int,
                 samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
                 as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
@@ -400,10 +423,7 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(loops, **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
-        result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
-                            per_current=_name_list(per_current),
-                            constraints=_assignments(constrain, "--constrain"),
-                            laws=_assignments(law.split(",") if law else (), "--law"),
+        result = fit_global(records, model, shared=_name_list(shared), **model_options,
                             velocity=velocity, burn_in=burn_in, n_starts=n_starts,
                             samples_per_cycle=samples_per_cycle,
                             solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
@@ -533,6 +553,7 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
                    "(faster for Spencer on oversampled data).")
 @click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
               help="Local trust-region searches from the best points of the start grid.")
+@fit_model_options
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law of the parameter table.")
 @click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
@@ -543,8 +564,8 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                   samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str) -> None:
+                   samples_per_cycle: int | None, n_starts: int, model_options: dict[str, Any], method: str,
+                   preset: str, title: str | None, output: str) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -563,7 +584,8 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
         records = read_loops(loops, **loop_options)
         bar.advance(message="loops read")
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
+                              fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset,
+                              progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"))
         path = report.write(output)
         bar.advance(message="written")

@@ -227,3 +227,14 @@ def test_cli_bad_constraint_is_one_line(law_data, tmp_path):
     write_loops(law_data, path)
     res = CliRunner().invoke(main, ["fit", str(path), "--constrain", "gamma"])
     assert res.exit_code == 2 and "is not NAME=EXPRESSION" in res.output
+
+
+def test_report_lists_the_offset_warning_at_the_top(damper, tmp_path):
+    loops, _, _ = damper
+    out = tmp_path / "report.html"
+    res = CliRunner().invoke(main, ["report", str(loops), "--kind", "linear", "--fix", "f0=0", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    html = out.read_text(encoding="utf-8")
+    top = html.index("warning(s) about the fit")
+    assert html.index('<section id="overview">') < top < html.index('<section id="summary">')  # at the top
+    assert "systematic residual" in html[top:top + 2000]
