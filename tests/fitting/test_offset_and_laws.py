@@ -238,3 +238,18 @@ def test_report_lists_the_offset_warning_at_the_top(damper, tmp_path):
     top = html.index("warning(s) about the fit")
     assert html.index('<section id="overview">') < top < html.index('<section id="summary">')  # at the top
     assert "systematic residual" in html[top:top + 2000]
+
+
+def test_saturating_law_on_a_nonlinear_parameter_recovered_exactly():
+    currents = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    recs = []
+    for k, i in enumerate(currents):  # gamma(I) = 1000 + 2000*(1 - exp(-I/0.4)), beta shared
+        gamma = 1000.0 + 2000.0 * (1.0 - np.exp(-i / 0.4))
+        (r,), _ = make_loops([i], [500.0 + 300.0 * i], [0.1 + 0.2 * i], beta=3000.0, gamma=gamma, noise=0.0)
+        recs.append(LoopRecord(r.time, r.displacement, r.load, r.current, test=f"T{k}", frequency=r.frequency))
+    res = fit_global(RecordSet(recs), laws={"gamma": "exp"})
+    coefs = res.laws["gamma"]["coefficients"]
+    np.testing.assert_allclose([coefs["gamma_p0"], coefs["gamma_p1"], coefs["gamma_Is"]], [1000, 2000, 0.4],
+                               rtol=1e-6)
+    assert res.values["beta"][0] == pytest.approx(3000.0, rel=1e-7)
+    assert res.warnings == ()
