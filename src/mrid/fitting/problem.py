@@ -215,6 +215,11 @@ class Layout:
         return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs,
                    None if currents is None else np.asarray(currents, dtype=float), ties, law_d, law_coefs)
 
+    @property
+    def coefficient_names(self) -> set[str]:
+        """Names of the law coefficients (free values that are not model parameters)."""
+        return {c for cs in self.law_coefficients.values() for c in cs}
+
     # --- the nonlinear vector theta -------------------------------------------------------
     def _slots(self, names: list[str]) -> list[tuple[str, int | None]]:
         """(name, group or None if shared) for every value of the named parameters, in order."""
@@ -259,8 +264,9 @@ class Layout:
         """Fixed and nonlinear model-parameter values that apply to one current group."""
         out = dict(self.fixed)
         model_linear = self.model_class.linear
+        coefficients = self.coefficient_names if self.laws else ()
         for n in self.nonlinear:
-            if n in self.specs and n in self.model_class.parameter_names():
+            if n not in coefficients:
                 out[n] = theta_values[(n, None)] if n in self.shared else theta_values[(n, group)]
         if self.laws:
             coef = {n: theta_values[(n, None)] for n in self.nonlinear if (n, None) in theta_values}
@@ -335,6 +341,8 @@ class VarProProblem:
                 feeds.append(entry)
             self.columns.append(np.array(cols, dtype=int))
             self._feeds.append(feeds)
+        self._static_mix = None
+        self._static_mix = [self._mix(k, {}) for k in range(len(records))] if not layout.laws else None
         self.n_residuals = int(sum(r.n_used for r in records))
         specs = layout.specs
         self.lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
@@ -343,6 +351,8 @@ class VarProProblem:
 
     def _mix(self, k: int, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
         """(model's linear parameters x record k's columns): their values = mix @ lam[columns[k]]."""
+        if not self.layout.laws and self._static_mix is not None:
+            return self._static_mix[k]  # no law: a fixed selection of the design's columns
         layout = self.layout
         mix = np.zeros((len(self._feeds[k]), self.columns[k].size))
         for j, entry in enumerate(self._feeds[k]):
