@@ -430,8 +430,9 @@ def bouc_wen_torque_batch(
 
     Notes
     -----
-    Parallel over the parameter sets (numba ``prange``); each set costs the same
-    as :meth:`BoucWen.torque`.  Parameter sets are validated like
+    The seed's Eq. 2 exactly: no load offset (``f0 = 0``; add a constant after the
+    call for a fitted ``f0``).  Parallel over the parameter sets (numba ``prange``);
+    each set costs the same as :meth:`BoucWen.torque`.  Parameter sets are validated like
     ``BoucWen(**row)``.
     """
     P = np.ascontiguousarray(params, dtype=float)
