@@ -345,8 +345,8 @@ class VarProProblem:
         self._static_mix = [self._mix(k, {}) for k in range(len(records))] if not layout.laws else None
         self.n_residuals = int(sum(r.n_used for r in records))
         specs = layout.specs
-        self.lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
-        self.lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
+        self._lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
+        self._lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
         self.n_evaluations = 0
 
     def _mix(self, k: int, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
@@ -409,7 +409,7 @@ class VarProProblem:
         m_s, r_s = normal / np.outer(scale, scale), rhs / scale
         lam_s, *_ = np.linalg.lstsq(m_s, r_s, rcond=1e-13)
         lam = lam_s / scale
-        if np.any(lam < self.lam_lower) or np.any(lam > self.lam_upper):
+        if np.any(lam < self._lam_lower) or np.any(lam > self._lam_upper):
             lam = self._bounded(m_s, r_s, scale)
         return lam, designs
 
@@ -426,7 +426,7 @@ class VarProProblem:
         w = np.clip(w, 1e-13 * max(float(w.max()), 1e-300), None)
         a = (vecs * np.sqrt(w)).T  # a^T a = M
         b = (vecs.T @ r_s) / np.sqrt(w)
-        sol = lsq_linear(a, b, bounds=(self.lam_lower * scale, self.lam_upper * scale), method="bvls")
+        sol = lsq_linear(a, b, bounds=(self._lam_lower * scale, self._lam_upper * scale), method="bvls")
         return sol.x / scale
 
     def residual_from(self, lam: np.ndarray, designs) -> np.ndarray:

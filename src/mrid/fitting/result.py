@@ -431,7 +431,7 @@ def _diagnose(*, correlation: np.ndarray, labels: list[str], at_bounds: list[str
 def _linear_at_bounds(problem: VarProProblem, lam: np.ndarray, currents: np.ndarray) -> list[str]:
     """Labels of the linear coefficients solved onto a finite bound (e.g. c = 0)."""
     out = []
-    for slot, v, lo, hi in zip(problem.lambda_slots, lam, problem.lam_lower, problem.lam_upper, strict=True):
+    for slot, v, lo, hi in zip(problem.lambda_slots, lam, problem._lam_lower, problem._lam_upper, strict=True):
         if any(math.isfinite(b) and abs(v - b) <= 1e-9 * max(abs(b), 1.0) for b in (lo, hi)):
             out.append(_slot_label(slot, currents))
     return out
