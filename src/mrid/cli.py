@@ -12,7 +12,7 @@ import json
 import logging
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -391,6 +391,54 @@ def _fixed_values(value: str | None) -> dict[str, float | None] | None:
     return out
 
 
+def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
+    """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty (the model's
+    defaults), {} for ``none``."""
+    out: dict[str, str] = {}
+    if list(items) == ["none"]:
+        return out
+    for item in items:
+        name, sep, rhs = item.partition("=")
+        if not sep or not name.strip() or not rhs.strip():
+            raise click.BadParameter(f"{item!r} is not NAME=EXPRESSION", param_hint=hint)
+        out[name.strip()] = rhs.strip()
+    return out or None
+
+
+def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the options that set what a fit fits (--fix, --per-current, --constrain, --law).
+
+    The command receives them as ``model_options``, keyword arguments of
+    :func:`mrid.fitting.fit_global` (``fixed``, ``per_current``, ``constraints``, ``laws``).
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        law = kwargs.pop("law")
+        kwargs["model_options"] = {
+            "fixed": _fixed_values(kwargs.pop("fix")), "per_current": _name_list(kwargs.pop("per_current")),
+            "constraints": _assignments(kwargs.pop("constrain"), "--constrain"),
+            "laws": _assignments(law.split(",") if law else (), "--law")}
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--fix", "fix", metavar="NAME=VALUE,...",
+                     help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
+                          "NAME=free frees a default; f0=0 is the seed's Eq. 2 (no load offset)."),
+        click.option("--per-current", "per_current", metavar="NAMES",
+                     help="Parameters fitted per current although the model shares them (e.g. f0)."),
+        click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
+                     help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. "
+                          "gamma=beta; repeatable; 'none' drops the model's default ties."),
+        click.option("--law", "law", metavar="NAME=FORM,...",
+                     help="Fit a parameter's law in current inside the fit: linear, poly1-3 or exp "
+                          "(e.g. alpha=poly2,c=linear); 'none' drops the model's default laws."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
 def _policy(clamp: bool, extrapolate: bool) -> str | None:
     if clamp and extrapolate:
         raise click.BadParameter("give --clamp or --extrapolate, not both")
@@ -401,7 +449,7 @@ def _policy(clamp: bool, extrapolate: bool) -> str | None:
 _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
-_FIT_OPTION_NAMES = ("model", "shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+_FIT_OPTION_NAMES = ("model", "shared", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
 
 
 def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -413,7 +461,8 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        kwargs["fit_options"] = _fit_options(**{name: kwargs.pop(name) for name in _FIT_OPTION_NAMES})
+        shape = kwargs.pop("model_options")  # from fit_shape_options
+        kwargs["fit_options"] = {**_fit_options(**{name: kwargs.pop(name) for name in _FIT_OPTION_NAMES}), **shape}
         return func(*args, **kwargs)
 
     options = [
@@ -422,9 +471,6 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--shared", metavar="NAMES",
                       help="Parameters shared by all currents, comma-separated (default: the model's; "
                            "Bouc-Wen: A,beta,gamma,n)."),
-        click.option("--fix", "fix", metavar="NAME=VALUE,...",
-                      help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
-                           "NAME=free frees a default."),
         click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
                       show_default=True, help="Measured velocity when present, else Savitzky-Golay."),
         click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
@@ -440,13 +486,14 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
-    return wrapper
+    return fit_shape_options(wrapper)
 
 
-def _fit_options(model: str, shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
+def _fit_options(model: str, shared: str | None, velocity: str, burn_in: float, n_starts: int,
                  samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
-    """The fit command's options as keyword arguments of :func:`mrid.fitting.fit_global`."""
-    return {"model": model, "shared": _name_list(shared), "fixed": _fixed_values(fix), "velocity": velocity,
+    """The fit command's search options as keyword arguments of :func:`mrid.fitting.fit_global`
+    (what is fitted, --fix/--per-current/--constrain/--law, comes from :func:`fit_shape_options`)."""
+    return {"model": model, "shared": _name_list(shared), "velocity": velocity,
             "burn_in": burn_in, "n_starts": n_starts, "samples_per_cycle": samples_per_cycle,
             "solver": None if max_nfev is None else {"max_nfev": max_nfev}}
 
@@ -518,11 +565,11 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
 
 def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
-    names = ("shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+    names = ("shared", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
-        fit_options = _fit_options(model="", **{n: kwargs.pop(n) for n in names})
+        fit_options = {**_fit_options(model="", **{n: kwargs.pop(n) for n in names}), **kwargs.pop("model_options")}
         fit_options.pop("model")  # cv and compare name their model(s) themselves
         kwargs["fit_options"] = fit_options
         return func(*args, **kwargs)
@@ -532,7 +579,6 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      help="Fold groups: test = one excitation (amplitude and frequency) at all its "
                           "currents; record = one record; current = every test at one current."),
         click.option("--shared", metavar="NAMES", help="Parameters shared by all currents (as mrid fit)."),
-        click.option("--fix", "fix", metavar="NAME=VALUE,...", help="Hold parameters at values [SI] (as mrid fit)."),
         click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
                      show_default=True),
         click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True),
@@ -545,7 +591,7 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
-    return wrapper
+    return fit_shape_options(wrapper)
 
 
 def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
@@ -853,6 +899,7 @@ def _batch_text(summary: Any, out_dir: str) -> str:
                    "(faster for Spencer on oversampled data).")
 @click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
               help="Local trust-region searches from the best points of the start grid.")
+@fit_shape_options
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law of the parameter table.")
 @click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
@@ -868,8 +915,8 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
-                   samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str, fleet: str | None = None,
+                   samples_per_cycle: int | None, n_starts: int, model_options: dict[str, Any], method: str,
+                   preset: str, title: str | None, output: str, fleet: str | None = None,
                    compare_models_: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
@@ -903,7 +950,8 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
             comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
                                         n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
+                              fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset,
+                              progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
         if fleet is not None:
             report.sections.append(fleet_section(fleet_summary, report.fit))

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
-from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
+from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
 from .exceptions import InputError, TableError
 from .units import KIND_UNITS
@@ -83,6 +83,12 @@ class ParameterTable:
         Operating envelope per current (:data:`mrid.envelope.ENVELOPE_COLUMNS`):
         displacement min/max [rad or m], peak velocity [rad/s or m/s], frequency
         min/max [Hz]; None for a table not fitted on data (e.g. the seed's Table 1).
+    laws : mapping, optional
+        Laws in current fitted inside the fit (:func:`mrid.fitting.fit_global`,
+        ``laws=``): parameter -> ``{"form": "poly2", "coefficients": {"I0": ..., ...}}``
+        (coefficient suffixes of :class:`mrid.current_laws.LawForm`, SI).  Those
+        parameters are evaluated by their law, exactly, whatever ``method``; the
+        tabulated values must agree with the law at the tabulated currents.
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -92,7 +98,8 @@ class ParameterTable:
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
                  metadata: Mapping[str, Any] | None = None,
                  covariance: Mapping[str, Any] | None = None,
-                 envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None):
+                 envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+                 laws: Mapping[str, Any] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -120,6 +127,8 @@ class ParameterTable:
                              f"{model!r} (its parameters: {', '.join(names)})")
         self.values: dict[str, np.ndarray] = {}
         for name in names:
+            if name not in values and name == cls.load_offset and cls.spec(name).default == 0.0:
+                values = {**values, name: np.zeros(cur.shape)}  # no offset column: the seed's f0 = 0
             if name not in values:
                 raise TableError(f"parameter table: column {name!r} of model {model!r} is missing")
             v = np.asarray(values[name], dtype=float).ravel()
@@ -140,7 +149,23 @@ class ParameterTable:
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
         self.covariance = self._checked_covariance(covariance)
+
+    def _fitted_law(self, name: str, d: Any) -> FittedLaw:
+        """A stored law, checked against the tabulated values of its parameter."""
+        if name not in self.values:
+            raise TableError(f"parameter table: law for {name!r}, which is not a parameter of {self.model_name!r}")
+        try:
+            form, coefs = d["form"], d["coefficients"]
+            values = [coefs.get(k, coefs.get(f"{name}_{k}")) for k in _suffixes(form)]
+            law = FittedLaw(name, form, [np.nan if v is None else v for v in values], self.current_range)
+        except (TypeError, KeyError, AttributeError, ValueError, InputError) as exc:
+            raise TableError(f"parameter table: the law of {name!r} is not readable ({exc})") from None
+        expected = law(self.currents)
+        if not np.allclose(expected, self.values[name], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(expected).max())):
+            raise TableError(f"parameter table: the values of {name!r} do not follow its stored {form} law")
+        return law
 
     def _checked_covariance(self, covariance: Mapping[str, Any] | None) -> dict[str, Any] | None:
         """``{"parameters": [labels], "matrix": (K, K) array}``; a label is ``name`` (shared) or ``name[row]``."""
@@ -315,7 +340,8 @@ class ParameterTable:
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
                                  "fit at least two currents")
             return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
-        return {n: self.law(n, method)(i, policy) for n in self.values}
+        return {n: self.fitted_laws[n](i, policy) if n in self.fitted_laws else self.law(n, method)(i, policy)
+                for n in self.values}
 
     def at(self, current: float, **kwargs: Any) -> dict[str, float]:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
@@ -352,9 +378,16 @@ class ParameterTable:
                 values[n][k] = new[n]
                 stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
         meta = dict(self.metadata, gauge=f"A = {A:g}")
+        laws = {}
+        for n, law in self.fitted_laws.items():  # the gauge factor is the same at every current (A shared)
+            row = {m: float(v[0]) for m, v in self.values.items()}
+            factor = self._gauge_factor(row, self.model_class(**row).to_gauge(A).params, n, A)
+            scaled = {k: v * factor if law.form.linear[i] else v
+                      for i, (k, v) in enumerate(law.to_dict()["coefficients"].items())}
+            laws[n] = {"form": law.form.form, "coefficients": scaled}
         return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
                               kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
-                              envelope=self.envelope)
+                              envelope=self.envelope, laws=laws)
 
     def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
@@ -381,6 +414,7 @@ class ParameterTable:
                                "matrix": [[float(v) if math.isfinite(v) else None for v in row]
                                           for row in self.covariance["matrix"]]}}
                if self.covariance is not None else {}),
+            "laws": {n: law.to_dict() for n, law in self.fitted_laws.items()},
         }
 
     def _column_units(self) -> dict[str, str]:
@@ -438,6 +472,10 @@ class ParameterTable:
             except (TypeError, ValueError):
                 raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
 
+        # tables of release 1 have no load-offset column: their Eq. 2 had none (f0 = 0)
+        offset = mcls.load_offset
+        if offset in names and offset not in rows[0] and mcls.spec(offset).default == 0.0:
+            rows = [{**row, offset: 0.0} for row in rows]
         missing = [n for n in ("current", *names) if n not in rows[0]]
         if missing:
             raise TableError(f"{source}: column(s) {', '.join(missing)} of model {model!r} are missing "
@@ -454,7 +492,7 @@ class ParameterTable:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
                        out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
-                       covariance=d.get("covariance"), envelope=envelope)
+                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {})
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -514,6 +552,9 @@ class ParameterTable:
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
         lines = [f"model: {self.model_name} ({self.kind}); interpolation: {self.method}; "
                  f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
+        for n, law in self.fitted_laws.items():
+            coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
+            lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
         lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
         return "\n".join(lines)
@@ -551,6 +592,12 @@ def _check_envelope(envelope: Mapping[str, Any] | None, currents: np.ndarray) ->
             raise TableError(f"parameter table: column {n!r} has {v.size} values for {currents.size} currents")
         out[n] = v
     return out
+
+
+def _suffixes(form: str) -> tuple[str, ...]:
+    from .current_laws import LawForm
+
+    return LawForm(form).suffixes
 
 
 def read_table(path: str | Path) -> ParameterTable:
@@ -652,6 +699,8 @@ def seed_table(reading: str = "text-order", gauge_A: float | None = None) -> Par
     names = [p.name for p in _model_class("bouc-wen").parameters]
     if "n" in names:
         values["n"] = np.full(n, 2.0)
+    if "f0" in names:
+        values["f0"] = np.zeros(n)  # the seed's Eq. 2 has no offset
     table = ParameterTable("bouc-wen", seed.TABLE1_CURRENT, values, kind="rotary", method="pchip",
                            metadata={"source": "seed paper, Table 1", "reading": reading,
                                      "gauge": f"A = {A:g} (as printed)",

@@ -214,6 +214,8 @@ def projected_jacobian(problem, coords, mode: str = "auto"):
         return mode
     if mode not in ("auto", "exact"):
         raise InputError(f"solver jac must be 'auto', 'exact', '2-point' or '3-point', got {mode!r}")
+    if problem.layout.ties or problem.layout.laws:  # the tangents know model parameters, not law coefficients
+        return None if mode == "auto" else "2-point"
     has = problem.layout.model_class.design_sensitivities is not None
     if mode == "auto" and (not has or len(coords.names) < EXACT_MIN_PARAMETERS):
         return None

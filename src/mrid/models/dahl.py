@@ -8,7 +8,7 @@ import numpy as np
 
 from ._dahl_kernels import dahl_z_path_into
 from ._sensitivities import dahl_sensitivities
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 class Dahl(HysteresisModel):
@@ -56,7 +56,14 @@ class Dahl(HysteresisModel):
                       "rate of the Dahl variable per unit displacement"),
     )
     linear: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0")
+    load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A Dahl displacement scale 1/sigma above the data's amplitude: z never saturates."""
+        return scale_warning("displacement scale 1/sigma", 1.0 / np.asarray(values["sigma"], dtype=float),
+                             scales["amplitude"], "amplitude", "z never saturates, so f_d acts as a stiffness")
 
     @staticmethod
     def _zpath(x: np.ndarray, sigma: float, z0: float) -> np.ndarray:

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 class HyperbolicTangent(HysteresisModel):
@@ -56,6 +56,15 @@ class HyperbolicTangent(HysteresisModel):
         ParameterSpec("f0", "N*m", 0.0, -1e9, 1e9, 1.0, False, "offset torque"),
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "k", "alpha", "f0")
+    load_offset: ClassVar[str | None] = "f0"
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A tanh velocity scale 1/beta above the data's top velocity: z never saturates."""
+        with np.errstate(divide="ignore"):
+            v_s = 1.0 / np.asarray(values["beta"], dtype=float)
+        return scale_warning("velocity scale 1/beta", v_s, scales["top_velocity"], "top velocity",
+                             "tanh never saturates, so alpha acts as a second viscous term")
 
     @staticmethod
     def _z(x: np.ndarray, v: np.ndarray, beta: float, delta: float) -> np.ndarray:
