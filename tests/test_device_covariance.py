@@ -36,7 +36,7 @@ def fitted():
 def test_the_fit_hands_its_full_covariance_to_the_table(fitted):
     cov = fitted.covariance
     labels = cov["parameters"]
-    assert set(labels) == {"alpha[0]", "alpha[1]", "c[0]", "c[1]", "beta", "gamma"}  # A is the fixed gauge
+    assert set(labels) == {"alpha[0]", "alpha[1]", "c[0]", "c[1]", "beta", "gamma", "f0"}  # A is the fixed gauge
     m = cov["matrix"]
     np.testing.assert_allclose(m, m.T, rtol=1e-10, atol=0)
     assert np.all(np.linalg.eigvalsh(m) > -1e-12 * np.max(np.abs(m)))
@@ -66,7 +66,7 @@ def test_a_table_without_a_fit_has_no_covariance(tmp_path):
 def test_a_malformed_covariance_is_refused(fitted, tmp_path):
     d = fitted.to_dict()
     d["covariance"]["matrix"] = d["covariance"]["matrix"][:-1]
-    with pytest.raises(TableError, match="covariance is 5x6 for 6 parameters"):
+    with pytest.raises(TableError, match="covariance is 6x7 for 7 parameters"):
         ParameterTable.from_dict(d)
     d = fitted.to_dict()
     d["covariance"]["parameters"][0] = "delta[0]"

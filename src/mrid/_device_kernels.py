@@ -108,7 +108,7 @@ def bouc_wen_simulate_into(out, state, knots, coef, vary, p, x, v, current):
             last = cur
         z = _bouc_wen_z(z, x[i] - xp, p[2], p[3], p[4], p[5], sat)
         xp = x[i]
-        out[i] = p[1] * v[i] + p[0] * z
+        out[i] = p[1] * v[i] + p[0] * z + p[6]  # c v + alpha z + f0
     state[0] = xp
     state[1] = last
     state[2] = z
@@ -153,7 +153,7 @@ def _step(kind, state, scratch, knots, coef, vary, params, x, v, current, dt):
     if kind == BOUC_WEN:
         z = bouc_wen_advance(state[2], x - state[0], p[2], p[3], p[4], p[5])
         state[2] = z
-        out = p[1] * v + p[0] * z
+        out = p[1] * v + p[0] * z + p[6]  # c v + alpha z + f0
     elif kind == DAHL:
         scratch[0] = state[0]
         scratch[1] = x
@@ -244,8 +244,8 @@ def _cubic(c0, c1, c2, c3, d):
 
 
 @njit(cache=True)
-def linear_in_laws_current_for(knots, coef, ja, jb, wa, wb, load, lo, hi, last):
-    """The current in [lo, hi] where ``wa*p_ja(I) + wb*p_jb(I) = load``, exactly.
+def linear_in_laws_current_for(knots, coef, ja, jb, jc, wa, wb, wc, load, lo, hi, last):
+    """The current in [lo, hi] where ``wa*p_ja(I) + wb*p_jb(I) + wc*p_jc(I) = load``, exactly.
 
     On each interval of the laws the left side is a cubic in I; it is split at its
     stationary points into monotone pieces and every sign change is bisected to
@@ -262,10 +262,10 @@ def linear_in_laws_current_for(knots, coef, ja, jb, wa, wb, load, lo, hi, last):
         if a > b:
             continue
         x0 = knots[k]
-        c0 = wa * coef[ja, 0, k] + wb * coef[jb, 0, k]
-        c1 = wa * coef[ja, 1, k] + wb * coef[jb, 1, k]
-        c2 = wa * coef[ja, 2, k] + wb * coef[jb, 2, k]
-        c3 = wa * coef[ja, 3, k] + wb * coef[jb, 3, k] - load
+        c0 = wa * coef[ja, 0, k] + wb * coef[jb, 0, k] + wc * coef[jc, 0, k]
+        c1 = wa * coef[ja, 1, k] + wb * coef[jb, 1, k] + wc * coef[jc, 1, k]
+        c2 = wa * coef[ja, 2, k] + wb * coef[jb, 2, k] + wc * coef[jc, 2, k]
+        c3 = wa * coef[ja, 3, k] + wb * coef[jb, 3, k] + wc * coef[jc, 3, k] - load
         # stationary points of the cubic: 3 c0 d^2 + 2 c1 d + c2 = 0
         npts = 0
         pts[npts] = a

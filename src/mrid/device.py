@@ -440,7 +440,7 @@ class MRDevice:
         Notes
         -----
         Bouc-Wen with shared A, beta, gamma, n: z after the step does not depend on the
-        current, and the load ``c(I)*v + alpha(I)*z`` is a cubic in I on each interval of
+        current, and the load ``c(I)*v + alpha(I)*z + f0(I)`` is a cubic in I on each interval of
         the table, split into monotone pieces and solved to rounding (compiled).  Other
         models: the load is tabulated on 16 points per interval and each sign change
         refined by Brent's method (to 1e-12 A).
@@ -450,15 +450,17 @@ class MRDevice:
             return lo
         last = self._state[1] if math.isfinite(self._state[1]) else lo
         law = self._laws
-        if self._kind == K.BOUC_WEN and set(law.vary.tolist()) <= {0, 1}:
+        if self._kind == K.BOUC_WEN and set(law.vary.tolist()) <= {0, 1, 6}:  # alpha, c, f0 vary
             p = self._params
             z = K.bouc_wen_advance(self._state[2], displacement - self._state[0], p[2], p[3], p[4], p[5])
             if self._policy == "refuse" and self.table.currents.size > 1:
                 self._current(lo), self._current(hi)  # bounds outside the table: refused as a step would be
             elif self._policy == "clamp":
                 lo, hi = max(lo, self._lo), min(hi, self._hi)
-            return float(K.linear_in_laws_current_for(law.knots, law.coef, 0, 1, z, float(velocity), float(load),
-                                                      lo, hi, last))
+            f0_varies = 6 in law.vary.tolist()
+            target = float(load) - (0.0 if f0_varies else p[6])  # a shared offset f0 just shifts the load
+            return float(K.linear_in_laws_current_for(law.knots, law.coef, 0, 1, 6, z, float(velocity),
+                                                      1.0 if f0_varies else 0.0, target, lo, hi, last))
         roots, cands = self._bracketed_roots(load, displacement, velocity, dt, lo, hi)
         if roots:
             return float(min(roots, key=lambda r: (abs(r - last), r)))

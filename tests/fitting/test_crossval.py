@@ -149,7 +149,7 @@ def test_information_criteria_and_leaderboard(device):
     k = len(bw.labels)
     aic, bic, n = information_criteria(bw.records, k)
     ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in bw.records)
-    assert k == 8  # alpha, c at 3 currents; beta, gamma shared
+    assert k == 9  # alpha, c at 3 currents; beta, gamma and the load offset f0 shared
     assert aic == pytest.approx(n * np.log(ssr / n) + 2 * k) and bic - aic == pytest.approx(k * (np.log(n) - 2))
     # the leaderboard scores the fitted table at the full rate: the fit's own samples here
     row = next(r for r in comparison.rows if r["label"] == "bouc-wen")

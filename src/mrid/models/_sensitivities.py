@@ -28,7 +28,8 @@ def _unsupported(model: str, wrt: Sequence[str], known: Sequence[str]) -> None:
 
 def bouc_wen_sensitivities(x: np.ndarray, v: np.ndarray, z0: float, p: dict,
                            wrt: Sequence[str]):
-    """Basis ``[v, z]`` and its derivatives for n = 2 (exact step); n != 2 unsupported."""
+    """Basis ``[v, z, 1]`` (the last column carries the load offset f0) and its
+    derivatives for n = 2 (exact step); n != 2 unsupported."""
     from ._bouc_wen_kernels import SENSITIVITY_PARAMETERS, z_path_tangent_into
 
     if p["n"] != 2.0:
@@ -38,10 +39,11 @@ def bouc_wen_sensitivities(x: np.ndarray, v: np.ndarray, z0: float, p: dict,
     z = np.empty(N)
     dz = np.empty((N, 3))
     z_path_tangent_into(z, dz, x, p["A"], p["beta"], p["gamma"], z0)
-    basis = np.empty((N, 2))
+    basis = np.empty((N, 3))
     basis[:, 0] = v
     basis[:, 1] = z
-    d_basis = np.zeros((N, 2, len(wrt)))
+    basis[:, 2] = 1.0
+    d_basis = np.zeros((N, 3, len(wrt)))
     for j, name in enumerate(wrt):
         d_basis[:, 1, j] = dz[:, SENSITIVITY_PARAMETERS.index(name)]
     return np.zeros(N), basis, np.zeros((N, len(wrt))), d_basis
