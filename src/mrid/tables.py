@@ -30,6 +30,7 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
 from .exceptions import InputError, TableError
+from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
@@ -271,12 +272,18 @@ class ParameterTable:
         if d.get("format") != FORMAT:
             raise TableError(f"{source}: not an mrid parameter table (format {d.get('format')!r})")
         version = d.get("format_version")
-        if not isinstance(version, int) or version > FORMAT_VERSION:
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            raise TableError(f"{source}: table format version {version!r} is not a positive integer")
+        if version > FORMAT_VERSION:
             raise TableError(f"{source}: table format version {version!r} is newer than this mrid "
                              f"({__version__}) reads (up to {FORMAT_VERSION})")
         rows = d.get("rows")
         if not isinstance(rows, list) or not rows:
             raise TableError(f"{source}: no rows")
+        _check_header_types(d, source)
+        bad = next((k for k, row in enumerate(rows) if not isinstance(row, Mapping)), None)
+        if bad is not None:
+            raise TableError(f"{source}: row {bad} is a JSON {type(rows[bad]).__name__}, not an object")
         model = d.get("model")
         try:
             mcls = _model_class(model)
@@ -290,11 +297,9 @@ class ParameterTable:
                 if name not in row:
                     raise TableError(f"{source}: row {k} has no {name!r}")
                 v = row[name]
-                out.append(np.nan if v is None else v)
-            try:
-                return np.asarray(out, dtype=float)
-            except (TypeError, ValueError):
-                raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
+                out.append(np.nan if v is None else finite_number(v, f"{source}: row {k}, column {name!r}",
+                                                                  TableError))
+            return np.asarray(out, dtype=float)
 
         missing = [n for n in ("current", *names) if n not in rows[0]]
         if missing:
@@ -378,20 +383,28 @@ class ParameterTable:
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
 
 
+_HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping}
+
+
+def _check_header_types(d: Mapping[str, Any], source: str) -> None:
+    """Every header field a table reader uses has the JSON type it must have."""
+    for key, kind in _HEADER_TYPES.items():
+        value = d.get(key)
+        if value is not None and not isinstance(value, kind):
+            want = "an object" if kind is Mapping else "a string"
+            raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
 def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
     path = Path(path)
-    if not path.exists():
-        raise TableError(f"{path}: no such file")
-    if path.is_file() and path.stat().st_size == 0:
-        raise TableError(f"{path}: empty file")
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".csv", ".h5", ".hdf5"):
+        raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
+    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
     try:
         if suffix == ".json":
-            try:
-                d = json.loads(path.read_text(encoding="utf-8"))
-            except json.JSONDecodeError as exc:
-                raise TableError(f"{path}: not valid JSON ({exc.msg}: line {exc.lineno} column {exc.colno})") from None
+            d = json_loads(path.read_text(encoding="utf-8"), str(path), TableError)
             return ParameterTable.from_dict(d, source=str(path))
         if suffix == ".csv":
             return _read_csv(path)
@@ -409,10 +422,7 @@ def _read_csv(path: Path) -> ParameterTable:
     for line in lines:
         if line.startswith("# "):
             key, _, value = line[2:].partition(": ")
-            try:
-                header[key] = json.loads(value)
-            except json.JSONDecodeError:
-                raise TableError(f"{path}: metadata line {key!r} is not valid JSON") from None
+            header[key] = json_loads(value, f"{path}: metadata line {key!r}", TableError)
         elif line.strip():
             body.append(line)
     if header.get("format") != FORMAT:  # before reading rows: a loop CSV fails here, not on a cell
@@ -420,6 +430,9 @@ def _read_csv(path: Path) -> ParameterTable:
     if not body:
         raise TableError(f"{path}: no column header")
     names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise TableError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")
     rows = []
     for k, line in enumerate(body[1:], start=2):
         cells = line.split(",")
@@ -444,15 +457,23 @@ def _read_hdf5(path: Path) -> ParameterTable:
         with h5py.File(path, "r") as f:
             if "header" not in f.attrs:
                 raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
-            header = json.loads(f.attrs["header"])
-            cols = {n: np.asarray(f[n][()], dtype=float) for n in f}
+            text = f.attrs["header"]
+            if not isinstance(text, str):
+                raise TableError(f"{path}: not an mrid parameter table (the header attribute is not text)")
+            header = json_loads(text, f"{path}: not an mrid parameter table: header attribute", TableError)
+            if not isinstance(header, dict):
+                raise TableError(f"{path}: not an mrid parameter table (the header is not a JSON object)")
+            cols = {n: hdf5_array(d, f"{path}:/{n}", TableError, max_bytes=MAX_TABLE_BYTES)
+                    for n, d in hdf5_members(f, str(path), TableError) if isinstance(d, h5py.Dataset)}
     except OSError as exc:
         raise TableError(f"{path}: unreadable HDF5 file ({exc})") from None
-    except TableError:
-        raise
-    except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
-        raise TableError(f"{path}: not an mrid parameter table (bad header or a non-numeric column)") from None
+    except UnicodeDecodeError:
+        raise TableError(f"{path}: a name or the header attribute is not UTF-8 text") from None
     n_rows = len(cols.get("current", []))
+    short = sorted(n for n, v in cols.items() if v.size != n_rows)
+    if short:
+        raise TableError(f"{path}: column(s) {', '.join(short)} do not have one value per current "
+                         f"({n_rows} currents)")
     header["rows"] = [{n: (None if math.isnan(v[k]) else float(v[k])) for n, v in cols.items()}
                       for k in range(n_rows)]
     return ParameterTable.from_dict(header, source=str(path))

@@ -26,6 +26,7 @@ import pandas as pd
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError, UnitError
+from ..limits import MAX_HEADER_BYTES
 from ..units import split_header
 from ._columns import LOAD_FIELD_KIND, canonical_field, parse_units_option, si_factor
 from .record import UNITS, LoopRecord, RecordSet
@@ -37,11 +38,14 @@ _NUMERIC = ("time", "current", "displacement", "torque", "force", "velocity",
 def _read_header(path: Path) -> list[str]:
     try:
         with open(path, newline="", encoding="utf-8-sig") as fh:
-            first = fh.readline()
+            first = fh.readline(MAX_HEADER_BYTES + 1)
     except UnicodeDecodeError:
         raise LoopFormatError(f"{path}: not a text (UTF-8) CSV file") from None
     if not first.strip():
         raise LoopFormatError(f"{path}: empty file (no header line)")
+    if len(first) > MAX_HEADER_BYTES:
+        raise LoopFormatError(f"{path}: the header line is longer than {MAX_HEADER_BYTES} characters "
+                              "(not a CSV loop file?)")
     if first.startswith("# format:") and "mrid-parameter-table" in first:
         raise LoopFormatError(f"{path}: is a parameter table, not loops")
     if first.lstrip().startswith(("{", "[")):

@@ -42,6 +42,7 @@ import numpy as np
 import pandas as pd
 
 from ..exceptions import LoopFormatError
+from ..limits import max_line_bytes, safe_pattern
 from ._columns import LOAD_FIELD_KIND, canonical_field, parse_units_option, si_factor
 from .csv_io import check_time, numeric_column
 from .record import UNITS, LoopRecord, RecordSet
@@ -133,7 +134,8 @@ def read_directory(path: str | os.PathLike[str], *, pattern: str | None = None,
     if "test" in fields:
         raise LoopFormatError(f"{where}: the test id comes from the file name, not a column")
     try:
-        regex = re.compile(pattern if pattern is not None else DEFAULT_PATTERN)
+        regex = re.compile(safe_pattern(pattern, where, LoopFormatError) if pattern is not None
+                           else DEFAULT_PATTERN)
     except re.error as exc:
         raise LoopFormatError(f"{where}: pattern {pattern!r} is not a regular expression "
                               f"({exc})") from None
@@ -176,6 +178,7 @@ def read_directory(path: str | os.PathLike[str], *, pattern: str | None = None,
             nominal["frequency"] = opt["frequency"]
         if file.stat().st_size == 0:
             raise LoopFormatError(f"{fwhere}: empty file")
+        max_line_bytes(file, error=LoopFormatError)  # one 10 MB line makes pandas abort
         try:
             df = pd.read_csv(file, sep=r"\s+", header=None, engine="c", dtype=str,
                              comment="#", skip_blank_lines=True, keep_default_na=False)

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
+from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, json_loads
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -120,8 +121,8 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 d.attrs["units"] = units[field]
 
 
-def _attr_str(value: Any) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)
+def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
+    return attr_text(value, where, LoopFormatError)
 
 
 def _attr_number(obj: Any, name: str, where: str, default: float | None = None) -> float:
@@ -168,9 +169,10 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
         reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
         raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
     records = []
-    with fh:
+    with fh, decoded_text(where, LoopFormatError):
         file_kind = _attr_str(fh.attrs.get("kind", "")) or None
-        groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
+        groups = [(name, obj) for name, obj in hdf5_members(fh, where, LoopFormatError)
+                  if isinstance(obj, h5py.Group)]
         if not groups:
             table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""))
             raise LoopFormatError(f"{where}: " + ("is a parameter table, not loops" if table
@@ -180,7 +182,7 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
             gwhere = f"{where}:/{name}"
             rkind = _attr_str(g.attrs.get("kind", file_kind or ""))
             datasets: dict[str, Any] = {}
-            for dname, d in g.items():
+            for dname, d in hdf5_members(g, gwhere, LoopFormatError):
                 if not isinstance(d, h5py.Dataset):
                     continue
                 field = canonical_field(dname)
@@ -202,28 +204,26 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
                 raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
             arrays: dict[str, np.ndarray] = {}
             for field, d in datasets.items():
-                try:
-                    arr = np.asarray(d[()], dtype=float)
-                except (OSError, TypeError, ValueError) as exc:
-                    raise LoopFormatError(f"{gwhere}/{field}: cannot read ({exc})") from None
+                arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)
                 unit = d.attrs.get("units")
                 factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
                                    f"{gwhere}/{field}")
                 arrays[field] = arr * factor if factor != 1.0 else arr
-            test = _attr_str(g.attrs.get("test", name))
+            test = _attr_str(g.attrs.get("test", name), f"{gwhere}@test")
             meta: dict[str, Any] = {}
             if "metadata" in g.attrs:
-                try:
-                    meta = dict(json.loads(_attr_str(g.attrs["metadata"])))
-                except (ValueError, TypeError):
-                    raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not JSON") from None
+                meta = json_loads(_attr_str(g.attrs["metadata"]), f"{gwhere}: attribute 'metadata'",
+                                  LoopFormatError)
+                if not isinstance(meta, dict):
+                    raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not a JSON object")
             meta.update(source=gwhere, file=where)
             if "current" not in g.attrs:
                 raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
             opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
             if "amplitude" in opt and "units" in g.attrs:
                 try:
-                    unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
+                    unit = json_loads(_attr_str(g.attrs["units"]), f"{gwhere}: attribute 'units'",
+                                      LoopFormatError).get("amplitude")
                 except (ValueError, AttributeError):
                     raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
                 opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import LoopFormatError
+from ..limits import regular_file
 from .csv_io import read_csv
 from .directory import read_directory
 from .hdf5_io import is_hdf5, read_hdf5
@@ -66,6 +67,8 @@ def read_loops(path: str | os.PathLike[str], **options: Any) -> RecordSet:
     p = Path(path)
     if not p.exists():
         raise LoopFormatError(f"{p}: no such file or directory")
+    if not p.is_dir():
+        regular_file(p, LoopFormatError)  # a FIFO or device would block or stream forever
     fmt = loop_format(p)
     wrong = set(options) - _OPTIONS[fmt]
     if wrong:

@@ -15,6 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..exceptions import LoopFormatError
+from ..limits import samples_in_range, time_steps
 
 Kind = Literal["rotary", "linear"]
 
@@ -40,6 +41,7 @@ def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise LoopFormatError(f"{source}: {name} is not finite ({float(arr[i])}) at sample {i}")
+    samples_in_range(name, arr, source, LoopFormatError)
     return arr
 
 
@@ -95,6 +97,7 @@ class LoopRecord:
             i = int(np.flatnonzero(dt <= 0)[0]) + 1
             what = "duplicated" if dt[i - 1] == 0 else "decreasing"
             raise LoopFormatError(f"{source}: time is {what} at sample {i} (t = {float(t[i])!r} s)")
+        time_steps(t, source, LoopFormatError)
         object.__setattr__(self, "time", t)
         object.__setattr__(self, "displacement", _as_1d("displacement", self.displacement, n, source))
         object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
@@ -103,6 +106,7 @@ class LoopRecord:
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
+        samples_in_range("current", np.array([cur]), source, LoopFormatError, unit="A")
         object.__setattr__(self, "current", cur)
         for name in ("frequency", "amplitude"):
             value = getattr(self, name)

@@ -158,6 +158,8 @@ def _series_distance(w: float, A: float, b: float, n: float) -> float:
 @njit(cache=True)
 def _load(w: float, h: float, A: float, b_load: float, n: float, tol: float) -> float:
     """Advance w >= 0 over path length h on the loading branch."""
+    if b_load == 0.0:
+        return w + A * h  # beta = -gamma: dw/dxi = A exactly, no saturation
     if w == 0.0:
         # |w|^n is not smooth at 0 for non-integer n: start with the series
         delta = (_SERIES_EPS / (b_load * A ** (n - 1.0))) ** (1.0 / n)
@@ -193,7 +195,8 @@ def advance_w_general(w: float, h: float, A: float, beta: float, gamma: float, n
         return w + A * h  # beta = gamma = 0: dz/dx = A
     if w >= 0.0:
         return _load(w, h, A, b_load, n, tol)
-    w_scale = (A / b_load) ** (1.0 / n)
+    # size of w for the absolute tolerance (b_load = 0 when beta = -gamma: the other branch's)
+    w_scale = (A / max(b_load, abs(b_unload))) ** (1.0 / n)
     if b_unload > 0.0:
         w_star = (A / b_unload) ** (1.0 / n)
         u = -w / w_star

@@ -1,0 +1,272 @@
+"""What mrid accepts at its input boundary: file kinds, sizes, nesting and number ranges.
+
+Every reader calls these checks once, where it opens a file and where it has parsed
+the columns into arrays, so no numerics ever see a FIFO, a 16 GiB "small" HDF5
+dataset, a JSON nested 100 000 deep or a velocity of 1e200.  Each check raises an
+:class:`~mrid.exceptions.InputError` subclass (exit status 2) whose one-line message
+names the file, the field and the limit.  The limits are documented in
+``docs/limits.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import re
+import stat
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .exceptions import InputError
+
+#: largest magnitude of any sample or table value in SI units [SI]
+MAX_ABS_SI = 1e12
+#: smallest time step between samples [s]
+MIN_TIME_STEP = 1e-9
+#: largest parameter-table file [bytes]
+MAX_TABLE_BYTES = 16 * 2**20
+#: largest HDF5 dataset, as declared by the file (before anything is read) [bytes]
+MAX_DATASET_BYTES = 2**30
+#: largest CSV header line [bytes] (the csv module stops at 128 KiB)
+MAX_HEADER_BYTES = 64 * 2**10
+#: longest data line of a whitespace-separated rig file [bytes]
+MAX_LINE_BYTES = 2**20
+#: deepest nesting of JSON arrays/objects (tables, metadata)
+MAX_JSON_DEPTH = 64
+
+_KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISDIR, "a directory"))
+
+
+def regular_file(path: str | os.PathLike[str], error: type[InputError] = InputError,
+                 max_bytes: int | None = None) -> Path:
+    """``path`` as a Path when it is a regular, non-empty file (at most ``max_bytes``).
+
+    Checked with ``stat`` before anything opens the file, so a FIFO or a device never
+    blocks or streams forever.
+
+    Raises
+    ------
+    InputError (or ``error``)
+        Missing path, a FIFO, device, socket or directory, an empty or oversized file.
+    """
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise error(f"{p}: no such file") from None
+    except OSError as exc:  # a symlink loop, a name too long, ...
+        raise error(f"{p}: cannot be read ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        what = next((name for test, name in _KINDS if test(st.st_mode)), "not a regular file")
+        raise error(f"{p}: is {what}, not a regular file")
+    if st.st_size == 0:
+        raise error(f"{p}: empty file")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise error(f"{p}: {st.st_size} bytes is larger than the {max_bytes} bytes mrid reads "
+                    "for this kind of file (see docs/limits.md)")
+    return p
+
+
+def is_special(path: str | os.PathLike[str]) -> bool:
+    """True for an existing FIFO, device or socket (anything neither a file nor a folder)."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
+def max_line_bytes(path: str | os.PathLike[str], limit: int = MAX_LINE_BYTES,
+                   error: type[InputError] = InputError) -> None:
+    """Refuse a text file with a line longer than ``limit`` bytes (read in 4 MiB blocks)."""
+    run = 0  # bytes since the last newline, carried across blocks
+    line = 1
+    with open(path, "rb") as fh:
+        while block := fh.read(4 * 2**20):
+            ends = np.flatnonzero(np.frombuffer(block, dtype=np.uint8) == 10)
+            if ends.size == 0:
+                run += len(block)
+            else:
+                lengths = np.diff(ends, prepend=-1) - 1
+                lengths[0] += run
+                if lengths.max() > limit:
+                    k = int(np.argmax(lengths > limit))
+                    raise error(f"{path}: line {line + k} is {int(lengths[k])} bytes long, more than "
+                                f"the {limit} bytes mrid reads per line (not a line-based text file?)")
+                line += ends.size
+                run = len(block) - int(ends[-1]) - 1
+            if run > limit:
+                raise error(f"{path}: line {line} is longer than the {limit} bytes mrid reads per "
+                            "line (not a line-based text file?)")
+
+
+def json_loads(text: str, source: str, error: type[InputError] = InputError,
+               max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """``json.loads`` with a nesting limit, a bounded integer size and no NaN/Infinity.
+
+    Raises
+    ------
+    InputError (or ``error``)
+        Invalid JSON, nesting deeper than ``max_depth``, an integer beyond Python's
+        digit limit, or a bare NaN/Infinity constant.
+    """
+    depth = json_depth(text)
+    if depth > max_depth:
+        raise error(f"{source}: JSON nested {depth} levels deep (mrid reads at most {max_depth})")
+
+    def refuse_constant(name: str) -> float:
+        raise error(f"{source}: JSON holds {name}, which is not valid JSON (write null)")
+
+    try:
+        return json.loads(text, parse_constant=refuse_constant)
+    except json.JSONDecodeError as exc:
+        raise error(f"{source}: not valid JSON ({exc.msg}: line {exc.lineno} column {exc.colno})") from None
+    except (ValueError, RecursionError) as exc:  # e.g. an integer of 5000 digits
+        raise error(f"{source}: not usable JSON ({str(exc).splitlines()[0]})") from None
+
+
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
+
+
+def json_depth(text: str) -> int:
+    """Deepest nesting of arrays/objects in JSON text (strings skipped), without parsing it."""
+    code = np.frombuffer(_JSON_STRING.sub('""', text).encode("utf-8", "replace"), dtype=np.uint8)
+    step = np.zeros(code.shape, dtype=np.int64)
+    step[(code == ord("[")) | (code == ord("{"))] = 1
+    step[(code == ord("]")) | (code == ord("}"))] = -1
+    return int(np.cumsum(step).max(initial=0))
+
+
+def finite_number(value: Any, what: str, error: type[InputError] = InputError) -> float:
+    """A JSON/attribute value as a finite float; booleans, strings, lists and huge ints refused."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise error(f"{what}: {_short(value)} is not a number")
+    try:
+        out = float(value)
+    except OverflowError:
+        raise error(f"{what}: {_short(value)} is too large for a float") from None
+    if not math.isfinite(out):
+        raise error(f"{what}: {out} is not finite")
+    return out
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def samples_in_range(name: str, values: np.ndarray, where: str,
+                     error: type[InputError] = InputError, unit: str = "SI") -> None:
+    """Refuse samples beyond mrid's dynamic range ``|x| <= MAX_ABS_SI`` (finite values assumed).
+
+    Values this large (a velocity of 1e200, a torque scaled by 1e300) overflow the
+    normal equations of the fit and the shoelace energy; no MR device measures them.
+    """
+    if values.size == 0:
+        return
+    peak = float(np.max(np.abs(values)))
+    if peak > MAX_ABS_SI:
+        i = int(np.argmax(np.abs(values) > MAX_ABS_SI))
+        raise error(f"{where}: {name} = {float(values[i]):g} {unit} at sample {i} is outside mrid's "
+                    f"dynamic range |{name}| <= {MAX_ABS_SI:g} {unit} (wrong units or a corrupt sample?)")
+
+
+def time_steps(t: np.ndarray, where: str, error: type[InputError] = InputError) -> None:
+    """Refuse time steps below ``MIN_TIME_STEP`` (increasing time assumed)."""
+    if t.size < 2:
+        return
+    dt = np.diff(t)
+    if float(dt.min()) < MIN_TIME_STEP:
+        i = int(np.argmax(dt < MIN_TIME_STEP)) + 1
+        raise error(f"{where}: time step {float(dt[i - 1]):g} s at sample {i} is below mrid's "
+                    f"smallest time step {MIN_TIME_STEP:g} s (time in the wrong unit?)")
+
+
+def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -> list[tuple[str, Any]]:
+    """The (name, object) members of an h5py group, following hard links only.
+
+    Soft and external links are refused before they are resolved, so a link loop, a
+    dangling link or a link into another file never reaches the reader.
+    """
+    import h5py
+
+    out = []
+    for name in group:
+        link = group.get(name, getlink=True)
+        if isinstance(link, h5py.ExternalLink):
+            raise error(f"{where}/{name}: is an external link to {link.filename}:{link.path} "
+                        "(mrid does not follow links out of the file)")
+        if isinstance(link, h5py.SoftLink):
+            raise error(f"{where}/{name}: is a soft link to {link.path!r} (mrid reads hard links only)")
+        try:
+            out.append((name, group[name]))
+        except (KeyError, OSError) as exc:
+            raise error(f"{where}/{name}: cannot be opened ({exc})") from None
+    return out
+
+
+def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,
+               max_bytes: int = MAX_DATASET_BYTES, ndim: int | None = 1) -> np.ndarray:
+    """A real numeric HDF5 dataset read as float64, after checking what the file declares.
+
+    The declared shape and type are checked before any data is read, so a small
+    compressed or sparse file declaring 1e9 values is refused without allocating them.
+    """
+    if dataset.dtype.kind not in "iuf":
+        what = "complex" if dataset.dtype.kind == "c" else f"of type {dataset.dtype}"
+        raise error(f"{where}: dataset is {what}; mrid reads real numbers")
+    if ndim is not None and dataset.ndim != ndim:
+        raise error(f"{where}: dataset has shape {dataset.shape}, expected {ndim}-D")
+    if dataset.external or dataset.is_virtual:
+        raise error(f"{where}: dataset stores its data in other files (external or virtual); "
+                    "mrid reads data inside the file only")
+    declared = int(dataset.size) * 8  # float64 after conversion
+    if declared > max_bytes:
+        raise error(f"{where}: dataset declares {int(dataset.size)} values ({declared} bytes as "
+                    f"float64), more than the {max_bytes} bytes mrid reads (see docs/limits.md)")
+    try:
+        return np.asarray(dataset[()], dtype=float)
+    except (OSError, TypeError, ValueError) as exc:
+        raise error(f"{where}: cannot read ({str(exc).splitlines()[0]})") from None
+
+
+def attr_text(value: Any, where: str, error: type[InputError] = InputError) -> str:
+    """An HDF5 attribute as text; bytes that are not UTF-8 are an error naming the attribute."""
+    if isinstance(value, bytes | np.bytes_):
+        try:
+            return bytes(value).decode("utf-8")
+        except UnicodeDecodeError:
+            raise error(f"{where}: attribute is not UTF-8 text") from None
+    return str(value)
+
+
+_NESTED_REPEAT = re.compile(r"\((?:[^()\\]|\\.)*(?:[*+]|\{\d*,\d*\})(?:[^()\\]|\\.)*\)(?:[*+]|\{\d*,)")
+
+
+def safe_pattern(pattern: str, where: str, error: type[InputError] = InputError) -> str:
+    """Refuse a regex with a repeated group that itself repeats (``(a+)+``, ``(\\w*x?)*``).
+
+    Such nested quantifiers backtrack exponentially on a near-miss file name (38 s for
+    one name was seen); Python's ``re`` has no time limit, so they are refused up front.
+    """
+    if _NESTED_REPEAT.search(pattern):
+        raise error(f"{where}: pattern {pattern!r} repeats a group that itself repeats (e.g. "
+                    "'(a+)+'), which can take exponential time; write the group without the inner repeat")
+    return pattern
+
+
+
+@contextlib.contextmanager
+def decoded_text(where: str, error: type[InputError] = InputError) -> Iterator[None]:
+    """Turn a UnicodeDecodeError raised inside the block (names, attributes) into ``error``."""
+    try:
+        yield
+    except UnicodeDecodeError:
+        raise error(f"{where}: holds a name or text attribute that is not UTF-8") from None
