@@ -9,7 +9,9 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import math
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,43 @@ log = logging.getLogger("mrid")
 def _fail(message: str, status: int) -> None:
     click.echo(f"mrid: error: {message}", err=True)
     sys.exit(status)
+
+
+def _first_non_finite(obj: Any, path: str = "") -> str | None:
+    """Where ``obj`` (JSON-like) holds a NaN or infinity, e.g. "record '0.5A': nrmse = inf"."""
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else f"{path or 'value'} = {obj}"
+    if isinstance(obj, dict):
+        where = f"record {obj['test']!r}: " if isinstance(obj.get("test"), str) else path
+        for key, value in obj.items():
+            found = _first_non_finite(value, f"{where}{key}" if where.endswith(": ") or not where
+                                      else f"{where}.{key}")
+            if found is not None:
+                return found
+    if isinstance(obj, list | tuple):
+        for k, value in enumerate(obj):
+            found = _first_non_finite(value, f"{path}[{k}]")
+            if found is not None:
+                return found
+    return None
+
+
+def echo_json(obj: Any, what: str) -> None:
+    """Print ``obj`` as strict JSON; a NaN or infinity in it is a failed computation (exit 1).
+
+    Bare ``NaN``/``Infinity`` are not JSON, and a silent non-finite number is a wrong result.
+    """
+    bad = _first_non_finite(obj)
+    if bad is not None:
+        raise ComputationError(f"{what}: {bad} is not finite")
+    click.echo(json.dumps(obj, indent=2, allow_nan=False))
+
+
+def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                      file: Any = None, line: str | None = None) -> None:
+    """Warnings on stderr as one ``mrid: warning: ...`` line (not numpy's two-line form)."""
+    text = " ".join(str(message).split())
+    click.echo(f"mrid: warning: {text}", err=True)
 
 
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -47,6 +86,8 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             raise
         except OSError as exc:  # e.g. a full disk while writing: the run failed, say so in one line
             _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc), 1)
+        except MemoryError:
+            _fail("out of memory (an input larger than this machine can hold?)", 1)
 
     return wrapper
 
@@ -94,6 +135,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """mrid: identify models of magnetorheological (MR) devices from hysteresis loops."""
     level = logging.WARNING if verbose == 0 else (logging.INFO if verbose == 1 else logging.DEBUG)
     logging.basicConfig(level=level, format="mrid: %(message)s", stream=sys.stderr)
+    warnings.showwarning = _one_line_warning
     ctx.ensure_object(dict)
     ctx.obj["quiet"] = quiet
     ctx.obj["verbose"] = verbose
@@ -201,14 +243,18 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
-    if output is not None:
-        table.write(output)
     if plot is not None:
         from .plotting import plot_damping
 
         plot_damping(table, plot)
+    records_json = table.to_records()
+    bad = _first_non_finite([{k: v for k, v in r.items()} for r in records_json])
+    if bad is not None:
+        raise ComputationError(f"{loops}: {bad} is not finite")
+    if output is not None:  # last: a failed figure or check leaves an existing table untouched
+        table.write(output)
     if as_json:
-        click.echo(json.dumps(table.to_records(), indent=2))
+        echo_json(records_json, loops)
     else:
         click.echo(table.report())
 
@@ -275,7 +321,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                 key = (rec["scenario"], rec["mode"])
                 rec["paper_overshoot_deg"] = paper.get((*key, "overshoot_deg"))
                 rec["paper_settling_s"] = paper.get((*key, "settling_s"))
-        click.echo(json.dumps(records, indent=2))
+        echo_json(records, params or "seed table")
         return
     click.echo(results.table2())
     if comparison is not None:
@@ -382,8 +428,10 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
                             samples_per_cycle=samples_per_cycle,
                             solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
     table = result.table(method=method)
-    if output is not None:
-        table.write(output)
+    summary = result.summary()
+    bad = _first_non_finite(summary)
+    if bad is not None:
+        raise ComputationError(f"{loops}: fit result {bad} is not finite")
     if plot is not None:
         from .plotting import plot_fit
 
@@ -391,8 +439,10 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     if figures_dir is not None:
         for path in _fit_figures(result, table, figures_dir):
             log.info("wrote %s", path)
+    if output is not None:  # last: a failed figure or check leaves an existing table untouched
+        table.write(output)
     if as_json:
-        click.echo(json.dumps(result.summary(), indent=2, allow_nan=False))
+        echo_json(summary, loops)
     else:
         click.echo(result.fit_report())
         click.echo("")
@@ -452,14 +502,18 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
         result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
     except ExtrapolationError as exc:  # name the loop file the record comes from
         raise ExtrapolationError(f"{loops}: {exc}") from None
-    if output is not None:
-        result.write_csv(output)
+    summary = result.summary()
+    bad = _first_non_finite(summary)
+    if bad is not None:
+        raise ComputationError(f"{loops}: prediction {bad} is not finite")
     if plot is not None:
         from .plotting import plot_fit
 
         plot_fit(result, plot, kind=table.kind)
+    if output is not None:  # last, after every check and figure
+        result.write_csv(output)
     if as_json:
-        click.echo(json.dumps(result.summary(), indent=2))
+        echo_json(summary, loops)
     else:
         click.echo(result.report())
 
@@ -482,7 +536,7 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     values = table.parameters_at(list(currents), method=method, out_of_range=_policy(clamp, extrapolate))
     rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()}} for k, i in enumerate(currents)]
     if as_json:
-        click.echo(json.dumps(rows, indent=2))
+        echo_json(rows, params)
         return
     units = table.units
     names = list(values)
