@@ -533,8 +533,17 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     from .tables import read_table
 
     table = read_table(params)
-    values = table.parameters_at(list(currents), method=method, out_of_range=_policy(clamp, extrapolate))
-    rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()}} for k, i in enumerate(currents)]
+    policy = _policy(clamp, extrapolate) or table.out_of_range
+    try:
+        values = table.parameters_at(list(currents), method=method, out_of_range=policy)
+    except InputError as exc:
+        raise type(exc)(f"{params}: {exc}") from None
+    except ComputationError as exc:
+        raise ComputationError(f"{params}: {exc}") from None
+    outside = table.outside(list(currents))
+    rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()},
+             "outside_range": bool(outside[k]), "out_of_range": policy if outside[k] else None}
+            for k, i in enumerate(currents)]
     if as_json:
         echo_json(rows, params)
         return
@@ -545,8 +554,12 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     widths = [max(len(h), *(len(c[j]) for c in cells)) for j, h in enumerate(head)]
     click.echo(f"{table.model_name} ({table.kind}), law: {method or table.method}")
     click.echo("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
-    for c in cells:
-        click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)))
+    for c, off in zip(cells, outside, strict=True):
+        click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)) + ("  *" if off else ""))
+    if outside.any():
+        lo, hi = table.current_range
+        done = "clamped to the end values" if policy == "clamp" else "extrapolated by the current law"
+        click.echo(f"* outside the table's range [{lo:g}, {hi:g}] A: {done} (out_of_range = {policy})")
 
 
 # --- mrid report ---

@@ -119,11 +119,11 @@ class CurrentLaw:
         i = np.atleast_1d(np.asarray(current, dtype=float))
         lo, hi = float(self.currents[0]), float(self.currents[-1])
         outside = (i < lo - 1e-12) | (i > hi + 1e-12)
-        if outside.any() and not self.constant:
+        if outside.any():
             if out_of_range == "refuse":
                 bad = float(i[outside][0])
                 raise ExtrapolationError(
-                    f"current {bad:g} A is outside the table's range [{lo:g}, {hi:g}] A "
+                    f"current {bad:.10g} A is outside the table's range [{lo:.10g}, {hi:.10g}] A "
                     "(ask for clamping or extrapolation explicitly)")
             if out_of_range == "clamp":
                 i = np.clip(i, lo, hi)

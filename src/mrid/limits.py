@@ -26,6 +26,8 @@ from .exceptions import InputError
 
 #: largest magnitude of any sample or table value in SI units [SI]
 MAX_ABS_SI = 1e12
+#: smallest peak |value| of a record's displacement and load [SI]: below it, a column is zero
+MIN_PEAK_SI = 1e-12
 #: smallest time step between samples [s]
 MIN_TIME_STEP = 1e-9
 #: largest parameter-table file [bytes]
@@ -176,6 +178,19 @@ def samples_in_range(name: str, values: np.ndarray, where: str,
         i = int(np.argmax(np.abs(values) > MAX_ABS_SI))
         raise error(f"{where}: {name} = {float(values[i]):g} {unit} at sample {i} is outside mrid's "
                     f"dynamic range |{name}| <= {MAX_ABS_SI:g} {unit} (wrong units or a corrupt sample?)")
+
+
+def peak_at_least(name: str, values: np.ndarray, where: str,
+                  error: type[InputError] = InputError, unit: str = "SI") -> None:
+    """Refuse a column whose largest |value| is below ``MIN_PEAK_SI`` (zero, or scaled by 1e-300).
+
+    Such a column carries no loop: its energy, C_eq and fitted coefficients underflow.
+    """
+    peak = float(np.max(np.abs(values))) if values.size else 0.0
+    if peak < MIN_PEAK_SI:
+        what = "zero everywhere" if peak == 0.0 else f"at most {peak:g} {unit}"
+        raise error(f"{where}: {name} is {what}, below mrid's smallest peak {MIN_PEAK_SI:g} {unit} "
+                    "(an empty channel, or the wrong units?)")
 
 
 def time_steps(t: np.ndarray, where: str, error: type[InputError] = InputError) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
-from .exceptions import InputError, TableError
+from .exceptions import ComputationError, InputError, TableError
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file
 
 FORMAT = "mrid-parameter-table"
@@ -196,7 +196,33 @@ class ParameterTable:
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
                                  "fit at least two currents")
             return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
-        return {n: self.law(n, method)(i, policy) for n in self.values}
+        out = {n: self.law(n, method)(i, policy) for n in self.values}
+        self._check_values(i, out)
+        return out
+
+    def outside(self, currents: float | Sequence[float] | np.ndarray) -> np.ndarray:
+        """True for each current [A] outside the tabulated range (clamped or extrapolated there)."""
+        i = np.atleast_1d(np.asarray(currents, dtype=float))
+        lo, hi = self.current_range
+        return (i < lo - 1e-12) | (i > hi + 1e-12)
+
+    def _check_values(self, currents: np.ndarray, values: Mapping[str, np.ndarray]) -> None:
+        """A current law giving a non-finite value, or one outside the parameter's bounds, failed."""
+        for spec in self.model_class.parameters:
+            v = values[spec.name]
+            bad = ~np.isfinite(v) | (v < spec.lower) | (v > spec.upper)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                where = "extrapolated to" if self.outside(currents[k])[0] else "at"
+                raise ComputationError(
+                    f"parameter {spec.name} {where} {currents[k]:.10g} A is {float(v[k]):.6g}, outside its "
+                    f"bounds [{spec.lower:g}, {spec.upper:g}] [{concrete_unit(spec.unit, self.kind)}]: "
+                    "the current law does not hold there")
+        for k in range(currents.size):  # e.g. Bouc-Wen's beta + gamma >= 0
+            try:
+                self.model_class(**{n: float(v[k]) for n, v in values.items()})
+            except InputError as exc:
+                raise ComputationError(f"parameters at {currents[k]:.10g} A: {exc}") from None
 
     def at(self, current: float, **kwargs: Any) -> dict[str, float]:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
@@ -399,9 +425,9 @@ def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
     path = Path(path)
     suffix = path.suffix.lower()
+    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
     if suffix not in (".json", ".csv", ".h5", ".hdf5"):
         raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
-    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
     try:
         if suffix == ".json":
             d = json_loads(path.read_text(encoding="utf-8"), str(path), TableError)

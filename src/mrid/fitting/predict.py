@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ExtrapolationError
+from ..exceptions import ComputationError, ExtrapolationError
 from ..loops import LoopRecord, RecordSet
 from .problem import prepare_records
 from .result import RecordFit
@@ -21,10 +21,14 @@ class Prediction:
     records: list[RecordFit]
     out_of_range: str
     kind: str = "rotary"
+    #: per record: its current lies outside the table's range (clamped or extrapolated)
+    outside: list[bool] | None = None
 
     def summary(self) -> list[dict[str, Any]]:
         """JSON-safe list: test, current [A], rmse [N*m or N], nrmse, r2, rmse_over_max."""
-        return [r.summary() for r in self.records]
+        flags = self.outside or [False] * len(self.records)
+        return [dict(r.summary(), outside_range=bool(o), out_of_range=self.out_of_range if o else None)
+                for r, o in zip(self.records, flags, strict=True)]
 
     def write_csv(self, path, kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
@@ -51,6 +55,9 @@ class Prediction:
         n = np.sqrt(np.mean([r.nrmse**2 for r in self.records]))
         m = np.mean([r.rmse_over_max for r in self.records])
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
+        off = [r.test for r, o in zip(self.records, self.outside or [], strict=False) if o]
+        if off:
+            lines.append(f"outside the table's current range ({self.out_of_range}): {', '.join(off)}")
         return "\n".join(lines)
 
 
@@ -82,6 +89,10 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             model = table.model(r.current, method=method, out_of_range=out_of_range)
         except ExtrapolationError as exc:  # say which record asked for that current
             raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
-        predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
-        out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
-    return Prediction(out, out_of_range or table.out_of_range, table.kind)
+        predicted = np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity))
+        if not np.all(np.isfinite(predicted)):
+            raise ComputationError(f"record {r.test!r}: the model's prediction is not finite "
+                                   f"at sample {int(np.argmax(~np.isfinite(predicted)))}")
+        out.append(RecordFit.from_arrays(r, predicted))
+    outside = [bool(table.outside(r.current)[0]) for r in prepared]
+    return Prediction(out, out_of_range or table.out_of_range, table.kind, outside)

@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..exceptions import LoopFormatError
-from ..limits import samples_in_range, time_steps
+from ..limits import peak_at_least, samples_in_range, time_steps
 
 Kind = Literal["rotary", "linear"]
 
@@ -101,6 +101,8 @@ class LoopRecord:
         object.__setattr__(self, "time", t)
         object.__setattr__(self, "displacement", _as_1d("displacement", self.displacement, n, source))
         object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
+        peak_at_least("displacement", self.displacement, source, LoopFormatError)
+        peak_at_least(LOAD_NAME[self.kind], self.load, source, LoopFormatError)
         if self.velocity is not None:
             object.__setattr__(self, "velocity", _as_1d("velocity", self.velocity, n, source))
         cur = float(self.current)
