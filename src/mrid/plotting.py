@@ -52,6 +52,8 @@ def _style() -> dict[str, Any]:
         "lines.linewidth": 1.0,
         "figure.dpi": 100,
         "savefig.dpi": DPI,
+        # labels are literal text: a test named 'run $1' must not be parsed as mathtext
+        "text.parse_math": False,
     }
 
 
