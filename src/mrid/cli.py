@@ -500,8 +500,8 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
         raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
         result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
-    except ExtrapolationError as exc:  # name the loop file the record comes from
-        raise ExtrapolationError(f"{loops}: {exc}") from None
+    except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
+        raise type(exc)(f"{loops}: {exc}") from None
     summary = result.summary()
     bad = _first_non_finite(summary)
     if bad is not None:

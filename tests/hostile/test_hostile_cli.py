@@ -245,3 +245,45 @@ def test_dollar_in_test_names_draws_literally(tmp_path):
     assert r.status == 0, r.stderr
     assert "run $x_1$" in (tmp_path / "r.html").read_text()
     assert leftovers(tmp_path) == [] and leftovers(tmp_path / "figs") == []
+
+
+def _strict_json(text: str):
+    def refuse(name):
+        raise AssertionError(f"bare {name} in --json output")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.mark.parametrize("policy_from", ["file", "option"])
+def test_extrapolation_is_flagged_whatever_set_the_policy(tmp_path, policy_from):
+    if policy_from == "file":
+        params = write_table_json(tmp_path / "p.json", lambda t: t.update(out_of_range="extrapolate"))
+        extra = []
+    else:
+        params, extra = write_table_json(tmp_path / "p.json"), ["--extrapolate"]
+    r = run(["table", params, "--current", "0.5", "--current", "1.04", "--json", *extra], tmp_path)
+    assert r.status == 0, r.stderr
+    rows = _strict_json(r.stdout)
+    assert [row["outside_range"] for row in rows] == [False, True]
+    assert rows[1]["out_of_range"] == "extrapolate" and rows[0]["out_of_range"] is None
+    text = run(["table", params, "--current", "1.04", *extra], tmp_path).stdout
+    assert text.splitlines()[2].endswith("*") and "extrapolated by the current law" in text
+    loops = write_loop_csv(tmp_path / "l.csv", scale={"current": 1.04})  # 0, 0.52, 1.04 A
+    r = run(["predict", params, loops, "--json", *extra], tmp_path)
+    assert r.status == 0, r.stderr
+    recs = _strict_json(r.stdout)
+    assert [rec["outside_range"] for rec in recs] == [False, False, True]
+    assert recs[2]["out_of_range"] == "extrapolate"
+    assert "outside the table's current range (extrapolate): 1.04A" in run(
+        ["predict", params, loops, *extra], tmp_path).stdout
+
+
+def test_clamped_rows_are_flagged_too(tmp_path):
+    r = run(["table", write_table_json(tmp_path / "p.json"), "--current", "3", "--clamp", "--json"], tmp_path)
+    row = _strict_json(r.stdout)[0]
+    assert row["outside_range"] and row["out_of_range"] == "clamp"
+    assert row["alpha"] == pytest.approx(159.468)  # the 1 A end value of the seed's Table 1
+
+
+def test_units_option_conflicting_with_the_header_is_refused(tmp_path):
+    r = run(["ceq", write_loop_csv(tmp_path / "l.csv"), "--units", "displacement=deg"], tmp_path)
+    assert_one_line_error(r, 2, "l.csv", "angle[rad]", "displacement=deg")

@@ -87,8 +87,8 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     for r in prepared:
         try:
             model = table.model(r.current, method=method, out_of_range=out_of_range)
-        except ExtrapolationError as exc:  # say which record asked for that current
-            raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
+        except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
+            raise type(exc)(f"record {r.test!r}: {exc}") from None
         predicted = np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity))
         if not np.all(np.isfinite(predicted)):
             raise ComputationError(f"record {r.test!r}: the model's prediction is not finite "

@@ -274,6 +274,8 @@ class VarProProblem:
             designs.append((offset, basis))
         if m == 0:
             return np.zeros(0), designs
+        if not (np.all(np.isfinite(normal)) and np.all(np.isfinite(rhs))):
+            return None, None  # overflowed products: LAPACK on inf/NaN can spin, never call it
         # column scaling keeps the normal equations well conditioned
         scale = np.sqrt(np.diag(normal))
         scale[scale == 0] = 1.0

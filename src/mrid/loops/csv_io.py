@@ -191,6 +191,9 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     for field, (raw, unit) in columns.items():
         if field == "test":
             continue
+        if unit is not None and field in default_units and default_units[field] != unit:
+            raise LoopFormatError(f"{where}: column {raw!r} gives its unit, and the units option "
+                                  f"says {field}={default_units[field]}; give one")
         unit = unit if unit is not None else default_units.get(field)
         factors[field] = si_factor(field, unit, kind, f"{where}: column {raw!r}")
         units_found[field] = unit if unit is not None else UNITS[kind].get(

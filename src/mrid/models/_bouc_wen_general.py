@@ -129,6 +129,8 @@ def _dopri(mode: int, y: float, s0: float, s1: float, dt0: float, rtol: float, a
             dt *= fac
         else:
             dt *= max(0.2, 0.9 * ratio ** -0.2)
+    if s < s1:  # step budget spent: NaN, which every caller reports, never a silently short path
+        return math.nan, dt
     return y, max(last, dt)
 
 
