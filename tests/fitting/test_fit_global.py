@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from synthetic_bouc_wen import invariants, make_loops, truth_nrmse
 
-from mrid.exceptions import FitError, InputError, ModelError, SegmentationError
+from mrid.exceptions import FitError, InputError, LoopFormatError, ModelError, SegmentationError
 from mrid.fitting import fit_global, fit_records, predict
 from mrid.loops import LoopRecord, RecordSet
 
@@ -134,9 +134,8 @@ def test_non_convergence_is_an_error_not_a_table(seed_truth):
         fit_global(recs, solver={"max_nfev": 2}, n_starts=1)
 
 
-def test_zero_load_gives_no_runtime_warning():
-    # a dead load cell: nothing to identify, but the report's invariants must not warn (-W error)
+def test_zero_load_is_refused_as_bad_input():
+    # a dead load cell: nothing to identify; refused where the record is made (docs/limits.md)
     t = np.arange(0.0, 4.0, 1e-3)
-    rec = LoopRecord(t, 0.1 * np.sin(2 * np.pi * t), np.zeros_like(t), 0.0)
-    result = fit_global(RecordSet([rec]), n_starts=1)
-    assert "[[Gauge invariants]]" in result.fit_report()
+    with pytest.raises(LoopFormatError, match="torque is zero everywhere"):
+        LoopRecord(t, 0.1 * np.sin(2 * np.pi * t), np.zeros_like(t), 0.0)

@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from ..exceptions import ModelError
+from ..exceptions import ModelError, SimulationError
 
 
 @dataclass(frozen=True)
@@ -307,7 +307,12 @@ class HysteresisModel:
         """
         t, x, v = self._inputs(time, displacement, velocity)
         s0 = self._state0(state0)
-        return self._evaluate(t, x, v, s0, self._params)
+        out = self._evaluate(t, x, v, s0, self._params)
+        if not np.all(np.isfinite(out)):  # e.g. time steps of 1e300 s overflow the velocity
+            k = int(np.argmax(~np.isfinite(out)))
+            raise SimulationError(f"{type(self).__name__}: output is not finite at sample {k} "
+                                  f"(t = {float(t[k]):g} s); check the time and displacement ranges")
+        return out
 
     def force(
         self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None
