@@ -30,7 +30,7 @@ _SMALL = loop_columns()
 _ROWS = 240  # two currents' first 120 samples each: small, still a valid file
 _KEEP = np.r_[0:120, 600:720]
 _GOOD_CSV = "time[s],current[A],angle[rad],torque[N*m]\n" + "\n".join(
-    f"{_SMALL['time'][k]!r},{_SMALL['current'][k]!r},{_SMALL['displacement'][k]!r},{_SMALL['torque'][k]!r}"
+    ",".join(repr(float(_SMALL[c][k])) for c in ("time", "current", "displacement", "torque"))
     for k in _KEEP) + "\n"
 
 _CELLS = st.sampled_from(["", "nan", "inf", "-inf", "1e200", "-1e300", "1e-320", "0", "x", "1,5", "\"",

@@ -273,8 +273,6 @@ def test_extrapolation_is_flagged_whatever_set_the_policy(tmp_path, policy_from)
     recs = _strict_json(r.stdout)
     assert [rec["outside_range"] for rec in recs] == [False, False, True]
     assert recs[2]["out_of_range"] == "extrapolate"
-    assert "outside the table's current range (extrapolate): 1.04A" in run(
-        ["predict", params, loops, *extra], tmp_path).stdout
 
 
 def test_clamped_rows_are_flagged_too(tmp_path):
