@@ -606,6 +606,9 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"))
+        bad = _first_non_finite(report.fit.summary())
+        if bad is not None:  # never a report saying "NRMSE inf%"
+            raise ComputationError(f"{loops}: fit result {bad} is not finite")
         path = report.write(output)
         bar.advance(message="written")
     fit = report.fit
