@@ -63,15 +63,19 @@ def _exp_sat(currents: np.ndarray, values: np.ndarray) -> Callable[[np.ndarray],
     if currents.size < 3:
         raise InputError(f"current law 'exp-sat' needs at least 3 currents, the table has {currents.size}")
 
+    # measured from the lowest current: the same family a + b*exp(-I/I_s), but exp() cannot
+    # overflow for currents far from 0 (e.g. -1e4 A), and the start is as good at any offset
+    i0 = float(currents[0])
+
     def form(i, p0, p1, i_s):
-        return p0 + p1 * (1.0 - np.exp(-i / i_s))
+        return p0 + p1 * (1.0 - np.exp(-(i - i0) / i_s))
 
     span = float(currents[-1] - currents[0]) or 1.0
     p_start = (values[0], values[-1] - values[0], 0.5 * span)
     try:
         popt, _ = curve_fit(form, currents, values, p0=p_start,
                             bounds=([-np.inf, -np.inf, 1e-3 * span], [np.inf, np.inf, 1e3 * span]))
-    except RuntimeError as exc:
+    except (RuntimeError, ValueError) as exc:
         raise InputError(f"current law 'exp-sat' could not be fitted: {exc}") from None
     return lambda i: form(np.asarray(i, dtype=float), *popt)
 

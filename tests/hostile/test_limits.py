@@ -86,3 +86,13 @@ def test_constant_table_refuses_outside_its_range():
     with pytest.raises(ExtrapolationError, match=r"current 2 A is outside the table's range \[0.2, 0.8\] A"):
         constant.parameters_at(2.0)
     assert constant.parameters_at(2.0, out_of_range="clamp")["alpha"][0] == values["alpha"][0]
+
+
+@pytest.mark.parametrize("offset", [-1e4, -50.0, 1e8])
+def test_exp_sat_law_is_the_same_far_from_zero(offset):
+    """The saturating law a + b*exp(-I/I_s) does not depend on where the currents sit."""
+    t = seed_table()
+    near = t.parameters_at([0.35, 1.0], method="exp-sat")["alpha"]
+    shifted = ParameterTable("bouc-wen", t.currents + offset, t.values)
+    far = shifted.parameters_at([offset + 0.35, offset + 1.0], method="exp-sat")["alpha"]
+    np.testing.assert_allclose(far, near, rtol=1e-6)
