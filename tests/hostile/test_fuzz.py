@@ -12,14 +12,14 @@ import math
 import warnings
 
 import numpy as np
-import pytest
+from hostile_files import loop_columns
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from hostile_files import loop_columns
 
 from mrid.exceptions import MridError
 from mrid.loops import read_loops
 from mrid.tables import read_table, seed_table
+
 
 def fuzz(examples: int) -> settings:
     """Deterministic, database-free, no per-example deadline: a fixed budget of examples."""

@@ -47,9 +47,10 @@ def test_sigterm_in_the_write_window_removes_the_temporary(tmp_path, name):
 
 
 def test_sigterm_during_a_run_leaves_no_temporary(tmp_path):
-    """SIGTERM at several moments of a ceq run that writes three outputs' worth of files."""
-    from hostile_run import finish, start
+    """SIGTERM at several moments of a ceq run writing a table and a figure: no temporary survives."""
     import time
+
+    from hostile_run import finish, start
 
     loops = write_loop_csv(tmp_path / "l.csv")
     for delay in (0.3, 0.6, 0.9, 1.2):
