@@ -30,7 +30,8 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
 from .exceptions import ComputationError, InputError, TableError
-from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file
+from .limits import (MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file,
+                     samples_in_range)
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
@@ -99,6 +100,7 @@ class ParameterTable:
             raise TableError("parameter table has no rows")
         if not np.all(np.isfinite(cur)):
             raise TableError("parameter table: current is not finite")
+        samples_in_range("current", cur, "parameter table", TableError, unit="A")
         if cur.size > 1 and np.any(np.diff(cur) <= 0):
             raise TableError("parameter table: currents must be strictly increasing and unique")
         self.currents = cur
