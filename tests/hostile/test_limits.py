@@ -96,3 +96,14 @@ def test_exp_sat_law_is_the_same_far_from_zero(offset):
     shifted = ParameterTable("bouc-wen", t.currents + offset, t.values)
     far = shifted.parameters_at([offset + 0.35, offset + 1.0], method="exp-sat")["alpha"]
     np.testing.assert_allclose(far, near, rtol=1e-6)
+
+
+def test_signature_sniffing_never_opens_a_fifo(tmp_path):
+    import os
+
+    from mrid.loops import loop_format
+    from mrid.loops.hdf5_io import is_hdf5
+
+    os.mkfifo(tmp_path / "pipe")
+    assert is_hdf5(tmp_path / "pipe") is False  # would block forever if it opened the FIFO
+    assert loop_format(tmp_path / "pipe") == "csv"

@@ -28,7 +28,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
-from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, json_loads
+from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -38,7 +38,9 @@ HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 def is_hdf5(path: str | os.PathLike[str]) -> bool:
-    """True when the file starts with the HDF5 signature."""
+    """True when the file starts with the HDF5 signature (False for FIFOs and devices: never opened)."""
+    if is_special(path):
+        return False
     try:
         with open(path, "rb") as fh:
             return fh.read(8) == HDF5_SIGNATURE
