@@ -30,8 +30,7 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
 from .exceptions import ComputationError, InputError, TableError
-from .limits import (MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file,
-                     samples_in_range)
+from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
