@@ -247,14 +247,10 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
         from .plotting import plot_damping
 
         plot_damping(table, plot)
-    records_json = table.to_records()
-    bad = _first_non_finite([{k: v for k, v in r.items()} for r in records_json])
-    if bad is not None:
-        raise ComputationError(f"{loops}: {bad} is not finite")
     if output is not None:  # last: a failed figure or check leaves an existing table untouched
         table.write(output)
     if as_json:
-        echo_json(records_json, loops)
+        echo_json(table.to_records(), loops)
     else:
         click.echo(table.report())
 
