@@ -285,3 +285,15 @@ def test_clamped_rows_are_flagged_too(tmp_path):
 def test_units_option_conflicting_with_the_header_is_refused(tmp_path):
     r = run(["ceq", write_loop_csv(tmp_path / "l.csv"), "--units", "displacement=deg"], tmp_path)
     assert_one_line_error(r, 2, "l.csv", "angle[rad]", "displacement=deg")
+
+
+def test_predict_with_general_n_and_beta_equal_minus_gamma(tmp_path):
+    """n != 2 with beta = -gamma is admissible: predict gives finite figures (was ZeroDivisionError)."""
+    def edit(t):
+        for row in t["rows"]:
+            row.update(n=3.0, beta=-row["gamma"])
+    params = write_table_json(tmp_path / "p.json", edit)
+    r = run(["predict", params, write_loop_csv(tmp_path / "l.csv"), "--json"], tmp_path)
+    assert r.status == 0, r.stderr
+    recs = _strict_json(r.stdout)
+    assert len(recs) == 3 and all(0.0 < rec["nrmse"] < 10.0 for rec in recs)

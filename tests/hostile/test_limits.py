@@ -107,3 +107,18 @@ def test_signature_sniffing_never_opens_a_fifo(tmp_path):
     os.mkfifo(tmp_path / "pipe")
     assert is_hdf5(tmp_path / "pipe") is False  # would block forever if it opened the FIFO
     assert loop_format(tmp_path / "pipe") == "csv"
+
+
+def test_prediction_report_lists_records_outside_the_range():
+    from mrid.fitting import predict
+    from mrid.loops import LoopRecord, RecordSet
+
+    t = np.arange(0.0, 3.0, 1e-3)
+    x = 0.05 * np.sin(2 * np.pi * t)
+    table = seed_table()
+    records = RecordSet([LoopRecord(t, x, table.model(i, clamp=True).torque(t, x), i, test=f"r{i:g}")
+                         for i in (0.5, 1.2)])
+    result = predict(table, records, out_of_range="clamp")
+    assert [s["outside_range"] for s in result.summary()] == [False, True]
+    assert result.report().splitlines()[-1] == "outside the table's current range (clamp): r1.2"
+    assert result.records[1].nrmse < 1e-3  # the clamped 1 A model is what made the data
