@@ -6,13 +6,13 @@ import re
 import subprocess
 import sys
 
+import matplotlib
 import numpy as np
 import pytest
 
 import mrid
 from mrid import plotting
 
-matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -29,7 +29,9 @@ def seed():
 def scenarios(seed):
     from mrid.validation import run_scenarios
 
-    return run_scenarios(seed[2].table(), ["step", "disturbance"], preset="seed", record_every=20)
+    # the seed preset reads the rad-fitted table's displacement in deg: beyond its fitted envelope
+    with pytest.warns(mrid.EnvelopeWarning):
+        return run_scenarios(seed[2].table(), ["step", "disturbance"], preset="seed", record_every=20)
 
 
 def _check_units(fig):

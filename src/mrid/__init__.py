@@ -51,11 +51,20 @@ _EXPORTS: dict[str, str] = {
     "fit_records": "mrid.fitting",
     "predict": "mrid.fitting",
     "FitResult": "mrid.fitting",
+    # the device in control studies
+    "MRDevice": "mrid.device",
+    "CoilLag": "mrid.device",
+    "fit_holdout": "mrid.crossval",
+    "cross_validate": "mrid.crossval",
+    "compare_models": "mrid.crossval",
+    "EnvelopeWarning": "mrid.envelope",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",
     "sweep": "mrid.validation",
     "compare_paper": "mrid.validation",
+    # many devices (Dask)
+    "fit_many": "mrid.batch",
     # bundled data
     "load_seed_gearbox": "mrid.datasets",
     "load_utfsm": "mrid.datasets",

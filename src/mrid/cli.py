@@ -6,6 +6,7 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
@@ -49,14 +50,45 @@ def _first_non_finite(obj: Any, path: str = "") -> str | None:
     return None
 
 
+def _where(loops: str | tuple[str, ...] | list[str]) -> str:
+    """The LOOPS argument as named in messages: ``a.csv`` or ``a.csv, b.csv``."""
+    return loops if isinstance(loops, str) else ", ".join(map(str, loops))
+
+
+def _check_finite(obj: Any, what: str) -> None:
+    """A NaN or infinity among a command's figures is a failed computation (exit 1)."""
+    bad = _first_non_finite(obj)
+    if bad is not None:
+        raise ComputationError(f"{what} {bad} is not finite")
+
+
+def _fit_figures_raw(result: Any, scored: Any) -> dict[str, Any]:
+    """The fit's figures before JSON conversion (which writes a NaN as null): quality and values."""
+    out: dict[str, Any] = {"nrmse": result.nrmse, "records": [r.to_dict() for r in result.records],
+                           "parameters": {n: [float(x) for x in v] for n, v in result.values.items()}}
+    if scored is not None:
+        out["holdout"] = scored.prediction.summary()
+        out["holdout_nrmse"], out["holdout_rmse_over_max"] = scored.nrmse, scored.rmse_over_max
+    return out
+
+
+def _fit_summary(result: Any, scored: Any) -> dict[str, Any]:
+    """``mrid fit --json``: the fit's :meth:`to_dict`, with the held-out scores under --holdout."""
+    summary = result.to_dict()
+    if scored is not None:
+        held = scored.to_dict()
+        summary["holdout"] = held["held_out"]
+        summary["holdout_nrmse"] = held["held_out_nrmse"]
+        summary["holdout_rmse_over_max"] = held["held_out_rmse_over_max"]
+    return summary
+
+
 def echo_json(obj: Any, what: str) -> None:
     """Print ``obj`` as strict JSON; a NaN or infinity in it is a failed computation (exit 1).
 
     Bare ``NaN``/``Infinity`` are not JSON, and a silent non-finite number is a wrong result.
     """
-    bad = _first_non_finite(obj)
-    if bad is not None:
-        raise ComputationError(f"{what}: {bad} is not finite")
+    _check_finite(obj, f"{what}:")
     click.echo(json.dumps(obj, indent=2, allow_nan=False))
 
 
@@ -148,7 +180,13 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 # Shared loop-input options (every command that reads loops reuses them) and the
 # ``ceq`` command: the damping table of seed Eq. 1.
 
-_LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark")
+_LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark", "sep", "decimal",
+                      "rename", "current", "current_tolerance")
+
+
+def loops_argument(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The LOOPS argument: one or more files, folders or glob patterns (a tuple of str)."""
+    return click.argument("loops", nargs=-1, required=True, type=click.Path(path_type=str))(func)
 
 
 def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -161,26 +199,38 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         kwargs["loop_options"] = {name: kwargs.pop(name) for name in _LOOP_OPTION_NAMES
-                                  if kwargs.get(name) is not None}
+                                  if kwargs.get(name) not in (None, ())}
         for name in _LOOP_OPTION_NAMES:
             kwargs.pop(name, None)
         return func(*args, **kwargs)
 
     options = [
-        click.option("--pattern", metavar="REGEX",
-                     help="Directory input: regex matched against each file name, with named "
-                          "groups current, amplitude, frequency, test."),
+        click.option("--sep", metavar="SEP",
+                     help="Column separator: ',', ';', tab, '|' or whitespace (default: detected)."),
+        click.option("--decimal", type=click.Choice([".", ","]),
+                     help="Decimal mark of the numbers (default: detected; ',' for spreadsheet exports)."),
         click.option("--columns", metavar="LIST",
-                     help="Directory input: the files' columns in order, e.g. "
-                          "'time,displacement,velocity,force' ('skip' ignores one)."),
+                     help="The files' columns in order, replacing the header, e.g. "
+                          "'time,skip,current,displacement,torque' ('skip' ignores one); "
+                          "required for headerless files."),
+        click.option("--rename", metavar="OLD=NEW", multiple=True,
+                     help="Map one header to a field, e.g. 'Mz [Nm]=torque[N*m]'; repeatable."),
         click.option("--units", metavar="LIST",
-                     help="Units of columns without [unit], e.g. "
+                     help="Units of columns without a unit, e.g. "
                           "'displacement=mm,velocity=mm/s,force=N' (default SI)."),
         click.option("--kind", type=click.Choice(["rotary", "linear"]),
                      help="Expected device kind (default: from the torque/force column)."),
+        click.option("--current", type=float, metavar="I",
+                     help="Coil current [A] of a single file without a current column."),
+        click.option("--current-tolerance", "current_tolerance",
+                     type=click.FloatRange(min=0, min_open=True), metavar="A",
+                     help="Samples within this of a setpoint form one record [A] "
+                          "(default: 2% of the current range, at least 0.005)."),
+        click.option("--pattern", metavar="REGEX",
+                     help="Regex matched against each file name, with named groups current, "
+                          "amplitude, frequency, test (folders, files without a current column)."),
         click.option("--decimal-mark", "decimal_mark", metavar="CHARS",
-                     help="Directory input: stands for '.' in numbers of file names "
-                          "(e.g. 'x' for 0x25 = 0.25)."),
+                     help="Stands for '.' in numbers of file names (e.g. 'x' for 0x25 = 0.25)."),
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
@@ -215,7 +265,7 @@ def _check_folder(path: str | None, what: str) -> None:
 
 
 @main.command("ceq", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("-o", "--output", metavar="OUT", help="Write the table (.csv, .json or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as a JSON list of records.")
@@ -225,21 +275,21 @@ def _check_folder(path: str | None, what: str) -> None:
 @click.option("--plot", metavar="FIG",
               help="Draw the loops and C_eq versus current (.png, .pdf or .svg).")
 @handle_errors
-def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as_json: bool,
+def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: str | None, as_json: bool,
                 frequency_from: str, plot: str | None) -> None:
     """Energy dissipated per cycle and equivalent damping C_eq (seed Eq. 1) of every record.
 
-    LOOPS is a CSV or HDF5 loop file, or a folder of text files read with
-    --pattern/--columns/--units/--decimal-mark.  C_eq = EDC / (2 pi^2 f A^2) in
+    LOOPS are CSV/TSV or HDF5 loop files, folders or glob patterns (run_*.csv);
+    headers, separators and decimal commas are detected (docs/formats.md).  C_eq = EDC / (2 pi^2 f A^2) in
     N*m*s/rad (rotary) or N*s/m (linear); A is the measured displacement amplitude.
     The first (transient), incomplete and ramp cycles are left out; -v lists them.
     """
     from .energy import damping_table
     from .loops import read_loops
 
-    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output", (loops,))
+    _check_output(output, (".csv", ".json", ".h5", ".hdf5"), "the table output", loops)
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
     table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
@@ -250,7 +300,7 @@ def ceq_command(loops: str, loop_options: dict[str, Any], output: str | None, as
     if output is not None:  # last: a failed figure or check leaves an existing table untouched
         table.write(output)
     if as_json:
-        echo_json(table.to_records(), loops)
+        echo_json(table.to_records(), _where(loops))
     else:
         click.echo(table.report())
 
@@ -286,6 +336,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
     the layout of the seed's Table 2.
     """
+    from .envelope import EnvelopeWarning
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
 
@@ -298,14 +349,15 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
-            results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+            with _one_line_warnings(EnvelopeWarning):
+                results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
         except InputError as exc:  # a table the arm cannot use: say which file
             if params is None:
                 raise
             raise type(exc)(f"{params}: {exc}") from None
     comparison = _compare(results) if compare_paper else None
     if plot_dir is not None:
-        from .validation.plots import save_scenario_figures
+        from .plotting import save_scenario_figures
 
         for path in save_scenario_figures(results, plot_dir):
             log.info("wrote %s", path)
@@ -319,10 +371,10 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                 rec["paper_settling_s"] = paper.get((*key, "settling_s"))
         echo_json(records, params or "seed table")
         return
-    click.echo(results.table2())
+    click.echo(results.report())
     if comparison is not None:
         click.echo("")
-        click.echo(comparison.to_text())
+        click.echo(comparison.report())
 
 
 # --- mrid fit / predict / table ---
@@ -371,29 +423,63 @@ def _policy(clamp: bool, extrapolate: bool) -> str | None:
 _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
+_FIT_OPTION_NAMES = ("model", "shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+
+
+def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the fit options of ``mrid fit`` (model, shared, fix, ..., method) to a command.
+
+    The command receives ``method`` and ``fit_options``, a dict of keyword arguments
+    of :func:`mrid.fitting.fit_global` (see :func:`_fit_options`).
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        kwargs["fit_options"] = _fit_options(**{name: kwargs.pop(name) for name in _FIT_OPTION_NAMES})
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--model", default="bouc-wen", show_default=True,
+                      help="bouc-wen, spencer, bingham, dahl or tanh."),
+        click.option("--shared", metavar="NAMES",
+                      help="Parameters shared by all currents, comma-separated (default: the model's; "
+                           "Bouc-Wen: A,beta,gamma,n)."),
+        click.option("--fix", "fix", metavar="NAME=VALUE,...",
+                      help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
+                           "NAME=free frees a default."),
+        click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+                      show_default=True, help="Measured velocity when present, else Savitzky-Golay."),
+        click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
+                      help="Cycles of travel left out of the residual at the start of each record."),
+        click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
+                      help="Local trust-region searches from the best points of the start grid."),
+        click.option("--samples-per-cycle", type=click.IntRange(min=20),
+                      help="Decimate records to about this many samples per cycle (slow models, oversampled data)."),
+        click.option("--max-nfev", type=click.IntRange(min=1),
+                      help="Residual evaluations allowed per local search (default: 100 per searched parameter)."),
+        click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
+                      help="Current law written into the table."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _fit_options(model: str, shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
+                 samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
+    """The fit command's options as keyword arguments of :func:`mrid.fitting.fit_global`."""
+    return {"model": model, "shared": _name_list(shared), "fixed": _fixed_values(fix), "velocity": velocity,
+            "burn_in": burn_in, "n_starts": n_starts, "samples_per_cycle": samples_per_cycle,
+            "solver": None if max_nfev is None else {"max_nfev": max_nfev}}
+
+
 @main.command("fit", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
-@click.option("--model", default="bouc-wen", show_default=True,
-              help="bouc-wen, spencer, bingham, dahl or tanh.")
-@click.option("--shared", metavar="NAMES",
-              help="Parameters shared by all currents, comma-separated (default: the model's; "
-                   "Bouc-Wen: A,beta,gamma,n).")
-@click.option("--fix", "fix", metavar="NAME=VALUE,...",
-              help="Hold parameters at values [SI] (default A=1,n=2: the Bouc-Wen gauge); "
-                   "NAME=free frees a default.")
-@click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
-              show_default=True, help="Measured velocity when present, else Savitzky-Golay.")
-@click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
-              help="Cycles of travel left out of the residual at the start of each record.")
-@click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
-              help="Local trust-region searches from the best points of the start grid.")
-@click.option("--samples-per-cycle", type=click.IntRange(min=20),
-              help="Decimate records to about this many samples per cycle (slow models, oversampled data).")
-@click.option("--max-nfev", type=click.IntRange(min=1),
-              help="Residual evaluations allowed per local search (default: 100 per searched parameter).")
-@click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
-              help="Current law written into the table.")
+@fit_model_options
+@click.option("--holdout", metavar="TEST[,TEST...]",
+              help="Fit without these tests (test ids, or current=<A> for every test at a current) "
+                   "and score them: held-out RMSE/max|F| and NRMSE per test.")
 @click.option("-o", "--output", metavar="PARAMS", help="Write the parameter table (.json, .csv or .h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit summary as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and fitted loops per current (.png, .pdf, .svg).")
@@ -402,10 +488,9 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
                    "torque/force-velocity loops, per-current parameters with the current law, residuals.")
 @click.pass_context
 @handle_errors
-def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                shared: str | None, fix: str | None, velocity: str, burn_in: float, n_starts: int,
-                samples_per_cycle: int | None, max_nfev: int | None, method: str, output: str | None,
-                as_json: bool, plot: str | None, figures_dir: str | None = None) -> None:
+def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], fit_options: dict[str, Any],
+                method: str, output: str | None, as_json: bool, plot: str | None,
+                figures_dir: str | None = None, holdout: str | None = None) -> None:
     """Fit a model to the loops of all currents at once (trust-region least squares).
 
     Prints the fit report (parameters with standard errors, per-record NRMSE, warnings)
@@ -414,20 +499,22 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     from .fitting import fit_global
     from .loops import read_loops
 
-    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", (loops,))
+    _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", loops)
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
+    scored = None
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
-        result = fit_global(records, model, shared=_name_list(shared), fixed=_fixed_values(fix),
-                            velocity=velocity, burn_in=burn_in, n_starts=n_starts,
-                            samples_per_cycle=samples_per_cycle,
-                            solver=None if max_nfev is None else {"max_nfev": max_nfev}, progress=bar)
+        if holdout is not None:
+            from .crossval import fit_holdout
+
+            scored = fit_holdout(records, holdout, **fit_options, progress=bar)
+            result = scored.fit
+        else:
+            result = fit_global(records, **fit_options, progress=bar)
     table = result.table(method=method)
-    summary = result.summary()
-    bad = _first_non_finite(summary)
-    if bad is not None:
-        raise ComputationError(f"{loops}: fit result {bad} is not finite")
+    summary = _fit_summary(result, scored)
+    _check_finite(_fit_figures_raw(result, scored), f"{_where(loops)}: fit result")
     if plot is not None:
         from .plotting import plot_fit
 
@@ -438,11 +525,146 @@ def fit_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], mo
     if output is not None:  # last: a failed figure or check leaves an existing table untouched
         table.write(output)
     if as_json:
-        echo_json(summary, loops)
+        echo_json(summary, _where(loops))
     else:
-        click.echo(result.fit_report())
+        click.echo(scored.report() if scored is not None else result.report())
         click.echo("")
         click.echo(table.report())
+
+
+# --- mrid cv / compare ---
+
+def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
+    names = ("shared", "fix", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        fit_options = _fit_options(model="", **{n: kwargs.pop(n) for n in names})
+        fit_options.pop("model")  # cv and compare name their model(s) themselves
+        kwargs["fit_options"] = fit_options
+        return func(*args, **kwargs)
+
+    options = [
+        click.option("--by", type=click.Choice(["test", "record", "current"]), default="test", show_default=True,
+                     help="Fold groups: test = one excitation (amplitude and frequency) at all its "
+                          "currents; record = one record; current = every test at one current."),
+        click.option("--shared", metavar="NAMES", help="Parameters shared by all currents (as mrid fit)."),
+        click.option("--fix", "fix", metavar="NAME=VALUE,...", help="Hold parameters at values [SI] (as mrid fit)."),
+        click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
+                     show_default=True),
+        click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True),
+        click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True),
+        click.option("--samples-per-cycle", type=click.IntRange(min=20),
+                     help="Decimate records to about this many samples per cycle (slow models)."),
+        click.option("--max-nfev", type=click.IntRange(min=1), help="Residual evaluations per local search."),
+        click.option("-o", "--output", metavar="OUT.csv", help="Write the results as CSV."),
+        click.option("--json", "as_json", is_flag=True, help="Print the results as JSON."),
+    ]
+    for opt in reversed(options):
+        wrapper = opt(wrapper)
+    return wrapper
+
+
+def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
+    """Write a result frame atomically; columns with a unit get it in brackets (``fit_time_s`` -> ``fit_time[s]``)."""
+    from ._atomic import atomic_path
+
+    frame = frame.rename(columns={c: f"{c.removesuffix('_' + u)}[{u}]" for c, u in units.items()
+                                  if c in frame.columns})
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.10g")
+
+
+@main.command("cv", context_settings=CONTEXT_SETTINGS)
+@loops_argument
+@loop_input_options
+@click.option("--model", default="bouc-wen", show_default=True,
+              help="bouc-wen, spencer, bingham, dahl or tanh.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str, by: str,
+               output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leave-one-group-out cross-validation: fit without each group, score it.
+
+    Prints per fold the training NRMSE and the held-out NRMSE and RMSE/max|F| (mean
+    and worst record), then the means over all held-out records.  -o writes one row
+    per held-out record.
+    """
+    from .crossval import cross_validate
+    from .loops import read_loops
+    from .models import get_model
+
+    _check_output(output, (".csv",), "the results", loops)
+    get_model(model)  # an unknown model name fails before any work
+    records = read_loops(list(loops), **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
+        bar(f"cross-validating {model} by {by}")
+        result = cross_validate(records, model, by=by, **fit_options)
+    _check_finite({"held_out_nrmse": result.nrmse, "held_out_rmse_over_max": result.rmse_over_max,
+                   "folds": [{"train_nrmse": f.fit.nrmse, "held_out": f.prediction.summary()} for f in result.folds]},
+                  f"{_where(loops)}: cross-validation")
+    if output is not None:  # last, after every check
+        _write_frame_csv(result.to_pandas(), output, {"current": "A", "rmse": _load_unit(records.kind),
+                                                      "fit_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+@main.command("compare", context_settings=CONTEXT_SETTINGS)
+@loops_argument
+@loop_input_options
+@click.option("--models", default="bouc-wen,spencer,tanh,dahl,bingham", show_default=True,
+              help="Models to compare, comma-separated.")
+@cv_fit_options
+@click.pass_context
+@handle_errors
+def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], models: str, by: str,
+                    output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+    """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
+
+    Every model is fitted on all the loops (train NRMSE, AIC, BIC, fit time) and
+    cross-validated on the same folds (--by); best cross-validated RMSE/max|F| first.
+    """
+    from .crossval import compare_models
+    from .loops import read_loops
+    from .models import get_model
+
+    _check_output(output, (".csv",), "the leaderboard", loops)
+    names = _name_list(models) or []
+    if not names:
+        raise click.BadParameter("no model given", param_hint="--models")
+    for name in names:
+        get_model(name)  # an unknown model fails before any work
+    if fit_options["shared"] is not None or fit_options["fixed"] is not None:
+        raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
+    records = read_loops(list(loops), **loop_options)
+    with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
+        bar(f"comparing {', '.join(names)} by {by}")
+        result = compare_models(records, names, by=by, **fit_options)
+    _check_finite(result.rows, f"{_where(loops)}: model comparison")
+    if output is not None:  # last, after every check
+        _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
+    click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+def _load_unit(kind: str) -> str:
+    return "N*m" if kind == "rotary" else "N"
+
+
+@contextlib.contextmanager
+def _one_line_warnings(category: type[Warning]) -> Any:
+    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", category)
+        try:
+            yield
+        finally:
+            for w in caught:
+                if issubclass(w.category, category):
+                    click.echo(f"mrid: warning: {w.message}", err=True)
+                else:
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
@@ -463,7 +685,7 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 
 @main.command("predict", context_settings=CONTEXT_SETTINGS)
 @click.argument("params", type=click.Path(path_type=str))
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--method", type=click.Choice(_LAWS), help="Current law (default: the table's).")
 @click.option("--clamp", is_flag=True, help="Hold the end values outside the table's currents.")
@@ -475,33 +697,38 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands.")
+@click.option("--seed", type=int, help="Seed of the --samples draws.")
 @handle_errors
-def predict_command(params: str, loops: str, loop_options: dict[str, Any], method: str | None,
+def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
-                    output: str | None, as_json: bool, plot: str | None = None) -> None:
+                    output: str | None, as_json: bool, plot: str | None = None, samples: int = 0,
+                    seed: int | None = None) -> None:
     """Run a parameter table's model on each record's displacement and score the match.
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
     """
+    from .envelope import EnvelopeWarning
     from .fitting import predict
     from .loops import read_loops
     from .tables import read_table
 
-    _check_output(output, (".csv",), "the prediction output", (params, loops))
+    _check_output(output, (".csv",), "the prediction output", (params, *loops))
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     policy = _policy(clamp, extrapolate)
     table = read_table(params)
-    records = read_loops(loops, **loop_options)
+    records = read_loops(list(loops), **loop_options)
     if records.kind != table.kind:
-        raise InputError(f"{loops}: {records.kind} loops, but {params} is a {table.kind} table")
+        raise InputError(f"{', '.join(loops)}: {records.kind} loops, but {params} is a {table.kind} table")
     try:
-        result = predict(table, records, method=method, out_of_range=policy, velocity=velocity, burn_in=burn_in)
+        with _one_line_warnings(EnvelopeWarning):
+            result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
+                             burn_in=burn_in, samples=samples, seed=seed)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
-        raise type(exc)(f"{loops}: {exc}") from None
+        raise type(exc)(f"{_where(loops)}: {exc}") from None
     summary = result.summary()
-    bad = _first_non_finite(summary)
-    if bad is not None:
-        raise ComputationError(f"{loops}: prediction {bad} is not finite")
+    _check_finite(summary, f"{_where(loops)}: prediction")
     if plot is not None:
         from .plotting import plot_fit
 
@@ -509,7 +736,7 @@ def predict_command(params: str, loops: str, loop_options: dict[str, Any], metho
     if output is not None:  # last, after every check and figure
         result.write_csv(output)
     if as_json:
-        echo_json(summary, loops)
+        echo_json(summary, _where(loops))
     else:
         click.echo(result.report())
 
@@ -558,10 +785,103 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
         click.echo(f"* outside the table's range [{lo:g}, {hi:g}] A: {done} (out_of_range = {policy})")
 
 
+# --- mrid batch ---
+
+@main.command("batch", context_settings=CONTEXT_SETTINGS)
+@click.argument("devices", nargs=-1, required=True, type=click.Path(path_type=str))
+@loop_input_options
+@fit_model_options
+@click.option("-o", "--output", "out_dir", metavar="OUTDIR", required=True,
+              help="Folder for <device>.json per device and summary.csv (created if needed).")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Worker processes of a local Dask cluster (default: the machine's cores; 1: in this process).")
+@click.option("--scheduler", metavar="ADDRESS", help="Use the running Dask scheduler at ADDRESS (tcp://host:8786).")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as a JSON list of rows.")
+@click.option("--force", is_flag=True, help="Refit devices whose table is already in OUTDIR.")
+@click.option("--outlier-k", type=click.FloatRange(min=0, min_open=True), default=3.5, show_default=True,
+              help="Flag invariants beyond median +- K x MAD (scaled MAD) of the fleet.")
+@click.option("--plot", metavar="FIG", help="Invariants per device with the fleet band (.png, .pdf, .svg).")
+@click.pass_context
+@handle_errors
+def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: dict[str, Any],
+                  fit_options: dict[str, Any], method: str, out_dir: str, workers: int | None,
+                  scheduler: str | None, as_json: bool, force: bool, outlier_k: float, plot: str | None) -> None:
+    """Fit many devices the same way, in parallel on Dask, and flag the ones unlike the fleet.
+
+    Each DEVICE is a loop file or a folder read like LOOPS of mrid fit, and is fitted
+    as mrid fit fits it: OUTDIR/<device>.json (parameter table) and one row of
+    OUTDIR/summary.csv (status, error, NRMSE, gauge invariants per current, fit time,
+    source checksum, outlier flags).  A device whose table is in OUTDIR from the same
+    bytes and options is not fitted again (an interrupted batch resumes).  Exit status
+    1 when any device failed.
+    """
+    from . import batch
+
+    _check_folder(out_dir, "the output folder")
+    if workers is not None and scheduler is not None:
+        raise InputError("give --workers or --scheduler, not both")
+    batch.check_fit_options(fit_options)
+    n_todo = len(devices) if force else len(batch.pending(devices, out_dir, loop_options=loop_options,
+                                                                method=method, **fit_options))
+    Path(out_dir).mkdir(parents=True, exist_ok=True)  # before the figure check: FIG may go inside OUTDIR
+    _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
+    quiet = (ctx.obj or {}).get("quiet", False) or as_json
+    with _batch_client(workers, scheduler, n_todo) as client, \
+            _progress(quiet, "batch", total=len(devices)) as bar:
+        summary = batch.fit_many(devices, client, out_dir=out_dir, force=force, loop_options=loop_options,
+                                 method=method, outlier_k=outlier_k,
+                                 progress=lambda message: bar.advance(message=message), **fit_options)
+    if plot is not None and (summary["status"] == "ok").any():
+        from .fleet import plot_fleet
+
+        plot_fleet(summary, plot, k=outlier_k)
+    if as_json:
+        click.echo(summary.to_json(orient="records", indent=2))
+    else:
+        click.echo(_batch_text(summary, out_dir))
+    failed = int((summary["status"] != "ok").sum())
+    if failed:
+        _fail(f"{failed} of {len(summary)} device(s) failed (see {Path(out_dir) / batch.SUMMARY_NAME})", 1)
+
+
+def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:
+    """The Dask client of ``mrid batch`` for ``n_devices`` to fit (a context manager); a null
+    context for in-process runs (dask missing, one worker or at most one device to fit)."""
+    import contextlib
+
+    from . import batch
+
+    if batch.dask_available():  # the cluster's own INFO chatter only with -vv
+        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
+        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+    if scheduler is not None:
+        return batch.connect(scheduler)
+    if not batch.dask_available():
+        click.echo(f"mrid: dask.distributed is not installed: fitting the devices one after another "
+                   f"in this process ({batch.INSTALL_HINT} for parallel workers)", err=True)
+        return contextlib.nullcontext()
+    import os
+
+    n = min(workers or os.cpu_count() or 1, n_devices)
+    return contextlib.nullcontext() if n <= 1 else batch.local_client(n)
+
+
+def _batch_text(summary: Any, out_dir: str) -> str:
+    lines = [f"{'device':<24} {'status':<6} {'NRMSE':>8}  outlier in / error"]
+    for row in summary.to_dict("records"):
+        note = row["error"] if row["status"] != "ok" else row["outlier_in"]
+        nrmse = f"{row['nrmse[-]']:.3%}" if row["status"] == "ok" else "-"
+        lines.append(f"{row['device']:<24} {row['status']:<6} {nrmse:>8}  {note}".rstrip())
+    ok = int((summary["status"] == "ok").sum())
+    lines.append(f"{ok} of {len(summary)} ok, {int(summary['outlier'].sum())} outlier(s); "
+                 f"tables and summary.csv in {out_dir}")
+    return "\n".join(lines)
+
+
 # --- mrid report ---
 
 @main.command("report", context_settings=CONTEXT_SETTINGS)
-@click.argument("loops", type=click.Path(path_type=str))
+@loops_argument
 @loop_input_options
 @click.option("--model", default="bouc-wen", show_default=True,
               help="bouc-wen, spencer, bingham, dahl or tanh.")
@@ -575,13 +895,19 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 @click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
               help="Controller conventions of the closed-loop check (as mrid validate).")
 @click.option("--title", help="Report title (default: from the data file name).")
+@click.option("--fleet", metavar="SUMMARY.csv",
+              help="A mrid batch summary: add where this device's invariants sit in that fleet.")
+@click.option("--compare", "compare_models_", metavar="MODELS",
+              help="Add a cross-validated leaderboard of these models (as mrid compare; leave one "
+                   "excitation out), e.g. bouc-wen,tanh,dahl.")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
-def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
+def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
-                   title: str | None, output: str) -> None:
+                   title: str | None, output: str, fleet: str | None = None,
+                   compare_models_: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -595,16 +921,31 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
 
     _check_output(output, (".html", ".htm"), "the report")
     get_model(model)  # an unknown model name fails before any work
+    if fleet is not None:
+        from .fleet import fleet_section, read_summary
+
+        fleet_summary = read_summary(fleet)
+    candidates = _name_list(compare_models_) or []
+    for name in candidates:
+        get_model(name)
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
-        records = read_loops(loops, **loop_options)
+        records = read_loops(list(loops), **loop_options)
         bar.advance(message="loops read")
+        comparison = None
+        if candidates:
+            from .crossval import compare_models
+
+            bar(f"comparing {', '.join(candidates)}")
+            comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
+                                        n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
-                              advance=lambda stage: bar.advance(message=f"{stage} done"))
-        bad = _first_non_finite(report.fit.summary())
-        if bad is not None:  # never a report saying "NRMSE inf%"
-            raise ComputationError(f"{loops}: fit result {bad} is not finite")
+                              advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
+        # never a report saying "NRMSE inf%"
+        _check_finite(_fit_figures_raw(report.fit, None), f"{_where(loops)}: fit result")
+        if fleet is not None:
+            report.sections.append(fleet_section(fleet_summary, report.fit))
         path = report.write(output)
         bar.advance(message="written")
     fit = report.fit

@@ -109,6 +109,26 @@ def max_line_bytes(path: str | os.PathLike[str], limit: int = MAX_LINE_BYTES,
                             "line (not a line-based text file?)")
 
 
+def header_line_within(path: str | os.PathLike[str], where: str, limit: int = MAX_HEADER_BYTES,
+                       error: type[InputError] = InputError, max_lines: int = 10_000) -> None:
+    """Refuse a text file whose first content line (not blank, not ``#``) exceeds ``limit`` bytes.
+
+    Read with bounded ``readline`` calls, so a 10 MB first line is never held whole;
+    comment lines above the header count too (one of 10 MB is no comment).
+    """
+    with open(path, "rb") as fh:
+        for number in range(1, max_lines + 1):
+            line = fh.readline(limit + 3)
+            if number == 1:
+                line = line.removeprefix(b"\xef\xbb\xbf")
+            if len(line.rstrip(b"\r\n")) > limit:
+                raise error(f"{where}: line {number} is longer than the {limit} bytes mrid reads in a "
+                            "header line (not a delimited text file?)")
+            text = line.strip()
+            if not line or (text and not text.startswith(b"#")):
+                return
+
+
 def json_loads(text: str, source: str, error: type[InputError] = InputError,
                max_depth: int = MAX_JSON_DEPTH) -> Any:
     """``json.loads`` with a nesting limit, a bounded integer size and no NaN/Infinity.

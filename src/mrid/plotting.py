@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import atomic_path
+from .units import DEG_PER_RAD, KIND_UNITS, LOAD_NAME
 
 #: measured data, model, and the secondary (law / reference) colours of the house style
 MEASURED_COLOUR = "0.55"
@@ -32,6 +33,19 @@ def _pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def figure_png(fig: Any, dpi: int = 100) -> bytes:
+    """PNG bytes of a matplotlib figure (the figure is closed); for embedding in reports."""
+    import io
+
+    plt = _pyplot()
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
 
 
 def _style() -> dict[str, Any]:
@@ -67,9 +81,8 @@ def _styled() -> Iterator[Any]:
 
 def _units(kind: str) -> tuple[str, str, str, str]:
     """(displacement, velocity, load name, load unit) labels of a device kind."""
-    if kind == "rotary":
-        return "rad", "rad/s", "torque", "N*m"
-    return "m", "m/s", "force", "N"
+    u = KIND_UNITS[kind]
+    return u["displacement"], u["velocity"], LOAD_NAME[kind], u["load"]
 
 
 def _current_colours(plt: Any, currents: Sequence[float]) -> Any:
@@ -132,7 +145,7 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
     Notes
     -----
     Error bars are the standard deviation over the steady cycles of a record;
-    records of the same frequency and amplitude are joined by a line (seed Eq. 1:
+    records of one nominal test (:func:`mrid.energy.nominal_test`) are joined by a line (seed Eq. 1:
     C_eq = EDC / (2 pi^2 f A^2)).
     """
     units = table.units
@@ -151,13 +164,8 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
         if len(currents) > 1:
             sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"), norm=plt.Normalize(currents[0], currents[-1]))
             fig.colorbar(sm, ax=ax_loop, label="current [A]")
-        groups: dict[tuple[float, float], list[Any]] = {}
-        for row in table.rows:
-            key = (round(row.frequency, 6), round(row.amplitude, 3 if table.kind == "rotary" else 4))
-            groups.setdefault(key, []).append(row)
-        for (freq, _), rows in sorted(groups.items()):
-            rows = sorted(rows, key=lambda r: r.current)
-            label = f"{freq:g} Hz, {rows[0].amplitude:.3g} {disp_unit}"
+        groups = table.groups()  # by nominal test: 1.99984 Hz and 2.00023 Hz are one series
+        for label, rows in groups.items():
             cur = [r.current for r in rows]
             ax_edc.errorbar(cur, [r.edc for r in rows], yerr=[r.edc_std for r in rows], marker="o", ms=4,
                             capsize=3, label=label)
@@ -297,7 +305,9 @@ def plot_parameters(table_or_result: Any, path: str | os.PathLike[str] | None = 
     """
     import numpy as np
 
-    table = table_or_result.table() if hasattr(table_or_result, "fit_report") else table_or_result
+    from .fitting import FitResult
+
+    table = table_or_result.table() if isinstance(table_or_result, FitResult) else table_or_result
     units = table.units
     varying = [n for n in table.parameter_names if n not in table.shared]
     names = list(names) if names is not None else (varying or table.parameter_names[:1])
@@ -399,19 +409,100 @@ def plot_closed_loop(results: Any, path: str | os.PathLike[str] | None = None, *
 
     Notes
     -----
-    The position axes are drawn by :func:`mrid.validation.plots.plot_response`
-    (the seed's Fig. 7 and 8), in degrees.
+    The position axes are drawn by :func:`plot_response` (the seed's Fig. 7 and 8),
+    in degrees.
     """
-    from .validation.plots import draw_closed_loop
-
     responses = getattr(results, "responses", None)
     if responses is None:
         responses = {(results.scenario, results.mode): results}
     names = list(scenarios) if scenarios is not None else list(dict.fromkeys(s for s, _ in responses))
     with _styled() as plt:
-        fig = draw_closed_loop(plt, results, names)
+        fig = _draw_closed_loop(plt, results, names)
     return _finish(fig, path)
 
 
-__all__ = ["plot_closed_loop", "plot_damping", "plot_fit", "plot_parameters", "plot_residuals",
-           "plot_velocity_loops"]
+# ---- the validator's figures (the seed's Fig. 7 and 8) -----------------------------------
+_COLORS = {"PID": "tab:blue", "PID+VD": "tab:orange", "PID+IVD": "tab:green"}
+
+
+def plot_response(resp: Any, ax: Any = None, *, show_reference: bool = True, **kwargs: Any):
+    """Arm position [deg] of an :class:`~mrid.validation.ArmResponse` against time [s] on
+    ``ax`` (a new figure when omitted); returns the axes."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3.5))
+    if show_reference:
+        ax.plot(resp.time, resp.reference * DEG_PER_RAD, color="0.6", lw=1, ls="--", label="reference")
+    color = _COLORS.get(resp.mode)
+    ax.plot(resp.time, resp.position * DEG_PER_RAD, label=resp.mode, color=color, **kwargs)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("arm position [deg]")
+    ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def _draw_closed_loop(plt: Any, results: Any, scenarios: list[str]) -> Any:
+    """Arm position (with the reference) and VD/IVD currents, one column per scenario.
+
+    ``results`` is a :class:`ScenarioResults` or one :class:`ArmResponse`; ``plt`` is
+    :mod:`matplotlib.pyplot` (under whatever style the caller set).  Returns the figure.
+    """
+    responses = getattr(results, "responses", None)
+    if responses is None:
+        responses = {(results.scenario, results.mode): results}
+    fig, axes = plt.subplots(2, len(scenarios), figsize=(4.2 * len(scenarios), 5.0), squeeze=False,
+                             sharex="col", gridspec_kw={"height_ratios": [2, 1]}, layout="constrained")
+    for col, scen in enumerate(scenarios):
+        ax_pos, ax_cur = axes[0, col], axes[1, col]
+        first = True
+        for (s, mode), resp in responses.items():
+            if s != scen:
+                continue
+            plot_response(resp, ax_pos, show_reference=first, lw=1.1)
+            first = False
+            if mode != "PID":  # PID alone holds the coil at its small current
+                ax_cur.plot(resp.time, resp.current, color=_COLORS.get(mode), lw=0.9, label=mode)
+        ax_pos.set_xlabel("")
+        ax_pos.set_title(scen)
+        ax_cur.set_xlabel("time [s]")
+        ax_cur.set_ylabel("coil current [A]")
+        if col > 0 and ax_pos.get_legend() is not None:
+            ax_pos.get_legend().remove()
+        elif ax_cur.lines:
+            ax_cur.legend(loc="best")
+    preset = getattr(results, "preset", None)
+    if preset is not None:
+        fig.suptitle(f"closed loop (preset: {preset})", fontsize=10)
+    return fig
+
+
+def plot_scenario(results: Any, scenario: str) -> Any:
+    """Position of the three modes and the VD/IVD currents for one scenario of a
+    :class:`~mrid.validation.ScenarioResults` (the seed's Fig. 7/8); returns the figure."""
+    import matplotlib.pyplot as plt
+
+    return _draw_closed_loop(plt, results, [scenario])
+
+
+def save_scenario_figures(results: Any, directory: str | Path) -> list[Path]:
+    """Write one PNG per scenario into ``directory`` (created if needed); returns the paths."""
+    plt = _pyplot()
+    out_dir = Path(directory)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for scen in results.scenarios:
+        fig = plot_scenario(results, scen)
+        target = out_dir / f"validate_{scen}.png"
+        try:
+            with atomic_path(target) as tmp:
+                fig.savefig(tmp, dpi=120, format="png")
+        finally:
+            plt.close(fig)
+        paths.append(target)
+    return paths
+
+
+__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_fit", "plot_parameters",
+           "plot_residuals", "plot_response", "plot_scenario", "plot_velocity_loops",
+           "save_scenario_figures"]

@@ -17,9 +17,9 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
-import io
 import logging
 import math
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -30,7 +30,10 @@ import numpy as np
 
 from . import __version__
 from ._atomic import write_text_atomic
+from .envelope import EnvelopeWarning
 from .exceptions import MridError
+from .plotting import figure_png
+from .units import KIND_UNITS, LOAD_NAME
 
 log = logging.getLogger("mrid.report")
 
@@ -121,19 +124,6 @@ def html_table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, caption:
     return "\n".join(out)
 
 
-def figure_png(fig: Any, dpi: int = 100) -> bytes:
-    """PNG bytes of a matplotlib figure (the figure is closed)."""
-    from .plotting import _pyplot
-
-    plt = _pyplot()
-    buf = io.BytesIO()
-    try:
-        fig.savefig(buf, format="png", dpi=dpi)
-    finally:
-        plt.close(fig)
-    return buf.getvalue()
-
-
 def _img(png: bytes, alt: str, caption: str) -> str:
     data = base64.b64encode(png).decode("ascii")
     return (f'<figure><img alt="{_e(alt)}" src="data:image/png;base64,{data}">'
@@ -179,6 +169,29 @@ class Report:
     validation_note: str = ""
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"))
 
+    @classmethod
+    def from_results(cls, records: Any, fit: Any, table: Any, **kwargs: Any) -> Report:
+        """Render a report from results already computed (no fitting or simulation here).
+
+        Parameters
+        ----------
+        records : RecordSet
+            The loops.
+        fit : FitResult
+            Their fit.
+        table : ParameterTable
+            The fitted table.
+        **kwargs
+            ``damping`` (DampingTable or None), ``damping_error`` (why there is none),
+            ``energy_warnings`` (messages about the loops), ``validation`` and
+            ``validation_reference`` (ScenarioResults of the table and of the seed's
+            Table 1, or None), ``validation_note`` (why the check was skipped),
+            ``validation_warnings`` (the closed loop leaving the operating envelope),
+            ``comparison`` (a model comparison, :func:`mrid.compare_models`), ``title``, ``method`` (the table's current law, for captions),
+            ``progress`` (receives stage messages).
+        """
+        return _from_results(cls, records, fit, table, **kwargs)
+
     def to_html(self) -> str:
         """The complete, self-contained HTML document."""
         nav = "".join(f'<li><a href="#{s.key}">{_e(s.title)}</a></li>' for s in self.sections)
@@ -213,9 +226,8 @@ class Report:
 
 # ---- building -----------------------------------------------------------------------------
 def _units(kind: str) -> dict[str, str]:
-    if kind == "rotary":
-        return {"x": "rad", "v": "rad/s", "load": "torque", "F": "N*m"}
-    return {"x": "m", "v": "m/s", "load": "force", "F": "N"}
+    u = KIND_UNITS[kind]
+    return {"x": u["displacement"], "v": u["velocity"], "load": LOAD_NAME[kind], "F": u["load"]}
 
 
 class _ListHandler(logging.Handler):
@@ -364,7 +376,7 @@ def _fit_section(fit: Any) -> str:
     inv = fit.invariants()
     if inv is not None:
         stiff = f"{u['F']}/{u['x']}"
-        units = {"yield_torque": u["F"], "preyield_stiffness": stiff, "shape_ratio": "1"}
+        units = {"yield_torque": u["F"], "pre_yield_stiffness": stiff, "shape_ratio": "1"}
         rows = [[f"{i:g}"] + [f"{inv[k]['value'][g]:.6g} +/- {inv[k]['stderr'][g]:.2g}" for k in units]
                 for g, i in enumerate(fit.currents)]
         out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "
@@ -376,7 +388,7 @@ def _fit_section(fit: Any) -> str:
     out.append("<h3>Per-record quality</h3>")
     out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{u['F']}]", "NRMSE [%]",
                            f"RMSE/max|{u['load'][0].upper()}| [%]", "R^2 [1]"], rows))
-    out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.fit_report())}</pre></details>")
+    out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.report())}</pre></details>")
     return "\n".join(out)
 
 
@@ -392,6 +404,29 @@ def _parameter_table_section(table: Any) -> str:
             f"{_e(table.model_name)}, current law <b>{_e(table.method)}</b> between {lo:g} and {hi:g} A, "
             f"outside: {_e(table.out_of_range)}. Write it with <code>mrid fit LOOPS -o params.json</code>.</p>\n"
             + html_table(head, rows))
+
+
+def envelope_section(table: Any) -> str:
+    """The fitted operating envelope per current (what the table may be trusted on), as an HTML table."""
+    env = table.envelope
+    if env is None:
+        return "<p>This table carries no operating envelope.</p>"
+    units = table.to_dict()["units"]
+    names = list(env)
+    head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
+    rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
+    return ("<p>The excitations the table was fitted on; <code>mrid predict</code> warns (and "
+            "<code>--json</code> flags <code>in_envelope: false</code>) for an input beyond them by more "
+            "than 10 %.</p>\n" + html_table(head, rows))
+
+
+def comparison_section(comparison: Any) -> str:
+    """A model comparison (:func:`mrid.compare_models`) as an HTML leaderboard."""
+    head = ["model", "parameters", "train NRMSE", "CV NRMSE", "CV RMSE/max", "AIC", "BIC", "fit [s]"]
+    rows = [[r["label"], r["n_parameters"], _sig(r["train_nrmse"]), _sig(r["cv_nrmse"]),
+             _sig(r["cv_rmse_over_max"]), r["aic"], r["bic"], r["fit_time_s"]] for r in comparison.rows]
+    return (f"<p>Cross-validated leaving one {_e(comparison.by)} out (each fold fitted without its "
+            "held-out records); best cross-validated RMSE/max first.</p>\n" + html_table(head, rows))
 
 
 def _validation_skip_reason(table: Any) -> str | None:
@@ -458,8 +493,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
                  method: str = "pchip", preset: str = "seed",
                  progress: Callable[[str], None] | None = None,
-                 advance: Callable[[str], None] | None = None) -> Report:
-    """Run the identification chain on loops and assemble the report.
+                 advance: Callable[[str], None] | None = None, comparison: Any = None) -> Report:
+    """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
 
     Parameters
     ----------
@@ -481,6 +516,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Receives stage messages (also the fit's).
     advance : callable, optional
         Called with the stage name after each of :data:`STAGES`.
+    comparison : Comparison, optional
+        A model comparison (:func:`mrid.compare_models`) to show as a leaderboard.
 
     Returns
     -------
@@ -501,10 +538,6 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     step = advance or (lambda stage: None)
     if not isinstance(records, RecordSet):
         records = RecordSet(list(records))
-    u = _units(records.kind)
-    source = records.metadata.get("source")
-    title = title or f"mrid identification report: {Path(source).name if source else 'loops'}"
-
     say("segmenting cycles")
     damping, damping_error = None, None
     with _captured_warnings("mrid") as energy_warnings:
@@ -513,19 +546,49 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         except MridError as exc:  # a record without usable cycles: report it, still fit
             damping_error = str(exc)
             log.warning("damping table: %s", exc)
-    summary = _summary_section(records, damping, damping_error, energy_warnings)
     step(STAGES[0])
-    damping_html = _damping_section(damping, damping_error)
     step(STAGES[1])
-
     say(f"fitting {model}")
     fit = fit_global(records, model, samples_per_cycle=samples_per_cycle, progress=say, **dict(fit_options or {}))
     table = fit.table(method=method)
-    fit_html = _fit_section(fit)
-    table_html = _parameter_table_section(table)
     step(STAGES[2])
+    say("closed-loop validation")
+    results, reference, note, beyond = _closed_loop(table, preset)
+    report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
+                                 energy_warnings=energy_warnings, validation=results,
+                                 validation_reference=reference, validation_note=note,
+                                 validation_warnings=beyond, comparison=comparison, title=title,
+                                 method=method, progress=say)
+    step(STAGES[3])
+    step(STAGES[4])
+    if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
+        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
+    return report
 
-    say("drawing figures")
+
+def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, str, list[str]]:
+    """(the table's scenarios, the seed Table 1's, a note, envelope warnings) of the closed-loop
+    check; None when skipped."""
+    reason = _validation_skip_reason(table)
+    if reason is not None:
+        return None, None, reason, []
+    from .validation import run_scenarios
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:  # the arm may drive the gearbox beyond its fit
+            warnings.simplefilter("always", EnvelopeWarning)
+            results = run_scenarios(table, "all", preset=preset, record_every=10)
+        for w in caught:  # any other warning goes on as it came
+            if not issubclass(w.category, EnvelopeWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        beyond = [str(w.message) for w in caught if issubclass(w.category, EnvelopeWarning)]
+        return results, run_scenarios(None, "all", preset=preset, record_every=10), "", beyond
+    except MridError as exc:
+        return None, None, f"the simulation failed: {exc}", []
+
+
+def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
+    """The embedded figures of the identification (PNG)."""
     from . import plotting as P
 
     figs = []
@@ -542,40 +605,48 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                      f"Per-current parameters with one standard error and the table's {method} current law."))
     figs.append(_img(figure_png(P.plot_residuals(fit)), "residuals",
                      "Residual (measured - model) against time; the shaded burn-in is left out of the fit."))
-    figures_html = "\n".join(figs)
-    step(STAGES[3])
+    return "\n".join(figs)
 
-    say("closed-loop validation")
-    results, reference, claims, note, cl_fig = None, None, [], "", ""
-    reason = _validation_skip_reason(table)
-    if reason is None:
-        from .validation import compare_paper, run_scenarios
 
-        try:
-            results = run_scenarios(table, "all", preset=preset, record_every=10)
-            reference = run_scenarios(None, "all", preset=preset, record_every=10)
-            claims = compare_paper(results).claims
-            cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
-                          "Arm position (reference dashed) and coil current of the VD/IVD modes.")
-        except MridError as exc:
-            results, note = None, f"the simulation failed: {exc}"
-    else:
-        note = reason
-    validation_html = _validation_section(results, reference, note, claims, cl_fig)
-    step(STAGES[4])
+def _closed_loop_html(results: Any, reference: Any, note: str) -> str:
+    """The closed-loop section: the seed's claims and the responses figure."""
+    claims, cl_fig = [], ""
+    if results is not None:
+        from . import plotting as P
+        from .validation import compare_paper
 
+        claims = compare_paper(results).claims
+        cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
+                      "Arm position (reference dashed) and coil current of the VD/IVD modes.")
+    return _validation_section(results, reference, note, claims, cl_fig)
+
+
+def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any = None,
+                  damping_error: str | None = None, energy_warnings: Sequence[str] = (),
+                  validation: Any = None, validation_reference: Any = None, validation_note: str = "",
+                  validation_warnings: Sequence[str] = (), comparison: Any = None,
+                  title: str | None = None, method: str = "pchip",
+                  progress: Callable[[str], None] | None = None) -> Report:
+    say = progress or (lambda msg: None)
+    u = _units(records.kind)
+    source = records.metadata.get("source")
+    title = title or f"mrid identification report: {Path(source).name if source else 'loops'}"
+    summary = _summary_section(records, damping, damping_error, list(energy_warnings))
+    say("drawing figures")
     sections = [
         Section("overview", "At a glance", _overview_section(records, damping, fit, table)),
         Section("summary", "Data summary", summary),
-        Section("damping", "Damping table", damping_html),
-        Section("fit", "Fit report", fit_html),
-        Section("parameters", "Parameter table", table_html),
-        Section("figures", "Figures", figures_html),
-        Section("validation", "Closed-loop validation", validation_html),
+        Section("damping", "Damping table", _damping_section(damping, damping_error)),
+        Section("fit", "Fit report", _fit_section(fit)),
+        Section("parameters", "Parameter table", _parameter_table_section(table)),
+        Section("envelope", "Operating envelope", envelope_section(table)),
+        *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
+        Section("figures", "Figures", _figures_section(damping, fit, method, u)),
+        Section("validation", "Closed-loop validation",
+                "".join(f'<div class="note">{_e(m)}</div>' for m in validation_warnings)
+                + _closed_loop_html(validation, validation_reference, validation_note)),
     ]
-    if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
-        log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
-    return Report(title, sections, records, damping, fit, table, results, note)
+    return cls(title, sections, records, damping, fit, table, validation, validation_note)
 
 
 __all__ = ["STAGES", "Report", "Section", "build_report", "html_table"]

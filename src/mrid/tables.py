@@ -13,6 +13,10 @@ File formats (all round-trip exactly; see ``docs/formats.md``):
 * CSV — ``# key: <json>`` metadata lines, then a header whose columns carry their
   units in brackets (``alpha[N*m/rad]``); floats written with 17 significant digits.
 * HDF5 — one dataset per column, metadata as JSON in the root attributes.
+
+A fitted table also carries its operating envelope (:mod:`mrid.envelope`): per
+current, the fitted data's displacement range, peak velocity and frequency range,
+as the columns ``envelope_*`` with their units; tables without them still read.
 """
 
 from __future__ import annotations
@@ -29,8 +33,10 @@ import numpy as np
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
+from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
+from .units import KIND_UNITS
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
@@ -74,6 +80,10 @@ class ParameterTable:
         Default policy for currents outside the table.
     metadata : mapping, optional
         Provenance: gauge, source checksum, solver settings, ... (JSON-safe).
+    envelope : mapping, optional
+        Operating envelope per current (:data:`mrid.envelope.ENVELOPE_COLUMNS`):
+        displacement min/max [rad or m], peak velocity [rad/s or m/s], frequency
+        min/max [Hz]; None for a table not fitted on data (e.g. the seed's Table 1).
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -81,7 +91,9 @@ class ParameterTable:
                  stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
-                 metadata: Mapping[str, Any] | None = None):
+                 metadata: Mapping[str, Any] | None = None,
+                 covariance: Mapping[str, Any] | None = None,
+                 envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -125,10 +137,113 @@ class ParameterTable:
                 self.stderr[n] = np.asarray(v, dtype=float).ravel()
         self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.envelope = _check_envelope(envelope, cur)
         # a table whose every row is admissible gives admissible models
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self.covariance = self._checked_covariance(covariance)
+
+    def _checked_covariance(self, covariance: Mapping[str, Any] | None) -> dict[str, Any] | None:
+        """``{"parameters": [labels], "matrix": (K, K) array}``; a label is ``name`` (shared) or ``name[row]``."""
+        if covariance is None:
+            return None
+        if not isinstance(covariance, Mapping):
+            raise TableError("parameter table: covariance must be an object with 'parameters' and 'matrix'")
+        labels = covariance.get("parameters") or []
+        if not isinstance(labels, list | tuple) or not all(isinstance(n, str) for n in labels):
+            raise TableError("parameter table: covariance 'parameters' must be a list of names")
+        labels = list(labels)
+        rows = covariance.get("matrix")
+        rows = [] if rows is None else rows
+        if isinstance(rows, np.ndarray):  # from a fit: NaN where a variance is unknown
+            matrix = np.asarray(rows, dtype=float).reshape(len(rows), -1) if len(rows) else np.zeros((0, 0))
+        else:  # from a file: every entry a finite number or null (no strings, booleans, 400-digit integers)
+            if not isinstance(rows, list | tuple) or not all(isinstance(row, list | tuple) for row in rows):
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            what = "parameter table: covariance matrix"
+            cells = [[np.nan if v is None else finite_number(v, what, TableError) for v in row] for row in rows]
+            if len({len(row) for row in cells}) > 1:
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            matrix = np.asarray(cells, dtype=float).reshape(len(rows), -1) if rows else np.zeros((0, 0))
+        if matrix.shape != (len(labels), len(labels)):
+            raise TableError(f"parameter table: covariance is {matrix.shape[0]}x{matrix.shape[1]} "
+                             f"for {len(labels)} parameters")
+        for label in labels:
+            name, row = _split_label(label)
+            if name not in self.values or (row is not None and not 0 <= row < self.currents.size):
+                raise TableError(f"parameter table: covariance label {label!r} names no parameter of this table")
+        return {"parameters": labels, "matrix": matrix}
+
+    # ---- device (delegates to mrid.device) ----------------------------------------------
+    def simulate(self, time: Any, displacement: Any, current: Any, *, velocity: Any = None, coil: Any = None,
+                 **options: Any) -> np.ndarray:
+        """Load [N*m or N] along a displacement history [rad or m] under a current history [A].
+
+        See :func:`mrid.device.simulate` (options ``method``, ``out_of_range``, ``clamp``).
+        """
+        from .device import simulate
+
+        return simulate(self, time, displacement, current, velocity=velocity, coil=coil, **options)
+
+    def device(self, **options: Any):
+        """A stepping :class:`mrid.device.MRDevice` of this table's model (options as there)."""
+        from .device import MRDevice
+
+        return MRDevice(self, **options)
+
+    def current_for(self, time: Any, displacement: Any, load: Any, **options: Any) -> np.ndarray:
+        """Currents [A] that make the device follow ``load`` [N*m or N]; see :func:`mrid.device.current_for`."""
+        from .device import current_for
+
+        return current_for(self, time, displacement, load, **options)
+
+    def to_iosys(self, name: str | None = None, **options: Any):
+        """The model as a python-control ``NonlinearIOSystem``; see :func:`mrid.device.to_iosys`."""
+        from .device import to_iosys
+
+        return to_iosys(self, name, **options)
+
+    def sample(self, n: int, seed: int | None = None, *, max_tries: int = 100) -> list[ParameterTable]:
+        """``n`` admissible tables drawn from the fit's parameter covariance (multivariate normal).
+
+        Parameters
+        ----------
+        n : int
+            Number of parameter sets.
+        seed : int, optional
+            Seed of the random generator (numpy ``default_rng``).
+        max_tries : int
+            Draws allowed per accepted set before giving up [1].
+
+        Raises
+        ------
+        TableError
+            The table has no covariance, or too few draws are admissible.
+        """
+        if self.covariance is None or not self.covariance["parameters"]:
+            raise TableError("this parameter table has no covariance (it was not written by a fit)")
+        labels, cov = self.covariance["parameters"], self.covariance["matrix"]
+        mean = np.array([self.values[nm][0 if r is None else r] for nm, r in map(_split_label, labels)])
+        rng = np.random.default_rng(seed)
+        out: list[ParameterTable] = []
+        for _ in range(max_tries * max(n, 1)):
+            if len(out) == n:
+                break
+            draw = rng.multivariate_normal(mean, np.nan_to_num(cov), method="eigh")
+            values = {k: v.copy() for k, v in self.values.items()}
+            for label, value in zip(labels, draw, strict=True):
+                name, row = _split_label(label)
+                values[name][slice(None) if row is None else row] = value
+            try:
+                out.append(ParameterTable(self.model_name, self.currents, values, kind=self.kind,
+                                          method=self.method, out_of_range=self.out_of_range,
+                                          metadata=self.metadata))
+            except InputError:  # an inadmissible draw (outside bounds): rejected
+                continue
+        if len(out) < n:
+            raise TableError(f"only {len(out)} of {n} parameter sets drawn from the covariance are admissible")
+        return out
 
     # ---- access -------------------------------------------------------------------------
     @property
@@ -150,6 +265,19 @@ class ParameterTable:
     def units(self) -> dict[str, str]:
         """SI unit of every parameter for this table's kind."""
         return {p.name: concrete_unit(p.unit, self.kind) for p in self.model_class.parameters}
+
+    def envelope_excess(self, current: float, displacement: np.ndarray, velocity: np.ndarray | None = None,
+                        frequency: float | None = None) -> list[str]:
+        """What an input at ``current`` [A] does outside the fitted operating envelope (empty: inside).
+
+        ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``frequency`` [Hz];
+        see :func:`mrid.envelope.envelope_excess`.  Always empty for a table without
+        an envelope.
+        """
+        if self.envelope is None:
+            return []
+        limits = envelope_at(self.envelope, self.currents, float(current))
+        return envelope_excess(limits, displacement, velocity, frequency, kind=self.kind)
 
     def law(self, name: str, method: str | None = None) -> CurrentLaw:
         """The current law of parameter ``name`` (``method`` defaults to the table's)."""
@@ -243,17 +371,33 @@ class ParameterTable:
         return ParameterTable.from_dict(d)
 
     def to_gauge(self, A: float = 1.0) -> ParameterTable:
-        """The same device in another Bouc-Wen gauge (torque unchanged; Ma et al. 2004)."""
+        """The same device in another Bouc-Wen gauge (torque unchanged; Ma et al. 2004).
+
+        The gauge map multiplies each parameter by a factor fixed by the old and new A
+        (``alpha/s``, ``beta*s**(1-n)``, ...), so the standard errors are scaled by the
+        same factors; fit quality and metadata are kept.
+        """
         if "A" not in self.values:
             raise InputError(f"model {self.model_name!r} has no Bouc-Wen gauge parameter A")
-        rows = []
+        values = {n: np.empty_like(v) for n, v in self.values.items()}
+        stderr = {n: np.array(v, dtype=float) for n, v in self.stderr.items()}
         for k in range(self.currents.size):
-            m = self.model_class(**{n: float(v[k]) for n, v in self.values.items()}).to_gauge(A)
-            rows.append(m.params)
-        values = {n: np.array([r[n] for r in rows]) for n in self.values}
+            row = {n: float(v[k]) for n, v in self.values.items()}
+            new = self.model_class(**row).to_gauge(A).params
+            for n in values:
+                values[n][k] = new[n]
+                stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
         meta = dict(self.metadata, gauge=f"A = {A:g}")
-        return ParameterTable(self.model_name, self.currents, values, quality=self.quality, kind=self.kind,
-                              method=self.method, out_of_range=self.out_of_range, metadata=meta)
+        return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
+                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
+                              envelope=self.envelope)
+
+    def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
+        """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
+        if row[name] != 0.0:
+            return new[name] / row[name]
+        probe = self.model_class(**{**row, name: 1.0}) if name != "A" else None
+        return probe.to_gauge(A).params[name] if probe is not None else A / row["A"]
 
     # ---- serialisation ------------------------------------------------------------------
     def _header(self) -> dict[str, Any]:
@@ -269,18 +413,24 @@ class ParameterTable:
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
+            **({"covariance": {"parameters": list(self.covariance["parameters"]),
+                               "matrix": [[float(v) if math.isfinite(v) else None for v in row]
+                                          for row in self.covariance["matrix"]]}}
+               if self.covariance is not None else {}),
         }
 
     def _column_units(self) -> dict[str, str]:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
-        load = "N*m" if self.kind == "rotary" else "N"
-        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
+        load = KIND_UNITS[self.kind]["load"]
+        envelope = {n: u[self.kind] for n, u in ENVELOPE_COLUMNS.items()}
+        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
         cols = [("current", self.currents)]
         cols += list(self.values.items())
         cols += [(f"{n}_stderr", v) for n, v in self.stderr.items() if np.any(np.isfinite(v))]
         cols += [(n, v) for n, v in self.quality.items()]
+        cols += list((self.envelope or {}).items())
         return cols
 
     def to_dict(self) -> dict[str, Any]:
@@ -339,10 +489,12 @@ class ParameterTable:
         values = {n: column(n) for n in names}
         stderr = {n: column(f"{n}_stderr") for n in names if f"{n}_stderr" in rows[0]}
         quality = {n: column(n) for n in QUALITY_COLUMNS if n in rows[0]}
+        envelope = {n: column(n) for n in ENVELOPE_COLUMNS if n in rows[0]} or None  # older files have none
         try:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
-                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
+                       covariance=d.get("covariance"), envelope=envelope)
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -395,7 +547,8 @@ class ParameterTable:
     def report(self) -> str:
         """Aligned text: one row per current, units in the header."""
         units = self._column_units()
-        cols = [(n, v) for n, v in self._columns() if not n.endswith("_stderr")]
+        cols = [(n, v) for n, v in self._columns()
+                if not n.endswith("_stderr") and not n.startswith("envelope_")]
         head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
         cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
@@ -420,6 +573,36 @@ def _check_header_types(d: Mapping[str, Any], source: str) -> None:
         if value is not None and not isinstance(value, kind):
             want = "an object" if kind is Mapping else "a string"
             raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
+def _split_label(label: str) -> tuple[str, int | None]:
+    """``"alpha[2]"`` -> ("alpha", 2); ``"beta"`` -> ("beta", None)."""
+    name, _, rest = label.partition("[")
+    if not rest:
+        return name, None
+    try:
+        return name, int(rest.rstrip("]"))
+    except ValueError:
+        raise TableError(f"parameter table: covariance label {label!r} is not 'name' or 'name[row]'") from None
+
+
+def _check_envelope(envelope: Mapping[str, Any] | None, currents: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The envelope columns as float arrays, one value per current; None when absent."""
+    if not envelope:
+        return None
+    missing = [n for n in ENVELOPE_COLUMNS if n not in envelope]
+    unknown = sorted(set(envelope) - set(ENVELOPE_COLUMNS))
+    if missing or unknown:
+        raise TableError(f"parameter table: envelope needs {', '.join(ENVELOPE_COLUMNS)}"
+                         + (f" (missing {', '.join(missing)})" if missing else "")
+                         + (f" (unknown {', '.join(unknown)})" if unknown else ""))
+    out = {}
+    for n in ENVELOPE_COLUMNS:
+        v = np.asarray(envelope[n], dtype=float).ravel()
+        if v.shape != currents.shape:
+            raise TableError(f"parameter table: column {n!r} has {v.size} values for {currents.size} currents")
+        out[n] = v
+    return out
 
 
 def read_table(path: str | Path) -> ParameterTable:

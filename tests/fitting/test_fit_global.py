@@ -13,7 +13,7 @@ def _check_recovery(res, truth, tol=0.02):
     ty, k, shape = invariants(truth["alpha"], truth["A"], truth["beta"], truth["gamma"])
     inv = res.invariants()
     np.testing.assert_allclose(inv["yield_torque"]["value"], ty, rtol=tol)
-    np.testing.assert_allclose(inv["preyield_stiffness"]["value"], k, rtol=tol)
+    np.testing.assert_allclose(inv["pre_yield_stiffness"]["value"], k, rtol=tol)
     np.testing.assert_allclose(inv["shape_ratio"]["value"], shape, rtol=tol)
     np.testing.assert_allclose(res.values["c"], truth["c"], rtol=5 * tol)
 
@@ -26,7 +26,7 @@ def test_seed_device_recovered_at_the_noise_floor(seed_truth):
     assert res.success
     assert res.nrmse <= 1.05 * truth_nrmse(recs, clean)
     _check_recovery(res, seed_truth)
-    assert res.fixed == {"A": 1.0, "n": 2.0} or res.fixed == {"A": 1.0}
+    assert res.fixed == {"A": 1.0, "n": 2.0}  # BoucWen.gauge
 
 
 def test_strongly_hysteretic_linear_damper_in_newtons():
@@ -88,7 +88,12 @@ def test_per_record_fits(seed_truth):
     recs, _ = make_loops(seed_truth["currents"][:2], seed_truth["alpha"][:2], seed_truth["c"][:2],
                          A=seed_truth["A"], beta=seed_truth["beta"], gamma=seed_truth["gamma"], seed=9)
     fits = fit_records(recs)
-    assert len(fits) == 2 and all(f.currents.size == 1 for f in fits)
+    assert [f.currents.tolist() for f in fits] == [[r.current] for r in recs]
+    for f, r in zip(fits, recs, strict=True):
+        alone = fit_global(RecordSet([r], recs.metadata))
+        assert [rf.test for rf in f.records] == [r.test]
+        for name, v in alone.values.items():
+            np.testing.assert_array_equal(f.values[name], v)
 
 
 def test_table_predicts_held_out_currents_within_one_percent():
@@ -139,3 +144,12 @@ def test_zero_load_is_refused_as_bad_input():
     t = np.arange(0.0, 4.0, 1e-3)
     with pytest.raises(LoopFormatError, match="torque is zero everywhere"):
         LoopRecord(t, 0.1 * np.sin(2 * np.pi * t), np.zeros_like(t), 0.0)
+
+
+def test_a_search_coordinate_at_its_bound_is_named_in_the_users_parameters():
+    """gamma = 0: the shape ratio gamma/(beta+gamma) sits at 0; the report says so in those names."""
+    recs, _ = make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=0.0, seed=8)
+    res = fit_global(recs)
+    assert res.at_bounds == ["gamma/(beta + gamma)"]
+    assert "gamma/(beta + gamma) is at a bound of its search range" in res.warnings
+    assert "log_bsum" not in res.report() and "gamma_ratio" not in res.report()

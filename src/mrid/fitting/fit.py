@@ -52,29 +52,25 @@ def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     return VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)])
 
 
-def _spencer_starts(prepared, currents: np.ndarray, solver: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Start sets for a Spencer-type model from a quick seed Bouc-Wen fit of the same loops.
+def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
+                 solver: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Start sets from a quick fit of the model's warm-start model to the same loops.
 
-    With c1 >> c0 and k0 = 0, Spencer's model behaves like Bouc-Wen with
-    alpha -> alpha and c -> c0 except at the lowest velocities, so the Bouc-Wen
-    optimum (found from a grid in well under a second) is a good neighbourhood.
+    The warm-start model (``model_class.warm_start_model``) is fitted on the decimated
+    sketch from its best grid point with a small budget; ``model_class.warm_starts``
+    maps its values (name -> one value per current) to start sets.
     """
     from ..models import get_model
 
-    bw = Layout.build(get_model("bouc-wen"), currents.size, None, None)
-    sketch = _sketch(VarProProblem(bw, prepared), prepared, bw)
-    coords = Coordinates(bw, sketch.theta_slots, sketch.records)
+    layout = Layout.build(get_model(seed_name), currents.size, None, None)
+    sketch = _sketch(VarProProblem(layout, prepared), prepared, layout)
+    coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
     costs = [sketch.cost(coords.to_values(u)) for u in grid]
     _, u = _local_fit(sketch, coords, grid[int(np.nanargmin(costs))], {**solver, "max_nfev": 100})
     theta = coords.to_values(u)
     lam, _ = sketch.solve(theta)
-    coef = dict(zip(sketch.lambda_slots, lam, strict=True))
-    alpha = np.array([max(coef[("alpha", g)], 1e-12) for g in range(currents.size)])
-    c = np.array([max(coef[("c", g)], 1e-12) for g in range(currents.size)])
-    beta, gamma = theta[("beta", None)], theta[("gamma", None)]
-    return [{"alpha": alpha, "c0": c, "c1": f * c, "k0": 0.0, "x0": 0.0, "beta": beta, "gamma": gamma}
-            for f in (3.0, 10.0, 30.0)]
+    return model_class.warm_starts(layout.values_per_group(theta, lam))
 
 
 def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.ndarray) -> dict[str, float]:
@@ -104,7 +100,42 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
     return result, u
 
 
-def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *,
+def _attempt(start: Any, cost: float, samples: int, res: Any) -> dict[str, Any]:
+    return {"start": start, "cost": cost, "samples": samples,
+            "success": bool(res.success) if res is not None else True,
+            "message": str(res.message) if res is not None else "linear model"}
+
+
+def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarray], n_starts: int,
+                 solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None]):
+    """Local searches from the best ``n_starts`` grid points; (cost, u, lmfit result, attempts) of the best.
+
+    Stops early when two starts agree on the optimum (further starts add nothing).
+    """
+    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
+    order = np.argsort(costs)
+    chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
+    if not chosen:
+        raise FitError(f"model {model!r}: the model output is not finite at any start")
+    best = None
+    attempts = []
+    for k, u0 in enumerate(chosen):
+        say(f"local search {k + 1}/{len(chosen)}")
+        res, u = _local_fit(sketch, coords, u0, solver)
+        cost = sketch.cost(coords.to_values(u))
+        attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
+        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, u, res)
+        if confirmed:
+            break
+    if best is None:
+        msgs = "; ".join(a["message"] for a in attempts)
+        raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
+    return (*best, attempts)
+
+
+def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = None, *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
                samples_per_cycle: int | None = None, n_starts: int = 3,
@@ -117,15 +148,17 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     ----------
     records : RecordSet or sequence of LoopRecord
         Measured loops; several records may share a current.
-    model : str
-        Model name (:func:`mrid.models.get_model`), e.g. ``"bouc-wen"`` or ``"spencer"``.
+    model : str, optional
+        Model name (:func:`mrid.models.get_model`); None fits
+        :data:`mrid.models.DEFAULT_MODEL` (``"bouc-wen"``, the seed's).
     shared : sequence of str, optional
         Parameters with one value for all currents; default: those the model declares
         as not varying with current (Bouc-Wen: A, beta, gamma, n).  The others get one
         value per current.
     fixed : mapping, optional
-        Parameters held at a value [SI].  The Bouc-Wen gauge ``A = 1`` and ``n = 2`` are
-        fixed by default; pass ``{"A": None}`` to free one (it is then unidentifiable).
+        Parameters held at a value [SI].  The model's gauge
+        (:attr:`~mrid.models.HysteresisModel.gauge`; Bouc-Wen: ``A = 1`` and ``n = 2``)
+        is fixed by default; pass ``{"A": None}`` to free one (A is then unidentifiable).
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -143,9 +176,10 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
     starts : mapping or list of mappings, optional
         Starting values of nonlinear parameters overriding the model defaults [SI]:
         name -> scalar or one value per current; a list gives several start sets.
-        Spencer-type models (with ``c0`` and ``c1``) start by default from a quick
-        Bouc-Wen fit of the same data (alpha, beta, gamma; c0 from c; c1 a few
-        times c0; k0 = 0), which puts them near the data without hand tuning.
+        A model that declares a warm-start model (Spencer: Bouc-Wen) starts by
+        default from a quick fit of that model to the same data
+        (:meth:`~mrid.models.HysteresisModel.warm_starts`), which puts it near the
+        data without hand tuning.
     solver : mapping, optional
         Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
         (defaults: :data:`DEFAULT_SOLVER`).
@@ -174,9 +208,10 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen
 
 def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, samples_per_cycle, n_starts,
                 starts, solver, progress) -> FitResult:
-    from ..models import get_model
+    from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()
+    model = DEFAULT_MODEL if model is None else model
     model_class = get_model(model)
     if n_starts < 1:
         raise InputError(f"n_starts must be at least 1, got {n_starts}")
@@ -187,49 +222,25 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
                                           samples_per_cycle=samples_per_cycle)
     layout = Layout.build(model_class, currents.size, shared, fixed)
     problem = VarProProblem(layout, prepared)
-    coords = Coordinates(layout, problem.theta_slots, prepared)
+    coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
 
     # coarse grid, then local trust-region searches from the best distinct points
-    if starts is None and {"c0", "c1", "alpha", "beta", "gamma"} <= set(layout.nonlinear):
-        say("warm start from a Bouc-Wen fit")
-        starts = _spencer_starts(prepared, currents, solver_opts)
+    seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
+    if seed_name is not None:
+        say(f"warm start from a {seed_name} fit")
+        starts = _warm_starts(seed_name, model_class, prepared, currents, solver_opts)
     grid = candidate_starts(coords, prepared, starts)
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only
     # on the path, so it is a faithful sketch); one search then polishes on the full data
     sketch = _sketch(problem, prepared, layout)
-    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
-    order = np.argsort(costs)
-    chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
-    if not chosen:
-        raise FitError(f"model {model!r}: the model output is not finite at any start")
-    best = None
-    attempts = []
-    for k, u0 in enumerate(chosen):
-        say(f"local search {k + 1}/{len(chosen)}")
-        res, u = _local_fit(sketch, coords, u0, solver_opts)
-        cost = sketch.cost(coords.to_values(u))
-        attempts.append({"start": _slots_json(coords.to_values(u0), currents), "cost": cost,
-                         "samples": sketch.n_residuals,
-                         "success": bool(res.success) if res is not None else True,
-                         "message": str(res.message) if res is not None else "linear model"})
-        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
-        if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, u, res)
-        if confirmed:
-            break  # two starts agree on the optimum: further starts add nothing
-    if best is None:
-        msgs = "; ".join(a["message"] for a in attempts)
-        raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
-    cost, u, res = best
+    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, solver_opts, currents, model, say)
     if sketch is not problem:
         say("polishing on the full data")
         res, u = _local_fit(problem, coords, u, solver_opts)
         cost = problem.cost(coords.to_values(u))
-        attempts.append({"start": "best of the above", "cost": cost, "samples": problem.n_residuals,
-                         "success": bool(res.success) if res is not None else True,
-                         "message": str(res.message) if res is not None else "linear model"})
+        attempts.append(_attempt("best of the above", cost, problem.n_residuals, res))
         problem.n_evaluations += sketch.n_evaluations
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
@@ -254,7 +265,7 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
 
 
-def fit_records(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen",
+def fit_records(records: RecordSet | Sequence[LoopRecord], model: str | None = None,
                 **options: Any) -> list[FitResult]:
     """Fit every record on its own (all parameters per record); options as :func:`fit_global`."""
     if not isinstance(records, RecordSet):

@@ -11,6 +11,7 @@ import re
 from collections.abc import Mapping
 
 from ..exceptions import LoopFormatError, UnitError
+from ..units import UNITS as UNIT_TABLE
 from ..units import normalise_unit, refuse_mega, to_si
 
 #: canonical fields of a loop file
@@ -23,15 +24,15 @@ ALIASES: dict[str, str] = {
     "time": "time", "t": "time", "times": "time", "time_s": "time", "timestamp": "time",
     # coil current [A]
     "current": "current", "i": "current", "coil_current": "current", "curr": "current",
-    "amps": "current",
+    "amps": "current", "i_coil": "current", "coil": "current",
     # displacement [rad] or [m]
     "displacement": "displacement", "disp": "displacement", "angle": "displacement",
     "position": "displacement", "pos": "displacement", "x": "displacement",
     "theta": "displacement", "phi": "displacement", "rotation": "displacement",
-    "stroke": "displacement",
+    "stroke": "displacement", "angular_position": "displacement", "deflection": "displacement",
     # load
     "torque": "torque", "moment": "torque", "tq": "torque",
-    "force": "force", "load_force": "force",
+    "force": "force", "load_force": "force", "damper_force": "force",
     # velocity [rad/s] or [m/s]
     "velocity": "velocity", "vel": "velocity", "v": "velocity", "speed": "velocity",
     "angular_velocity": "velocity", "omega": "velocity",
@@ -47,13 +48,19 @@ ALIASES: dict[str, str] = {
 LOAD_FIELD_KIND = {"torque": "rotary", "force": "linear"}
 
 
+#: single-letter symbols read case-sensitively, before :data:`ALIASES` (``t`` is time, ``T`` torque)
+SYMBOLS: dict[str, str] = {"T": "torque", "M": "torque", "F": "force"}
+
+
 def normalise_name(raw: str) -> str:
     """Lower-case, trim, and write spaces/hyphens/dots as underscores."""
     return re.sub(r"[\s\-.]+", "_", str(raw).strip().lower()).strip("_")
 
 
 def canonical_field(raw: str) -> str | None:
-    """Canonical field of a raw column name (without its ``[unit]``), None if unknown."""
+    """Canonical field of a raw column name (without its unit), None if unknown."""
+    if str(raw).strip() in SYMBOLS:
+        return SYMBOLS[str(raw).strip()]
     return ALIASES.get(normalise_name(raw))
 
 
@@ -111,8 +118,10 @@ def si_factor(field: str, unit: str | None, kind: str, where: str) -> float:
             raise LoopFormatError(
                 f"{where}: mixed units: {field} in {unit!r} is a {other} unit but the load is "
                 f"{load} (a {kind} record)") from None
+        accepted = ", ".join(sorted({u for d in dimensions(field, kind) for u in UNIT_TABLE[d]}))
         raise LoopFormatError(
-            f"{where}: unit {unit!r} does not fit {field} of a {kind} record") from None
+            f"{where}: unit {unit!r} does not fit {field} of a {kind} record "
+            f"(accepted: {accepted})") from None
 
 
 def parse_units_option(units: str | Mapping[str, str] | None, where: str) -> dict[str, str]:

@@ -10,6 +10,7 @@ Layout (documented in ``docs/formats.md``)::
         displacement  float64 [rad] or [m]            attr units
         load          float64 [N*m] or [N]            attr units
         velocity      float64 [rad/s] or [m/s]        attr units (only when measured)
+        current_trace float64 [A]                     attr units (the measured current, if any)
 
 Readers accept ``torque``/``force`` (or any alias of the CSV reader) for ``load``
 and convert a dataset's ``units`` attribute to SI, so files written by other tools
@@ -28,7 +29,8 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
-from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads
+from ..jsonsafe import json_safe
+from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads, regular_file
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -46,18 +48,6 @@ def is_hdf5(path: str | os.PathLike[str]) -> bool:
             return fh.read(8) == HDF5_SIGNATURE
     except OSError:
         return False
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, str | int | float | bool) or value is None:
-        return value
-    return str(value)
 
 
 def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike[str], *,
@@ -114,13 +104,16 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 g.attrs["amplitude"] = r.amplitude
             g.attrs["units"] = json.dumps(units)
             meta = {k: v for k, v in r.metadata.items() if k not in ("source", "file")}
-            g.attrs["metadata"] = json.dumps(_json_safe(meta))
+            g.attrs["metadata"] = json.dumps(json_safe(meta))
             for field in ("time", "displacement", "load", "velocity"):
                 arr = getattr(r, field)
                 if arr is None:
                     continue
                 d = g.create_dataset(field, data=np.asarray(arr, dtype="<f8"), **dkw)
                 d.attrs["units"] = units[field]
+            if r.current_trace is not None:  # the measured current, when the record has it
+                d = g.create_dataset("current_trace", data=np.asarray(r.current_trace, "<f8"), **dkw)
+                d.attrs["units"] = "A"
 
 
 def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
@@ -161,17 +154,8 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
 
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise LoopFormatError(f"{where}: no such file")
-    if path.stat().st_size == 0:
-        raise LoopFormatError(f"{where}: empty file")
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
-        raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
     records = []
-    with fh, decoded_text(where, LoopFormatError):
+    with _open(path, where) as fh, decoded_text(where, LoopFormatError):
         file_kind = _attr_str(fh.attrs.get("kind", "")) or None
         groups = [(name, obj) for name, obj in hdf5_members(fh, where, LoopFormatError)
                   if isinstance(obj, h5py.Group)]
@@ -181,58 +165,91 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
                                                   else "holds no record groups"))
         groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
-            gwhere = f"{where}:/{name}"
-            rkind = _attr_str(g.attrs.get("kind", file_kind or ""))
-            datasets: dict[str, Any] = {}
-            for dname, d in hdf5_members(g, gwhere, LoopFormatError):
-                if not isinstance(d, h5py.Dataset):
-                    continue
-                field = canonical_field(dname)
-                if field in ("torque", "force"):
-                    rkind = rkind or ("rotary" if field == "torque" else "linear")
-                    field = "load"
-                if field not in ("time", "displacement", "load", "velocity"):
-                    continue
-                datasets[field] = d
-            if not rkind:
-                raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
-                                      "torque/force dataset)")
-            if rkind not in UNITS:
-                raise LoopFormatError(f"{gwhere}: kind must be 'rotary' or 'linear', got {rkind!r}")
-            if kind is not None and rkind != kind:
-                raise LoopFormatError(f"{gwhere}: kind {kind!r} asked for, file holds {rkind!r}")
-            missing = [f for f in ("time", "displacement", "load") if f not in datasets]
-            if missing:
-                raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
-            arrays: dict[str, np.ndarray] = {}
-            for field, d in datasets.items():
-                arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)
-                unit = d.attrs.get("units")
-                factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
-                                   f"{gwhere}/{field}")
-                arrays[field] = arr * factor if factor != 1.0 else arr
-            test = _attr_str(g.attrs.get("test", name), f"{gwhere}@test")
-            meta: dict[str, Any] = {}
-            if "metadata" in g.attrs:
-                meta = json_loads(_attr_str(g.attrs["metadata"]), f"{gwhere}: attribute 'metadata'",
-                                  LoopFormatError)
-                if not isinstance(meta, dict):
-                    raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not a JSON object")
-            meta.update(source=gwhere, file=where)
-            if "current" not in g.attrs:
-                raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
-            opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
-            if "amplitude" in opt and "units" in g.attrs:
-                try:
-                    unit = json_loads(_attr_str(g.attrs["units"]), f"{gwhere}: attribute 'units'",
-                                      LoopFormatError).get("amplitude")
-                except (ValueError, AttributeError):
-                    raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
-                opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
-            records.append(LoopRecord(
-                time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
-                velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
-                kind=rkind,  # type: ignore[arg-type]
-                test=test, metadata=meta, **opt))
+            records.append(_record(g, name, where, file_kind, kind))
     return RecordSet(records, metadata={"source": where, "format": "hdf5",
                                         "units": dict(UNITS[records[0].kind])})
+
+
+def _open(path: Path, where: str) -> Any:
+    """The HDF5 file, open for reading: the one place a loop HDF5 file is opened."""
+    import h5py
+
+    regular_file(path, LoopFormatError)  # before h5py opens it: a FIFO or device never blocks
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
+
+
+def _group_datasets(g: Any, rkind: str, gwhere: str) -> tuple[dict[str, Any], str]:
+    """The time/displacement/load/velocity datasets of a group, and its kind."""
+    import h5py
+
+    datasets: dict[str, Any] = {}
+    for dname, d in hdf5_members(g, gwhere, LoopFormatError):  # soft/external links refused
+        if not isinstance(d, h5py.Dataset):
+            continue
+        field = "current" if dname == "current_trace" else canonical_field(dname)
+        if field in ("torque", "force"):
+            rkind = rkind or ("rotary" if field == "torque" else "linear")
+            field = "load"
+        if field in ("time", "displacement", "load", "velocity", "current"):
+            datasets[field] = d
+    return datasets, rkind
+
+
+def _arrays_in_si(datasets: dict[str, Any], rkind: str, gwhere: str) -> dict[str, np.ndarray]:
+    arrays: dict[str, np.ndarray] = {}
+    for field, d in datasets.items():
+        arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)  # declared size checked first
+        unit = d.attrs.get("units")
+        factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
+                           f"{gwhere}/{field}")
+        arrays[field] = arr * factor if factor != 1.0 else arr
+    return arrays
+
+
+def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
+    """Frequency [Hz] and amplitude [SI] attributes of a group, when present."""
+    opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
+    if "amplitude" in opt and "units" in g.attrs:
+        units = json_loads(_attr_str(g.attrs["units"], f"{gwhere}@units"), f"{gwhere}: attribute 'units'",
+                           LoopFormatError)
+        if not isinstance(units, dict):
+            raise LoopFormatError(f"{gwhere}: attribute 'units' is not a JSON object")
+        unit = units.get("amplitude")
+        opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
+    return opt
+
+
+def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | None) -> LoopRecord:
+    """One record group as a LoopRecord in SI."""
+    gwhere = f"{where}:/{name}"
+    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")), gwhere)
+    if not rkind:
+        raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
+                              "torque/force dataset)")
+    if rkind not in UNITS:
+        raise LoopFormatError(f"{gwhere}: kind must be 'rotary' or 'linear', got {rkind!r}")
+    if kind is not None and rkind != kind:
+        raise LoopFormatError(f"{gwhere}: kind {kind!r} asked for, file holds {rkind!r}")
+    missing = [f for f in ("time", "displacement", "load") if f not in datasets]
+    if missing:
+        raise LoopFormatError(f"{gwhere}: missing dataset {', '.join(missing)}")
+    arrays = _arrays_in_si(datasets, rkind, gwhere)
+    meta: dict[str, Any] = {}
+    if "metadata" in g.attrs:
+        meta = json_loads(_attr_str(g.attrs["metadata"], f"{gwhere}@metadata"),
+                          f"{gwhere}: attribute 'metadata'", LoopFormatError)
+        if not isinstance(meta, dict):
+            raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not a JSON object")
+    meta.update(source=gwhere, file=where)
+    if "current" not in g.attrs:
+        raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
+    return LoopRecord(
+        time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
+        velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
+        current_trace=arrays.get("current"),
+        kind=rkind,  # type: ignore[arg-type]
+        test=_attr_str(g.attrs.get("test", name), f"{gwhere}@test"), metadata=meta, **_conditions(g, rkind, gwhere))

@@ -16,19 +16,15 @@ import numpy as np
 
 from ..exceptions import LoopFormatError
 from ..limits import peak_at_least, samples_in_range, time_steps
+from ..units import KIND_UNITS, LOAD_NAME
 
 Kind = Literal["rotary", "linear"]
 
-#: SI units of each field, by kind
+#: SI units of each field, by kind (from the one map, :data:`mrid.units.KIND_UNITS`)
 UNITS: dict[str, dict[str, str]] = {
-    "rotary": {"time": "s", "displacement": "rad", "velocity": "rad/s", "load": "N*m",
-               "current": "A", "frequency": "Hz", "amplitude": "rad"},
-    "linear": {"time": "s", "displacement": "m", "velocity": "m/s", "load": "N",
-               "current": "A", "frequency": "Hz", "amplitude": "m"},
+    kind: {f: units[f] for f in ("time", "displacement", "velocity", "load", "current", "frequency", "amplitude")}
+    for kind, units in KIND_UNITS.items()
 }
-
-#: name of the load column by kind
-LOAD_NAME: dict[str, str] = {"rotary": "torque", "linear": "force"}
 
 
 def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:
@@ -70,7 +66,11 @@ class LoopRecord:
     amplitude : float, optional
         Displacement amplitude [rad] or [m] when known from the file; else estimated.
     metadata : dict
-        Anything else the reader found (source file, original units, ...).
+        Anything else the reader found (source file, original units, the nominal
+        test ``nominal_test``, ...).
+    current_trace : array_like, optional
+        The coil current as measured, one value per sample [A], when the file logs
+        it; ``current`` is its median (the setpoint).
     """
 
     time: np.ndarray
@@ -83,6 +83,7 @@ class LoopRecord:
     frequency: float | None = None
     amplitude: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    current_trace: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         source = self.metadata.get("source", self.test or "record")
@@ -105,6 +106,9 @@ class LoopRecord:
         peak_at_least(LOAD_NAME[self.kind], self.load, source, LoopFormatError)
         if self.velocity is not None:
             object.__setattr__(self, "velocity", _as_1d("velocity", self.velocity, n, source))
+        if self.current_trace is not None:
+            object.__setattr__(self, "current_trace",
+                               _as_1d("current_trace", self.current_trace, n, source))
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
@@ -117,7 +121,7 @@ class LoopRecord:
                 if not (np.isfinite(value) and value > 0):
                     raise LoopFormatError(f"{source}: {name} must be positive and finite, got {value!r}")
                 object.__setattr__(self, name, value)
-        for arr in (self.time, self.displacement, self.load, self.velocity):
+        for arr in (self.time, self.displacement, self.load, self.velocity, self.current_trace):
             if arr is not None:
                 arr.setflags(write=False)
 

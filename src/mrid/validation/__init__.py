@@ -5,13 +5,13 @@ Modules, one job each: :mod:`.plant` (arm, gearbox parameters from a table),
 :mod:`.conventions` (unstated units and forms, presets), :mod:`._kernel` (the numba
 integrator with online metrics), :mod:`.response` (metrics and the response object),
 :mod:`.simulate`, :mod:`.batch` (sweeps), :mod:`.scenarios` (Table 2, comparison with
-the seed), :mod:`.plots`.  See ``docs/validation.md``.
+the seed); its figures are in :mod:`mrid.plotting`.  See ``docs/validation.md``.
 """
 
 from .batch import expand_grid, sweep
 from .controllers import MODES, Controller
 from .conventions import PRESETS, Conventions
-from .plant import Arm, Table1Gearbox, gearbox_grid
+from .plant import Arm, gearbox_grid
 from .response import ArmMetrics, ArmResponse
 from .scenarios import PaperComparison, ScenarioResults, compare_paper, run_scenarios
 from .simulate import simulate
@@ -19,7 +19,7 @@ from .trajectories import SCENARIOS, Trajectory, build, disturbance, pick_and_pl
 
 __all__ = [
     "MODES", "PRESETS", "SCENARIOS", "Arm", "ArmMetrics", "ArmResponse", "Controller",
-    "Conventions", "PaperComparison", "ScenarioResults", "Table1Gearbox", "Trajectory", "build",
+    "Conventions", "PaperComparison", "ScenarioResults", "Trajectory", "build",
     "compare_paper", "disturbance", "expand_grid", "gearbox_grid", "pick_and_place",
     "run_scenarios", "simulate", "stair", "step", "sweep",
 ]

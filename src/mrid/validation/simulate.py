@@ -14,10 +14,11 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError, SimulationError
+from ..tables import ParameterTable, seed_table
 from . import _kernel as K
 from .controllers import CONTROLLER_FIELDS, Controller
 from .conventions import CONVENTION_FIELDS, Conventions, unit_scale
-from .plant import ARM_FIELDS, Arm, GearboxGrid, Table1Gearbox, gearbox_grid
+from .plant import ARM_FIELDS, Arm, Gearbox, GearboxGrid, gearbox_grid
 from .response import ArmMetrics, ArmResponse
 from .trajectories import Trajectory, build
 
@@ -32,18 +33,9 @@ NUMERICS: dict[str, Any] = {
 }
 
 
-def seed_gearbox_table(reading: str = "text-order") -> Any:
-    """The seed's Table 1 as a parameter table.
-
-    ``mrid.tables.seed_table(reading)`` when it is importable, else the stand-in
-    :class:`~mrid.validation.plant.Table1Gearbox` (same numbers, linear in current).
-    """
-    try:
-        from ..tables import seed_table
-
-        return seed_table(reading)
-    except ImportError:
-        return Table1Gearbox(reading)
+def seed_gearbox_table(reading: str = "text-order") -> ParameterTable:
+    """The seed's Table 1 as a parameter table (:func:`mrid.tables.seed_table`)."""
+    return seed_table(reading)
 
 
 @dataclass(frozen=True)
@@ -64,39 +56,24 @@ class Case:
         return int(round(self.trajectory.duration / self.dt))
 
     def parameter_vector(self) -> np.ndarray:
-        """The kernel's scalar parameter vector ``p``."""
+        """The kernel's scalar parameter vector ``p``, packed by the names of ``K.P_FIELDS``."""
         a, c, v = self.arm, self.controller, self.conventions
-        p = np.zeros(K.NP)
-        p[K.P_DT] = self.dt
-        p[K.P_NSTEPS] = self.n_steps
-        p[K.P_J] = a.inertia
-        p[K.P_GEAR] = a.gear_ratio
-        p[K.P_TF] = a.friction
-        p[K.P_KP] = c.kp
-        p[K.P_KI] = c.ki
-        p[K.P_KD] = c.kd
-        p[K.P_KF] = c.friction_comp_gain
-        p[K.P_FC_MAX] = c.friction_comp_limit
-        p[K.P_TM_MAX] = c.motor_torque_limit
-        p[K.P_I_SMALL] = c.current_small
-        p[K.P_I_LARGE] = c.current_large
-        p[K.P_TAU] = c.coil_time_constant
-        p[K.P_R] = c.coil_resistance
-        p[K.P_MODE] = c.mode_code
-        p[K.P_PID_SCALE] = unit_scale(v.pid_units)
-        p[K.P_FC_SCALE] = unit_scale(v.fc_units_resolved)
-        p[K.P_GB_SCALE] = unit_scale(v.gearbox_units)
-        p[K.P_LITERAL] = 1.0 if v.eq4 == "literal" else 0.0
-        p[K.P_BAND_FRAC] = v.settle_band
-        p[K.P_BAND_MODE] = 0.0 if v.settle_reference == "target" else 1.0
-        p[K.P_PHI0] = (
-            self.trajectory.start_position if a.initial_position is None else a.initial_position
-        )
-        p[K.P_V0] = a.initial_velocity
-        p[K.P_PHI_MAX] = self.max_position
-        p[K.P_GRID_I0] = self.grid.i0
-        p[K.P_GRID_DI] = self.grid.di
-        return p
+        values = {
+            "dt": self.dt, "nsteps": self.n_steps, "inertia": a.inertia, "gear": a.gear_ratio,
+            "friction": a.friction, "kp": c.kp, "ki": c.ki, "kd": c.kd, "kf": c.friction_comp_gain,
+            "fc_max": c.friction_comp_limit, "tm_max": c.motor_torque_limit, "i_small": c.current_small,
+            "i_large": c.current_large, "tau": c.coil_time_constant, "resistance": c.coil_resistance,
+            "mode": c.mode_code, "pid_scale": unit_scale(v.pid_units),
+            "fc_scale": unit_scale(v.fc_units_resolved), "gb_scale": unit_scale(v.gearbox_units),
+            "literal": 1.0 if v.eq4 == "literal" else 0.0, "band_frac": v.settle_band,
+            "band_mode": 0.0 if v.settle_reference == "target" else 1.0,
+            "phi0": self.trajectory.start_position if a.initial_position is None else a.initial_position,
+            "v0": a.initial_velocity, "phi_max": self.max_position, "grid_i0": self.grid.i0,
+            "grid_di": self.grid.di,
+        }
+        if values.keys() != K.P_INDEX.keys():  # the one field list and this packing must agree
+            raise RuntimeError(f"kernel fields differ: {sorted(set(values) ^ set(K.P_INDEX))}")
+        return np.array([values[name] for name, _ in K.P_FIELDS], dtype=float)
 
 
 def split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, dict]:
@@ -120,7 +97,7 @@ def split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, dict]:
 
 
 def make_case(
-    table_or_model: Any,
+    table_or_model: Gearbox | None,
     trajectory: Trajectory | str,
     controller: Controller | str = "PID+IVD",
     *,
@@ -184,7 +161,7 @@ def run(case: Case) -> ArmResponse:
 
 
 def simulate(
-    table_or_model: Any,
+    table_or_model: Gearbox | None,
     trajectory: Trajectory | str,
     controller: Controller | str = "PID+IVD",
     *,
@@ -196,10 +173,10 @@ def simulate(
 
     Parameters
     ----------
-    table_or_model : ParameterTable, Bouc-Wen model or None
-        The gearbox: a parameter table (parameters interpolated between its currents),
-        one model (used at every current), or ``None`` for the seed's Table 1
-        (``reading`` option).
+    table_or_model : ParameterTable, BoucWen or None
+        The gearbox: a Bouc-Wen parameter table (parameters interpolated between its
+        currents), one :class:`~mrid.models.BoucWen` (used at every current), or
+        ``None`` for the seed's Table 1 (``reading`` option).
     trajectory : Trajectory or str
         A trajectory, or a scenario name ("step", "pick-and-place", "stair",
         "disturbance") with default settings.
@@ -228,9 +205,20 @@ def simulate(
         Bad options, or controller currents outside the table's range without ``clamp``.
     SimulationError
         The simulation diverged.
+
+    Warns
+    -----
+    EnvelopeWarning
+        The gearbox's angle range or peak speed leaves the table's fitted operating
+        envelope (at the run's mean current) by more than 10 % (one line per run).
     """
-    return run(
-        make_case(
-            table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options
-        )
-    )
+    case = make_case(table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options)
+    response = run(case)
+    if hasattr(table_or_model, "envelope_excess"):  # a fitted table knows what it was fitted on
+        from ..envelope import warn_outside
+
+        scale = unit_scale(case.conventions.gearbox_units)
+        excess = table_or_model.envelope_excess(float(np.mean(response.current)), response.position * scale,
+                                                response.velocity * scale)
+        warn_outside(f"closed loop {case.trajectory.name} ({case.controller.mode})", excess)
+    return response
