@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .exceptions import InputError, MridError, SimulationError
+from .limits import MAX_TABLE_BYTES, json_loads, regular_file
 
 log = logging.getLogger("mrid.batch")
 
@@ -341,11 +342,13 @@ def _options_key(loop_options: Mapping[str, Any], method: str, fit_options: Mapp
 
 def _previous_row(table_path: Path, checksum: str, key: str) -> dict[str, Any] | None:
     """The summary row kept in an existing table when it was fitted from the same bytes and options."""
-    import json
-
-    try:
-        meta = json.loads(table_path.read_text(encoding="utf-8")).get("metadata", {}).get("batch", {})
-    except (OSError, ValueError, AttributeError):
+    if not table_path.exists():
+        return None
+    try:  # a FIFO, a huge or deeply nested file in OUTDIR is no previous table: refit
+        regular_file(table_path, InputError, MAX_TABLE_BYTES)
+        text = table_path.read_text(encoding="utf-8")
+        meta = json_loads(text, str(table_path)).get("metadata", {}).get("batch", {})
+    except (InputError, OSError, ValueError, AttributeError):
         return None
     if meta.get("source_checksum") != checksum or meta.get("options_key") != key:
         return None
@@ -365,6 +368,8 @@ def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
         path = Path(p)
         if not path.exists():
             raise InputError(f"{p}: no such file or directory")
+        if not path.is_dir():
+            regular_file(path, InputError)  # before its checksum is read: a FIFO would block
         name = device_name(path)
         if name in seen:
             raise InputError(f"{p} and {seen[name]} are both device {name!r} (their tables would collide)")

@@ -10,6 +10,7 @@ import contextlib
 import functools
 import json
 import logging
+import math
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -28,6 +29,74 @@ log = logging.getLogger("mrid")
 def _fail(message: str, status: int) -> None:
     click.echo(f"mrid: error: {message}", err=True)
     sys.exit(status)
+
+
+def _first_non_finite(obj: Any, path: str = "") -> str | None:
+    """Where ``obj`` (JSON-like) holds a NaN or infinity, e.g. "record '0.5A': nrmse = inf"."""
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else f"{path or 'value'} = {obj}"
+    if isinstance(obj, dict):
+        where = f"record {obj['test']!r}: " if isinstance(obj.get("test"), str) else path
+        for key, value in obj.items():
+            found = _first_non_finite(value, f"{where}{key}" if where.endswith(": ") or not where
+                                      else f"{where}.{key}")
+            if found is not None:
+                return found
+    if isinstance(obj, list | tuple):
+        for k, value in enumerate(obj):
+            found = _first_non_finite(value, f"{path}[{k}]")
+            if found is not None:
+                return found
+    return None
+
+
+def _where(loops: str | tuple[str, ...] | list[str]) -> str:
+    """The LOOPS argument as named in messages: ``a.csv`` or ``a.csv, b.csv``."""
+    return loops if isinstance(loops, str) else ", ".join(map(str, loops))
+
+
+def _check_finite(obj: Any, what: str) -> None:
+    """A NaN or infinity among a command's figures is a failed computation (exit 1)."""
+    bad = _first_non_finite(obj)
+    if bad is not None:
+        raise ComputationError(f"{what} {bad} is not finite")
+
+
+def _fit_figures_raw(result: Any, scored: Any) -> dict[str, Any]:
+    """The fit's figures before JSON conversion (which writes a NaN as null): quality and values."""
+    out: dict[str, Any] = {"nrmse": result.nrmse, "records": [r.to_dict() for r in result.records],
+                           "parameters": {n: [float(x) for x in v] for n, v in result.values.items()}}
+    if scored is not None:
+        out["holdout"] = scored.prediction.summary()
+        out["holdout_nrmse"], out["holdout_rmse_over_max"] = scored.nrmse, scored.rmse_over_max
+    return out
+
+
+def _fit_summary(result: Any, scored: Any) -> dict[str, Any]:
+    """``mrid fit --json``: the fit's :meth:`to_dict`, with the held-out scores under --holdout."""
+    summary = result.to_dict()
+    if scored is not None:
+        held = scored.to_dict()
+        summary["holdout"] = held["held_out"]
+        summary["holdout_nrmse"] = held["held_out_nrmse"]
+        summary["holdout_rmse_over_max"] = held["held_out_rmse_over_max"]
+    return summary
+
+
+def echo_json(obj: Any, what: str) -> None:
+    """Print ``obj`` as strict JSON; a NaN or infinity in it is a failed computation (exit 1).
+
+    Bare ``NaN``/``Infinity`` are not JSON, and a silent non-finite number is a wrong result.
+    """
+    _check_finite(obj, f"{what}:")
+    click.echo(json.dumps(obj, indent=2, allow_nan=False))
+
+
+def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                      file: Any = None, line: str | None = None) -> None:
+    """Warnings on stderr as one ``mrid: warning: ...`` line (not numpy's two-line form)."""
+    text = " ".join(str(message).split())
+    click.echo(f"mrid: warning: {text}", err=True)
 
 
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -49,6 +118,8 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
             raise
         except OSError as exc:  # e.g. a full disk while writing: the run failed, say so in one line
             _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc), 1)
+        except MemoryError:
+            _fail("out of memory (an input larger than this machine can hold?)", 1)
 
     return wrapper
 
@@ -96,6 +167,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
     """mrid: identify models of magnetorheological (MR) devices from hysteresis loops."""
     level = logging.WARNING if verbose == 0 else (logging.INFO if verbose == 1 else logging.DEBUG)
     logging.basicConfig(level=level, format="mrid: %(message)s", stream=sys.stderr)
+    warnings.showwarning = _one_line_warning
     ctx.ensure_object(dict)
     ctx.obj["quiet"] = quiet
     ctx.obj["verbose"] = verbose
@@ -221,14 +293,14 @@ def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: st
     table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
-    if output is not None:
-        table.write(output)
     if plot is not None:
         from .plotting import plot_damping
 
         plot_damping(table, plot)
+    if output is not None:  # last: a failed figure or check leaves an existing table untouched
+        table.write(output)
     if as_json:
-        click.echo(json.dumps(table.to_records(), indent=2))
+        echo_json(table.to_records(), _where(loops))
     else:
         click.echo(table.report())
 
@@ -308,7 +380,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                 key = (rec["scenario"], rec["mode"])
                 rec["paper_overshoot_deg"] = paper.get((*key, "overshoot_deg"))
                 rec["paper_settling_s"] = paper.get((*key, "settling_s"))
-        click.echo(json.dumps(records, indent=2))
+        echo_json(records, params or "seed table")
         return
     click.echo(results.report())
     if ensembles:
@@ -538,8 +610,8 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
         else:
             result = fit_global(records, **fit_options, progress=bar)
     table = result.table(method=method)
-    if output is not None:
-        table.write(output)
+    summary = _fit_summary(result, scored)
+    _check_finite(_fit_figures_raw(result, scored), f"{_where(loops)}: fit result")
     if plot is not None:
         from .plotting import plot_fit
 
@@ -547,14 +619,10 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     if figures_dir is not None:
         for path in _fit_figures(result, table, figures_dir):
             log.info("wrote %s", path)
+    if output is not None:  # last: a failed figure or check leaves an existing table untouched
+        table.write(output)
     if as_json:
-        summary = result.to_dict()
-        if scored is not None:
-            held = scored.to_dict()
-            summary["holdout"] = held["held_out"]
-            summary["holdout_nrmse"] = held["held_out_nrmse"]
-            summary["holdout_rmse_over_max"] = held["held_out_rmse_over_max"]
-        click.echo(json.dumps(summary, indent=2, allow_nan=False))
+        echo_json(summary, _where(loops))
     else:
         click.echo(scored.report() if scored is not None else result.report())
         click.echo("")
@@ -630,7 +698,10 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
         bar(f"cross-validating {model} by {by}")
         result = cross_validate(records, model, by=by, **fit_options)
-    if output is not None:
+    _check_finite({"held_out_nrmse": result.nrmse, "held_out_rmse_over_max": result.rmse_over_max,
+                   "folds": [{"train_nrmse": f.fit.nrmse, "held_out": f.prediction.summary()} for f in result.folds]},
+                  f"{_where(loops)}: cross-validation")
+    if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"current": "A", "rmse": _load_unit(records.kind),
                                                       "fit_time_s": "s"})
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
@@ -655,7 +726,7 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     from .loops import read_loops
     from .models import get_model
 
-    _check_output(output, (".csv",), "the leaderboard", (loops,))
+    _check_output(output, (".csv",), "the leaderboard", loops)
     names = _name_list(models) or []
     if not names:
         raise click.BadParameter("no model given", param_hint="--models")
@@ -667,7 +738,8 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
         result = compare_models(records, names, by=by, **fit_options)
-    if output is not None:
+    _check_finite(result.rows, f"{_where(loops)}: model comparison")
+    if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
 
@@ -749,16 +821,18 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
         with _one_line_warnings(EnvelopeWarning):
             result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
                              burn_in=burn_in, samples=samples, seed=seed)
-    except ExtrapolationError as exc:  # name the loop file the record comes from
-        raise ExtrapolationError(f"{', '.join(loops)}: {exc}") from None
-    if output is not None:
-        result.write_csv(output)
+    except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
+        raise type(exc)(f"{_where(loops)}: {exc}") from None
+    summary = result.summary()
+    _check_finite(summary, f"{_where(loops)}: prediction")
     if plot is not None:
         from .plotting import plot_fit
 
         plot_fit(result, plot, kind=table.kind)
+    if output is not None:  # last, after every check and figure
+        result.write_csv(output)
     if as_json:
-        click.echo(json.dumps(result.summary(), indent=2))
+        echo_json(summary, _where(loops))
     else:
         click.echo(result.report())
 
@@ -778,10 +852,19 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     from .tables import read_table
 
     table = read_table(params)
-    values = table.parameters_at(list(currents), method=method, out_of_range=_policy(clamp, extrapolate))
-    rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()}} for k, i in enumerate(currents)]
+    policy = _policy(clamp, extrapolate) or table.out_of_range
+    try:
+        values = table.parameters_at(list(currents), method=method, out_of_range=policy)
+    except InputError as exc:
+        raise type(exc)(f"{params}: {exc}") from None
+    except ComputationError as exc:
+        raise ComputationError(f"{params}: {exc}") from None
+    outside = table.outside(list(currents))
+    rows = [{"current": i, **{n: float(v[k]) for n, v in values.items()},
+             "outside_range": bool(outside[k]), "out_of_range": policy if outside[k] else None}
+            for k, i in enumerate(currents)]
     if as_json:
-        click.echo(json.dumps(rows, indent=2))
+        echo_json(rows, params)
         return
     units = table.units
     names = list(values)
@@ -790,8 +873,12 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
     widths = [max(len(h), *(len(c[j]) for c in cells)) for j, h in enumerate(head)]
     click.echo(f"{table.model_name} ({table.kind}), law: {method or table.method}")
     click.echo("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
-    for c in cells:
-        click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)))
+    for c, off in zip(cells, outside, strict=True):
+        click.echo("  ".join(x.rjust(w) for x, w in zip(c, widths, strict=True)) + ("  *" if off else ""))
+    if outside.any():
+        lo, hi = table.current_range
+        done = "clamped to the end values" if policy == "clamp" else "extrapolated by the current law"
+        click.echo(f"* outside the table's range [{lo:g}, {hi:g}] A: {done} (out_of_range = {policy})")
 
 
 # --- mrid batch ---
@@ -953,6 +1040,8 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
                               fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset,
                               progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
+        # never a report saying "NRMSE inf%"
+        _check_finite(_fit_figures_raw(report.fit, None), f"{_where(loops)}: fit result")
         if fleet is not None:
             report.sections.append(fleet_section(fleet_summary, report.fit))
         path = report.write(output)

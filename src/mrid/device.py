@@ -147,8 +147,13 @@ def _policy(table, out_of_range: str | None, clamp: bool) -> str:
     return policy
 
 
-def _checked_currents(table, current: np.ndarray, policy: str, varying: bool) -> np.ndarray:
-    """Apply the out-of-range policy to currents [A], as ``table.parameters_at`` does."""
+def _checked_currents(table, current: np.ndarray, policy: str, method: str | None) -> np.ndarray:
+    """Apply the out-of-range policy to currents [A], as ``table.parameters_at`` does.
+
+    Also for a table whose parameters do not vary with current (its range is still the
+    range it was measured over); extrapolated values must stay within the parameters'
+    bounds (ComputationError otherwise, as ``parameters_at``).
+    """
     if not np.all(np.isfinite(current)):
         bad = float(current[~np.isfinite(current)][0])
         raise InputError(f"current must be finite, got {bad} A")
@@ -158,13 +163,25 @@ def _checked_currents(table, current: np.ndarray, policy: str, varying: bool) ->
             raise InputError(f"a one-current table ({lo:g} A) has no current law; fit at least two currents")
         return current
     outside = (current < lo - 1e-12) | (current > hi + 1e-12)
-    if varying and outside.any():
+    if outside.any():
         if policy == "refuse":
-            raise ExtrapolationError(f"current {float(current[outside][0]):g} A is outside the table's range "
-                                     f"[{lo:g}, {hi:g}] A (ask for clamping or extrapolation explicitly)")
+            raise ExtrapolationError(f"current {float(current[outside][0]):.10g} A is outside the table's range "
+                                     f"[{lo:.10g}, {hi:.10g}] A (ask for clamping or extrapolation explicitly)")
         if policy == "clamp":
             return np.clip(current, lo, hi)
+        table.parameters_at(_probe_currents(current[outside], lo, hi), method=method, out_of_range="extrapolate")
     return current
+
+
+def _probe_currents(outside: np.ndarray, lo: float, hi: float, points: int = 129) -> np.ndarray:
+    """Currents [A] at which to check extrapolated parameters: all of them, or a fine grid over their span."""
+    unique = np.unique(outside)
+    if unique.size <= 2 * points:
+        return unique
+    below, above = unique[unique < lo], unique[unique > hi]
+    grids = [np.linspace(below[0], lo, points)] if below.size else []
+    grids += [np.linspace(hi, above[-1], points)] if above.size else []
+    return np.concatenate(grids)
 
 
 def _kind(table) -> int:
@@ -211,6 +228,8 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     ------
     ExtrapolationError
         A current outside the table under the ``"refuse"`` policy.
+    ComputationError
+        Extrapolated parameters outside their bounds (e.g. a negative alpha).
     ModelError
         Time not strictly increasing, non-finite or mismatched arrays.
 
@@ -233,7 +252,7 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     if coil is not None:
         i = coil.apply(t, i)
     laws = law_arrays(table, method)
-    i = _checked_currents(table, i, _policy(table, out_of_range, clamp), laws.vary.size > 0)
+    i = _checked_currents(table, i, _policy(table, out_of_range, clamp), method)
     kind = _kind(table)
     out = np.empty_like(x)
     state = _initial_state(kind, float(x[0]) if x.size else 0.0)
@@ -327,7 +346,7 @@ class MRDevice:
         self._laws = law_arrays(table, method)
         self._policy = _policy(table, out_of_range, clamp)
         self._lo, self._hi = table.current_range
-        self._check = self._laws.vary.size > 0 and table.currents.size > 1
+        self._check = table.currents.size > 1  # constant laws too: the table's range is where it was measured
         self._one = table.currents.size == 1
         self._params = self._laws.params.copy()
         self._scratch = np.zeros(10)
@@ -372,8 +391,8 @@ class MRDevice:
             return current
         if self._check and not (self._lo - 1e-12 <= current <= self._hi + 1e-12):
             if self._policy == "refuse":
-                raise ExtrapolationError(f"current {current:g} A is outside the table's range "
-                                         f"[{self._lo:g}, {self._hi:g}] A "
+                raise ExtrapolationError(f"current {current:.10g} A is outside the table's range "
+                                         f"[{self._lo:.10g}, {self._hi:.10g}] A "
                                          "(ask for clamping or extrapolation explicitly)")
             if self._policy == "clamp":
                 return min(max(current, self._lo), self._hi)

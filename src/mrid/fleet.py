@@ -23,6 +23,7 @@ import numpy as np
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .exceptions import InputError
+from .limits import max_line_bytes, regular_file
 
 #: the MAD of normal data times this is its standard deviation
 MAD_TO_SIGMA = 1.4826
@@ -129,6 +130,8 @@ def read_summary(path: str | os.PathLike[str]):
     import pandas as pd
 
     path = Path(path)
+    regular_file(path, InputError)  # before any open: a FIFO or device never blocks
+    max_line_bytes(path, error=InputError)  # one 10 MB line makes pandas' C engine abort
     try:
         with open(path, encoding="utf-8") as fh:
             skip = 0

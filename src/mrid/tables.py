@@ -34,7 +34,8 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
-from .exceptions import InputError, TableError
+from .exceptions import ComputationError, InputError, TableError
+from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
 
 FORMAT = "mrid-parameter-table"
@@ -117,6 +118,7 @@ class ParameterTable:
             raise TableError("parameter table has no rows")
         if not np.all(np.isfinite(cur)):
             raise TableError("parameter table: current is not finite")
+        samples_in_range("current", cur, "parameter table", TableError, unit="A")
         if cur.size > 1 and np.any(np.diff(cur) <= 0):
             raise TableError("parameter table: currents must be strictly increasing and unique")
         self.currents = cur
@@ -173,14 +175,22 @@ class ParameterTable:
             return None
         if not isinstance(covariance, Mapping):
             raise TableError("parameter table: covariance must be an object with 'parameters' and 'matrix'")
-        labels = [str(n) for n in covariance.get("parameters") or []]
-        try:
-            rows = covariance.get("matrix")
-            rows = [] if rows is None else rows
-            matrix = np.asarray([[np.nan if v is None else v for v in row] for row in rows], dtype=float)
-            matrix = matrix.reshape(len(rows), -1) if len(rows) else np.zeros((0, 0))
-        except (TypeError, ValueError):
-            raise TableError("parameter table: covariance matrix is not a square array of numbers") from None
+        labels = covariance.get("parameters") or []
+        if not isinstance(labels, list | tuple) or not all(isinstance(n, str) for n in labels):
+            raise TableError("parameter table: covariance 'parameters' must be a list of names")
+        labels = list(labels)
+        rows = covariance.get("matrix")
+        rows = [] if rows is None else rows
+        if isinstance(rows, np.ndarray):  # from a fit: NaN where a variance is unknown
+            matrix = np.asarray(rows, dtype=float).reshape(len(rows), -1) if len(rows) else np.zeros((0, 0))
+        else:  # from a file: every entry a finite number or null (no strings, booleans, 400-digit integers)
+            if not isinstance(rows, list | tuple) or not all(isinstance(row, list | tuple) for row in rows):
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            what = "parameter table: covariance matrix"
+            cells = [[np.nan if v is None else finite_number(v, what, TableError) for v in row] for row in rows]
+            if len({len(row) for row in cells}) > 1:
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            matrix = np.asarray(cells, dtype=float).reshape(len(rows), -1) if rows else np.zeros((0, 0))
         if matrix.shape != (len(labels), len(labels)):
             raise TableError(f"parameter table: covariance is {matrix.shape[0]}x{matrix.shape[1]} "
                              f"for {len(labels)} parameters")
@@ -340,8 +350,34 @@ class ParameterTable:
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
                                  "fit at least two currents")
             return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
-        return {n: self.fitted_laws[n](i, policy) if n in self.fitted_laws else self.law(n, method)(i, policy)
-                for n in self.values}
+        out = {n: self.fitted_laws[n](i, policy) if n in self.fitted_laws else self.law(n, method)(i, policy)
+               for n in self.values}
+        self._check_values(i, out)
+        return out
+
+    def outside(self, currents: float | Sequence[float] | np.ndarray) -> np.ndarray:
+        """True for each current [A] outside the tabulated range (clamped or extrapolated there)."""
+        i = np.atleast_1d(np.asarray(currents, dtype=float))
+        lo, hi = self.current_range
+        return (i < lo - 1e-12) | (i > hi + 1e-12)
+
+    def _check_values(self, currents: np.ndarray, values: Mapping[str, np.ndarray]) -> None:
+        """A current law giving a non-finite value, or one outside the parameter's bounds, failed."""
+        for spec in self.model_class.parameters:
+            v = values[spec.name]
+            bad = ~np.isfinite(v) | (v < spec.lower) | (v > spec.upper)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                where = "extrapolated to" if self.outside(currents[k])[0] else "at"
+                raise ComputationError(
+                    f"parameter {spec.name} {where} {currents[k]:.10g} A is {float(v[k]):.6g}, outside its "
+                    f"bounds [{spec.lower:g}, {spec.upper:g}] [{concrete_unit(spec.unit, self.kind)}]: "
+                    "the current law does not hold there")
+        for k in range(currents.size):  # e.g. Bouc-Wen's beta + gamma >= 0
+            try:
+                self.model_class(**{n: float(v[k]) for n, v in values.items()})
+            except InputError as exc:
+                raise ComputationError(f"parameters at {currents[k]:.10g} A: {exc}") from None
 
     def at(self, current: float, **kwargs: Any) -> dict[str, float]:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
@@ -447,12 +483,18 @@ class ParameterTable:
         if d.get("format") != FORMAT:
             raise TableError(f"{source}: not an mrid parameter table (format {d.get('format')!r})")
         version = d.get("format_version")
-        if not isinstance(version, int) or version > FORMAT_VERSION:
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            raise TableError(f"{source}: table format version {version!r} is not a positive integer")
+        if version > FORMAT_VERSION:
             raise TableError(f"{source}: table format version {version!r} is newer than this mrid "
                              f"({__version__}) reads (up to {FORMAT_VERSION})")
         rows = d.get("rows")
         if not isinstance(rows, list) or not rows:
             raise TableError(f"{source}: no rows")
+        _check_header_types(d, source)
+        bad = next((k for k, row in enumerate(rows) if not isinstance(row, Mapping)), None)
+        if bad is not None:
+            raise TableError(f"{source}: row {bad} is a JSON {type(rows[bad]).__name__}, not an object")
         model = d.get("model")
         try:
             mcls = _model_class(model)
@@ -466,11 +508,9 @@ class ParameterTable:
                 if name not in row:
                     raise TableError(f"{source}: row {k} has no {name!r}")
                 v = row[name]
-                out.append(np.nan if v is None else v)
-            try:
-                return np.asarray(out, dtype=float)
-            except (TypeError, ValueError):
-                raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
+                out.append(np.nan if v is None else finite_number(v, f"{source}: row {k}, column {name!r}",
+                                                                  TableError))
+            return np.asarray(out, dtype=float)
 
         # tables of release 1 have no load-offset column: their Eq. 2 had none (f0 = 0)
         offset = mcls.load_offset
@@ -564,6 +604,18 @@ class ParameterTable:
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
 
 
+_HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping}
+
+
+def _check_header_types(d: Mapping[str, Any], source: str) -> None:
+    """Every header field a table reader uses has the JSON type it must have."""
+    for key, kind in _HEADER_TYPES.items():
+        value = d.get(key)
+        if value is not None and not isinstance(value, kind):
+            want = "an object" if kind is Mapping else "a string"
+            raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
 def _split_label(label: str) -> tuple[str, int | None]:
     """``"alpha[2]"`` -> ("alpha", 2); ``"beta"`` -> ("beta", None)."""
     name, _, rest = label.partition("[")
@@ -603,17 +655,13 @@ def _suffixes(form: str) -> tuple[str, ...]:
 def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
     path = Path(path)
-    if not path.exists():
-        raise TableError(f"{path}: no such file")
-    if path.is_file() and path.stat().st_size == 0:
-        raise TableError(f"{path}: empty file")
     suffix = path.suffix.lower()
+    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
+    if suffix not in (".json", ".csv", ".h5", ".hdf5"):
+        raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
     try:
         if suffix == ".json":
-            try:
-                d = json.loads(path.read_text(encoding="utf-8"))
-            except json.JSONDecodeError as exc:
-                raise TableError(f"{path}: not valid JSON ({exc.msg}: line {exc.lineno} column {exc.colno})") from None
+            d = json_loads(path.read_text(encoding="utf-8"), str(path), TableError)
             return ParameterTable.from_dict(d, source=str(path))
         if suffix == ".csv":
             return _read_csv(path)
@@ -631,10 +679,7 @@ def _read_csv(path: Path) -> ParameterTable:
     for line in lines:
         if line.startswith("# "):
             key, _, value = line[2:].partition(": ")
-            try:
-                header[key] = json.loads(value)
-            except json.JSONDecodeError:
-                raise TableError(f"{path}: metadata line {key!r} is not valid JSON") from None
+            header[key] = json_loads(value, f"{path}: metadata line {key!r}", TableError)
         elif line.strip():
             body.append(line)
     if header.get("format") != FORMAT:  # before reading rows: a loop CSV fails here, not on a cell
@@ -642,6 +687,9 @@ def _read_csv(path: Path) -> ParameterTable:
     if not body:
         raise TableError(f"{path}: no column header")
     names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise TableError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")
     rows = []
     for k, line in enumerate(body[1:], start=2):
         cells = line.split(",")
@@ -666,15 +714,23 @@ def _read_hdf5(path: Path) -> ParameterTable:
         with h5py.File(path, "r") as f:
             if "header" not in f.attrs:
                 raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
-            header = json.loads(f.attrs["header"])
-            cols = {n: np.asarray(f[n][()], dtype=float) for n in f}
+            text = f.attrs["header"]
+            if not isinstance(text, str):
+                raise TableError(f"{path}: not an mrid parameter table (the header attribute is not text)")
+            header = json_loads(text, f"{path}: not an mrid parameter table: header attribute", TableError)
+            if not isinstance(header, dict):
+                raise TableError(f"{path}: not an mrid parameter table (the header is not a JSON object)")
+            cols = {n: hdf5_array(d, f"{path}:/{n}", TableError, max_bytes=MAX_TABLE_BYTES)
+                    for n, d in hdf5_members(f, str(path), TableError) if isinstance(d, h5py.Dataset)}
     except OSError as exc:
         raise TableError(f"{path}: unreadable HDF5 file ({exc})") from None
-    except TableError:
-        raise
-    except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
-        raise TableError(f"{path}: not an mrid parameter table (bad header or a non-numeric column)") from None
+    except UnicodeDecodeError:
+        raise TableError(f"{path}: a name or the header attribute is not UTF-8 text") from None
     n_rows = len(cols.get("current", []))
+    short = sorted(n for n, v in cols.items() if v.size != n_rows)
+    if short:
+        raise TableError(f"{path}: column(s) {', '.join(short)} do not have one value per current "
+                         f"({n_rows} currents)")
     header["rows"] = [{n: (None if math.isnan(v[k]) else float(v[k])) for n, v in cols.items()}
                       for k in range(n_rows)]
     return ParameterTable.from_dict(header, source=str(path))

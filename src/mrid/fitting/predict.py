@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..envelope import warn_outside
-from ..exceptions import ExtrapolationError, InputError
+from ..exceptions import ComputationError, ExtrapolationError, InputError
 from ..jsonsafe import json_safe
 from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
@@ -33,6 +33,8 @@ class Prediction:
     ensembles: list[np.ndarray] | None = None
     #: per record, what its input does outside the table's operating envelope (empty: inside)
     outside: list[list[str]] = field(default_factory=list)
+    #: per record: its current lies outside the table's current range (clamped or extrapolated)
+    outside_range: list[bool] = field(default_factory=list)
 
     @property
     def in_envelope(self) -> list[bool]:
@@ -47,13 +49,16 @@ class Prediction:
 
     def summary(self) -> list[dict[str, Any]]:
         """The ``"records"`` list of :meth:`to_dict`: test, current [A], rmse [N*m or N], nrmse,
-        r2, rmse_over_max, in_envelope.
+        r2, rmse_over_max, in_envelope, outside_range (the current is outside the table's
+        range) and out_of_range (the policy used there, else None).
 
         With an ensemble also ``band_width_rms`` (RMS of the p95 - p05 width [N*m or N])
         and ``measured_in_band`` (fraction of measured samples inside the band [1]).
         """
-        out = [{**r.to_dict(), "in_envelope": inside} for r, inside in zip(self.records, self.in_envelope,
-                                                                           strict=True)]
+        flags = self.outside_range or [False] * len(self.records)
+        out = [{**r.to_dict(), "in_envelope": inside, "outside_range": bool(off),
+                "out_of_range": self.out_of_range if off else None}
+               for r, inside, off in zip(self.records, self.in_envelope, flags, strict=True)]
         if self.ensembles is not None:
             for row, r, (lo, _, hi) in zip(out, self.records, self.bands(), strict=True):
                 row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
@@ -105,6 +110,9 @@ class Prediction:
         n = np.sqrt(np.mean([r.nrmse**2 for r in self.records]))
         m = np.mean([r.rmse_over_max for r in self.records])
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
+        off = [r.test for r, o in zip(self.records, self.outside_range, strict=False) if o]
+        if off:
+            lines.append(f"outside the table's current range ({self.out_of_range}): {', '.join(off)}")
         if self.ensembles is not None:
             unit = "N*m" if self.kind == "rotary" else "N"
             lines.append(f"prediction band p05-p95 from {self.ensembles[0].shape[0]} parameter sets "
@@ -142,6 +150,9 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         A record's current lies outside the table and the policy is ``"refuse"``.
     TableError
         ``samples`` asked of a table without a covariance.
+    ComputationError
+        An extrapolated parameter outside its bounds, or a prediction that is not finite
+        (named by record).
 
     Warns
     -----
@@ -157,14 +168,29 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     for r in prepared:
         try:
             model = table.model(r.current, method=method, out_of_range=out_of_range)
-        except ExtrapolationError as exc:  # say which record asked for that current
-            raise ExtrapolationError(f"record {r.test!r}: {exc}") from None
-        predicted = model.torque(r.time, r.displacement, velocity=r.velocity)
-        out.append(RecordFit.from_arrays(r, np.asarray(predicted)))
+        except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
+            raise type(exc)(f"record {r.test!r}: {exc}") from None
+        predicted = np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity))
+        _check_finite(predicted, f"record {r.test!r}: the model's prediction")
+        out.append(RecordFit.from_arrays(r, predicted))
         if draws:
-            ensembles.append(np.array([d.model(r.current, method=method, out_of_range=out_of_range)
-                                       .torque(r.time, r.displacement, velocity=r.velocity) for d in draws]))
+            try:
+                ensemble = np.array([d.model(r.current, method=method, out_of_range=out_of_range)
+                                     .torque(r.time, r.displacement, velocity=r.velocity) for d in draws])
+            except ComputationError as exc:
+                raise ComputationError(f"record {r.test!r}: a parameter set drawn from the covariance: {exc}") from None
+            _check_finite(ensemble, f"record {r.test!r}: a prediction of the ensemble")
+            ensembles.append(ensemble)
         excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
         warn_outside(f"record {r.test!r} at {r.current:g} A", excess)
         outside.append(excess)
-    return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside)
+    outside_range = [bool(table.outside(r.current)[0]) for r in prepared]
+    return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside,
+                      outside_range)
+
+
+def _check_finite(values: np.ndarray, what: str) -> None:
+    """A non-finite prediction is a failed computation, never a silent NaN figure."""
+    if not np.all(np.isfinite(values)):
+        k = int(np.argmax(~np.isfinite(values.ravel())))
+        raise ComputationError(f"{what} is not finite at sample {k % values.shape[-1]}")

@@ -29,6 +29,7 @@ import pandas as pd
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
+from ..limits import MAX_HEADER_BYTES, header_line_within, max_line_bytes, regular_file
 from ._columns import parse_units_option, si_factor
 from .dialect import WHITESPACE, Dialect, detect_dialect, read_sample
 from .filenames import compile_pattern, name_conditions
@@ -45,10 +46,8 @@ _NUMERIC = ("time", "current", "displacement", "torque", "force", "velocity",
 
 def open_sample(path: Path, where: str) -> list[str]:
     """The first lines of a loop text file: the one place a loop text file is first opened."""
-    if not path.is_file():
-        raise LoopFormatError(f"{where}: no such file")
-    if path.stat().st_size == 0:
-        raise LoopFormatError(f"{where}: empty file")
+    regular_file(path, LoopFormatError)  # before any open: a FIFO or /dev/zero never blocks
+    header_line_within(path, where, MAX_HEADER_BYTES, LoopFormatError)  # csv stops at 128 KiB
     lines = read_sample(path, where)
     first = next((ln for ln in lines if ln.strip()), "")
     if first.startswith("# format:") and "mrid-parameter-table" in first:
@@ -125,6 +124,7 @@ def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -
         except Exception:  # noqa: BLE001  (comments further down, ragged rows): the C engine says what
             pass
     positions = [c.position for c in used]
+    max_line_bytes(path, error=LoopFormatError)  # one 10 MB line makes the C engine abort (bad_alloc)
     try:
         return pd.read_csv(path, engine="c", sep=dialect.sep, header=None, usecols=positions,
                            skiprows=dialect.header_line + (1 if dialect.has_header else 0),
@@ -147,6 +147,10 @@ def _unit_factors(used: list[Column], units: str | Mapping[str, str] | None, kin
     for c in used:
         if c.field == "test":
             continue
+        if c.unit is not None and c.field in defaults and defaults[c.field] != c.unit and \
+                si_factor(c.field, c.unit, kind, where) != si_factor(c.field, defaults[c.field], kind, where):
+            raise LoopFormatError(f"{where}: column {c.raw!r} gives its unit, and the units option "
+                                  f"says {c.field}={defaults[c.field]}; give one")
         unit = c.unit if c.unit is not None else defaults.get(c.field)
         factors[c.field] = si_factor(c.field, unit, kind, f"{where}: column {c.raw!r}")
         found[c.field] = unit if unit is not None else UNITS[kind].get(
@@ -267,8 +271,8 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     kind : {"rotary", "linear"}, optional
         Expected kind; by default taken from the load column (torque or force).
     units : str or mapping, optional
-        Units of columns whose header has none, e.g. ``"displacement=deg"``; units in
-        the header take precedence.  Default: SI.
+        Units of columns whose header has none, e.g. ``"displacement=deg"``; a unit
+        given by the header and differently here is refused.  Default: SI.
     sep, decimal : str, optional
         Force the separator (``","``, ``";"``, ``"tab"``, ``"|"``, ``"whitespace"``) or
         the decimal mark (``"."``, ``","``); detected by default.

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 
 from ..exceptions import LoopFormatError
+from ..limits import safe_pattern
 
 NAME_GROUPS = ("current", "amplitude", "frequency", "test")
 #: every file not starting with a dot; test id = name without its suffix
@@ -19,6 +20,8 @@ DEFAULT_PATTERN = r"(?P<test>[^.].*?)(\.[^.]*)?"
 
 def compile_pattern(pattern: str | None, where: str) -> re.Pattern[str]:
     """Compile ``pattern`` (default :data:`DEFAULT_PATTERN`), refusing unknown groups."""
+    if pattern is not None:  # before compiling: nested repeats backtrack exponentially
+        safe_pattern(pattern, where, LoopFormatError)
     try:
         regex = re.compile(pattern if pattern is not None else DEFAULT_PATTERN)
     except re.error as exc:

@@ -30,6 +30,7 @@ import numpy as np
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
 from ..jsonsafe import json_safe
+from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads, regular_file
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -39,7 +40,9 @@ HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 
 
 def is_hdf5(path: str | os.PathLike[str]) -> bool:
-    """True when the file starts with the HDF5 signature."""
+    """True when the file starts with the HDF5 signature (False for FIFOs and devices: never opened)."""
+    if is_special(path):
+        return False
     try:
         with open(path, "rb") as fh:
             return fh.read(8) == HDF5_SIGNATURE
@@ -113,8 +116,8 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 d.attrs["units"] = "A"
 
 
-def _attr_str(value: Any) -> str:
-    return value.decode() if isinstance(value, bytes) else str(value)
+def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
+    return attr_text(value, where, LoopFormatError)
 
 
 def _attr_number(obj: Any, name: str, where: str, default: float | None = None) -> float:
@@ -152,9 +155,10 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
     path = Path(path)
     where = str(path)
     records = []
-    with _open(path, where) as fh:
+    with _open(path, where) as fh, decoded_text(where, LoopFormatError):
         file_kind = _attr_str(fh.attrs.get("kind", "")) or None
-        groups = [(name, obj) for name, obj in fh.items() if isinstance(obj, h5py.Group)]
+        groups = [(name, obj) for name, obj in hdf5_members(fh, where, LoopFormatError)
+                  if isinstance(obj, h5py.Group)]
         if not groups:
             table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""))
             raise LoopFormatError(f"{where}: " + ("is a parameter table, not loops" if table
@@ -170,10 +174,7 @@ def _open(path: Path, where: str) -> Any:
     """The HDF5 file, open for reading: the one place a loop HDF5 file is opened."""
     import h5py
 
-    if not path.is_file():
-        raise LoopFormatError(f"{where}: no such file")
-    if path.stat().st_size == 0:
-        raise LoopFormatError(f"{where}: empty file")
+    regular_file(path, LoopFormatError)  # before h5py opens it: a FIFO or device never blocks
     try:
         return h5py.File(path, "r")
     except OSError as exc:
@@ -181,12 +182,12 @@ def _open(path: Path, where: str) -> Any:
         raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
 
 
-def _group_datasets(g: Any, rkind: str) -> tuple[dict[str, Any], str]:
+def _group_datasets(g: Any, rkind: str, gwhere: str) -> tuple[dict[str, Any], str]:
     """The time/displacement/load/velocity datasets of a group, and its kind."""
     import h5py
 
     datasets: dict[str, Any] = {}
-    for dname, d in g.items():
+    for dname, d in hdf5_members(g, gwhere, LoopFormatError):  # soft/external links refused
         if not isinstance(d, h5py.Dataset):
             continue
         field = "current" if dname == "current_trace" else canonical_field(dname)
@@ -201,10 +202,7 @@ def _group_datasets(g: Any, rkind: str) -> tuple[dict[str, Any], str]:
 def _arrays_in_si(datasets: dict[str, Any], rkind: str, gwhere: str) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
     for field, d in datasets.items():
-        try:
-            arr = np.asarray(d[()], dtype=float)
-        except (OSError, TypeError, ValueError) as exc:
-            raise LoopFormatError(f"{gwhere}/{field}: cannot read ({exc})") from None
+        arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)  # declared size checked first
         unit = d.attrs.get("units")
         factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
                            f"{gwhere}/{field}")
@@ -216,10 +214,11 @@ def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
     """Frequency [Hz] and amplitude [SI] attributes of a group, when present."""
     opt = {a: _attr_number(g, a, gwhere) for a in ("frequency", "amplitude") if a in g.attrs}
     if "amplitude" in opt and "units" in g.attrs:
-        try:
-            unit = json.loads(_attr_str(g.attrs["units"])).get("amplitude")
-        except (ValueError, AttributeError):
-            raise LoopFormatError(f"{gwhere}: attribute 'units' is not JSON") from None
+        units = json_loads(_attr_str(g.attrs["units"], f"{gwhere}@units"), f"{gwhere}: attribute 'units'",
+                           LoopFormatError)
+        if not isinstance(units, dict):
+            raise LoopFormatError(f"{gwhere}: attribute 'units' is not a JSON object")
+        unit = units.get("amplitude")
         opt["amplitude"] *= si_factor("amplitude", unit, rkind, f"{gwhere}@amplitude")
     return opt
 
@@ -227,7 +226,7 @@ def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
 def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | None) -> LoopRecord:
     """One record group as a LoopRecord in SI."""
     gwhere = f"{where}:/{name}"
-    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")))
+    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")), gwhere)
     if not rkind:
         raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
                               "torque/force dataset)")
@@ -241,10 +240,10 @@ def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | No
     arrays = _arrays_in_si(datasets, rkind, gwhere)
     meta: dict[str, Any] = {}
     if "metadata" in g.attrs:
-        try:
-            meta = dict(json.loads(_attr_str(g.attrs["metadata"])))
-        except (ValueError, TypeError):
-            raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not JSON") from None
+        meta = json_loads(_attr_str(g.attrs["metadata"], f"{gwhere}@metadata"),
+                          f"{gwhere}: attribute 'metadata'", LoopFormatError)
+        if not isinstance(meta, dict):
+            raise LoopFormatError(f"{gwhere}: attribute 'metadata' is not a JSON object")
     meta.update(source=gwhere, file=where)
     if "current" not in g.attrs:
         raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
@@ -253,4 +252,4 @@ def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | No
         velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
         current_trace=arrays.get("current"),
         kind=rkind,  # type: ignore[arg-type]
-        test=_attr_str(g.attrs.get("test", name)), metadata=meta, **_conditions(g, rkind, gwhere))
+        test=_attr_str(g.attrs.get("test", name), f"{gwhere}@test"), metadata=meta, **_conditions(g, rkind, gwhere))

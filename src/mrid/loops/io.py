@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import LoopFormatError
+from ..limits import regular_file
 from .combine import combine_sets
 from .csv_io import read_csv
 from .directory import read_directory
@@ -66,6 +67,8 @@ def expand_paths(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]
 
 
 def _read_one(p: Path, options: dict[str, Any]) -> RecordSet:
+    if not p.is_dir():
+        regular_file(p, LoopFormatError)  # before sniffing: a FIFO or device would block or stream forever
     fmt = loop_format(p)
     wrong = set(options) - _OPTIONS[fmt]
     if wrong:

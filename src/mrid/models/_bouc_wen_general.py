@@ -142,8 +142,8 @@ def _dopri(mode: int, y: float, s0: float, s1: float, dt0: float, rtol: float, a
             dt *= fac
         else:
             dt *= max(0.2, 0.9 * ratio ** -0.2)
-    if s < s1:
-        status |= 2
+    if s < s1:  # iteration cap: NaN (every caller reports it), never a silently short path
+        return math.nan, status | 2
     return y, status
 
 
@@ -174,6 +174,8 @@ def _series_distance(w: float, A: float, b: float, n: float) -> float:
 def _load(w: float, h: float, A: float, b_load: float, n: float,
           tol: float) -> tuple[float, int]:
     """Advance w >= 0 over path length h on the loading branch; (w, integrator status)."""
+    if b_load == 0.0:
+        return w + A * h, 0  # beta = -gamma: dw/dxi = A exactly, no saturation
     if w == 0.0:
         # |w|^n is not smooth at 0 for non-integer n: start with the series
         delta = (_SERIES_EPS / (b_load * A ** (n - 1.0))) ** (1.0 / n)
@@ -210,7 +212,8 @@ def _advance_w_status(w: float, h: float, A: float, beta: float, gamma: float, n
     if w >= 0.0:
         return _load(w, h, A, b_load, n, tol)
     st = 0
-    w_scale = (A / b_load) ** (1.0 / n)
+    # size of w for the absolute tolerance (b_load = 0 when beta = -gamma: the other branch's)
+    w_scale = (A / max(b_load, abs(b_unload))) ** (1.0 / n)
     if b_unload > 0.0:
         w_star = (A / b_unload) ** (1.0 / n)
         u = -w / w_star
