@@ -104,6 +104,10 @@ def test_general_n_integrator_reports_floor_and_cap(monkeypatch):
     # the model turns a non-zero count into a warning
     import mrid.models._bouc_wen_general as general
 
-    monkeypatch.setattr(general, "torque_path_general_into", lambda *args: 3)
+    def flagged(out, *args):  # a finite path with 3 flagged steps (a NaN path is refused, tests/hostile)
+        out.fill(0.0)
+        return 3
+
+    monkeypatch.setattr(general, "torque_path_general_into", flagged)
     with pytest.warns(IntegrationWarning, match=r"n = 1.5.*floor or iteration cap at 3 of 801"):
         BoucWen(alpha=1.0, c=0.0, beta=2e4, gamma=5e3, n=1.5).torque(T, X, V)
