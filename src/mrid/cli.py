@@ -223,8 +223,9 @@ _VALIDATE_PRESETS = ("seed", "si")
 @click.argument("params", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", type=click.Choice(_VALIDATE_SCENARIOS), default="all",
               show_default=True, help="Which of the seed's cases to run.")
-@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
-              help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad).")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS),
+              help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad). "
+                   "Default: seed without PARAMS (the seed's own Table 1), si with a table.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
               help="Write one figure per scenario (position and currents) into this folder (created if needed).")
@@ -238,11 +239,13 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                      plot_dir: str | None, compare_paper: bool, clamp: bool) -> None:
     """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
 
-    PARAMS is a parameter table file (mrid table, SI); without it the seed's Table 1
-    is used under the preset's reading (which constants are A, beta, gamma; the
-    displacement unit it was identified in).  The preset's controller conventions
-    apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
-    the layout of the seed's Table 2.
+    PARAMS is a parameter table file (mrid table, SI), validated under the si preset
+    unless --preset says otherwise; without it the seed's Table 1 is used under the
+    seed preset and its reading (which constants are A, beta, gamma; the displacement
+    unit it was identified in).  Prints the preset in force and why, then overshoot
+    [deg] ("not reached" when the arm stops short), settling time [s] and motor
+    energy [J] in the layout of the seed's Table 2, and notes on moves not reached
+    and growing oscillations.  --json records carry "preset" and "preset_reason".
     """
     from .validation import compare_paper as _compare
     from .validation import run_scenarios
@@ -256,7 +259,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
     with _progress((ctx.obj or {}).get("quiet", False) or as_json, "validate") as bar:
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
-            results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+            results = run_scenarios(table, scenario, preset=preset or "auto", clamp=clamp)
         except InputError as exc:  # a table the arm cannot use: say which file
             if params is None:
                 raise
@@ -509,15 +512,15 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
               help="Local trust-region searches from the best points of the start grid.")
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law of the parameter table.")
-@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
-              help="Controller conventions of the closed-loop check (as mrid validate).")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS),
+              help="Conventions of the closed-loop check (as mrid validate; default si for the fitted table).")
 @click.option("--title", help="Report title (default: from the data file name).")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
 @handle_errors
 def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any], model: str,
-                   samples_per_cycle: int | None, n_starts: int, method: str, preset: str,
+                   samples_per_cycle: int | None, n_starts: int, method: str, preset: str | None,
                    title: str | None, output: str) -> None:
     """One self-contained HTML identification report of LOOPS.
 
@@ -537,7 +540,7 @@ def report_command(ctx: click.Context, loops: str, loop_options: dict[str, Any],
         records = read_loops(loops, **loop_options)
         bar.advance(message="loops read")
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts}, method=method, preset=preset, progress=bar,
+                              fit_options={"n_starts": n_starts}, method=method, preset=preset or "auto", progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"))
         path = report.write(output)
         bar.advance(message="written")

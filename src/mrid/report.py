@@ -183,7 +183,10 @@ class Report:
             ``damping`` (DampingTable or None), ``damping_error`` (why there is none),
             ``energy_warnings`` (messages about the loops), ``validation`` and
             ``validation_reference`` (ScenarioResults of the table and of the seed's
-            Table 1, or None), ``validation_note`` (why the check was skipped),
+            Table 1 under the same preset and conventions, or None; a reference run
+            under other conventions is left out), ``validation_paper``
+            (PaperComparison of the seed's own Table 1, whose claims are listed),
+            ``validation_note`` (why the check was skipped),
             ``title``, ``method`` (the table's current law, for captions),
             ``progress`` (receives stage messages).
         """
@@ -418,54 +421,80 @@ def _validation_skip_reason(table: Any) -> str | None:
     return None
 
 
-def _validation_section(results: Any, reference: Any, note: str, claims: Sequence[Mapping[str, Any]],
-                        figure: str) -> str:
+def _same_conventions(results: Any, reference: Any) -> bool:
+    """Whether every run of ``reference`` used the conventions of the same run of ``results``."""
+    ours = {(r["scenario"], r["mode"]): r["conventions"] for r in results.records()}
+    return all(ours.get((r["scenario"], r["mode"])) == r["conventions"] for r in reference.records())
+
+
+def _settle_cell(rec: Mapping[str, Any] | None) -> Any:
+    if rec is None:
+        return "-"
+    return rec["settling_s"] if rec["settled"] else "not settled"
+
+
+def _overshoot_cell(rec: Mapping[str, Any] | None) -> Any:
+    if rec is None:
+        return "-"
+    if not rec["reached"]:
+        return f"not reached ({rec['shortfall_deg']:.3g} deg short)"
+    return rec["overshoot_deg"]
+
+
+def _validation_section(results: Any, reference: Any, note: str, paper: Any, figure: str) -> str:
     if results is None:
         return f'<div class="note">Closed-loop validation skipped: {_e(note)}.</div>'
     out = [f"<p>The fitted table drives the seed's robotic arm (Eq. 4-8) under PID, PID+VD and PID+IVD on "
-           f"the four scenarios, with the controller conventions of the <b>{_e(results.preset)}</b> preset "
-           "(units of the PID error and friction compensation, dissipative Eq. 4; see docs/validation.md); "
-           "the gearbox is the fitted table, in SI. Overshoot in deg, settling time in s (from the start "
-           "until the position stays within +/-1 % of the target; \"not settled\" when it never does), "
-           "motor energy in J; reductions are against PID.</p>"]
+           f"the four scenarios, under the <b>{_e(results.preset)}</b> preset ({_e(results.preset_reason)}; "
+           "see docs/validation.md); the gearbox is the fitted table, in SI. Overshoot in deg (\"not "
+           "reached\" when the arm stops short of the target's settling band, with how far short), settling "
+           "time in s (from the start until the position stays within +/-1 % of the target; \"not settled\" "
+           "when it never does), motor energy in J; reductions are against PID.</p>"]
+    if reference is not None and not _same_conventions(results, reference):
+        out.append("<p>The seed's Table 1 was run under other conventions than the fitted table, so its "
+                   "columns are left out (the two are compared only under the same preset).</p>")
+        reference = None
     if reference is not None:
         from .validation.conventions import preset_options
 
-        opts = preset_options(results.preset)
-        out.append(f"<p>The reference columns run the seed's own Table 1 under the same preset "
-                   f"({_e(opts.get('reading', 'text-order'))} reading of its constants, gearbox displacement "
-                   f"in {_e(opts.get('gearbox_units', 'rad'))}). Loops measured on a device with Table 1's "
-                   "parameters in that reading give matching columns (the bundled seed dataset is Table 1's "
-                   "text-order reading in rad: it matches with <code>--preset si</code>).</p>")
+        reading = preset_options(results.preset).get("reading", "text-order")
+        out.append(f"<p>The reference columns run the seed's own Table 1 ({_e(reading)} reading of its "
+                   f"constants, as a parameter table in SI) under exactly the same preset and conventions. "
+                   "Loops measured on a device with Table 1's parameters in that reading give matching "
+                   "columns (the bundled seed dataset is Table 1's text-order reading in rad: it matches "
+                   "under the si preset).</p>")
     ref = {(r["scenario"], r["mode"]): r for r in reference.records()} if reference is not None else {}
-
-    def settle(rec: Mapping[str, Any] | None) -> Any:
-        if rec is None:
-            return "-"
-        return rec["settling_s"] if rec["settled"] else "not settled"
-
     rows = []
     for rec in results.records():
         r0 = ref.get((rec["scenario"], rec["mode"]))
-        rows.append([rec["scenario"], rec["mode"], rec["overshoot_deg"], settle(rec), rec["energy_j"],
-                     _num(100 * rec["overshoot_reduction"], ".3g") if rec.get("overshoot_reduction") is not None
-                     else "-",
-                     r0["overshoot_deg"] if r0 else "-", settle(r0), r0["energy_j"] if r0 else "-"])
+        red = rec.get("overshoot_reduction")
+        rows.append([rec["scenario"], rec["mode"], _overshoot_cell(rec), _settle_cell(rec), rec["energy_j"],
+                     "-" if red is None else _num(100 * red, ".3g"),
+                     "growing" if rec["growing_oscillation"] else "no",
+                     _overshoot_cell(r0), _settle_cell(r0), r0["energy_j"] if r0 else "-"])
     out.append(html_table(["scenario", "mode", "overshoot [deg]", "settling time [s]", "motor energy [J]",
-                           "overshoot reduction [%]", "reference overshoot [deg]", "reference settling [s]",
-                           "reference energy [J]"], rows))
-    if claims:
-        items = "".join(
-            f'<li><span class="{"ok" if c["holds"] else "fail"}">{"holds" if c["holds"] else "fails"}</span> '
-            f"{_e(c['scenario'])}: {_e(c['claim'])} ({_e(c['detail'])})</li>" for c in claims)
-        out.append(f"<h3>The seed's claims with this table</h3><ul>{items}</ul>")
+                           "overshoot reduction [%]", "oscillation", "reference overshoot [deg]",
+                           "reference settling [s]", "reference energy [J]"], rows))
+    out.append(_claims_html(paper))
     out.append(figure)
     return "\n".join(out)
 
 
+def _claims_html(paper: Any) -> str:
+    """The seed's claims, graded on its own Table 1 (never on the fitted table)."""
+    if paper is None or not paper.claims:
+        return ""
+    mark = {True: ("ok", "holds"), False: ("fail", "fails"), None: ("fail", "undecided")}
+    items = "".join(f'<li><span class="{mark[c["holds"]][0]}">{mark[c["holds"]][1]}</span> '
+                    f"{_e(c['scenario'])}: {_e(c['claim'])} ({_e(c['detail'])})</li>" for c in paper.claims)
+    return (f"<h3>The seed's claims, on its own Table 1</h3><p>Graded on the seed's Table 1 under the "
+            f"<b>{_e(paper.preset)}</b> preset (the reading closest to its Table 2; docs/reproduction.md), "
+            "not on the fitted table: they are statements about the seed's gearbox.</p><ul>" + items + "</ul>")
+
+
 def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = None,
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
-                 method: str = "pchip", preset: str = "seed",
+                 method: str = "pchip", preset: str = "auto",
                  progress: Callable[[str], None] | None = None,
                  advance: Callable[[str], None] | None = None) -> Report:
     """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
@@ -485,7 +514,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     method : str
         Current law of the parameter table.
     preset : str
-        Conventions of the closed-loop check (:func:`mrid.validation.run_scenarios`).
+        Conventions of the closed-loop check (:func:`mrid.validation.run_scenarios`);
+        ``"auto"``: si, the default for a fitted table.
     progress : callable, optional
         Receives stage messages (also the fit's).
     advance : callable, optional
@@ -525,10 +555,11 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     table = fit.table(method=method)
     step(STAGES[2])
     say("closed-loop validation")
-    results, reference, note = _closed_loop(table, preset)
+    results, reference, paper, note = _closed_loop(table, preset)
     report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
                                  energy_warnings=energy_warnings, validation=results,
-                                 validation_reference=reference, validation_note=note, title=title,
+                                 validation_reference=reference, validation_paper=paper,
+                                 validation_note=note, title=title,
                                  method=method, progress=say)
     step(STAGES[3])
     step(STAGES[4])
@@ -537,18 +568,25 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     return report
 
 
-def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, str]:
-    """(the table's scenarios, the seed Table 1's, a note) of the closed-loop check; None when skipped."""
+def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, Any, str]:
+    """The closed-loop check: (the table's scenarios, the seed Table 1's under the same preset and
+    conventions, the seed's claims graded on its own Table 1, a note); None when skipped."""
     reason = _validation_skip_reason(table)
     if reason is not None:
-        return None, None, reason
-    from .validation import run_scenarios
+        return None, None, None, reason
+    from .tables import seed_table
+    from .validation import compare_paper, run_scenarios
+    from .validation.conventions import preset_options
 
     try:
-        return (run_scenarios(table, "all", preset=preset, record_every=10),
-                run_scenarios(None, "all", preset=preset, record_every=10), "")
+        results = run_scenarios(table, "all", preset=preset, record_every=10)
+        reading = preset_options(results.preset).get("reading", "text-order")
+        # Table 1 as a table: the very options the fitted table ran with
+        reference = run_scenarios(seed_table(reading), "all", preset=results.preset, record_every=10)
+        paper = compare_paper(run_scenarios(None, "all", preset="seed", record_every=100))
     except MridError as exc:
-        return None, None, f"the simulation failed: {exc}"
+        return None, None, None, f"the simulation failed: {exc}"
+    return results, reference, paper, ""
 
 
 def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
@@ -572,22 +610,21 @@ def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> 
     return "\n".join(figs)
 
 
-def _closed_loop_html(results: Any, reference: Any, note: str) -> str:
-    """The closed-loop section: the seed's claims and the responses figure."""
-    claims, cl_fig = [], ""
+def _closed_loop_html(results: Any, reference: Any, paper: Any, note: str) -> str:
+    """The closed-loop section: the table, the seed's claims and the responses figure."""
+    cl_fig = ""
     if results is not None:
         from . import plotting as P
-        from .validation import compare_paper
 
-        claims = compare_paper(results).claims
         cl_fig = _img(figure_png(P.plot_closed_loop(results)), "closed-loop responses",
                       "Arm position (reference dashed) and coil current of the VD/IVD modes.")
-    return _validation_section(results, reference, note, claims, cl_fig)
+    return _validation_section(results, reference, note, paper, cl_fig)
 
 
 def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any = None,
                   damping_error: str | None = None, energy_warnings: Sequence[str] = (),
-                  validation: Any = None, validation_reference: Any = None, validation_note: str = "",
+                  validation: Any = None, validation_reference: Any = None, validation_paper: Any = None,
+                  validation_note: str = "",
                   title: str | None = None, method: str = "pchip",
                   progress: Callable[[str], None] | None = None) -> Report:
     say = progress or (lambda msg: None)
@@ -604,7 +641,7 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("parameters", "Parameter table", _parameter_table_section(table)),
         Section("figures", "Figures", _figures_section(damping, fit, method, u)),
         Section("validation", "Closed-loop validation",
-                _closed_loop_html(validation, validation_reference, validation_note)),
+                _closed_loop_html(validation, validation_reference, validation_paper, validation_note)),
     ]
     return cls(title, sections, records, damping, fit, table, validation, validation_note)
 

@@ -63,13 +63,20 @@ def test_params_file_and_range_error(tmp_path):
     res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step", "--json"])
     assert res.exit_code == 0, res.output
     from_file = json.loads(res.output)
-    # a table file is SI: the seed preset's Table 1 reading (gearbox in deg) is not applied
+    # a table file is SI: validated under the si preset by default
     from mrid.validation import run_scenarios
 
-    direct = run_scenarios(tables.seed_table("swapped"), "step", preset="seed").records()
+    direct = run_scenarios(tables.seed_table("swapped"), "step", preset="si").records()
     assert all(r["conventions"]["gearbox_units"] == "rad" for r in direct)
-    expected = [r["overshoot_deg"] for r in direct]
-    assert [r["overshoot_deg"] for r in from_file] == pytest.approx(expected, rel=1e-9)
+    assert all(r["preset"] == "si" for r in from_file)
+    expected = [r["energy_j"] for r in direct]
+    assert [r["energy_j"] for r in from_file] == pytest.approx(expected, rel=1e-9)
+    # --preset seed on a table: the seed's controller conventions, the table still in rad
+    res = CliRunner().invoke(main, ["validate", str(path), "--scenario", "step", "--json", "--preset", "seed"])
+    seeded = json.loads(res.output)
+    direct = run_scenarios(tables.seed_table("swapped"), "step", preset="seed").records()
+    assert all(r["conventions"]["gearbox_units"] == "rad" and r["preset"] == "seed" for r in seeded)
+    assert [r["overshoot_deg"] for r in seeded] == pytest.approx([r["overshoot_deg"] for r in direct], rel=1e-9)
     # a table measured only up to 0.5 A does not cover the 1 A of VD/IVD
     t = tables.seed_table("swapped")
     small = tables.ParameterTable("bouc-wen", t.currents[:4],

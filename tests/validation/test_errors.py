@@ -53,7 +53,9 @@ def test_divergence_raises_and_sweep_flags_it(table_text):
     df = sweep(table_text, "step", "PID", errors="flag", grid={"eq4": ["literal", "dissipative"]},
                **{k: v for k, v in opts.items() if k != "eq4"})
     assert list(df["status"]) == ["diverged", "ok"]
-    assert df["overshoot_deg"].isna().tolist() == [True, False]
+    assert df["energy_j"].isna().tolist() == [True, False]
+    # the dissipative arm without a controller coasts to a stop far from the target
+    assert df["reached"].tolist() == [False, False] and df["overshoot_deg"].isna().all()
 
 
 def test_model_without_current_dependence(table_text):

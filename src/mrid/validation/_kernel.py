@@ -84,6 +84,14 @@ NE = 14
 
 # --- rec columns, scal entries ---------------------------------------------------------
 R_T, R_PHI, R_V, R_TM, R_I, R_TGB, R_REF, R_TEXT, R_Z = range(9)
+#: ev_out columns, one row per event: overshoot [rad] (>= 0), settling time [s] (NaN: not
+#: settled), closest approach ``max (phi - target)*direction`` [rad] (negative: the arm
+#: stopped short; for a pulse the peak deviation), band half-width [rad], consecutive
+#: growing error peaks at the window's end, last error-peak amplitude [rad] (0: none)
+O_OS, O_SETTLE, O_CLOSEST, O_BAND, O_NGROW, O_PEAK = range(6)
+NO = 6
+#: an error peak "grows" when it exceeds the previous one by this factor
+GROWTH_RATIO = 1.01
 NREC = 9
 S_EMOTOR, S_ECOIL, S_RMS, S_STATUS, S_TFAIL, S_NSTEPS = range(6)
 NS = 6
@@ -111,20 +119,37 @@ def _clip(x: float, limit: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def _close_event(ev, ev_out, e, os_max, last_out, k_last, dt):
-    """Overshoot and settling time of event ``e`` ending at step ``k_last``.
+def _close_event(ev, ev_out, e, closest, last_out, k_last, dt, band, n_grow, peak):
+    """The ev_out row (columns ``O_*``) of event ``e`` ending at step ``k_last``.
 
     Settled at once when the arm never left the band (0), not settled when it was
     outside at the last step (NaN), else the time after the event's start at which it
     last came back.
     """
-    ev_out[e, 0] = os_max
+    ev_out[e, O_OS] = max(closest, 0.0)
     if last_out < 0:
-        ev_out[e, 1] = 0.0
+        ev_out[e, O_SETTLE] = 0.0
     elif last_out == k_last:
-        ev_out[e, 1] = math.nan
+        ev_out[e, O_SETTLE] = math.nan
     else:
-        ev_out[e, 1] = max((last_out + 1) * dt - ev[e, E_T0], 0.0)
+        ev_out[e, O_SETTLE] = max((last_out + 1) * dt - ev[e, E_T0], 0.0)
+    ev_out[e, O_CLOSEST], ev_out[e, O_BAND] = closest, band
+    ev_out[e, O_NGROW], ev_out[e, O_PEAK] = n_grow, peak
+
+
+@njit(cache=True, inline="always")
+def _error_peak(v, last_sign, dev, n_grow, peak):
+    """(last velocity sign, growing count, last peak): a turning point of phi (the sign of
+    v changes, zero velocities skipped) records the error |phi - target| as a peak; the
+    count of successive peaks each ``GROWTH_RATIO`` times the previous one goes on or restarts."""
+    s = _sign(v)
+    if s == 0.0:
+        return last_sign, n_grow, peak
+    if last_sign != 0.0 and s != last_sign:
+        a = abs(dev)
+        n_grow = n_grow + 1 if (peak > 0.0 and a > GROWTH_RATIO * peak) else 0
+        peak = a
+    return s, n_grow, peak
 
 
 @njit(cache=True, inline="always")
@@ -179,8 +204,9 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):
 
     ``g`` is a (5, n_grid) array of alpha, c, A, beta, gamma on a uniform current grid
     starting at ``p[P_GRID_I0]`` with spacing ``p[P_GRID_DI]``.
-    ``ev_out[e] = (overshoot [rad], settling time [s])``; the settling time is NaN when
-    the arm is outside the band at the end of the event's window.
+    ``ev_out[e]`` holds the columns ``O_*`` (overshoot [rad], settling time [s], closest
+    approach [rad], band [rad], growing peaks, last peak [rad]); the settling time is NaN
+    when the arm is outside the band at the end of the event's window.
     """
     dt = p[P_DT]
     n = int(p[P_NSTEPS])
@@ -192,15 +218,16 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):
     gs = p[P_GB_SCALE]
     n_ev = ev.shape[0]
     phi, v, z, ie, cur = p[P_PHI0], p[P_V0], 0.0, 0.0, p[P_I_SMALL]
-    e_idx, mv, latch, os_max, last_out = 0, 0, False, 0.0, -1
+    e_idx, mv, latch, closest, last_out = 0, 0, False, -math.inf, -1
+    band, last_sign, n_grow, peak = 0.0, 0.0, 0, 0.0
     e_mot, e_coil, se2, status, t_fail, k_done = 0.0, 0.0, 0.0, 0.0, math.nan, -1
     ev_out[:, :] = math.nan
     for k in range(n + 1):
         t = k * dt
         while e_idx + 1 < n_ev and k >= ev[e_idx + 1, E_K0]:  # close the finished event, open the next
-            _close_event(ev, ev_out, e_idx, os_max, last_out, k - 1, dt)
+            _close_event(ev, ev_out, e_idx, closest, last_out, k - 1, dt, band, n_grow, peak)
             e_idx += 1
-            os_max, last_out = 0.0, -1
+            closest, last_out, n_grow, peak = -math.inf, -1, 0, 0.0
             if ev[e_idx, E_KIND] == MOVE:
                 mv, latch = e_idx, False
         target = ev[mv, E_TARGET]
@@ -223,12 +250,13 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):
             rec[r, R_T], rec[r, R_PHI], rec[r, R_V], rec[r, R_TM], rec[r, R_I] = t, phi, v, t_m, cur
             rec[r, R_TGB], rec[r, R_REF], rec[r, R_TEXT], rec[r, R_Z] = t_gb, ref, t_ext, z
         os = dev * dirn if ev[e_idx, E_KIND] == MOVE else abs(dev)
-        if os > os_max:
-            os_max = os
+        if os > closest:
+            closest = os
         ref_t = ev[mv, E_REF_TARGET]
         band = p[P_BAND_FRAC] * (ref_t if (int(p[P_BAND_MODE]) == 0 and ref_t > 0.0) else ev[mv, E_REF_MOVE])
         if abs(dev) > band:
             last_out = k
+        last_sign, n_grow, peak = _error_peak(v, last_sign, dev, n_grow, peak)
         se2 += err * err
         k_done = k
         if k == n:
@@ -247,7 +275,7 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):
             status, t_fail = 1.0, (k + 1) * dt
             break
     if status == 0.0:
-        _close_event(ev, ev_out, e_idx, os_max, last_out, k_done, dt)
+        _close_event(ev, ev_out, e_idx, closest, last_out, k_done, dt, band, n_grow, peak)
     scal[S_EMOTOR], scal[S_ECOIL], scal[S_RMS] = e_mot, e_coil, math.sqrt(se2 / (k_done + 1))
     scal[S_STATUS], scal[S_TFAIL], scal[S_NSTEPS] = status, t_fail, k_done
 
@@ -256,7 +284,7 @@ def run_case(p, ev, g, rec, rec_every, ev_out, scal):
 def run_batch(P, ev, G, ev_out, scal):
     """Run ``P.shape[0]`` cases in parallel (no traces recorded).
 
-    ``P`` (n_cases, NP), ``G`` (n_cases, 5, n_grid), ``ev_out`` (n_cases, n_ev, 2),
+    ``P`` (n_cases, NP), ``G`` (n_cases, 5, n_grid), ``ev_out`` (n_cases, n_ev, NO),
     ``scal`` (n_cases, NS).
     """
     n_cases = P.shape[0]

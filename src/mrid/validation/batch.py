@@ -70,8 +70,10 @@ def sweep(
     Returns
     -------
     pandas.DataFrame
-        One row per case: the case's options, ``overshoot_deg``, ``settling_s``,
-        ``settled``, ``energy_j``, ``coil_energy_j``, ``rms_error_deg``, ``status``,
+        One row per case: the case's options, ``status`` and the metrics of
+        :meth:`ArmMetrics.scalars` (``overshoot_deg`` NaN when a move was not reached,
+        ``reached``, ``reach_fraction``, ``shortfall_deg``, ``settling_s``, ``settled``,
+        ``growing_oscillation``, ``energy_j``, ``coil_energy_j``, ``rms_error_deg``),
         and per-event ``overshoot_deg_<i>`` / ``settling_s_<i>``.
     """
     import pandas as pd
@@ -83,7 +85,7 @@ def sweep(
     resolved = [_resolve(table_or_model, traj, controller, {**options, **case}) for case in all_cases]
     P, G = _pack(resolved)
     ev = traj.event_array(resolved[0].dt)
-    ev_out = np.empty((len(resolved), ev.shape[0], 2))
+    ev_out = np.empty((len(resolved), ev.shape[0], K.NO))
     scal = np.empty((len(resolved), K.NS))
     K.run_batch(P, ev, G, ev_out, scal)
     rows = [_row(i, case, c, traj, ev_out[i], scal[i], errors)
@@ -118,7 +120,8 @@ def _pack(resolved: list) -> tuple[np.ndarray, np.ndarray]:
 
 
 #: the metrics of a diverged case
-_DIVERGED = {"status": "diverged", "overshoot_deg": math.nan, "settling_s": math.nan, "settled": False,
+_DIVERGED = {"status": "diverged", "overshoot_deg": math.nan, "reached": False, "reach_fraction": math.nan,
+             "shortfall_deg": math.nan, "settling_s": math.nan, "settled": False, "growing_oscillation": True,
              "energy_j": math.nan, "coil_energy_j": math.nan, "rms_error_deg": math.nan}
 
 
@@ -134,9 +137,8 @@ def _row(i: int, case: Mapping[str, Any], c: Any, traj: Trajectory, ev_out: np.n
         row.update(_DIVERGED)
         return row
     m = ArmMetrics.from_kernel(traj, ev_out, scal)
-    row.update(status="ok", overshoot_deg=m.overshoot_deg, settling_s=m.settling_s, settled=m.settled,
-               energy_j=m.motor_energy, coil_energy_j=m.coil_energy, rms_error_deg=m.rms_error * DEG_PER_RAD)
+    row.update(status="ok", **m.scalars())
     for j in range(ev_out.shape[0]):
-        row[f"overshoot_deg_{j}"] = ev_out[j, 0] * DEG_PER_RAD
-        row[f"settling_s_{j}"] = ev_out[j, 1]
+        row[f"overshoot_deg_{j}"] = m.overshoot[j] * DEG_PER_RAD
+        row[f"settling_s_{j}"] = m.settling[j]
     return row

@@ -115,6 +115,49 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
+#: ``preset="auto"``: the seed preset for the seed's own Table 1 (no table given), si otherwise
+AUTO = "auto"
+
+_DEFAULT_REASON = {
+    "seed": "the default for the seed's own Table 1 (no table given): the reading closest to the "
+            "seed's Table 2",
+    "si": "the default for a given table or model: a parameter table is SI (displacement in rad), "
+          "so its closed loop is run in SI",
+}
+
+
+def choose_preset(table_or_model: Any, preset: str | None = AUTO) -> tuple[str | None, str]:
+    """The preset a closed-loop run uses, and why.
+
+    Parameters
+    ----------
+    table_or_model : ParameterTable, BoucWen or None
+        The gearbox; ``None`` is the seed's own Table 1.
+    preset : str or None
+        ``"auto"``: ``"seed"`` without a table, ``"si"`` with one (a fitted table is
+        SI, and the seed preset's degree conventions were chosen to match the seed's
+        Table 2 with Table 1, not to validate other devices); a name is used as given;
+        ``None``: no preset (the defaults of :func:`~mrid.validation.simulate`).
+
+    Returns
+    -------
+    (str or None, str)
+        The preset's name and a sentence saying why it is in force.  A preset given
+        explicitly that equals the default gets the default's sentence, so results
+        do not depend on whether the default was spelled out.
+    """
+    default = "seed" if table_or_model is None else "si"
+    if preset == AUTO:
+        preset = default
+    if preset is None:
+        return None, "no preset: the defaults of simulate() (every unit in rad)"
+    preset_options(preset)  # InputError for an unknown name
+    if preset == default:
+        return preset, _DEFAULT_REASON[default]
+    what = "the seed's own Table 1" if table_or_model is None else "a given table"
+    return preset, f"given explicitly (the default for {what} is {default})"
+
+
 def preset_options(preset: str | None) -> dict[str, Any]:
     """The options of a named preset (``None`` -> no options); InputError if unknown."""
     if preset is None:

@@ -17,7 +17,7 @@ from .. import seed
 from ..exceptions import InputError
 from ..jsonsafe import json_safe
 from .controllers import MODES, Controller, normalise_mode
-from .conventions import preset_options
+from .conventions import AUTO, choose_preset, preset_options
 from .response import ArmResponse
 from .simulate import simulate
 from .trajectories import SCENARIOS, build
@@ -68,13 +68,21 @@ class ScenarioResults:
     responses : dict
         (scenario, mode) -> ArmResponse.
     preset : str or None
+        The preset in force (after resolving ``"auto"``).
     options : dict
         The options after applying the preset.
+    preset_reason : str
+        Why that preset is in force (:func:`~mrid.validation.conventions.choose_preset`).
+    seed_gearbox : bool
+        True when the gearbox is the seed's own Table 1 (no table was given): only then
+        does :func:`compare_paper` grade the seed's claims.
     """
 
     responses: dict[tuple[str, str], ArmResponse]
     preset: str | None
     options: dict[str, Any] = field(default_factory=dict)
+    preset_reason: str = ""
+    seed_gearbox: bool = False
 
     @property
     def scenarios(self) -> list[str]:
@@ -85,8 +93,9 @@ class ScenarioResults:
         return list(dict.fromkeys(m for _, m in self.responses))
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-safe: the preset, the options and :meth:`records`."""
-        return json_safe({"preset": self.preset, "options": self.options, "records": self.records()})
+        """JSON-safe: the preset and why, the options and :meth:`records`."""
+        return json_safe({"preset": self.preset, "preset_reason": self.preset_reason,
+                          "options": self.options, "records": self.records()})
 
     def to_pandas(self):
         """One row per (scenario, mode): the metrics and reductions of :meth:`records`."""
@@ -95,8 +104,13 @@ class ScenarioResults:
         return pd.DataFrame([{k: v for k, v in r.items() if k != "conventions"} for r in self.records()])
 
     def report(self) -> str:
-        """The seed's Table 2 layout for mrid's numbers (same as :meth:`table2`)."""
-        return self.table2()
+        """The preset in force and why, the seed's Table 2 layout (:meth:`table2`), then a
+        note per run whose move was not reached or whose oscillation grows."""
+        lines = [f"preset: {self.preset} ({self.preset_reason})", self.table2()]
+        notes = [f"  {s} {m}: {n}" for (s, m), r in self.responses.items() for n in r.metrics.describe()]
+        if notes:
+            lines += ["Notes:", *notes]
+        return "\n".join(lines)
 
     def plot(self, path=None, **kwargs: Any):
         """The closed-loop responses (:func:`mrid.plotting.plot_closed_loop`)."""
@@ -110,6 +124,7 @@ class ScenarioResults:
         for (scen, _mode), resp in self.responses.items():
             rec = resp.to_dict()
             rec["preset"] = self.preset
+            rec["preset_reason"] = self.preset_reason
             base = self.responses.get((scen, "PID"))
             if base is not None:
                 rec["overshoot_reduction"] = _none(
@@ -131,16 +146,16 @@ class ScenarioResults:
         for scen in self.scenarios:
             settle = "recovery time [s]" if scen == "disturbance" else "settling time [s]"
             rows = [
-                ("overshoot [deg]", lambda r: r.metrics.overshoot_deg),
-                (settle, lambda r: r.metrics.settling_s),
-                ("motor energy [J]", lambda r: r.metrics.motor_energy),
+                ("overshoot [deg]", lambda r: r.metrics.overshoot_deg, "not reached"),
+                (settle, lambda r: r.metrics.settling_s, "not settled"),
+                ("motor energy [J]", lambda r: r.metrics.motor_energy, "-"),
             ]
             first = True
-            for label, get in rows:
+            for label, get, missing in rows:
                 vals = [get(self.responses[(scen, m)]) for m in modes]
                 lines.append(
                     f"{scen if first else '':16s}{label:24s}"
-                    + "".join(f"{_fmt(v):>12s}" for v in vals)
+                    + "".join(f"{_fmt(v, missing):>12s}" for v in vals)
                 )
                 first = False
                 if "PID" in modes:
@@ -153,8 +168,8 @@ class ScenarioResults:
         return "\n".join(lines)
 
 
-def _fmt(x: float) -> str:
-    return "not settled" if not math.isfinite(x) else f"{x:.3f}"
+def _fmt(x: float, missing: str = "not settled") -> str:
+    return missing if not math.isfinite(x) else f"{x:.3f}"
 
 
 def _pct(x: float) -> str:
@@ -170,7 +185,7 @@ def run_scenarios(
     scenarios: str | Iterable[str] = "all",
     modes: Sequence[str] = MODES,
     *,
-    preset: str | None = "seed",
+    preset: str | None = AUTO,
     controller: Controller | None = None,
     scenario_settings: Mapping[str, Mapping[str, Any]] | None = None,
     **options: Any,
@@ -187,10 +202,13 @@ def run_scenarios(
         Controller modes.
     preset : str or None
         Named set of conventions and scenario settings (``"seed"``: the reading
-        closest to the seed's Table 2; ``"si"``: every unit in rad); ``None``: the
-        defaults of :func:`~mrid.validation.simulate`.  With a table, the preset's
-        ``reading`` and ``gearbox_units`` (how Table 1 is read) are not applied: a
-        parameter table is SI (displacement in rad) unless ``gearbox_units`` is given.
+        closest to the seed's Table 2; ``"si"``: every unit in rad); ``"auto"``
+        (default): ``"seed"`` for the seed's own Table 1 (no table), ``"si"`` for a
+        given table or model (:func:`~mrid.validation.conventions.choose_preset`);
+        ``None``: the defaults of :func:`~mrid.validation.simulate`.  With a table,
+        the preset's ``reading`` and ``gearbox_units`` (how Table 1 is read) are not
+        applied: a parameter table is SI (displacement in rad) unless
+        ``gearbox_units`` is given.
     controller : Controller, optional
         Base controller (its mode is replaced by each of ``modes``).
     scenario_settings : mapping, optional
@@ -198,6 +216,7 @@ def run_scenarios(
     **options
         Options of :func:`~mrid.validation.simulate`, overriding the preset's.
     """
+    preset, reason = choose_preset(table_or_model, preset)
     pre = preset_options(preset)
     if table_or_model is not None:
         # a given table is SI (displacement in rad): the preset's reading of Table 1
@@ -216,7 +235,7 @@ def run_scenarios(
         for mode in mode_names:
             ctl = Controller(**{**base.__dict__, "mode": mode})
             responses[(scen, mode)] = simulate(table_or_model, traj, ctl, **opts)
-    return ScenarioResults(responses, preset, opts)
+    return ScenarioResults(responses, preset, opts, reason, table_or_model is None)
 
 
 # --- comparison with the seed ----------------------------------------------------------
@@ -238,6 +257,7 @@ class PaperComparison:
     rows: list[dict[str, Any]]
     claims: list[dict[str, Any]]
     preset: str | None
+    claims_note: str = ""
 
     @property
     def mean_abs_deviation(self) -> float:
@@ -261,16 +281,17 @@ class PaperComparison:
         ]
         for r in self.rows:
             paper = "-" if r["paper"] is None else f"{r['paper']:.3f}"
-            mrid = "not settled" if r["mrid"] is None else f"{r['mrid']:.3f}"
+            missing = "not reached" if r["metric"] == "overshoot_deg" else "not settled"
+            mrid = missing if r["mrid"] is None else f"{r['mrid']:.3f}"
             dev = "-" if r["deviation"] is None else f"{100 * r['deviation']:+.1f}%"
             lines.append(
                 f"{r['scenario']:16s}{r['mode']:9s}{r['metric']:16s}{paper:>9s}{mrid:>12s}{dev:>11s}"
             )
         lines.append(
             f"mean |deviation|: {100 * self.mean_abs_deviation:.1f}% "
-            "(unsettled or missing entries count as 100%)"
+            "(entries not reached, not settled or missing count as 100%)"
         )
-        lines.append("Claims of the seed:")
+        lines.append("Claims of the seed:" + (f" {self.claims_note}" if self.claims_note else ""))
         for c in self.claims:
             mark = {True: "holds", False: "fails", None: "undecided"}[c["holds"]]
             lines.append(f"  [{mark:9s}] {c['scenario']:16s}{c['claim']}: {c['detail']}")
@@ -281,8 +302,14 @@ class PaperComparison:
             "preset": self.preset,
             "rows": self.rows,
             "claims": self.claims,
+            "claims_note": self.claims_note,
             "mean_abs_deviation": self.mean_abs_deviation,
         }
+
+
+def _decided(holds: bool, *values: float) -> bool | None:
+    """``holds``, or None when one of the compared figures is undefined (not reached, not settled)."""
+    return bool(holds) if all(math.isfinite(v) for v in values) else None
 
 
 def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, Any]]:
@@ -299,8 +326,9 @@ def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, A
                 {
                     "scenario": scen,
                     "claim": "VD and IVD reduce overshoot equally",
-                    "holds": bool(equal),
-                    "detail": f"PID {os_pid:.3f}, VD {os_vd:.3f}, IVD {os_ivd:.3f} deg",
+                    "holds": _decided(equal, os_pid, os_vd, os_ivd),
+                    "detail": "PID {}, VD {}, IVD {} deg".format(
+                        *(_fmt(x, "not reached") for x in (os_pid, os_vd, os_ivd))),
                 }
             )
             ts = [m[k].settling_s for k in MODES]
@@ -321,8 +349,9 @@ def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, A
                 {
                     "scenario": scen,
                     "claim": "IVD resists the disturbance best",
-                    "holds": bool(os_ivd < os_vd and os_ivd < os_pid),
-                    "detail": f"PID {os_pid:.3f}, VD {os_vd:.3f}, IVD {os_ivd:.3f} deg",
+                    "holds": _decided(os_ivd < os_vd and os_ivd < os_pid, os_pid, os_vd, os_ivd),
+                    "detail": "PID {}, VD {}, IVD {} deg".format(
+                        *(_fmt(x, "not reached") for x in (os_pid, os_vd, os_ivd))),
                 }
             )
         e = [m[k].motor_energy for k in MODES]
@@ -345,6 +374,15 @@ def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> Pape
     results : ScenarioResults, optional
         From :func:`run_scenarios`; run with ``**kwargs`` (all scenarios, all modes)
         when omitted.
+
+    Notes
+    -----
+    The seed's claims (VD and IVD reduce overshoot equally, IVD settles fastest, IVD
+    uses less energy than VD, IVD resists the disturbance best) are statements about
+    its own gearbox, so they are graded only when ``results`` ran the seed's Table 1
+    (``results.seed_gearbox``); for a given table ``claims`` is empty and
+    ``claims_note`` says why.  A claim whose figures are undefined (a move not
+    reached, a mode not settled) is undecided (``holds`` None).
     """
     if results is None:
         results = run_scenarios(**kwargs)
@@ -373,4 +411,8 @@ def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> Pape
                         "deviation": dev,
                     }
                 )
-    return PaperComparison(rows, _claims(results), results.preset)
+    if results.seed_gearbox:
+        return PaperComparison(rows, _claims(results), results.preset)
+    note = ("not graded: they concern the seed's own gearbox (Table 1); run without a table to grade "
+            "them")
+    return PaperComparison(rows, [], results.preset, note)

@@ -147,7 +147,7 @@ def run(case: Case) -> ArmResponse:
     n_rec = n // case.record_every + 1
     rec = np.empty((n_rec, K.NREC))
     ev = case.trajectory.event_array(case.dt)
-    ev_out = np.empty((ev.shape[0], 2))
+    ev_out = np.empty((ev.shape[0], K.NO))
     scal = np.empty(K.NS)
     K.run_case(case.parameter_vector(), ev, case.grid.values, rec, case.record_every, ev_out, scal)
     if scal[K.S_STATUS] != 0.0:
