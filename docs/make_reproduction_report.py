@@ -175,8 +175,8 @@ def _md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _f(x: float | None, digits: int = 3) -> str:
-    return "not settled" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+def _f(x: float | None, digits: int = 3, missing: str = "not settled") -> str:
+    return missing if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
 def _pct(base: float, x: float) -> str:
@@ -197,7 +197,8 @@ def table2_side_by_side(results) -> str:
         pos = [p[m][0] for m in MODES]
         pts = [p[m][1] for m in MODES]
         label = "overshoot [deg]" if scen in ("step", "disturbance") else "average overshoot [deg]"
-        rows.append([scen, label] + [f"{a:.3f} / {_f(b)}" for a, b in zip(pos, os_, strict=True)])
+        rows.append([scen, label] + [f"{a:.3f} / {_f(b, missing='not reached')}"
+                                     for a, b in zip(pos, os_, strict=True)])
         rows.append(["", "reduction"] + ["NA"] + [f"{_pct(pos[0], pos[i])} / {_pct(os_[0], os_[i])}"
                                                     for i in (1, 2)])
         if scen != "disturbance":
@@ -262,7 +263,7 @@ def main() -> None:
     # experiment: Table 1's torque referred to the motor side
     motor_side = run_scenarios(MotorSideTable(seed_gearbox_table("swapped")), "all", preset="seed",
                                gearbox_units="rad")
-    cmp_ms = compare_paper(motor_side)
+    cmp_ms = compare_paper(motor_side, grade_claims=True)  # a variant of Table 1 itself
     ms_step = [motor_side.responses[("step", m)].metrics for m in MODES]
     # coil lag sensitivity of the preset
     lag = run_scenarios(None, "step", preset="seed", coil_time_constant=0.01)
@@ -327,7 +328,8 @@ def main() -> None:
         f"{len(df)} simulations through `mrid.validation.sweep`).",
         f"- The closest combination to Table 2 is **{_label(top)}** with a mean absolute "
         f"deviation of **{100 * rank['mean_deviation'].iloc[0]:.1f}%** over Table 2's 21 "
-        "entries (an entry that does not settle counts 100%).  The `seed` preset is this "
+        "entries (an entry that does not settle, or a move the arm never reaches, counts 100%).  "
+        "The `seed` preset is this "
         f"reading (rank {preset_rank}); its mean deviation through `mrid validate` is "
         f"{100 * cmp_seed.mean_abs_deviation:.1f}%.",
         "- **No reading reproduces Table 2 quantitatively.**  Under the preset the overshoots "

@@ -128,7 +128,8 @@ def test_tables_carry_units(seed_report):
         assert h in headers, h
     unitless = [h for h in headers if not re.search(r"\[[^\]]+\]", h)]
     assert set(unitless) <= {"test", "samples", "steady cycles used", "velocity", "cycles", "parameter",
-                             "unit", "role", "value", "std error", "scenario", "mode", "samples used"}
+                             "unit", "role", "value", "std error", "scenario", "mode", "samples used",
+                             "oscillation"}
 
 
 def test_fit_warnings_and_uncertainties_shown(seed_report):
@@ -136,6 +137,33 @@ def test_fit_warnings_and_uncertainties_shown(seed_report):
     assert "beta and gamma are correlated" in text  # the fit's warning
     assert "[[Per-current parameters]]" in text  # full fit report
     assert "+/-" in text
+
+
+def test_closed_loop_under_si_beside_table1_under_the_same_preset(seed_report):
+    body = seed_report[0].read_text(encoding="utf-8").split('id="validation"', 1)[1]
+    assert "under the <b>si</b> preset (the default for a given table" in body
+    assert "under exactly the same preset and conventions" in body
+    # the bundled loops are Table 1's text-order reading in rad: the two stop short alike
+    assert body.count("not reached (") >= 24
+    # the seed's claims are graded on its own Table 1 (seed preset), never on the fitted table
+    assert "The seed's claims, on its own Table 1" in body and "not on the fitted table" in body
+    assert "IVD settles fastest" in body and body.count("<li>") == 11
+
+
+def test_reference_under_other_conventions_is_left_out():
+    from mrid.tables import seed_table
+    from mrid.validation import run_scenarios
+
+    sub = mrid.read_loops(seed_gearbox_path())
+    report = build_report(mrid.RecordSet(list(sub)[:1] + list(sub)[-1:], sub.metadata), samples_per_cycle=200)
+    assert report.validation.preset == "si"
+    ours = run_scenarios(report.table, "step", preset="si", record_every=50)
+    other = run_scenarios(seed_table(), "step", preset="seed", record_every=50)  # pid in deg
+    again = mrid.report.Report.from_results(report.records, report.fit, report.table, validation=ours,
+                                            validation_reference=other)
+    body = again.section("validation").body
+    assert "its columns are left out" in body and "reference overshoot" in body
+    assert body.count("not reached (") == 3  # the table's three modes only, no reference cells
 
 
 def test_linear_bouc_wen_skips_closed_loop():

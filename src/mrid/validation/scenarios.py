@@ -366,7 +366,8 @@ def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, A
     return out
 
 
-def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> PaperComparison:
+def compare_paper(results: ScenarioResults | None = None, *, grade_claims: bool | None = None,
+                  **kwargs: Any) -> PaperComparison:
     """Set mrid's results beside the seed's Table 2 and check the seed's claims.
 
     Parameters
@@ -374,6 +375,9 @@ def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> Pape
     results : ScenarioResults, optional
         From :func:`run_scenarios`; run with ``**kwargs`` (all scenarios, all modes)
         when omitted.
+    grade_claims : bool, optional
+        Grade the seed's claims; by default only on the seed's own Table 1.  True
+        grades them on any gearbox (for experiments on variants of Table 1).
 
     Notes
     -----
@@ -411,7 +415,7 @@ def compare_paper(results: ScenarioResults | None = None, **kwargs: Any) -> Pape
                         "deviation": dev,
                     }
                 )
-    if results.seed_gearbox:
+    if results.seed_gearbox if grade_claims is None else grade_claims:
         return PaperComparison(rows, _claims(results), results.preset)
     note = ("not graded: they concern the seed's own gearbox (Table 1); run without a table to grade "
             "them")
