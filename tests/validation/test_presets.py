@@ -37,7 +37,7 @@ def run(*args: str):
 def test_choose_preset():
     assert choose_preset(None)[0] == "seed"
     assert choose_preset(tables.seed_table())[0] == "si"
-    assert choose_preset(None, "si") == ("si", "given explicitly (the default for the seed's own Table 1 is seed)")
+    assert choose_preset(None, "si") == ("si", "given explicitly; the default for the seed's own Table 1 is seed")
     # spelling out the default gives the default's reason, so the output is the same
     assert choose_preset(tables.seed_table(), "si") == choose_preset(tables.seed_table())
     assert choose_preset(None, None)[0] is None
@@ -72,9 +72,9 @@ def test_text_output_names_the_preset_and_why(fitted_path):
     first = out.splitlines()[0]
     assert first.startswith("preset: si (the default for a given table")
     out = run(str(fitted_path), "--scenario", "step", "--preset", "seed")
-    assert out.splitlines()[0] == "preset: seed (given explicitly (the default for a given table is si))"
+    assert out.splitlines()[0] == "preset: seed (given explicitly; the default for a given table is si)"
     out = run("--scenario", "step")
-    assert out.splitlines()[0].startswith("preset: seed (the default for the seed's own Table 1")
+    assert out.splitlines()[0].startswith("preset: seed (the default without a table, for the seed's own Table 1")
 
 
 def test_compare_paper_grades_claims_only_on_table1(fitted_path):

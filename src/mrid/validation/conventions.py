@@ -119,9 +119,9 @@ PRESETS: dict[str, dict[str, Any]] = {
 AUTO = "auto"
 
 _DEFAULT_REASON = {
-    "seed": "the default for the seed's own Table 1 (no table given): the reading closest to the "
+    "seed": "the default without a table, for the seed's own Table 1: the reading closest to the "
             "seed's Table 2",
-    "si": "the default for a given table or model: a parameter table is SI (displacement in rad), "
+    "si": "the default for a given table or model: a parameter table is SI, displacement in rad, "
           "so its closed loop is run in SI",
 }
 
@@ -155,7 +155,7 @@ def choose_preset(table_or_model: Any, preset: str | None = AUTO) -> tuple[str |
     if preset == default:
         return preset, _DEFAULT_REASON[default]
     what = "the seed's own Table 1" if table_or_model is None else "a given table"
-    return preset, f"given explicitly (the default for {what} is {default})"
+    return preset, f"given explicitly; the default for {what} is {default}"
 
 
 def preset_options(preset: str | None) -> dict[str, Any]:
