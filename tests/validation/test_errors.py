@@ -55,7 +55,8 @@ def test_divergence_raises_and_sweep_flags_it(table_text):
     assert list(df["status"]) == ["diverged", "ok"]
     assert df["energy_j"].isna().tolist() == [True, False]
     # the dissipative arm without a controller coasts to a stop far from the target
-    assert df["reached"].tolist() == [False, False] and df["overshoot_deg"].isna().all()
+    assert df["reached"].isna().tolist() == [True, False] and not df["reached"].iloc[1]
+    assert df["overshoot_deg"].isna().all() and df["growing_oscillation"].isna().tolist() == [True, False]
 
 
 def test_model_without_current_dependence(table_text):

@@ -119,10 +119,11 @@ def _pack(resolved: list) -> tuple[np.ndarray, np.ndarray]:
     return P, G
 
 
-#: the metrics of a diverged case
-_DIVERGED = {"status": "diverged", "overshoot_deg": math.nan, "reached": False, "reach_fraction": math.nan,
-             "shortfall_deg": math.nan, "settling_s": math.nan, "settled": False, "growing_oscillation": True,
-             "energy_j": math.nan, "coil_energy_j": math.nan, "rms_error_deg": math.nan}
+#: the metrics of a diverged case: NaN, the flags too (a run cut short decides neither)
+_DIVERGED = {"status": "diverged", "overshoot_deg": math.nan, "reached": math.nan, "reach_fraction": math.nan,
+             "shortfall_deg": math.nan, "settling_s": math.nan, "settled": False,
+             "growing_oscillation": math.nan, "energy_j": math.nan, "coil_energy_j": math.nan,
+             "rms_error_deg": math.nan}
 
 
 def _row(i: int, case: Mapping[str, Any], c: Any, traj: Trajectory, ev_out: np.ndarray, scal: np.ndarray,
