@@ -59,6 +59,21 @@ def test_fitted_table_default_equals_preset_si_json(fitted_path):
     assert [r["energy_j"] for r in records] == pytest.approx([r["energy_j"] for r in direct], rel=1e-12)
 
 
+def test_table_fitted_to_the_bundled_loops_defaults_to_si(tmp_path):
+    from mrid.datasets import seed_gearbox_path
+
+    path = tmp_path / "p.json"
+    res = CliRunner().invoke(main, ["-q", "fit", str(seed_gearbox_path()), "-o", str(path)])
+    assert res.exit_code == 0, res.output
+    default = run(str(path), "--scenario", "step", "--json")
+    assert default == run(str(path), "--scenario", "step", "--preset", "si", "--json")
+    # the bundled loops are Table 1's text-order reading in rad: the same closed loop as Table 1 in SI
+    fitted = json.loads(default)
+    table1 = run_scenarios(tables.seed_table("text-order"), "step").records()
+    assert [r["reach_fraction"] for r in fitted] == pytest.approx([r["reach_fraction"] for r in table1], rel=2e-3)
+    assert [r["reached"] for r in fitted] == [False, False, False]
+
+
 def test_seed_table1_default_equals_preset_seed_json():
     default = run("--scenario", "step", "--json")
     assert default == run("--scenario", "step", "--preset", "seed", "--json")
