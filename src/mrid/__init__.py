@@ -9,6 +9,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from . import _numba_cache
+
+_numba_cache.configure()  # before numba is imported: a cache directory that can be written
+
 __version__ = "0.1.0"
 
 # public name -> module that defines it
@@ -51,11 +55,20 @@ _EXPORTS: dict[str, str] = {
     "fit_records": "mrid.fitting",
     "predict": "mrid.fitting",
     "FitResult": "mrid.fitting",
+    # the device in control studies
+    "MRDevice": "mrid.device",
+    "CoilLag": "mrid.device",
+    "fit_holdout": "mrid.crossval",
+    "cross_validate": "mrid.crossval",
+    "compare_models": "mrid.crossval",
+    "EnvelopeWarning": "mrid.envelope",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",
     "sweep": "mrid.validation",
     "compare_paper": "mrid.validation",
+    # many devices (Dask)
+    "fit_many": "mrid.batch",
     # bundled data
     "load_seed_gearbox": "mrid.datasets",
     "load_utfsm": "mrid.datasets",

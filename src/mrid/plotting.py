@@ -66,6 +66,8 @@ def _style() -> dict[str, Any]:
         "lines.linewidth": 1.0,
         "figure.dpi": 100,
         "savefig.dpi": DPI,
+        # labels are literal text: a test named 'run $1' must not be parsed as mathtext
+        "text.parse_math": False,
     }
 
 
@@ -143,7 +145,7 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
     Notes
     -----
     Error bars are the standard deviation over the steady cycles of a record;
-    records of the same frequency and amplitude are joined by a line (seed Eq. 1:
+    records of one nominal test (:func:`mrid.energy.nominal_test`) are joined by a line (seed Eq. 1:
     C_eq = EDC / (2 pi^2 f A^2)).
     """
     units = table.units
@@ -162,13 +164,8 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
         if len(currents) > 1:
             sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"), norm=plt.Normalize(currents[0], currents[-1]))
             fig.colorbar(sm, ax=ax_loop, label="current [A]")
-        groups: dict[tuple[float, float], list[Any]] = {}
-        for row in table.rows:
-            key = (round(row.frequency, 6), round(row.amplitude, 3 if table.kind == "rotary" else 4))
-            groups.setdefault(key, []).append(row)
-        for (freq, _), rows in sorted(groups.items()):
-            rows = sorted(rows, key=lambda r: r.current)
-            label = f"{freq:g} Hz, {rows[0].amplitude:.3g} {disp_unit}"
+        groups = table.groups()  # by nominal test: 1.99984 Hz and 2.00023 Hz are one series
+        for label, rows in groups.items():
             cur = [r.current for r in rows]
             ax_edc.errorbar(cur, [r.edc for r in rows], yerr=[r.edc_std for r in rows], marker="o", ms=4,
                             capsize=3, label=label)
@@ -506,6 +503,60 @@ def save_scenario_figures(results: Any, directory: str | Path) -> list[Path]:
     return paths
 
 
-__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_fit", "plot_parameters",
+def plot_ensemble(ensemble: Any, path: str | os.PathLike[str] | None = None, *, traces: int = 200,
+                  record_every: int = 10) -> Any:
+    """The closed loop of an :class:`~mrid.validation.ArmEnsemble` with its uncertainty.
+
+    Top: the nominal arm position [deg] with the p05-p95 band of the drawn parameter
+    sets (from the first ``traces`` draws, simulated again with traces every
+    ``record_every`` samples) and the reference.  Bottom: histograms of the samples'
+    overshoot [deg], settling time [s] and motor energy [J], with the nominal value
+    (solid) and the p05 / p95 of the samples (dashed).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None (saved atomically).
+    """
+    import numpy as np
+
+    band = ensemble.position_band(traces=traces, record_every=record_every)
+    pct = ensemble.percentiles()
+    counts = ensemble.counts()
+    colour = _COLORS.get(ensemble.mode, MODEL_COLOUR)
+    with _styled() as plt:
+        fig = plt.figure(figsize=(10.0, 6.0), layout="constrained")
+        grid = fig.add_gridspec(2, 3, height_ratios=[1.4, 1.0])
+        ax = fig.add_subplot(grid[0, :])
+        t = band["time"]
+        ax.plot(t, band["reference"] * DEG_PER_RAD, color=LAW_COLOUR, lw=1, ls="--", label="reference")
+        ax.fill_between(t, band["p05"] * DEG_PER_RAD, band["p95"] * DEG_PER_RAD, color=colour, alpha=0.3,
+                        lw=0, label=f"p05-p95 of {min(traces, counts['samples'])} draws")
+        ax.plot(t, band["nominal"] * DEG_PER_RAD, color=colour, lw=1.1, label=f"{ensemble.mode}, nominal")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("arm position [deg]")
+        ax.set_title(f"{ensemble.scenario}: {counts['samples']} parameter sets from the fit's covariance")
+        ax.legend(loc="best")
+        hists = (("overshoot_deg", "overshoot [deg]", "reached"), ("settling_s", "settling time [s]", "settled"),
+                 ("energy_j", "motor energy [J]", None))
+        for col, (metric, label, counted) in enumerate(hists):
+            axh = fig.add_subplot(grid[1, col])
+            values = ensemble.samples[metric].to_numpy(float)
+            values = values[np.isfinite(values)]
+            if values.size:
+                axh.hist(values, bins=30, color=colour, alpha=0.6)
+            axh.axvline(ensemble.nominal[metric], color="k", lw=1.2, label="nominal")
+            for q in ("p05", "p95"):
+                axh.axvline(pct[f"{metric}_{q}"], color="k", lw=0.9, ls="--", label="p05 / p95" if q == "p05" else None)
+            axh.set_xlabel(label)
+            axh.set_ylabel("samples [1]")
+            if counted is not None:
+                axh.set_title(f"{counts[counted + '_samples']}/{counts['samples']} {counted}", fontsize=9)
+            if col == 0:
+                axh.legend(loc="best")
+    return _finish(fig, path)
+
+
+__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_ensemble", "plot_fit", "plot_parameters",
            "plot_residuals", "plot_response", "plot_scenario", "plot_velocity_loops",
            "save_scenario_figures"]

@@ -19,6 +19,7 @@ import datetime as _dt
 import html
 import logging
 import math
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import write_text_atomic
+from .envelope import EnvelopeWarning
 from .exceptions import MridError
 from .plotting import figure_png
 from .units import KIND_UNITS, LOAD_NAME
@@ -188,6 +190,8 @@ class Report:
             (PaperComparison of the seed's own Table 1, whose claims are listed),
             ``validation_note`` (why the check was skipped),
             ``title``, ``method`` (the table's current law, for captions),
+            ``validation_warnings`` (the closed loop leaving the operating envelope),
+            ``comparison`` (a model comparison, :func:`mrid.compare_models`),
             ``progress`` (receives stage messages).
         """
         return _from_results(cls, records, fit, table, **kwargs)
@@ -327,7 +331,15 @@ def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
     lo, hi = table.current_range
     lines.append(f"Its parameter table covers {lo:g}-{hi:g} A ({cur.size} currents) with a {table.method} "
                  "current law.")
-    return "<p>" + " ".join(lines) + "</p>"
+    return _fit_warnings_html(fit) + "<p>" + " ".join(lines) + "</p>"
+
+
+def _fit_warnings_html(fit: Any) -> str:
+    """The fit's warnings (what the model misses, degenerate shapes, bounds), first thing in the report."""
+    if not fit.warnings:
+        return ""
+    items = "".join(f"<li>{_e(w)}</li>" for w in fit.warnings)
+    return f'<div class="warn"><b>{len(fit.warnings)} warning(s) about the fit</b><ul>{items}</ul></div>'
 
 
 def _damping_section(damping: Any, damping_error: str | None) -> str:
@@ -355,8 +367,9 @@ def _fit_section(fit: Any) -> str:
         items = "".join(f"<li>{_e(w)}</li>" for w in fit.warnings)
         out.append(f'<div class="warn"><b>Warnings</b><ul>{items}</ul></div>')
     else:
-        out.append('<div class="note">No warnings: no parameter at a bound, no correlation above 0.99, '
-                   "every standard error below its value.</div>")
+        out.append('<div class="note">No warnings: no systematic residual, no degenerate shape, no parameter '
+                   "at a bound, no poorly fixed correlated pair, every standard error below its value, "
+                   "every smoothing or yield scale inside the data's range.</div>")
     # parameters with uncertainties
     rows = []
     for n, v in fit.values.items():
@@ -404,6 +417,29 @@ def _parameter_table_section(table: Any) -> str:
             f"{_e(table.model_name)}, current law <b>{_e(table.method)}</b> between {lo:g} and {hi:g} A, "
             f"outside: {_e(table.out_of_range)}. Write it with <code>mrid fit LOOPS -o params.json</code>.</p>\n"
             + html_table(head, rows))
+
+
+def envelope_section(table: Any) -> str:
+    """The fitted operating envelope per current (what the table may be trusted on), as an HTML table."""
+    env = table.envelope
+    if env is None:
+        return "<p>This table carries no operating envelope.</p>"
+    units = table.to_dict()["units"]
+    names = list(env)
+    head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
+    rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
+    return ("<p>The excitations the table was fitted on; <code>mrid predict</code> warns (and "
+            "<code>--json</code> flags <code>in_envelope: false</code>) for an input beyond them by more "
+            "than 10 %.</p>\n" + html_table(head, rows))
+
+
+def comparison_section(comparison: Any) -> str:
+    """A model comparison (:func:`mrid.compare_models`) as an HTML leaderboard."""
+    head = ["model", "parameters", "train NRMSE", "CV NRMSE", "CV RMSE/max", "AIC", "BIC", "fit [s]"]
+    rows = [[r["label"], r["n_parameters"], _sig(r["train_nrmse"]), _sig(r["cv_nrmse"]),
+             _sig(r["cv_rmse_over_max"]), r["aic"], r["bic"], r["fit_time_s"]] for r in comparison.rows]
+    return (f"<p>Cross-validated leaving one {_e(comparison.by)} out (each fold fitted without its "
+            "held-out records); best cross-validated RMSE/max first.</p>\n" + html_table(head, rows))
 
 
 def _validation_skip_reason(table: Any) -> str | None:
@@ -496,7 +532,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
                  method: str = "pchip", preset: str = "auto",
                  progress: Callable[[str], None] | None = None,
-                 advance: Callable[[str], None] | None = None) -> Report:
+                 advance: Callable[[str], None] | None = None, comparison: Any = None) -> Report:
     """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
 
     Parameters
@@ -520,6 +556,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Receives stage messages (also the fit's).
     advance : callable, optional
         Called with the stage name after each of :data:`STAGES`.
+    comparison : Comparison, optional
+        A model comparison (:func:`mrid.compare_models`) to show as a leaderboard.
 
     Returns
     -------
@@ -555,11 +593,12 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     table = fit.table(method=method)
     step(STAGES[2])
     say("closed-loop validation")
-    results, reference, paper, note = _closed_loop(table, preset)
+    results, reference, paper, note, beyond = _closed_loop(table, preset)
     report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
                                  energy_warnings=energy_warnings, validation=results,
                                  validation_reference=reference, validation_paper=paper,
-                                 validation_note=note, title=title,
+                                 validation_note=note, validation_warnings=beyond, comparison=comparison,
+                                 title=title,
                                  method=method, progress=say)
     step(STAGES[3])
     step(STAGES[4])
@@ -568,25 +607,32 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     return report
 
 
-def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, Any, str]:
+def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, Any, str, list[str]]:
     """The closed-loop check: (the table's scenarios, the seed Table 1's under the same preset and
-    conventions, the seed's claims graded on its own Table 1, a note); None when skipped."""
+    conventions, the seed's claims graded on its own Table 1, a note, envelope warnings); None
+    when skipped."""
     reason = _validation_skip_reason(table)
     if reason is not None:
-        return None, None, None, reason
+        return None, None, None, reason, []
     from .tables import seed_table
     from .validation import compare_paper, run_scenarios
     from .validation.conventions import preset_options
 
     try:
-        results = run_scenarios(table, "all", preset=preset, record_every=10)
+        with warnings.catch_warnings(record=True) as caught:  # the arm may drive the gearbox beyond its fit
+            warnings.simplefilter("always", EnvelopeWarning)
+            results = run_scenarios(table, "all", preset=preset, record_every=10)
+        for w in caught:  # any other warning goes on as it came
+            if not issubclass(w.category, EnvelopeWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        beyond = [str(w.message) for w in caught if issubclass(w.category, EnvelopeWarning)]
         reading = preset_options(results.preset).get("reading", "text-order")
         # Table 1 as a table: the very options the fitted table ran with
         reference = run_scenarios(seed_table(reading), "all", preset=results.preset, record_every=10)
         paper = compare_paper(run_scenarios(None, "all", preset="seed", record_every=100))
     except MridError as exc:
-        return None, None, None, f"the simulation failed: {exc}"
-    return results, reference, paper, ""
+        return None, None, None, f"the simulation failed: {exc}", []
+    return results, reference, paper, "", beyond
 
 
 def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
@@ -624,7 +670,7 @@ def _closed_loop_html(results: Any, reference: Any, paper: Any, note: str) -> st
 def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any = None,
                   damping_error: str | None = None, energy_warnings: Sequence[str] = (),
                   validation: Any = None, validation_reference: Any = None, validation_paper: Any = None,
-                  validation_note: str = "",
+                  validation_note: str = "", validation_warnings: Sequence[str] = (), comparison: Any = None,
                   title: str | None = None, method: str = "pchip",
                   progress: Callable[[str], None] | None = None) -> Report:
     say = progress or (lambda msg: None)
@@ -639,9 +685,12 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("damping", "Damping table", _damping_section(damping, damping_error)),
         Section("fit", "Fit report", _fit_section(fit)),
         Section("parameters", "Parameter table", _parameter_table_section(table)),
+        Section("envelope", "Operating envelope", envelope_section(table)),
+        *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
         Section("figures", "Figures", _figures_section(damping, fit, method, u)),
         Section("validation", "Closed-loop validation",
-                _closed_loop_html(validation, validation_reference, validation_paper, validation_note)),
+                "".join(f'<div class="note">{_e(m)}</div>' for m in validation_warnings)
+                + _closed_loop_html(validation, validation_reference, validation_paper, validation_note)),
     ]
     return cls(title, sections, records, damping, fit, table, validation, validation_note)
 

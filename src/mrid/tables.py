@@ -13,6 +13,10 @@ File formats (all round-trip exactly; see ``docs/formats.md``):
 * CSV — ``# key: <json>`` metadata lines, then a header whose columns carry their
   units in brackets (``alpha[N*m/rad]``); floats written with 17 significant digits.
 * HDF5 — one dataset per column, metadata as JSON in the root attributes.
+
+A fitted table also carries its operating envelope (:mod:`mrid.envelope`): per
+current, the fitted data's displacement range, peak velocity and frequency range,
+as the columns ``envelope_*`` with their units; tables without them still read.
 """
 
 from __future__ import annotations
@@ -28,8 +32,10 @@ import numpy as np
 
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
-from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw
-from .exceptions import InputError, TableError
+from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
+from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
+from .exceptions import ComputationError, InputError, TableError
+from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
 
 FORMAT = "mrid-parameter-table"
@@ -74,6 +80,16 @@ class ParameterTable:
         Default policy for currents outside the table.
     metadata : mapping, optional
         Provenance: gauge, source checksum, solver settings, ... (JSON-safe).
+    envelope : mapping, optional
+        Operating envelope per current (:data:`mrid.envelope.ENVELOPE_COLUMNS`):
+        displacement min/max [rad or m], peak velocity [rad/s or m/s], frequency
+        min/max [Hz]; None for a table not fitted on data (e.g. the seed's Table 1).
+    laws : mapping, optional
+        Laws in current fitted inside the fit (:func:`mrid.fitting.fit_global`,
+        ``laws=``): parameter -> ``{"form": "poly2", "coefficients": {"I0": ..., ...}}``
+        (coefficient suffixes of :class:`mrid.current_laws.LawForm`, SI).  Those
+        parameters are evaluated by their law, exactly, whatever ``method``; the
+        tabulated values must agree with the law at the tabulated currents.
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -81,7 +97,10 @@ class ParameterTable:
                  stderr: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  quality: Mapping[str, Sequence[float] | np.ndarray] | None = None,
                  kind: str = "rotary", method: str = "pchip", out_of_range: str = "refuse",
-                 metadata: Mapping[str, Any] | None = None):
+                 metadata: Mapping[str, Any] | None = None,
+                 covariance: Mapping[str, Any] | None = None,
+                 envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None,
+                 laws: Mapping[str, Any] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -99,6 +118,7 @@ class ParameterTable:
             raise TableError("parameter table has no rows")
         if not np.all(np.isfinite(cur)):
             raise TableError("parameter table: current is not finite")
+        samples_in_range("current", cur, "parameter table", TableError, unit="A")
         if cur.size > 1 and np.any(np.diff(cur) <= 0):
             raise TableError("parameter table: currents must be strictly increasing and unique")
         self.currents = cur
@@ -109,6 +129,8 @@ class ParameterTable:
                              f"{model!r} (its parameters: {', '.join(names)})")
         self.values: dict[str, np.ndarray] = {}
         for name in names:
+            if name not in values and name == cls.load_offset and cls.spec(name).default == 0.0:
+                values = {**values, name: np.zeros(cur.shape)}  # no offset column: the seed's f0 = 0
             if name not in values:
                 raise TableError(f"parameter table: column {name!r} of model {model!r} is missing")
             v = np.asarray(values[name], dtype=float).ravel()
@@ -124,10 +146,129 @@ class ParameterTable:
                 self.stderr[n] = np.asarray(v, dtype=float).ravel()
         self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.envelope = _check_envelope(envelope, cur)
         # a table whose every row is admissible gives admissible models
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
+        self.covariance = self._checked_covariance(covariance)
+
+    def _fitted_law(self, name: str, d: Any) -> FittedLaw:
+        """A stored law, checked against the tabulated values of its parameter."""
+        if name not in self.values:
+            raise TableError(f"parameter table: law for {name!r}, which is not a parameter of {self.model_name!r}")
+        try:
+            form, coefs = d["form"], d["coefficients"]
+            values = [coefs.get(k, coefs.get(f"{name}_{k}")) for k in _suffixes(form)]
+            law = FittedLaw(name, form, [np.nan if v is None else v for v in values], self.current_range)
+        except (TypeError, KeyError, AttributeError, ValueError, InputError) as exc:
+            raise TableError(f"parameter table: the law of {name!r} is not readable ({exc})") from None
+        expected = law(self.currents)
+        if not np.allclose(expected, self.values[name], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(expected).max())):
+            raise TableError(f"parameter table: the values of {name!r} do not follow its stored {form} law")
+        return law
+
+    def _checked_covariance(self, covariance: Mapping[str, Any] | None) -> dict[str, Any] | None:
+        """``{"parameters": [labels], "matrix": (K, K) array}``; a label is ``name`` (shared) or ``name[row]``."""
+        if covariance is None:
+            return None
+        if not isinstance(covariance, Mapping):
+            raise TableError("parameter table: covariance must be an object with 'parameters' and 'matrix'")
+        labels = covariance.get("parameters") or []
+        if not isinstance(labels, list | tuple) or not all(isinstance(n, str) for n in labels):
+            raise TableError("parameter table: covariance 'parameters' must be a list of names")
+        labels = list(labels)
+        rows = covariance.get("matrix")
+        rows = [] if rows is None else rows
+        if isinstance(rows, np.ndarray):  # from a fit: NaN where a variance is unknown
+            matrix = np.asarray(rows, dtype=float).reshape(len(rows), -1) if len(rows) else np.zeros((0, 0))
+        else:  # from a file: every entry a finite number or null (no strings, booleans, 400-digit integers)
+            if not isinstance(rows, list | tuple) or not all(isinstance(row, list | tuple) for row in rows):
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            what = "parameter table: covariance matrix"
+            cells = [[np.nan if v is None else finite_number(v, what, TableError) for v in row] for row in rows]
+            if len({len(row) for row in cells}) > 1:
+                raise TableError("parameter table: covariance matrix is not a square array of numbers")
+            matrix = np.asarray(cells, dtype=float).reshape(len(rows), -1) if rows else np.zeros((0, 0))
+        if matrix.shape != (len(labels), len(labels)):
+            raise TableError(f"parameter table: covariance is {matrix.shape[0]}x{matrix.shape[1]} "
+                             f"for {len(labels)} parameters")
+        for label in labels:
+            name, row = _split_label(label)
+            if name not in self.values or (row is not None and not 0 <= row < self.currents.size):
+                raise TableError(f"parameter table: covariance label {label!r} names no parameter of this table")
+        return {"parameters": labels, "matrix": matrix}
+
+    # ---- device (delegates to mrid.device) ----------------------------------------------
+    def simulate(self, time: Any, displacement: Any, current: Any, *, velocity: Any = None, coil: Any = None,
+                 **options: Any) -> np.ndarray:
+        """Load [N*m or N] along a displacement history [rad or m] under a current history [A].
+
+        See :func:`mrid.device.simulate` (options ``method``, ``out_of_range``, ``clamp``).
+        """
+        from .device import simulate
+
+        return simulate(self, time, displacement, current, velocity=velocity, coil=coil, **options)
+
+    def device(self, **options: Any):
+        """A stepping :class:`mrid.device.MRDevice` of this table's model (options as there)."""
+        from .device import MRDevice
+
+        return MRDevice(self, **options)
+
+    def current_for(self, time: Any, displacement: Any, load: Any, **options: Any) -> np.ndarray:
+        """Currents [A] that make the device follow ``load`` [N*m or N]; see :func:`mrid.device.current_for`."""
+        from .device import current_for
+
+        return current_for(self, time, displacement, load, **options)
+
+    def to_iosys(self, name: str | None = None, **options: Any):
+        """The model as a python-control ``NonlinearIOSystem``; see :func:`mrid.device.to_iosys`."""
+        from .device import to_iosys
+
+        return to_iosys(self, name, **options)
+
+    def sample(self, n: int, seed: int | None = None, *, max_tries: int = 100) -> list[ParameterTable]:
+        """``n`` admissible tables drawn from the fit's parameter covariance (multivariate normal).
+
+        Parameters
+        ----------
+        n : int
+            Number of parameter sets.
+        seed : int, optional
+            Seed of the random generator (numpy ``default_rng``).
+        max_tries : int
+            Draws allowed per accepted set before giving up [1].
+
+        Raises
+        ------
+        TableError
+            The table has no covariance, or too few draws are admissible.
+        """
+        if self.covariance is None or not self.covariance["parameters"]:
+            raise TableError("this parameter table has no covariance (it was not written by a fit)")
+        labels, cov = self.covariance["parameters"], self.covariance["matrix"]
+        mean = np.array([self.values[nm][0 if r is None else r] for nm, r in map(_split_label, labels)])
+        rng = np.random.default_rng(seed)
+        out: list[ParameterTable] = []
+        for _ in range(max_tries * max(n, 1)):
+            if len(out) == n:
+                break
+            draw = rng.multivariate_normal(mean, np.nan_to_num(cov), method="eigh")
+            values = {k: v.copy() for k, v in self.values.items()}
+            for label, value in zip(labels, draw, strict=True):
+                name, row = _split_label(label)
+                values[name][slice(None) if row is None else row] = value
+            try:
+                out.append(ParameterTable(self.model_name, self.currents, values, kind=self.kind,
+                                          method=self.method, out_of_range=self.out_of_range,
+                                          metadata=self.metadata))
+            except InputError:  # an inadmissible draw (outside bounds): rejected
+                continue
+        if len(out) < n:
+            raise TableError(f"only {len(out)} of {n} parameter sets drawn from the covariance are admissible")
+        return out
 
     # ---- access -------------------------------------------------------------------------
     @property
@@ -149,6 +290,19 @@ class ParameterTable:
     def units(self) -> dict[str, str]:
         """SI unit of every parameter for this table's kind."""
         return {p.name: concrete_unit(p.unit, self.kind) for p in self.model_class.parameters}
+
+    def envelope_excess(self, current: float, displacement: np.ndarray, velocity: np.ndarray | None = None,
+                        frequency: float | None = None) -> list[str]:
+        """What an input at ``current`` [A] does outside the fitted operating envelope (empty: inside).
+
+        ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``frequency`` [Hz];
+        see :func:`mrid.envelope.envelope_excess`.  Always empty for a table without
+        an envelope.
+        """
+        if self.envelope is None:
+            return []
+        limits = envelope_at(self.envelope, self.currents, float(current))
+        return envelope_excess(limits, displacement, velocity, frequency, kind=self.kind)
 
     def law(self, name: str, method: str | None = None) -> CurrentLaw:
         """The current law of parameter ``name`` (``method`` defaults to the table's)."""
@@ -196,7 +350,34 @@ class ParameterTable:
                 raise InputError(f"a one-current table ({self.currents[0]:g} A) has no current law; "
                                  "fit at least two currents")
             return {n: np.full(i.shape, v[0]) for n, v in self.values.items()}
-        return {n: self.law(n, method)(i, policy) for n in self.values}
+        out = {n: self.fitted_laws[n](i, policy) if n in self.fitted_laws else self.law(n, method)(i, policy)
+               for n in self.values}
+        self._check_values(i, out)
+        return out
+
+    def outside(self, currents: float | Sequence[float] | np.ndarray) -> np.ndarray:
+        """True for each current [A] outside the tabulated range (clamped or extrapolated there)."""
+        i = np.atleast_1d(np.asarray(currents, dtype=float))
+        lo, hi = self.current_range
+        return (i < lo - 1e-12) | (i > hi + 1e-12)
+
+    def _check_values(self, currents: np.ndarray, values: Mapping[str, np.ndarray]) -> None:
+        """A current law giving a non-finite value, or one outside the parameter's bounds, failed."""
+        for spec in self.model_class.parameters:
+            v = values[spec.name]
+            bad = ~np.isfinite(v) | (v < spec.lower) | (v > spec.upper)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                where = "extrapolated to" if self.outside(currents[k])[0] else "at"
+                raise ComputationError(
+                    f"parameter {spec.name} {where} {currents[k]:.10g} A is {float(v[k]):.6g}, outside its "
+                    f"bounds [{spec.lower:g}, {spec.upper:g}] [{concrete_unit(spec.unit, self.kind)}]: "
+                    "the current law does not hold there")
+        for k in range(currents.size):  # e.g. Bouc-Wen's beta + gamma >= 0
+            try:
+                self.model_class(**{n: float(v[k]) for n, v in values.items()})
+            except InputError as exc:
+                raise ComputationError(f"parameters at {currents[k]:.10g} A: {exc}") from None
 
     def at(self, current: float, **kwargs: Any) -> dict[str, float]:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
@@ -233,8 +414,16 @@ class ParameterTable:
                 values[n][k] = new[n]
                 stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
         meta = dict(self.metadata, gauge=f"A = {A:g}")
+        laws = {}
+        for n, law in self.fitted_laws.items():  # the gauge factor is the same at every current (A shared)
+            row = {m: float(v[0]) for m, v in self.values.items()}
+            factor = self._gauge_factor(row, self.model_class(**row).to_gauge(A).params, n, A)
+            scaled = {k: v * factor if law.form.linear[i] else v
+                      for i, (k, v) in enumerate(law.to_dict()["coefficients"].items())}
+            laws[n] = {"form": law.form.form, "coefficients": scaled}
         return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
-                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta)
+                              kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
+                              envelope=self.envelope, laws=laws)
 
     def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
@@ -257,18 +446,25 @@ class ParameterTable:
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
             "metadata": self.metadata,
+            **({"covariance": {"parameters": list(self.covariance["parameters"]),
+                               "matrix": [[float(v) if math.isfinite(v) else None for v in row]
+                                          for row in self.covariance["matrix"]]}}
+               if self.covariance is not None else {}),
+            "laws": {n: law.to_dict() for n, law in self.fitted_laws.items()},
         }
 
     def _column_units(self) -> dict[str, str]:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
         load = KIND_UNITS[self.kind]["load"]
-        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1"}
+        envelope = {n: u[self.kind] for n, u in ENVELOPE_COLUMNS.items()}
+        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
         cols = [("current", self.currents)]
         cols += list(self.values.items())
         cols += [(f"{n}_stderr", v) for n, v in self.stderr.items() if np.any(np.isfinite(v))]
         cols += [(n, v) for n, v in self.quality.items()]
+        cols += list((self.envelope or {}).items())
         return cols
 
     def to_dict(self) -> dict[str, Any]:
@@ -287,12 +483,18 @@ class ParameterTable:
         if d.get("format") != FORMAT:
             raise TableError(f"{source}: not an mrid parameter table (format {d.get('format')!r})")
         version = d.get("format_version")
-        if not isinstance(version, int) or version > FORMAT_VERSION:
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            raise TableError(f"{source}: table format version {version!r} is not a positive integer")
+        if version > FORMAT_VERSION:
             raise TableError(f"{source}: table format version {version!r} is newer than this mrid "
                              f"({__version__}) reads (up to {FORMAT_VERSION})")
         rows = d.get("rows")
         if not isinstance(rows, list) or not rows:
             raise TableError(f"{source}: no rows")
+        _check_header_types(d, source)
+        bad = next((k for k, row in enumerate(rows) if not isinstance(row, Mapping)), None)
+        if bad is not None:
+            raise TableError(f"{source}: row {bad} is a JSON {type(rows[bad]).__name__}, not an object")
         model = d.get("model")
         try:
             mcls = _model_class(model)
@@ -306,12 +508,14 @@ class ParameterTable:
                 if name not in row:
                     raise TableError(f"{source}: row {k} has no {name!r}")
                 v = row[name]
-                out.append(np.nan if v is None else v)
-            try:
-                return np.asarray(out, dtype=float)
-            except (TypeError, ValueError):
-                raise TableError(f"{source}: column {name!r} holds a non-numeric value") from None
+                out.append(np.nan if v is None else finite_number(v, f"{source}: row {k}, column {name!r}",
+                                                                  TableError))
+            return np.asarray(out, dtype=float)
 
+        # tables of release 1 have no load-offset column: their Eq. 2 had none (f0 = 0)
+        offset = mcls.load_offset
+        if offset in names and offset not in rows[0] and mcls.spec(offset).default == 0.0:
+            rows = [{**row, offset: 0.0} for row in rows]
         missing = [n for n in ("current", *names) if n not in rows[0]]
         if missing:
             raise TableError(f"{source}: column(s) {', '.join(missing)} of model {model!r} are missing "
@@ -323,10 +527,12 @@ class ParameterTable:
         values = {n: column(n) for n in names}
         stderr = {n: column(f"{n}_stderr") for n in names if f"{n}_stderr" in rows[0]}
         quality = {n: column(n) for n in QUALITY_COLUMNS if n in rows[0]}
+        envelope = {n: column(n) for n in ENVELOPE_COLUMNS if n in rows[0]} or None  # older files have none
         try:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
-                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {})
+                       out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
+                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {})
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -379,12 +585,16 @@ class ParameterTable:
     def report(self) -> str:
         """Aligned text: one row per current, units in the header."""
         units = self._column_units()
-        cols = [(n, v) for n, v in self._columns() if not n.endswith("_stderr")]
+        cols = [(n, v) for n, v in self._columns()
+                if not n.endswith("_stderr") and not n.startswith("envelope_")]
         head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
         cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
         lines = [f"model: {self.model_name} ({self.kind}); interpolation: {self.method}; "
                  f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
+        for n, law in self.fitted_laws.items():
+            coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
+            lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
         lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
         return "\n".join(lines)
@@ -394,20 +604,64 @@ class ParameterTable:
                 f"currents={self.currents.tolist()} A, method={self.method!r})")
 
 
+_HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping}
+
+
+def _check_header_types(d: Mapping[str, Any], source: str) -> None:
+    """Every header field a table reader uses has the JSON type it must have."""
+    for key, kind in _HEADER_TYPES.items():
+        value = d.get(key)
+        if value is not None and not isinstance(value, kind):
+            want = "an object" if kind is Mapping else "a string"
+            raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
+def _split_label(label: str) -> tuple[str, int | None]:
+    """``"alpha[2]"`` -> ("alpha", 2); ``"beta"`` -> ("beta", None)."""
+    name, _, rest = label.partition("[")
+    if not rest:
+        return name, None
+    try:
+        return name, int(rest.rstrip("]"))
+    except ValueError:
+        raise TableError(f"parameter table: covariance label {label!r} is not 'name' or 'name[row]'") from None
+
+
+def _check_envelope(envelope: Mapping[str, Any] | None, currents: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The envelope columns as float arrays, one value per current; None when absent."""
+    if not envelope:
+        return None
+    missing = [n for n in ENVELOPE_COLUMNS if n not in envelope]
+    unknown = sorted(set(envelope) - set(ENVELOPE_COLUMNS))
+    if missing or unknown:
+        raise TableError(f"parameter table: envelope needs {', '.join(ENVELOPE_COLUMNS)}"
+                         + (f" (missing {', '.join(missing)})" if missing else "")
+                         + (f" (unknown {', '.join(unknown)})" if unknown else ""))
+    out = {}
+    for n in ENVELOPE_COLUMNS:
+        v = np.asarray(envelope[n], dtype=float).ravel()
+        if v.shape != currents.shape:
+            raise TableError(f"parameter table: column {n!r} has {v.size} values for {currents.size} currents")
+        out[n] = v
+    return out
+
+
+def _suffixes(form: str) -> tuple[str, ...]:
+    from .current_laws import LawForm
+
+    return LawForm(form).suffixes
+
+
 def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
     path = Path(path)
-    if not path.exists():
-        raise TableError(f"{path}: no such file")
-    if path.is_file() and path.stat().st_size == 0:
-        raise TableError(f"{path}: empty file")
     suffix = path.suffix.lower()
+    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
+    if suffix not in (".json", ".csv", ".h5", ".hdf5"):
+        raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
     try:
         if suffix == ".json":
-            try:
-                d = json.loads(path.read_text(encoding="utf-8"))
-            except json.JSONDecodeError as exc:
-                raise TableError(f"{path}: not valid JSON ({exc.msg}: line {exc.lineno} column {exc.colno})") from None
+            d = json_loads(path.read_text(encoding="utf-8"), str(path), TableError)
             return ParameterTable.from_dict(d, source=str(path))
         if suffix == ".csv":
             return _read_csv(path)
@@ -425,10 +679,7 @@ def _read_csv(path: Path) -> ParameterTable:
     for line in lines:
         if line.startswith("# "):
             key, _, value = line[2:].partition(": ")
-            try:
-                header[key] = json.loads(value)
-            except json.JSONDecodeError:
-                raise TableError(f"{path}: metadata line {key!r} is not valid JSON") from None
+            header[key] = json_loads(value, f"{path}: metadata line {key!r}", TableError)
         elif line.strip():
             body.append(line)
     if header.get("format") != FORMAT:  # before reading rows: a loop CSV fails here, not on a cell
@@ -436,6 +687,9 @@ def _read_csv(path: Path) -> ParameterTable:
     if not body:
         raise TableError(f"{path}: no column header")
     names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise TableError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")
     rows = []
     for k, line in enumerate(body[1:], start=2):
         cells = line.split(",")
@@ -460,15 +714,23 @@ def _read_hdf5(path: Path) -> ParameterTable:
         with h5py.File(path, "r") as f:
             if "header" not in f.attrs:
                 raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
-            header = json.loads(f.attrs["header"])
-            cols = {n: np.asarray(f[n][()], dtype=float) for n in f}
+            text = f.attrs["header"]
+            if not isinstance(text, str):
+                raise TableError(f"{path}: not an mrid parameter table (the header attribute is not text)")
+            header = json_loads(text, f"{path}: not an mrid parameter table: header attribute", TableError)
+            if not isinstance(header, dict):
+                raise TableError(f"{path}: not an mrid parameter table (the header is not a JSON object)")
+            cols = {n: hdf5_array(d, f"{path}:/{n}", TableError, max_bytes=MAX_TABLE_BYTES)
+                    for n, d in hdf5_members(f, str(path), TableError) if isinstance(d, h5py.Dataset)}
     except OSError as exc:
         raise TableError(f"{path}: unreadable HDF5 file ({exc})") from None
-    except TableError:
-        raise
-    except (json.JSONDecodeError, TypeError, ValueError, AttributeError):
-        raise TableError(f"{path}: not an mrid parameter table (bad header or a non-numeric column)") from None
+    except UnicodeDecodeError:
+        raise TableError(f"{path}: a name or the header attribute is not UTF-8 text") from None
     n_rows = len(cols.get("current", []))
+    short = sorted(n for n, v in cols.items() if v.size != n_rows)
+    if short:
+        raise TableError(f"{path}: column(s) {', '.join(short)} do not have one value per current "
+                         f"({n_rows} currents)")
     header["rows"] = [{n: (None if math.isnan(v[k]) else float(v[k])) for n, v in cols.items()}
                       for k in range(n_rows)]
     return ParameterTable.from_dict(header, source=str(path))
@@ -493,6 +755,8 @@ def seed_table(reading: str = "text-order", gauge_A: float | None = None) -> Par
     names = [p.name for p in _model_class("bouc-wen").parameters]
     if "n" in names:
         values["n"] = np.full(n, 2.0)
+    if "f0" in names:
+        values["f0"] = np.zeros(n)  # the seed's Eq. 2 has no offset
     table = ParameterTable("bouc-wen", seed.TABLE1_CURRENT, values, kind="rotary", method="pchip",
                            metadata={"source": "seed paper, Table 1", "reading": reading,
                                      "gauge": f"A = {A:g} (as printed)",

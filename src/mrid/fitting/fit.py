@@ -12,6 +12,7 @@ import numpy as np
 
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
+from .jacobian import projected_jacobian
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts
@@ -43,6 +44,10 @@ SKETCH_PER_CYCLE = 50
 def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
     """The same problem on decimated paths: about SKETCH_SAMPLES samples per record, but
     never fewer than SKETCH_PER_CYCLE per excitation cycle."""
+    # issue 12: a model whose cost is set by its own time scales (an adaptive integrator,
+    # e.g. Spencer) gains nothing from a sketch; it would only add a polishing search
+    if not layout.model_class.decimation_pays:
+        return problem
     steps = []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
@@ -95,7 +100,18 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         kws["max_nfev"] = NFEV_PER_PARAMETER * (len(coords.names) + 1)
     if not coords.names:
         return None, np.zeros(0)
-    result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
+    # issue 12: the exact variable-projection Jacobian from the model's sensitivities
+    # (mrid.fitting.jacobian): solver={"jac": "auto"} (default) uses it where it pays,
+    # "exact" always, "2-point"/"3-point" never (lmfit's finite differences)
+    jac = projected_jacobian(problem, coords, kws.pop("jac", "auto"))
+    if isinstance(jac, str):
+        kws["jac"] = jac
+    elif jac is not None:
+        kws["Dfun"] = lambda p: jac(np.array([p[n].value for n in coords.names]))
+    # an exact Jacobian makes J^T J of an unidentified direction (a freed gauge) exactly
+    # singular; lmfit's uncertainty estimate then takes sqrt of a negative number
+    with np.errstate(invalid="ignore"):
+        result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
     u = np.array([result.params[n].value for n in coords.names])
     return result, u
 
@@ -137,6 +153,8 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
 
 def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = None, *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
+               per_current: Sequence[str] | None = None, constraints: Mapping[str, str] | None = None,
+               laws: Mapping[str, str] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
                samples_per_cycle: int | None = None, n_starts: int = 3,
                starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
@@ -159,6 +177,16 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         Parameters held at a value [SI].  The model's gauge
         (:attr:`~mrid.models.HysteresisModel.gauge`; Bouc-Wen: ``A = 1`` and ``n = 2``)
         is fixed by default; pass ``{"A": None}`` to free one (A is then unidentifiable).
+        ``{"f0": 0.0}`` gives the seed's Eq. 2 exactly (no load offset).
+    per_current : sequence of str, optional
+        Parameters fitted per current although the model shares them (``["f0"]``).
+    constraints, laws : mapping of str to str, optional
+        Ties of nonlinear parameters to expressions of others in lmfit's ``expr``
+        language (``{"gamma": "beta"}``), and laws in current fitted inside the fit
+        (``{"alpha": "poly2"}``, forms :data:`mrid.current_laws.FIT_LAWS`; the
+        coefficients are fitted, the table evaluates the law exactly); both start from
+        the unconstrained fit.  None applies the model's ``default_constraints`` /
+        ``default_laws``, ``{}`` none (docs/fitting.md).
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -176,10 +204,8 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     starts : mapping or list of mappings, optional
         Starting values of nonlinear parameters overriding the model defaults [SI]:
         name -> scalar or one value per current; a list gives several start sets.
-        A model that declares a warm-start model (Spencer: Bouc-Wen) starts by
-        default from a quick fit of that model to the same data
-        (:meth:`~mrid.models.HysteresisModel.warm_starts`), which puts it near the
-        data without hand tuning.
+        A model with a warm-start model (Spencer: Bouc-Wen) starts by default from a
+        quick fit of that model (:meth:`~mrid.models.HysteresisModel.warm_starts`).
     solver : mapping, optional
         Options for ``lmfit.minimize`` / ``scipy.optimize.least_squares``
         (defaults: :data:`DEFAULT_SOLVER`).
@@ -201,13 +227,14 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     # the fit's matrices are tall and thin (samples x a few parameters): threaded BLAS
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
-        return _fit_global(records, model, shared=shared, fixed=fixed, velocity=velocity,
-                           burn_in=burn_in, smooth=smooth, samples_per_cycle=samples_per_cycle,
-                           n_starts=n_starts, starts=starts, solver=solver, progress=progress)
+        return _fit_global(records, model, shared=shared, fixed=fixed, per_current=per_current,
+                           constraints=constraints, laws=laws, velocity=velocity, burn_in=burn_in,
+                           smooth=smooth, samples_per_cycle=samples_per_cycle, n_starts=n_starts,
+                           starts=starts, solver=solver, progress=progress)
 
 
-def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, samples_per_cycle, n_starts,
-                starts, solver, progress) -> FitResult:
+def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth,
+                samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
     from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()
@@ -220,10 +247,19 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           samples_per_cycle=samples_per_cycle)
-    layout = Layout.build(model_class, currents.size, shared, fixed)
+    constraints = dict(model_class.default_constraints) if constraints is None else constraints
+    laws = dict(model_class.default_laws) if laws is None else laws
+    layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
+                          constraints=constraints, laws=laws, currents=currents)
     problem = VarProProblem(layout, prepared)
     coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
+    if (layout.ties or layout.laws) and starts is None:
+        say("start from the unconstrained fit")
+        starts = [_unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
+                                        per_current=per_current, velocity=velocity, burn_in=burn_in,
+                                        smooth=smooth, samples_per_cycle=samples_per_cycle,
+                                        n_starts=n_starts, solver=solver), {}]
 
     # coarse grid, then local trust-region searches from the best distinct points
     seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
@@ -261,8 +297,31 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
         elapsed=elapsed, solver={k: v for k, v in solver_opts.items()},
         options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth,
                  "samples_per_cycle": samples_per_cycle, "n_starts": n_starts,
-                 "shared": sorted(layout.shared), "fixed": layout.fixed},
+                 "shared": sorted(layout.shared), "fixed": layout.fixed,
+                 "constraints": {n: t.expr for n, t in layout.ties.items()},
+                 "laws": {n: law.form for n, law in layout.laws.items()}},
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+
+
+def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, shared, fixed, per_current,
+                          **options: Any) -> dict[str, Any]:
+    """Starting values for a tied or lawed fit: the same fit without ties and laws.
+
+    Lawed parameters (and the other parameters of a search transform that holds
+    one, so that the model's search coordinates still apply) are fitted per current;
+    each law's coefficients start from a least-squares fit of the law to those values.
+    """
+    free = set(layout.laws)
+    for tr in layout.model_class.search:
+        if free & set(tr.params):
+            free |= set(tr.params)
+    pre = fit_global(records, model, shared=shared, fixed=fixed, constraints={}, laws={},
+                     per_current=sorted(set(per_current or ()) | free), **options)
+    out: dict[str, Any] = {n: v for n, v in pre.values.items() if n not in layout.fixed}
+    for n, law in layout.laws.items():
+        for c, v in zip(layout.law_coefficients[n], law.start(pre.currents, pre.values[n]), strict=True):
+            out[c] = v
+    return {n: (v[0] if n in layout.shared else v) if isinstance(v, np.ndarray) else v for n, v in out.items()}
 
 
 def fit_records(records: RecordSet | Sequence[LoopRecord], model: str | None = None,

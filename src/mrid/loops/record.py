@@ -15,6 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..exceptions import LoopFormatError
+from ..limits import peak_at_least, samples_in_range, time_steps
 from ..units import KIND_UNITS, LOAD_NAME
 
 Kind = Literal["rotary", "linear"]
@@ -36,6 +37,7 @@ def _as_1d(name: str, values: Any, n: int | None, source: str) -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise LoopFormatError(f"{source}: {name} is not finite ({float(arr[i])}) at sample {i}")
+    samples_in_range(name, arr, source, LoopFormatError)
     return arr
 
 
@@ -64,7 +66,11 @@ class LoopRecord:
     amplitude : float, optional
         Displacement amplitude [rad] or [m] when known from the file; else estimated.
     metadata : dict
-        Anything else the reader found (source file, original units, ...).
+        Anything else the reader found (source file, original units, the nominal
+        test ``nominal_test``, ...).
+    current_trace : array_like, optional
+        The coil current as measured, one value per sample [A], when the file logs
+        it; ``current`` is its median (the setpoint).
     """
 
     time: np.ndarray
@@ -77,6 +83,7 @@ class LoopRecord:
     frequency: float | None = None
     amplitude: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    current_trace: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         source = self.metadata.get("source", self.test or "record")
@@ -91,14 +98,21 @@ class LoopRecord:
             i = int(np.flatnonzero(dt <= 0)[0]) + 1
             what = "duplicated" if dt[i - 1] == 0 else "decreasing"
             raise LoopFormatError(f"{source}: time is {what} at sample {i} (t = {float(t[i])!r} s)")
+        time_steps(t, source, LoopFormatError)
         object.__setattr__(self, "time", t)
         object.__setattr__(self, "displacement", _as_1d("displacement", self.displacement, n, source))
         object.__setattr__(self, "load", _as_1d(LOAD_NAME[self.kind], self.load, n, source))
+        peak_at_least("displacement", self.displacement, source, LoopFormatError)
+        peak_at_least(LOAD_NAME[self.kind], self.load, source, LoopFormatError)
         if self.velocity is not None:
             object.__setattr__(self, "velocity", _as_1d("velocity", self.velocity, n, source))
+        if self.current_trace is not None:
+            object.__setattr__(self, "current_trace",
+                               _as_1d("current_trace", self.current_trace, n, source))
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
+        samples_in_range("current", np.array([cur]), source, LoopFormatError, unit="A")
         object.__setattr__(self, "current", cur)
         for name in ("frequency", "amplitude"):
             value = getattr(self, name)
@@ -107,7 +121,7 @@ class LoopRecord:
                 if not (np.isfinite(value) and value > 0):
                     raise LoopFormatError(f"{source}: {name} must be positive and finite, got {value!r}")
                 object.__setattr__(self, name, value)
-        for arr in (self.time, self.displacement, self.load, self.velocity):
+        for arr in (self.time, self.displacement, self.load, self.velocity, self.current_trace):
             if arr is not None:
                 arr.setflags(write=False)
 

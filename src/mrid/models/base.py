@@ -18,7 +18,12 @@ and, next to its equations, what a fit needs to know about it (read by
   parameters for the search (their coordinates, bounds and start grid);
 * ``warm_start_model`` / ``warm_starts``: a simpler model whose quick fit gives starts;
 * ``invariants_of``: gauge-invariant quantities, vectorised over currents;
-* ``check_admissible``: the admissible region (a ModelError outside it).
+* ``check_admissible``: the admissible region (a ModelError outside it);
+* ``load_offset``: the parameter carrying an additive load offset (``f0``);
+* ``default_constraints`` / ``default_laws``: ties and laws in current applied by a
+  fit unless the user gives others (none in the bundled models);
+* ``fit_diagnostics``: warnings about a fitted shape (degenerate hysteresis, a
+  smoothing or yield scale outside the data's range), by the user's parameter names.
 
 Instances validate their parameters on construction (unknown names and values
 outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
@@ -35,7 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from ..exceptions import ModelError
+from ..exceptions import ModelError, SimulationError
 
 
 @dataclass(frozen=True)
@@ -138,6 +143,10 @@ def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
     if not np.isfinite(arr).all():
         i = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise ModelError(f"{name} is not finite ({float(arr[i])}) at sample {i}")
+    # issue 12: always a read-only view, so that the numba kernels see one array type
+    # (a readonly and a writable input would compile every kernel twice on a first run)
+    arr = arr.view()
+    arr.flags.writeable = False
     return arr
 
 
@@ -173,6 +182,21 @@ def velocity_from_displacement(time: Any, displacement: Any) -> np.ndarray:
     out = np.empty_like(x)
     _gradient_into(out, t, x)
     return out
+
+
+def scale_warning(label: str, scale: Any, limit: Any, what: str, consequence: str) -> list[str]:
+    """One warning when a fitted scale exceeds the data's ``limit`` at some current, else none.
+
+    For :meth:`HysteresisModel.fit_diagnostics`: ``label`` names the scale in the
+    user's parameters (``"v_smooth"``, ``"1/beta"``), ``what`` the data's limit
+    (``"top velocity"``), ``consequence`` what the fit then does.
+    """
+    scale, limit = np.asarray(scale, dtype=float), np.asarray(limit, dtype=float)
+    bad = scale > limit
+    if not bad.any():
+        return []
+    k = int(np.flatnonzero(bad)[0])
+    return [f"{label} = {scale[k]:.3g} is above the data's {what} {limit[k]:.3g}: {consequence}"]
 
 
 class SearchTransform:
@@ -256,8 +280,24 @@ class HysteresisModel:
     gauge: ClassVar[Mapping[str, float]] = {}
     #: re-parametrisations of the nonlinear parameters for the search
     search: ClassVar[tuple[SearchTransform, ...]] = ()
+    #: the parameter that carries an additive load offset (``"f0"``), None for a model
+    #: without one; a model whose equations already hold an offset names that parameter
+    #: (Spencer: ``"x0"`` of ``k1*(x - x0)``) so that none is added twice.  Diagnostics
+    #: read it: an offset consistent with 0 is an answer, not a poorly identified value.
+    load_offset: ClassVar[str | None] = None
+    #: ties a fit applies unless the user gives others (name -> lmfit ``expr``); none by
+    #: default, so a plain fit is the model as published (docs/fitting.md, "Defaults")
+    default_constraints: ClassVar[Mapping[str, str]] = {}
+    #: laws in current a fit applies unless the user gives others (name -> law form)
+    default_laws: ClassVar[Mapping[str, str]] = {}
     #: SI units (rotary) of the quantities :meth:`invariants_of` returns
     invariant_units: ClassVar[Mapping[str, str]] = {}
+    #: whether fitting a decimated sketch first pays (False when the integrator's step
+    #: count is set by the model's own time scales, not by the sampling)
+    decimation_pays: ClassVar[bool] = True
+    #: exact derivatives of the design for the outer search: a classmethod with the
+    #: contract of :mod:`mrid.models._sensitivities`, or None (central differences)
+    design_sensitivities: ClassVar[Any] = None
 
     @classmethod
     def warm_start_model(cls, free: set[str]) -> str | None:
@@ -282,6 +322,24 @@ class HysteresisModel:
         Models without a gauge return an empty dict.
         """
         return {}
+
+    @classmethod
+    def fit_diagnostics(cls, values: Mapping[str, np.ndarray], currents: np.ndarray,
+                        scales: Mapping[str, np.ndarray]) -> list[str]:
+        """Warnings about a fitted shape, in the user's parameter names (none by default).
+
+        Parameters
+        ----------
+        values : mapping of str to ndarray
+            Every parameter at every fitted current [SI].
+        currents : ndarray
+            The fitted currents [A].
+        scales : mapping of str to ndarray
+            Per current, from the fitted data: ``amplitude`` (half peak-to-peak
+            displacement) [rad or m], ``top_velocity`` [rad/s or m/s], ``step`` (median
+            displacement change between samples) [rad or m].
+        """
+        return []
 
     def __init__(self, **params: float) -> None:
         self._params = self._validated(params)
@@ -405,7 +463,12 @@ class HysteresisModel:
         """
         t, x, v = self._inputs(time, displacement, velocity)
         s0 = self._state0(state0)
-        return self._evaluate(t, x, v, s0, self._params)
+        out = self._evaluate(t, x, v, s0, self._params)
+        if not np.all(np.isfinite(out)):  # e.g. time steps of 1e300 s overflow the velocity
+            k = int(np.argmax(~np.isfinite(out)))
+            raise SimulationError(f"{type(self).__name__}: output is not finite at sample {k} "
+                                  f"(t = {float(t[k]):g} s); check the time and displacement ranges")
+        return out
 
     def force(
         self, time: Any, displacement: Any, velocity: Any = None, state0: Any = None

@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .base import HysteresisModel, ParameterSpec
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 def _sign(v: np.ndarray, v_smooth: float) -> np.ndarray:
@@ -56,6 +56,13 @@ class Bingham(HysteresisModel):
                       "velocity scale of the smoothed sign (0: exact sign)"),
     )
     linear: ClassVar[tuple[str, ...]] = ("f_c", "c0", "f0")
+    load_offset: ClassVar[str | None] = "f0"
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A smoothing velocity above the data's top velocity: the friction never saturates."""
+        return scale_warning("v_smooth", values["v_smooth"], scales["top_velocity"], "top velocity",
+                             "tanh(v/v_smooth) never saturates, so f_c acts as a second viscous term")
 
     @classmethod
     def _evaluate(cls, t, x, v, state0, p):  # noqa: ANN001, ANN206

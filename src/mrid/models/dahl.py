@@ -7,7 +7,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ._dahl_kernels import dahl_z_path_into
-from .base import HysteresisModel, ParameterSpec
+from ._sensitivities import dahl_sensitivities
+from .base import HysteresisModel, ParameterSpec, scale_warning
 
 
 class Dahl(HysteresisModel):
@@ -55,7 +56,14 @@ class Dahl(HysteresisModel):
                       "rate of the Dahl variable per unit displacement"),
     )
     linear: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0")
+    load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+
+    @classmethod
+    def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
+        """A Dahl displacement scale 1/sigma above the data's amplitude: z never saturates."""
+        return scale_warning("displacement scale 1/sigma", 1.0 / np.asarray(values["sigma"], dtype=float),
+                             scales["amplitude"], "amplitude", "z never saturates, so f_d acts as a stiffness")
 
     @staticmethod
     def _zpath(x: np.ndarray, sigma: float, z0: float) -> np.ndarray:
@@ -90,3 +98,12 @@ class Dahl(HysteresisModel):
         _, x, v = cls._inputs(time, displacement, velocity)
         z = cls._zpath(x, p["sigma"], float(cls._state0(state0)[0]))
         return np.zeros(x.shape[0]), np.column_stack([x, v, z, np.ones_like(x)])
+
+    @classmethod
+    def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
+                             state0: Any = None, **nonlinear_params: float):
+        """:meth:`design` and its exact derivative with respect to ``sigma`` [1/rad]
+        (:mod:`mrid.models._sensitivities`)."""
+        p = cls._design_params(nonlinear_params)
+        _, x, v = cls._inputs(time, displacement, velocity)
+        return dahl_sensitivities(x, v, float(cls._state0(state0)[0]), p, tuple(wrt))
