@@ -35,26 +35,33 @@ def _checksum(records: Sequence[LoopRecord]) -> str:
     return "sha256:" + h.hexdigest()
 
 
-#: samples per record kept for the start grid and the multi-start searches
+#: samples per record a sketch keeps at least (fewer only if the record has fewer)
 SKETCH_SAMPLES = 600
-#: ... but never fewer than this many per excitation cycle
-SKETCH_PER_CYCLE = 50
+#: relative cost change at which the sketch's searches stop when a polish follows
+SKETCH_FTOL = 1e-7
 
 
-def _sketch(problem: VarProProblem, prepared, layout: Layout) -> VarProProblem:
-    """The same problem on decimated paths: about SKETCH_SAMPLES samples per record, but
-    never fewer than SKETCH_PER_CYCLE per excitation cycle."""
-    # issue 12: a model whose cost is set by its own time scales (an adaptive integrator,
-    # e.g. Spencer) gains nothing from a sketch; it would only add a polishing search
-    if not layout.model_class.decimation_pays:
-        return problem
+def _search_problems(problem: VarProProblem, prepared, layout: Layout) -> tuple[VarProProblem, VarProProblem]:
+    """The problems the searches run on (issue 12): (full data, sketch).
+
+    Both use the model's :attr:`~mrid.models.HysteresisModel.search_options` (Spencer:
+    a looser integrator tolerance); every reported figure uses ``problem`` itself.  In
+    the sketch, which the start grid and the multi-start searches run on, each record
+    is decimated to what the model needs,
+    :attr:`~mrid.models.HysteresisModel.sketch_samples_per_cycle` samples per
+    excitation cycle (never below SKETCH_SAMPLES samples per record).  One search then
+    polishes on the full data, unless the sketch kept every sample.
+    """
+    model = layout.model_class
+    full = VarProProblem(layout, prepared, model.search_options) if model.search_options else problem
     steps = []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
-        steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // SKETCH_PER_CYCLE))))
+        steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
     if max(steps) == 1:
-        return problem
-    return VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)])
+        return full, full
+    return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)],
+                               model.search_options)
 
 
 def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
@@ -68,7 +75,7 @@ def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarr
     from ..models import get_model
 
     layout = Layout.build(get_model(seed_name), currents.size, None, None)
-    sketch = _sketch(VarProProblem(layout, prepared), prepared, layout)
+    _, sketch = _search_problems(VarProProblem(layout, prepared), prepared, layout)
     coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
     costs = [sketch.cost(coords.to_values(u)) for u in grid]
@@ -83,8 +90,14 @@ def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.nda
     return {(n if g is None else f"{n}@{currents[g]:g}A"): float(v) for (n, g), v in values.items()}
 
 
-def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any]):
-    """One trust-region reflective search (lmfit -> scipy.optimize.least_squares) from u0."""
+def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any],
+               stop_below: float | None = None):
+    """One trust-region reflective search (lmfit -> scipy.optimize.least_squares) from u0.
+
+    ``stop_below``: end the search at the first point whose cost is at most this (a
+    later start that has reached an optimum already found); ``result.reached_known``
+    then is True.
+    """
     import lmfit
 
     params = lmfit.Parameters()
@@ -110,8 +123,16 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         kws["Dfun"] = lambda p: jac(np.array([p[n].value for n in coords.names]))
     # an exact Jacobian makes J^T J of an unidentified direction (a freed gauge) exactly
     # singular; lmfit's uncertainty estimate then takes sqrt of a negative number
+    reached = []
+    if stop_below is not None:
+        def known(p, it, resid):  # noqa: ANN001, ANN202 (lmfit's iter_cb)
+            reached.append(float(resid @ resid) <= stop_below)
+            return reached[-1]
+
+        kws["iter_cb"] = known
     with np.errstate(invalid="ignore"):
         result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
+    result.reached_known = bool(reached) and reached[-1]
     u = np.array([result.params[n].value for n in coords.names])
     return result, u
 
@@ -122,11 +143,17 @@ def _attempt(start: Any, cost: float, samples: int, res: Any) -> dict[str, Any]:
             "message": str(res.message) if res is not None else "linear model"}
 
 
+#: relative cost difference within which two starts have found the same optimum
+CONFIRM_RTOL = 1e-6
+
+
 def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarray], n_starts: int,
                  solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None]):
     """Local searches from the best ``n_starts`` grid points; (cost, u, lmfit result, attempts) of the best.
 
-    Stops early when two starts agree on the optimum (further starts add nothing).
+    Stops when two starts agree on the optimum (further starts add nothing); a later
+    start ends as soon as its cost comes within CONFIRM_RTOL of the best one's (it has
+    found the same optimum: converging there again would only repeat the first search).
     """
     costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
     order = np.argsort(costs)
@@ -137,10 +164,14 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     attempts = []
     for k, u0 in enumerate(chosen):
         say(f"local search {k + 1}/{len(chosen)}")
-        res, u = _local_fit(sketch, coords, u0, solver)
+        stop = None if best is None else best[0] * (1.0 + CONFIRM_RTOL)
+        res, u = _local_fit(sketch, coords, u0, solver, stop_below=stop)
         cost = sketch.cost(coords.to_values(u))
         attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
-        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= 1e-6 * min(best[0], cost)
+        if res is not None and res.reached_known:
+            attempts[-1]["message"] = f"stopped: reached the best start's cost within {CONFIRM_RTOL:g}"
+            break
+        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= CONFIRM_RTOL * min(best[0], cost)
         if np.isfinite(cost) and (best is None or cost < best[0]):
             best = (cost, u, res)
         if confirmed:
@@ -250,14 +281,17 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only
     # on the path, so it is a faithful sketch); one search then polishes on the full data
-    sketch = _sketch(problem, prepared, layout)
-    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, solver_opts, currents, model, say)
-    if sketch is not problem:
+    full, sketch = _search_problems(problem, prepared, layout)
+    # searches that a polish follows need only find the basin: the polish moves the
+    # last digits anyway (to the full data's optimum)
+    rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
+    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say)
+    if sketch is not full:
         say("polishing on the full data")
-        res, u = _local_fit(problem, coords, u, solver_opts)
-        cost = problem.cost(coords.to_values(u))
-        attempts.append(_attempt("best of the above", cost, problem.n_residuals, res))
-        problem.n_evaluations += sketch.n_evaluations
+        res, u = _local_fit(full, coords, u, solver_opts)
+        attempts.append(_attempt("best of the above", full.cost(coords.to_values(u)), full.n_residuals, res))
+    for searched in {id(p): p for p in (full, sketch) if p is not problem}.values():
+        problem.n_evaluations += searched.n_evaluations
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
                        f"(after {problem.n_evaluations} evaluations; raise the budget: solver={{'max_nfev': N}}, "

@@ -32,6 +32,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 
 import numpy as np
 
@@ -103,7 +104,8 @@ class ProjectedJacobian:
         try:
             if hook is None:
                 raise NotImplementedError
-            offset, basis, d_off, d_bas = hook(r.time, r.displacement, r.velocity, wrt, **nl_only)
+            offset, basis, d_off, d_bas = hook(r.time, r.displacement, r.velocity, wrt, **nl_only,
+                                                   **self.problem.design_options)
         except NotImplementedError:
             offset, basis, d_off, d_bas = self._central(r, nl_only, wrt)
         basis = np.asarray(basis, dtype=float).reshape(r.time.size, -1)
@@ -116,7 +118,7 @@ class ProjectedJacobian:
 
     def _central(self, r, nl, wrt):
         """Design derivatives by central differences (models without sensitivities)."""
-        design = self.model.design
+        design = partial(self.model.design, **self.problem.design_options)
         offset, basis = design(r.time, r.displacement, r.velocity, **nl)
         basis = np.asarray(basis, dtype=float).reshape(r.time.size, -1)
         d_off = np.zeros((r.time.size, len(wrt)))
@@ -170,6 +172,22 @@ class ProjectedJacobian:
         if jt is None:  # the residual is a constant wall there
             return np.zeros((self.problem.n_residuals, len(u)))
         return jt @ coordinate_jacobian(self.coords.to_values, self.problem.theta_slots, u)
+
+
+def design_derivatives(problem, coords, theta, lam: np.ndarray) -> list[np.ndarray] | None:
+    """Per record, d residual / d theta with the linear coefficients held at ``lam``
+    [n_used, n_theta], from the model's exact sensitivities; None for a model without
+    them.  (The nonlinear columns of the unprojected Jacobian, for the covariance.)"""
+    if problem.layout.model_class.design_sensitivities is None:
+        return None
+    parts = ProjectedJacobian(problem, coords)._records(theta)
+    out = []
+    for k, (r, (_, _, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
+        block = np.zeros((r.n_used, len(problem.theta_slots)))
+        lam_k = lam[problem.columns[k]]
+        block[:, slots] = -r.weight * (d_off[r.first:] + np.einsum("nmk,m->nk", d_bas[r.first:], lam_k))
+        out.append(block)
+    return out
 
 
 def _at_bounds(lam: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -231,9 +231,13 @@ class Layout:
 class VarProProblem:
     """The variable-projection residual for a model over a set of prepared records."""
 
-    def __init__(self, layout: Layout, records: list[PreparedRecord]):
+    def __init__(self, layout: Layout, records: list[PreparedRecord],
+                 design_options: Mapping[str, object] | None = None):
         self.layout = layout
         self.records = records
+        #: extra keywords of the model's ``design`` / ``design_sensitivities`` (a sketch's
+        #: looser integrator tolerance, :attr:`~mrid.models.HysteresisModel.search_options`)
+        self.design_options = dict(design_options or {})
         self.theta_slots = layout.theta_slots()
         self.lambda_slots = layout.lambda_slots()
         self._lam_index = {s: k for k, s in enumerate(self.lambda_slots)}
@@ -257,7 +261,7 @@ class VarProProblem:
             nl = self.layout.nonlinear_for_group(theta, r.group)
             nl_only = {k: v for k, v in nl.items() if k not in linear_names}
             try:
-                return model.design(r.time, r.displacement, r.velocity, **nl_only)
+                return model.design(r.time, r.displacement, r.velocity, **nl_only, **self.design_options)
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
                 return None
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..exceptions import FitError, ModelError, TableError
 from ..jsonsafe import json_safe
+from .jacobian import design_derivatives
 from .problem import Layout, PreparedRecord, VarProProblem
 
 Slot = tuple[str, int | None]
@@ -435,29 +436,18 @@ def _invariants(model_class: type, values: dict[str, np.ndarray], slots: list[Sl
 def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:
     """Covariance of (theta, lambda) from the full Jacobian at the optimum: s^2 (J^T J)^-1.
 
-    The nonlinear columns are forward differences with the linear coefficients held
-    fixed; the linear columns are exact (-weight * basis).  The Jacobian is reduced one
-    record at a time (QR of each block, the small R factors stacked), so memory stays
-    at one record's block; the stack is then inverted by SVD with column scaling.
+    The nonlinear columns are the model's exact sensitivities with the linear
+    coefficients held fixed (:func:`~mrid.fitting.jacobian.design_derivatives`), or
+    forward differences for a model without them; the linear columns are exact
+    (-weight * basis).  The Jacobian is reduced one record at a time (QR of each block,
+    the small R factors stacked); the stack is then inverted by SVD with column scaling.
     Samples are treated as independent, so filtered or autocorrelated data give
     optimistic errors.
     """
     _, designs = problem.solve(theta)
     p_theta, p_lam = len(problem.theta_slots), len(problem.lambda_slots)
-    shifted_designs, steps = [], []
-    for slot in problem.theta_slots:
-        v = theta[slot]
-        ref = max(abs(v), coords.step_reference(slot, theta))
-        h = 1e-6 * max(ref, 1e-12)
-        shifted = dict(theta)
-        shifted[slot] = v + h
-        _, d_shift = problem.solve(shifted)
-        if d_shift is None:
-            shifted[slot] = v - h
-            _, d_shift = problem.solve(shifted)
-            h = -h
-        shifted_designs.append(d_shift)
-        steps.append(h)
+    exact = design_derivatives(problem, coords, theta, lam)
+    shifted = _shifted_designs(problem, coords, theta) if exact is None else []
 
     def record_residual(k: int, design) -> np.ndarray:
         r = problem.records[k]
@@ -472,7 +462,9 @@ def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]
         ssr += float(r0 @ r0)
         n += r0.size
         block = np.zeros((r0.size, p_theta + p_lam))
-        for j, (d_shift, h) in enumerate(zip(shifted_designs, steps, strict=True)):
+        if exact is not None:
+            block[:, :p_theta] = exact[k]
+        for j, (d_shift, h) in enumerate(shifted):
             block[:, j] = (record_residual(k, d_shift[k]) - r0) / h
         block[:, p_theta + problem.columns[k]] = -r.weight * designs[k][1][r.first:]
         factors.append(np.linalg.qr(block, mode="r"))
@@ -485,3 +477,21 @@ def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]
     keep = sv > 1e-10 * sv[0] if sv.size else sv.astype(bool)
     v = vt[keep].T / sv[keep]
     return s2 * (v @ v.T) / np.outer(scale, scale)
+
+
+def _shifted_designs(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]) -> list:
+    """(designs at theta + h e_j, h) for every nonlinear slot j: forward differences."""
+    out = []
+    for slot in problem.theta_slots:
+        v = theta[slot]
+        ref = max(abs(v), coords.step_reference(slot, theta))
+        h = 1e-6 * max(ref, 1e-12)
+        shifted = dict(theta)
+        shifted[slot] = v + h
+        _, d_shift = problem.solve(shifted)
+        if d_shift is None:
+            shifted[slot] = v - h
+            _, d_shift = problem.solve(shifted)
+            h = -h
+        out.append((d_shift, h))
+    return out

@@ -262,9 +262,13 @@ class HysteresisModel:
     search: ClassVar[tuple[SearchTransform, ...]] = ()
     #: SI units (rotary) of the quantities :meth:`invariants_of` returns
     invariant_units: ClassVar[Mapping[str, str]] = {}
-    #: whether fitting a decimated sketch first pays (False when the integrator's step
-    #: count is set by the model's own time scales, not by the sampling)
-    decimation_pays: ClassVar[bool] = True
+    #: samples per excitation cycle the model's fastest feature needs in the decimated
+    #: sketch a fit's start grid and multi-start searches run on (the polish then runs on
+    #: every sample) [1/cycle]
+    sketch_samples_per_cycle: ClassVar[int] = 50
+    #: extra keywords of :meth:`design` (and ``design_sensitivities``) for the sketch's
+    #: searches, e.g. a looser integrator tolerance; the polish uses the defaults
+    search_options: ClassVar[Mapping[str, Any]] = {}
     #: exact derivatives of the design for the outer search: a classmethod with the
     #: contract of :mod:`mrid.models._sensitivities`, or None (central differences)
     design_sensitivities: ClassVar[Any] = None

@@ -16,6 +16,12 @@ from .bouc_wen import BetaGammaSearch, _check_beta_gamma, bouc_wen_invariants
 #: force against Radau with Spencer's parameters; about 2x faster than 1e-10)
 SPENCER_TOL = 1e-9
 
+#: tolerance of the searches of a fit (:attr:`Spencer.search_options`): the integrator's
+#: error is then about 1e-6 of the peak force, far below the real damper's residual
+#: (4 % NRMSE), and a step costs ~1/6 as many Rosenbrock steps; the polish that ends
+#: every fit, and every reported figure, use SPENCER_TOL
+SPENCER_SEARCH_TOL = 1e-6
+
 #: Spencer et al. (1997) Table 1 converted to SI: the current-law coefficients
 #: (per volt of the filtered command u) and the constant parameters.  Spencer's
 #: table is in N/cm, N*s/cm and cm^-2: multiply by 100 for N/m and N*s/m, by 1e4 for
@@ -180,9 +186,11 @@ class Spencer(HysteresisModel):
         "yield_torque": "N*m", "pre_yield_stiffness": "N*m/rad", "shape_ratio": "1"}
     #: the parameters a Bouc-Wen warm start sets
     _WARM: ClassVar[frozenset[str]] = frozenset({"c0", "c1", "alpha", "beta", "gamma"})
-    #: the integrator's step count is set by the model's time scales, not by the sampling:
-    #: fitting a decimated sketch first saves nothing (read by mrid.fitting)
-    decimation_pays: ClassVar[bool] = False
+    #: the sketch keeps 200 samples per cycle (on the UTFSM damper the cost at the
+    #: optimum is then within 0.2 % of the full data's; 100 per cycle: 1.6 %, 50: 10 %)
+    sketch_samples_per_cycle: ClassVar[int] = 200
+    #: the sketch's searches integrate at SPENCER_SEARCH_TOL (~6x fewer Rosenbrock steps)
+    search_options: ClassVar[dict[str, Any]] = {"tol": SPENCER_SEARCH_TOL}
 
     @classmethod
     def invariants_of(cls, params: Any) -> dict[str, np.ndarray]:
@@ -268,7 +276,7 @@ class Spencer(HysteresisModel):
 
     @classmethod
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
-                             state0: Any = None, **nonlinear_params: float):
+                             state0: Any = None, tol: float = SPENCER_TOL, **nonlinear_params: float):
         """:meth:`design` and its exact derivatives with respect to the nonlinear
         parameters named in ``wrt`` (any but k1), see :mod:`mrid.models._sensitivities`."""
         p = cls._design_params(nonlinear_params)
@@ -277,14 +285,14 @@ class Spencer(HysteresisModel):
             y0, z0 = (float(x[0]) if x.shape[0] else 0.0), 0.0
         else:
             y0, z0 = (float(s) for s in cls._state0(state0))
-        *design, floor = spencer_sensitivities(t, x, v, y0, z0, p, tuple(wrt), SPENCER_TOL)
+        *design, floor = spencer_sensitivities(t, x, v, y0, z0, p, tuple(wrt), tol)
         _warn_floor(floor, t)
         return tuple(design)
 
     @classmethod
     def design(
         cls, time: Any, displacement: Any, velocity: Any = None, *, state0: Any = None,
-        **nonlinear_params: float,
+        tol: float = SPENCER_TOL, **nonlinear_params: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Offset ``c1*ydot`` [N] and basis ``[x - x0]`` [m] of the linear parameter ``k1``.
 
@@ -294,11 +302,14 @@ class Spencer(HysteresisModel):
             [s], [m], [m/s] as in :meth:`torque`.
         state0 : sequence of two floats, optional
             Initial (y, z) [m].
+        tol : float
+            Relative tolerance of the integrator [1] (a fit's searches use
+            :data:`SPENCER_SEARCH_TOL`, :attr:`search_options`).
         **nonlinear_params : float
             Every parameter but ``k1``.
         """
         p = cls._design_params(nonlinear_params)
         t, x, v = cls._inputs(time, displacement, velocity)
-        offset = cls._run(t, x, v, state0, p, 0.0)
+        offset = cls._run(t, x, v, state0, p, 0.0, tol)
         basis = (x - p["x0"])[:, None]
         return offset, basis
