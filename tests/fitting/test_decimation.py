@@ -1,0 +1,82 @@
+"""Automatic decimation (issue 12): the searches run on a decimated sketch at the samples per
+cycle the model declares, then one search polishes on every sample; the result must be
+that of the fit on every sample."""
+
+import math
+
+import numpy as np
+import pytest
+
+import mrid.fitting.fit as fit_module
+from mrid.fitting import fit_global
+from mrid.loops import LoopRecord, RecordSet
+from mrid.models import get_model
+
+from synthetic_bouc_wen import make_loops
+
+
+def _cost(res) -> float:
+    return sum(r.nrmse ** 2 for r in res.records)
+
+
+def _assert_same_fit(sketched, full, cost_rtol, value_rtol, stderr_fraction):
+    """Same cost; every value within value_rtol or within a fraction of its standard error."""
+    assert math.isclose(_cost(sketched), _cost(full), rel_tol=cost_rtol)
+    assert sketched.values.keys() == full.values.keys()
+    for name, v in full.values.items():
+        se = np.nan_to_num(full.stderr[name])
+        assert np.all(np.abs(sketched.values[name] - v) <= np.maximum(value_rtol * np.abs(v), stderr_fraction * se)), name
+
+
+def test_bouc_wen_fit_on_a_sketch_lands_on_the_full_data_optimum(monkeypatch):
+    # 5000 samples per cycle: the sketch keeps every 25th (200 per cycle, 600 per record)
+    recs, _ = make_loops([0.0, 0.5, 1.0], [40.0, 120.0, 260.0], [2.0, 4.0, 7.0], beta=300.0, gamma=400.0,
+                         fs=5000.0, cycles=3.0, noise=0.02, seed=3)
+    sketched = fit_global(recs, "bouc-wen", n_starts=2)
+    n_full = sketched.attempts[-1]["samples"]
+    assert sketched.attempts[-1]["start"] == "best of the above"
+    assert all(a["samples"] * 20 < n_full for a in sketched.attempts[:-1])
+    monkeypatch.setattr(fit_module, "SKETCH_SAMPLES", 10 ** 9)  # no decimation, no polish
+    full = fit_global(recs, "bouc-wen", n_starts=2)
+    assert all(a["samples"] == n_full for a in full.attempts)
+    _assert_same_fit(sketched, full, cost_rtol=1e-10, value_rtol=1e-6, stderr_fraction=0.0)
+
+
+@pytest.fixture(scope="module")
+def spencer_loops():
+    cls = get_model("spencer")
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 2.5, 5e-4)  # 2000 samples per cycle
+    x = 0.01 * np.sin(2 * np.pi * t)
+    recs = []
+    for k, (i, a, c0, c1) in enumerate([(0.0, 3e4, 1500.0, 2e4), (1.0, 1.5e5, 6000.0, 8e4)]):
+        m = cls(alpha=a, c0=c0, c1=c1, k0=500.0, k1=300.0, x0=0.0, A=1.0, beta=2e4, gamma=2e4, n=2.0)
+        y = m.torque(t, x)
+        recs.append(LoopRecord(t, x, y + rng.normal(0, 0.01 * np.max(np.abs(y)), y.size), i, kind="linear",
+                               test=f"s{k}", frequency=1.0))
+    return RecordSet(recs)
+
+
+def test_spencer_sketch_and_search_tolerance_do_not_move_the_optimum(spencer_loops, monkeypatch):
+    """Sketch at 200 samples/cycle and tolerance 1e-6, polish on every sample: against a fit
+    whose every search runs on every sample at the reference tolerance 1e-9."""
+    cls = get_model("spencer")
+    sketched = fit_global(spencer_loops, "spencer", n_starts=1)
+    n_full = sketched.attempts[-1]["samples"]
+    assert sketched.attempts[0]["samples"] * 5 < n_full
+    monkeypatch.setattr(cls, "sketch_samples_per_cycle", 10 ** 9)
+    monkeypatch.setattr(cls, "search_options", {})
+    reference = fit_global(spencer_loops, "spencer", n_starts=1)
+    assert [a["samples"] for a in reference.attempts] == [n_full]
+    # the polish integrates at 1e-6: its optimum differs from the 1e-9 one by ~tolerance
+    # (measured: cost 6e-13 relative, values 3e-6 relative except k0 and x0, which are near 0)
+    _assert_same_fit(sketched, reference, cost_rtol=1e-8, value_rtol=1e-4, stderr_fraction=0.01)
+
+
+def test_a_later_start_stops_when_it_reaches_the_best_cost():
+    recs, _ = make_loops([0.0, 1.0], [40.0, 200.0], [2.0, 6.0], beta=300.0, gamma=400.0, noise=0.02, seed=5)
+    res = fit_global(recs, "bouc-wen", n_starts=3, fixed={"A": None})
+    later = [a for a in res.attempts[1:] if a["start"] != "best of the above"]
+    assert later, "a second start ran"
+    stopped = [a for a in later if a["message"].startswith("stopped: reached the best start's cost")]
+    assert stopped and all(a["cost"] <= res.attempts[0]["cost"] * (1 + fit_module.CONFIRM_RTOL) for a in stopped)
