@@ -6,6 +6,7 @@ import hashlib
 import logging
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,7 @@ from .starts import Coordinates, candidate_starts
 
 log = logging.getLogger("mrid.fit")
 
-#: trust-region reflective settings passed to scipy through lmfit (visible and overridable)
+#: trust-region reflective settings passed to scipy.optimize.least_squares (visible and overridable)
 DEFAULT_SOLVER: dict[str, Any] = {"method": "least_squares", "ftol": 1e-10, "xtol": 1e-10,
                                   "gtol": 1e-10, "max_nfev": None, "x_scale": "jac"}
 #: evaluations allowed per search coordinate when ``max_nfev`` is None
@@ -90,14 +91,77 @@ def _slots_json(values: Mapping[tuple[str, int | None], float], currents: np.nda
     return {(n if g is None else f"{n}@{currents[g]:g}A"): float(v) for (n, g), v in values.items()}
 
 
+@dataclass
+class _Value:
+    value: float
+
+
+@dataclass
+class SearchOutcome:
+    """What one local search returns (the fields of lmfit's result that mrid reads)."""
+
+    success: bool
+    message: str
+    params: dict[str, _Value]
+    nfev: int
+    #: the search stopped at a point as good as an optimum found before (``stop_below``)
+    reached_known: bool = False
+
+
+class _Stop(Exception):
+    def __init__(self, u: np.ndarray, message: str, reached: bool):
+        super().__init__(message)
+        self.u, self.message, self.reached = u, message, reached
+
+
 def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any],
                stop_below: float | None = None):
-    """One trust-region reflective search (lmfit -> scipy.optimize.least_squares) from u0.
+    """One trust-region reflective search (scipy.optimize.least_squares) from u0: (outcome, u).
 
-    ``stop_below``: end the search at the first point whose cost is at most this (a
-    later start that has reached an optimum already found); ``result.reached_known``
-    then is True.
+    ``solver`` holds scipy's options (``DEFAULT_SOLVER``); ``max_nfev`` counts every
+    residual evaluation, finite differences included (as lmfit counts them).  Another
+    ``method`` goes to ``lmfit.minimize``.  ``stop_below``: end the search at the first
+    point whose cost is at most this (a later start that has reached an optimum already
+    found); ``outcome.reached_known`` then is True.
     """
+    if not coords.names:
+        return None, np.zeros(0)
+    kws = {k: v for k, v in solver.items() if k != "method"}
+    if kws.get("max_nfev") is None:
+        kws["max_nfev"] = NFEV_PER_PARAMETER * (len(coords.names) + 1)
+    # issue 12: the exact variable-projection Jacobian from the model's sensitivities
+    # (mrid.fitting.jacobian): solver={"jac": "auto"} (default) uses it where it pays,
+    # "exact" always, "2-point"/"3-point" never (finite differences)
+    jac = projected_jacobian(problem, coords, kws.pop("jac", "auto"))
+    if solver.get("method", "least_squares") != "least_squares":
+        return _lmfit_fit(problem, coords, u0, solver, kws, jac)
+    from scipy.optimize import least_squares  # not lmfit: it imports scipy.stats and matplotlib
+
+    lo, hi = (np.array(b, dtype=float) for b in zip(*coords.bounds, strict=True))
+    budget, nfev = kws.pop("max_nfev"), [0]
+
+    def residual(u):
+        nfev[0] += 1
+        if nfev[0] > budget:
+            raise _Stop(u, f"Fit aborted: number of function evaluations > {budget}", False)
+        r = problem.residual(coords.to_values(u))
+        if stop_below is not None and float(r @ r) <= stop_below:
+            raise _Stop(u, "stopped at an optimum found before", True)
+        return r
+
+    jac_arg = "2-point" if jac is None else jac
+    try:
+        ret = least_squares(residual, np.clip(u0, lo, hi), jac=jac_arg, bounds=(lo, hi),
+                            max_nfev=2 * budget, **kws)
+        u, ok, msg, reached = ret.x, bool(ret.success), str(ret.message), False
+    except _Stop as stop:
+        u, ok, msg, reached = np.array(stop.u, dtype=float), False, stop.message, stop.reached
+    params = {n: _Value(float(x)) for n, x in zip(coords.names, u, strict=True)}
+    return SearchOutcome(ok, msg, params, nfev[0], reached), u
+
+
+def _lmfit_fit(problem, coords, u0, solver, kws, jac):
+    """The search by ``lmfit.minimize`` with another ``method`` (e.g. ``"leastsq"``)."""
     import lmfit
 
     params = lmfit.Parameters()
@@ -105,36 +169,18 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         params.add(name, value=float(np.clip(x, lo, hi)), min=lo, max=hi)
 
     def residual(p):
-        u = np.array([p[n].value for n in coords.names])
-        return problem.residual(coords.to_values(u))
+        return problem.residual(coords.to_values(np.array([p[n].value for n in coords.names])))
 
-    kws = {k: v for k, v in solver.items() if k != "method"}
-    if kws.get("max_nfev") is None:
-        kws["max_nfev"] = NFEV_PER_PARAMETER * (len(coords.names) + 1)
-    if not coords.names:
-        return None, np.zeros(0)
-    # issue 12: the exact variable-projection Jacobian from the model's sensitivities
-    # (mrid.fitting.jacobian): solver={"jac": "auto"} (default) uses it where it pays,
-    # "exact" always, "2-point"/"3-point" never (lmfit's finite differences)
-    jac = projected_jacobian(problem, coords, kws.pop("jac", "auto"))
     if isinstance(jac, str):
         kws["jac"] = jac
     elif jac is not None:
         kws["Dfun"] = lambda p: jac(np.array([p[n].value for n in coords.names]))
     # an exact Jacobian makes J^T J of an unidentified direction (a freed gauge) exactly
     # singular; lmfit's uncertainty estimate then takes sqrt of a negative number
-    reached = []
-    if stop_below is not None:
-        def known(p, it, resid):  # noqa: ANN001, ANN202 (lmfit's iter_cb)
-            reached.append(float(resid @ resid) <= stop_below)
-            return reached[-1]
-
-        kws["iter_cb"] = known
     with np.errstate(invalid="ignore"):
-        result = lmfit.minimize(residual, params, method=solver.get("method", "least_squares"), **kws)
-    result.reached_known = bool(reached) and reached[-1]
-    u = np.array([result.params[n].value for n in coords.names])
-    return result, u
+        result = lmfit.minimize(residual, params, method=solver["method"], **kws)
+    result.reached_known = False
+    return result, np.array([result.params[n].value for n in coords.names])
 
 
 def _attempt(start: Any, cost: float, samples: int, res: Any) -> dict[str, Any]:
