@@ -12,13 +12,19 @@ Figures
        README): exact Jacobian (the default, ``solver={"jac": "auto"}``) against finite
        differences (``solver={"jac": "2-point"}``, what mrid did before): wall and CPU
        time, NRMSE, and the relative difference of the two optima's costs.
-    2. Bouc-Wen global fit of the same tests (default options): wall and CPU time.
-    3. One Spencer Jacobian on the full problem: serial (one thread) against parallel
+    2. Spencer global fit of the same tests with the default options (every sample, as
+       ``mrid fit mr_damper_utfsm.h5 --model spencer``): the searches on a sketch
+       (``Spencer.sketch_samples_per_cycle``, 200 per cycle) at the search tolerance
+       (``Spencer.search_options``, 1e-6), polished on every sample, against every search
+       on every sample at the reference tolerance (1e-9; what mrid did before): wall and
+       CPU time, NRMSE, the relative difference of the costs.
+    3. Bouc-Wen global fit of the same tests (default options): wall and CPU time.
+    4. One Spencer Jacobian on the full problem: serial (one thread) against parallel
        (a thread per core) record evaluation, and against a finite-difference Jacobian
        (one residual per search coordinate).
-    4. ``mrid fit src/mrid/data/seed_gearbox.csv`` as a whole process: cold (empty
+    5. ``mrid fit src/mrid/data/seed_gearbox.csv`` as a whole process: cold (empty
        numba cache: every kernel compiles) against warm (cache filled by the cold run),
-       and the floor of any run (a process importing numpy, scipy.optimize and lmfit).
+       and the floor of any run (a process importing numpy, scipy.optimize, pandas and numba).
 """
 
 from __future__ import annotations
@@ -65,8 +71,28 @@ def bench_fits(records) -> dict:
         out[f"spencer_{mode}"] = {"wall_s": wall, "cpu_s": cpu, "nrmse": _nrmse(res), "cost": _cost(res)}
     ca, cf = out["spencer_auto"]["cost"], out["spencer_2-point"]["cost"]
     out["spencer_cost_rel_diff"] = abs(ca - cf) / cf
+    out.update(bench_sketch(records))
     res, wall, cpu = _timed(lambda: fit_global(records, "bouc-wen"))
     out["bouc_wen"] = {"wall_s": wall, "cpu_s": cpu, "nrmse": _nrmse(res)}
+    return out
+
+
+def bench_sketch(records) -> dict:
+    """Spencer on every sample: sketch + search tolerance + polish, against no sketch."""
+    from mrid.fitting import fit_global
+    from mrid.models import get_model
+
+    cls = get_model("spencer")
+    out = {}
+    res, wall, cpu = _timed(lambda: fit_global(records, "spencer"))
+    out["spencer_full_sketch"] = {"wall_s": wall, "cpu_s": cpu, "nrmse": _nrmse(res), "cost": _cost(res)}
+    saved = cls.sketch_samples_per_cycle, cls.search_options
+    cls.sketch_samples_per_cycle, cls.search_options = 10 ** 9, {}
+    try:
+        res, wall, cpu = _timed(lambda: fit_global(records, "spencer"))
+    finally:
+        cls.sketch_samples_per_cycle, cls.search_options = saved
+    out["spencer_full_no_sketch"] = {"wall_s": wall, "cpu_s": cpu, "nrmse": _nrmse(res), "cost": _cost(res)}
     return out
 
 
@@ -118,7 +144,7 @@ def bench_start() -> dict:
                "fit", str(SEED)]
         out["cold"] = dict(zip(("wall_s", "cpu_s"), _run(fit, env), strict=True))
         out["warm"] = dict(zip(("wall_s", "cpu_s"), _run(fit, env), strict=True))
-        floor = [sys.executable, "-c", "import numpy, scipy.optimize, lmfit, numba"]
+        floor = [sys.executable, "-c", "import numpy, scipy.optimize, pandas, numba"]
         out["imports_only"] = dict(zip(("wall_s", "cpu_s"), _run(floor, env), strict=True))
     return out
 
@@ -160,6 +186,11 @@ def main(argv=None) -> dict:
           f"{100 * e['nrmse']:.3f} %  |  finite differences {d['wall_s']:.1f} s ({d['cpu_s']:.1f}), "
           f"NRMSE {100 * d['nrmse']:.3f} %  |  FD/exact {d['wall_s'] / e['wall_s']:.1f}x; "
           f"optimum cost rel. difference {f['spencer_cost_rel_diff']:.1e}")
+    k, n0 = f["spencer_full_sketch"], f["spencer_full_no_sketch"]
+    print(f"Spencer fit, every sample (default)  sketch + polish {k['wall_s']:.1f} s wall ({k['cpu_s']:.1f} s CPU), "
+          f"NRMSE {100 * k['nrmse']:.3f} %  |  no sketch {n0['wall_s']:.1f} s ({n0['cpu_s']:.1f}), NRMSE "
+          f"{100 * n0['nrmse']:.3f} %  |  no sketch / sketch {n0['wall_s'] / k['wall_s']:.1f}x; cost rel. "
+          f"difference {(k['cost'] - n0['cost']) / n0['cost']:+.1e}")
     b = f["bouc_wen"]
     print(f"Bouc-Wen fit {b['wall_s']:.2f} s wall ({b['cpu_s']:.2f} s CPU), NRMSE {100 * b['nrmse']:.3f} %")
     if args.json:

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from synthetic_bouc_wen import make_loops
 
 import mrid.fitting.fit as fit_module
 from mrid.fitting import fit_global
 from mrid.loops import LoopRecord, RecordSet
 from mrid.models import get_model
-
-from synthetic_bouc_wen import make_loops
 
 
 def _cost(res) -> float:
@@ -25,7 +24,8 @@ def _assert_same_fit(sketched, full, cost_rtol, value_rtol, stderr_fraction):
     assert sketched.values.keys() == full.values.keys()
     for name, v in full.values.items():
         se = np.nan_to_num(full.stderr[name])
-        assert np.all(np.abs(sketched.values[name] - v) <= np.maximum(value_rtol * np.abs(v), stderr_fraction * se)), name
+        allowed = np.maximum(value_rtol * np.abs(v), stderr_fraction * se)
+        assert np.all(np.abs(sketched.values[name] - v) <= allowed), name
 
 
 def test_bouc_wen_fit_on_a_sketch_lands_on_the_full_data_optimum(monkeypatch):
