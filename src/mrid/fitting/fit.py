@@ -13,7 +13,7 @@ import numpy as np
 
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
-from .jacobian import projected_jacobian
+from .jacobian import ProjectedJacobian, projected_jacobian
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts
@@ -42,7 +42,8 @@ SKETCH_SAMPLES = 600
 SKETCH_FTOL = 1e-7
 
 
-def _search_problems(problem: VarProProblem, prepared, layout: Layout) -> tuple[VarProProblem, VarProProblem]:
+def _search_problems(problem: VarProProblem, prepared, layout: Layout,
+                     exact: bool = True) -> tuple[VarProProblem, VarProProblem]:
     """The problems the searches run on (issue 12): (full data, sketch).
 
     Both use the model's :attr:`~mrid.models.HysteresisModel.search_options` (Spencer:
@@ -51,18 +52,20 @@ def _search_problems(problem: VarProProblem, prepared, layout: Layout) -> tuple[
     is decimated to what the model needs,
     :attr:`~mrid.models.HysteresisModel.sketch_samples_per_cycle` samples per
     excitation cycle (never below SKETCH_SAMPLES samples per record).  One search then
-    polishes on the full data, unless the sketch kept every sample.
+    polishes on the full data, unless the sketch kept every sample.  ``exact``: the
+    searches use the exact Jacobian; finite differences need the reference tolerance
+    (a step of ~1e-8 would difference the integrator's error at a looser one).
     """
     model = layout.model_class
-    full = VarProProblem(layout, prepared, model.search_options) if model.search_options else problem
+    options = model.search_options if exact else {}
+    full = VarProProblem(layout, prepared, options) if options else problem
     steps = []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
         steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
     if max(steps) == 1:
         return full, full
-    return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)],
-                               model.search_options)
+    return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)], options)
 
 
 def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
@@ -327,7 +330,8 @@ def _fit_global(records, model, *, shared, fixed, velocity, burn_in, smooth, sam
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only
     # on the path, so it is a faithful sketch); one search then polishes on the full data
-    full, sketch = _search_problems(problem, prepared, layout)
+    exact = isinstance(projected_jacobian(problem, coords, solver_opts.get("jac", "auto")), ProjectedJacobian)
+    full, sketch = _search_problems(problem, prepared, layout, exact)
     # searches that a polish follows need only find the basin: the polish moves the
     # last digits anyway (to the full data's optimum)
     rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
