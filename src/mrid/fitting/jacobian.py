@@ -177,8 +177,11 @@ class ProjectedJacobian:
 def design_derivatives(problem, coords, theta, lam: np.ndarray) -> list[np.ndarray] | None:
     """Per record, d residual / d theta with the linear coefficients held at ``lam``
     [n_used, n_theta], from the model's exact sensitivities; None for a model without
-    them.  (The nonlinear columns of the unprojected Jacobian, for the covariance.)"""
-    if problem.layout.model_class.design_sensitivities is None:
+    them or with fewer than EXACT_MIN_PARAMETERS values (finite differences cost as
+    little there, and a first run then does not compile the tangent kernel).  (The
+    nonlinear columns of the unprojected Jacobian, for the covariance.)"""
+    if (problem.layout.model_class.design_sensitivities is None
+            or len(problem.theta_slots) < EXACT_MIN_PARAMETERS):
         return None
     parts = ProjectedJacobian(problem, coords)._records(theta)
     out = []
