@@ -174,6 +174,7 @@ def _lmfit_fit(problem, coords, u0, solver, kws, jac):
     def residual(p):
         return problem.residual(coords.to_values(np.array([p[n].value for n in coords.names])))
 
+    kws.pop("x_scale", None)  # least_squares' own option (DEFAULT_SOLVER); other methods reject it
     if isinstance(jac, str):
         kws["jac"] = jac
     elif jac is not None:
