@@ -186,8 +186,8 @@ class Spencer(HysteresisModel):
         "yield_torque": "N*m", "pre_yield_stiffness": "N*m/rad", "shape_ratio": "1"}
     #: the parameters a Bouc-Wen warm start sets
     _WARM: ClassVar[frozenset[str]] = frozenset({"c0", "c1", "alpha", "beta", "gamma"})
-    #: the sketch keeps 200 samples per cycle (on the UTFSM damper the cost at the
-    #: optimum is then within 0.2 % of the full data's; 100 per cycle: 1.6 %, 50: 10 %)
+    #: the sketch keeps 200 samples per cycle (on the UTFSM damper the cost near the
+    #: optimum is within 0.2 % of the full data's; 100 per cycle: 1.6 %, 50: 10 %)
     sketch_samples_per_cycle: ClassVar[int] = 200
     #: the sketch's searches integrate at SPENCER_SEARCH_TOL (~6x fewer Rosenbrock steps)
     search_options: ClassVar[dict[str, Any]] = {"tol": SPENCER_SEARCH_TOL}
