@@ -78,5 +78,5 @@ def test_a_later_start_stops_when_it_reaches_the_best_cost():
     res = fit_global(recs, "bouc-wen", n_starts=3, fixed={"A": None})
     later = [a for a in res.attempts[1:] if a["start"] != "best of the above"]
     assert later, "a second start ran"
-    stopped = [a for a in later if a["message"].startswith("stopped: reached the best start's cost")]
+    stopped = [a for a in later if a["message"].startswith("stopped: at the best start's optimum")]
     assert stopped and all(a["cost"] <= res.attempts[0]["cost"] * (1 + fit_module.CONFIRM_RTOL) for a in stopped)

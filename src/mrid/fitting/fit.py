@@ -107,7 +107,7 @@ class SearchOutcome:
     message: str
     params: dict[str, _Value]
     nfev: int
-    #: the search stopped at a point as good as an optimum found before (``stop_below``)
+    #: the search stopped at an optimum found before (``stop_at``)
     reached_known: bool = False
 
 
@@ -118,14 +118,16 @@ class _Stop(Exception):
 
 
 def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any],
-               stop_below: float | None = None):
+               stop_at: float | None = None):
     """One trust-region reflective search (scipy.optimize.least_squares) from u0: (outcome, u).
 
     ``solver`` holds scipy's options (``DEFAULT_SOLVER``); ``max_nfev`` counts every
     residual evaluation, finite differences included (as lmfit counts them).  Another
-    ``method`` goes to ``lmfit.minimize``.  ``stop_below``: end the search at the first
-    point whose cost is at most this (a later start that has reached an optimum already
-    found); ``outcome.reached_known`` then is True.
+    ``method`` goes to ``lmfit.minimize``.  ``stop_at``: the cost of an optimum already
+    found; the search ends at the first point whose cost lies within CONFIRM_RTOL of it
+    on either side (the same optimum, or one as good), and ``outcome.reached_known``
+    then is True.  A search whose cost steps past it on the way to a lower optimum goes
+    on (it was stopped there until a fit with shared alpha showed it).
     """
     if not coords.names:
         return None, np.zeros(0)
@@ -148,7 +150,7 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         if nfev[0] > budget:
             raise _Stop(u, f"Fit aborted: number of function evaluations > {budget}", False)
         r = problem.residual(coords.to_values(u))
-        if stop_below is not None and float(r @ r) <= stop_below:
+        if stop_at is not None and abs(float(r @ r) - stop_at) <= CONFIRM_RTOL * stop_at:
             raise _Stop(u, "stopped at an optimum found before", True)
         return r
 
@@ -214,12 +216,12 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     attempts = []
     for k, u0 in enumerate(chosen):
         say(f"local search {k + 1}/{len(chosen)}")
-        stop = None if best is None else best[0] * (1.0 + CONFIRM_RTOL)
-        res, u = _local_fit(sketch, coords, u0, solver, stop_below=stop)
+        stop = None if best is None else best[0]
+        res, u = _local_fit(sketch, coords, u0, solver, stop_at=stop)
         cost = sketch.cost(coords.to_values(u))
         attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
         if res is not None and res.reached_known:
-            attempts[-1]["message"] = f"stopped: reached the best start's cost within {CONFIRM_RTOL:g}"
+            attempts[-1]["message"] = f"stopped: at the best start's optimum (cost within {CONFIRM_RTOL:g})"
             break
         confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= CONFIRM_RTOL * min(best[0], cost)
         if np.isfinite(cost) and (best is None or cost < best[0]):

@@ -180,9 +180,9 @@ def design_derivatives(problem, coords, theta, lam: np.ndarray) -> list[np.ndarr
     them or with fewer than EXACT_MIN_PARAMETERS values (finite differences cost as
     little there, and a first run then does not compile the tangent kernel).  (The
     nonlinear columns of the unprojected Jacobian, for the covariance.)"""
-    if (problem.layout.model_class.design_sensitivities is None
+    if (problem.layout.model_class.design_sensitivities is None or problem.layout.ties or problem.layout.laws
             or len(problem.theta_slots) < EXACT_MIN_PARAMETERS):
-        return None
+        return None  # the tangents know model parameters, not tied values or law coefficients
     parts = ProjectedJacobian(problem, coords)._records(theta)
     out = []
     for k, (r, (_, _, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
