@@ -315,8 +315,9 @@ _VALIDATE_PRESETS = ("seed", "si")
 @click.argument("params", required=False, type=click.Path(dir_okay=False))
 @click.option("--scenario", type=click.Choice(_VALIDATE_SCENARIOS), default="all",
               show_default=True, help="Which of the seed's cases to run.")
-@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
-              help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad).")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS),
+              help="Conventions the seed leaves open (seed: closest to its Table 2; si: all rad). "
+                   "Default: seed without PARAMS (the seed's own Table 1), si with a table.")
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON list of records.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
               help="Write one figure per scenario (position and currents) into this folder (created if needed).")
@@ -334,11 +335,13 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
                      seed: int | None = None) -> None:
     """Closed-loop check of a gearbox table: the seed's arm under PID, PID+VD and PID+IVD.
 
-    PARAMS is a parameter table file (mrid table, SI); without it the seed's Table 1
-    is used under the preset's reading (which constants are A, beta, gamma; the
-    displacement unit it was identified in).  The preset's controller conventions
-    apply to both.  Prints overshoot [deg], settling time [s] and motor energy [J] in
-    the layout of the seed's Table 2.
+    PARAMS is a parameter table file (mrid table, SI), validated under the si preset
+    unless --preset says otherwise; without it the seed's Table 1 is used under the
+    seed preset and its reading (which constants are A, beta, gamma; the displacement
+    unit it was identified in).  Prints the preset in force and why, then overshoot
+    [deg] ("not reached" when the arm stops short), settling time [s] and motor
+    energy [J] in the layout of the seed's Table 2, and notes on moves not reached
+    and growing oscillations.  --json records carry "preset" and "preset_reason".
     """
     from .envelope import EnvelopeWarning
     from .validation import compare_paper as _compare
@@ -355,7 +358,7 @@ def validate_command(ctx: click.Context, params: str | None, scenario: str, pres
         bar(f"running {scenario} scenario(s) x 3 modes")
         try:
             with _one_line_warnings(EnvelopeWarning):
-                results = run_scenarios(table, scenario, preset=preset, clamp=clamp)
+                results = run_scenarios(table, scenario, preset=preset or "auto", clamp=clamp)
         except InputError as exc:  # a table the arm cannot use: say which file
             if params is None:
                 raise
@@ -989,8 +992,8 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 @fit_shape_options
 @click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
               help="Current law of the parameter table.")
-@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS), default="seed", show_default=True,
-              help="Controller conventions of the closed-loop check (as mrid validate).")
+@click.option("--preset", type=click.Choice(_VALIDATE_PRESETS),
+              help="Conventions of the closed-loop check (as mrid validate; default si for the fitted table).")
 @click.option("--title", help="Report title (default: from the data file name).")
 @click.option("--fleet", metavar="SUMMARY.csv",
               help="A mrid batch summary: add where this device's invariants sit in that fleet.")
@@ -1003,7 +1006,7 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 @handle_errors
 def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, model_options: dict[str, Any], method: str,
-                   preset: str, title: str | None, output: str, fleet: str | None = None,
+                   preset: str | None, title: str | None, output: str, fleet: str | None = None,
                    compare_models_: str | None = None) -> None:
     """One self-contained HTML identification report of LOOPS.
 
@@ -1037,7 +1040,7 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
             comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
                                         n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset,
+                              fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset or "auto",
                               progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
         # never a report saying "NRMSE inf%"
