@@ -37,16 +37,36 @@ from mrid.crossval import Candidate, Comparison, compare_models, leaderboard_row
 from mrid.datasets import load_utfsm, utfsm_path
 
 OUT = Path(__file__).with_name("generalisation.md")
+BW_RELEASE_1 = "bouc-wen (release 1: no ties)"
+SPENCER_RELEASE_1 = "spencer, release 1 (20 free values)"
+#: the thesis' RMSE/max|F| on its unseen tests (two sine tests at 126 mm/s, one earthquake record)
+THESIS = {"sine_126mm_s": (0.072, 0.081), "earthquake": 0.10}
 HARDEST = "0.005m@3Hz"
+
+#: explicit "no ties, no laws", so a setting means the same whatever the model's defaults are
+PLAIN = {"constraints": {}, "laws": {}}
+#: Spencer's fits run on records decimated to 100 samples per cycle with one local search
+SPENCER_FAST = {"samples_per_cycle": 100, "n_starts": 1}
+#: laws in current inside the fit: the thesis' alpha quadratic, c0 and c1 linear
+SPENCER_LAWS = {"alpha": "poly2", "c0": "linear", "c1": "linear"}
 
 #: (candidate, expected seconds for the full fit plus six folds on one free core)
 SETTINGS: list[tuple[Candidate, float]] = [
-    (Candidate("bouc-wen", "bouc-wen"), 15.0),
-    (Candidate("bouc-wen, per-current shape", "bouc-wen", {"shared": ["A", "n"]}), 30.0),
-    (Candidate("tanh", "tanh"), 8.0),
-    (Candidate("dahl", "dahl"), 5.0),
-    (Candidate("bingham", "bingham"), 4.0),
-    (Candidate("spencer (100 samples/cycle)", "spencer", {"samples_per_cycle": 100, "n_starts": 1}), 900.0),
+    (Candidate("bouc-wen (release 1: no ties)", "bouc-wen", PLAIN), 15.0),
+    (Candidate("bouc-wen, f0 = 0", "bouc-wen", {**PLAIN, "fixed": {"f0": 0.0}}), 15.0),
+    (Candidate("bouc-wen, gamma = beta", "bouc-wen", {**PLAIN, "constraints": {"gamma": "beta"}}), 30.0),
+    (Candidate("bouc-wen, per-current shape", "bouc-wen", {**PLAIN, "shared": ["A", "n"]}), 30.0),
+    (Candidate("tanh", "tanh", PLAIN), 8.0),
+    (Candidate("dahl", "dahl", PLAIN), 5.0),
+    (Candidate("bingham", "bingham", PLAIN), 4.0),
+    (Candidate("spencer, release 1 (20 free values)", "spencer", {**PLAIN, **SPENCER_FAST}), 900.0),
+    (Candidate("spencer, gamma = beta", "spencer",
+               {**PLAIN, **SPENCER_FAST, "constraints": {"gamma": "beta"}}), 1200.0),
+    (Candidate("spencer, laws alpha poly2, c0 c1 linear", "spencer",
+               {**PLAIN, **SPENCER_FAST, "laws": SPENCER_LAWS}), 1200.0),
+    (Candidate("spencer, thesis form (beta = gamma, gamma exp, laws)", "spencer",
+               {**PLAIN, **SPENCER_FAST, "constraints": {"beta": "gamma"},
+                "laws": {**SPENCER_LAWS, "gamma": "exp"}}), 1500.0),
 ]
 
 
@@ -80,10 +100,12 @@ def leaderboard_section(comparison) -> list[str]:
                    "5mm3Hz worst", "AIC", "BIC", "fit [s]", "CV [s]"], rows)
 
 
-def folds_section(comparison) -> list[str]:
+def folds_section(comparison, score: str = "rmse_over_max") -> list[str]:
+    """One row per held-out excitation, one column per setting: the fold's ``score``, then the mean."""
     cvs = comparison.cross_validations
     labels = [f.label for f in cvs[0].folds]
-    rows = [[lab] + [_pct(cv.fold(lab).rmse_over_max) for cv in cvs] for lab in labels]
+    rows = [[lab] + [_pct(getattr(cv.fold(lab), score)) for cv in cvs] for lab in labels]
+    rows.append(["**all folds**"] + [_pct(getattr(cv, score)) for cv in cvs])
     return _table(["held-out excitation"] + [cv.label for cv in cvs], rows)
 
 
@@ -98,6 +120,62 @@ def hardest_section(comparison) -> list[str]:
     return _table(["held-out test", "current [A]", "inside envelope"] + [cv.label for cv in cvs], rows)
 
 
+def prediction_lines(comparison) -> list[str]:
+    """What the cross-validation predicts for tests faster than any in training, against the targets."""
+    best_cv = comparison.cross_validations[0]
+    hard_best = min(comparison.cross_validations, key=lambda cv: cv.fold(HARDEST).rmse_over_max)
+    hard = hard_best.fold(HARDEST)
+    worst = max(r.rmse_over_max for r in hard.prediction.records)
+    lo, hi = THESIS["sine_126mm_s"]
+    lines = [f"- What this predicts for unseen fast tests: with the best setting on the proxy fold "
+             f"({hard_best.label}) a sine test faster than the training data is predicted at about "
+             f"{_pct(hard.rmse_over_max)} RMSE/max|F| on average over the five currents (worst current "
+             f"{_pct(worst)}).  The thesis reached {lo} and {hi} on its two 126 mm/s tests with a "
+             "12-parameter Spencer model: "
+             + (f"the proxy fold's mean is within that ({_pct(hard.rmse_over_max)} <= {_pct(hi)})"
+                if hard.rmse_over_max <= hi else
+                f"the proxy fold misses {hi} by {100 * (hard.rmse_over_max - hi):.2f} points")
+             + (f", and its worst current meets {lo}." if worst <= lo else
+                f"; its worst current is {100 * (worst - lo):.2f} points above {lo}.")
+             + "  The 126 mm/s tests run 1.3 x faster than the proxy fold's, so their error may be higher."]
+    eq = THESIS["earthquake"]
+    lines.append(f"- The earthquake-type record (target {eq}) is not here; the mean over all six folds, each "
+                 "an excitation the fit never saw, is the closest stand-in: the best setting "
+                 f"({best_cv.label}) scores {_pct(best_cv.rmse_over_max)}, "
+                 + ("within the target." if best_cv.rmse_over_max <= eq else
+                    f"{100 * (best_cv.rmse_over_max - eq):.2f} points above it."))
+    rows = {r["label"]: r for r in comparison.rows}
+    if SPENCER_RELEASE_1 in rows:
+        base = rows[SPENCER_RELEASE_1]["cv_rmse_over_max"]
+        lines.append(f"- Against release 1's default Spencer fit ({SPENCER_RELEASE_1}: mean held-out "
+                     f"{_pct(base)}): " + "; ".join(
+                         f"{r['label']} {100 * (r['cv_rmse_over_max'] - base):+.2f} points"
+                         for r in comparison.rows if r["model"] == "spencer" and r["label"] != SPENCER_RELEASE_1)
+                     + " (negative is better).")
+    return lines
+
+
+def defaults_section(comparison) -> list[str]:
+    """The models' current defaults (read from the model classes) and the setting each one is."""
+    from mrid.models import DEFAULT_MODEL, get_model
+
+    lines = ["## The defaults", "", f"Plain `mrid fit LOOPS` fits **{DEFAULT_MODEL}**.  The defaults each "
+             "model applies with no option (`HysteresisModel.default_constraints` / `default_laws`, "
+             "docs/fitting.md) and the setting above that they are:", ""]
+    by_label = {r["label"]: r for r in comparison.rows}
+    for name in sorted({cv.model for cv in comparison.cross_validations}):
+        model = get_model(name)
+        ties, laws = dict(model.default_constraints), dict(model.default_laws)
+        same = [cv.label for cv in comparison.cross_validations if cv.model == name
+                and dict(cv.options.get("constraints", {})) == ties and dict(cv.options.get("laws", {})) == laws
+                and "fixed" not in cv.options and "shared" not in cv.options]
+        text = (f"setting **{same[0]}**: mean held-out RMSE/max {_pct(by_label[same[0]]['cv_rmse_over_max'])}, "
+                f"5 mm / 3 Hz fold {_pct(next(cv for cv in comparison.cross_validations if cv.label == same[0]).fold(HARDEST).rmse_over_max)}"
+                if same else "no setting above")
+        lines.append(f"- `{name}`: ties {ties or 'none'}, laws {laws or 'none'}: {text}.")
+    return lines
+
+
 def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list[str]:
     """The conclusions, each computed from the comparison."""
     best, best_cv = comparison.rows[0], comparison.cross_validations[0]
@@ -106,18 +184,11 @@ def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list
     overfit = [r["label"] for r in comparison.rows[1:] if r["aic"] < best["aic"]]
     rows = {r["label"]: r for r in comparison.rows}
     lines = ["## Reading the numbers", "",
-             f"- What this predicts for unseen fast tests: with the best setting ({best_cv.label}) a sine test "
-             f"faster than the training data is predicted at about {_pct(best_cv.fold(HARDEST).rmse_over_max)} "
-             "RMSE/max|F| (the 5 mm / 3 Hz fold).  The thesis reached 0.072 and 0.081 on its two 126 mm/s "
-             "tests with a 12-parameter Spencer model; "
-             + (f"{hard_best.label} reaches that level on the proxy fold ({_pct(hard)})." if hard <= 0.081 else
-                f"no setting here reaches that on the proxy fold (best: {hard_best.label}, {_pct(hard)}); the "
-                "target stays open, and the offset, the constraints (beta = gamma) and the laws in current "
-                "inside the fit (issue 11 items 1-3, not built yet) are the settings left to try."),
+             *prediction_lines(comparison),
              "- A lower AIC than the cross-validated best together with a worse cross-validated error is "
              "the signature of fitting the training loops rather than the device: "
              + (", ".join(overfit) + " show it here." if overfit else "no setting shows it here.")]
-    shared, free = rows.get("bouc-wen"), rows.get("bouc-wen, per-current shape")
+    shared, free = rows.get(BW_RELEASE_1), rows.get("bouc-wen, per-current shape")
     if shared and free:
         gap = 100 * (shared["cv_rmse_over_max"] - free["cv_rmse_over_max"])
         better = (f"generalises better by {gap:.2f} points" if gap > 0.5 else
@@ -196,11 +267,17 @@ def write_page(comparison, skipped: list[str], cli_seconds: tuple[float, float] 
         "",
         *folds_section(comparison),
         "",
+        "## Held-out NRMSE per fold (RMSE / peak-to-peak, rms over the fold's records)",
+        "",
+        *folds_section(comparison, "nrmse"),
+        "",
         f"## The hardest case: {HARDEST} held out",
         "",
         *hardest_section(comparison),
         "",
         *reading_section(comparison, cli_seconds),
+        "",
+        *defaults_section(comparison),
     ]
     if skipped:
         lines += ["", "## Skipped (runtime budget)", "", *[f"- {s}" for s in skipped]]
@@ -217,8 +294,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="Folder of per-setting results (pickles): a setting found there is not "
                              "recomputed, so settings can run in separate processes and the page be "
                              "re-rendered alone.")
-    parser.add_argument("--only", help="Compute only the settings whose label contains this text "
-                                       "(with --cache; the page is written when every setting is cached).")
+    parser.add_argument("--only", action="append",
+                        help="Compute only the setting with this label (repeatable; with --cache, the page "
+                             "is written when every setting is cached).")
     args = parser.parse_args(argv)
     records = load_utfsm()
     chosen = [c for c, cost in SETTINGS if cost <= args.budget]
@@ -233,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
                 row = leaderboard_row(records, c, cv)
                 path.write_bytes(pickle.dumps((row, cv)))
             results.append((row, cv))
-        elif args.only is None or args.only in c.label:
+        elif args.only is None or c.label in args.only:
             one = compare_models(records, [c], by="test")
             results.append((one.rows[0], one.cross_validations[0]))
             if path is not None:

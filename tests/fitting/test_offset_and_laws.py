@@ -253,3 +253,19 @@ def test_saturating_law_on_a_nonlinear_parameter_recovered_exactly():
                                rtol=1e-6)
     assert res.values["beta"][0] == pytest.approx(3000.0, rel=1e-7)
     assert res.warnings == ()
+
+
+def test_model_defaults_apply_where_they_can_and_yield_to_the_user(law_data, monkeypatch):
+    """A model's default ties and laws apply to a plain fit, are dropped where they cannot
+    (a fixed parameter, too few currents for the law) and give way to given ones."""
+    monkeypatch.setattr(BoucWen, "default_constraints", {"gamma": "beta"})
+    monkeypatch.setattr(BoucWen, "default_laws", {"alpha": "poly2"})
+    plain = fit_global(law_data)
+    assert plain.options["constraints"] == {"gamma": "beta"} and plain.options["laws"] == {"alpha": "poly2"}
+    np.testing.assert_allclose(list(plain.laws["alpha"]["coefficients"].values()), [500, 300, 100], rtol=1e-6)
+    two = fit_global(RecordSet([r for r in law_data if r.current in (0.0, 1.0)]))
+    assert two.options["laws"] == {} and two.options["constraints"] == {"gamma": "beta"}
+    held = fit_global(law_data, fixed={"gamma": 3000.0})
+    assert held.options["constraints"] == {} and held.values["beta"][0] == pytest.approx(3000.0, rel=1e-6)
+    none = fit_global(law_data, constraints={}, laws={})
+    assert none.options["constraints"] == {} and none.options["laws"] == {}

@@ -247,8 +247,7 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           samples_per_cycle=samples_per_cycle)
-    constraints = dict(model_class.default_constraints) if constraints is None else constraints
-    laws = dict(model_class.default_laws) if laws is None else laws
+    constraints, laws = _apply_defaults(model_class, constraints, laws, fixed, currents.size)
     layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
                           constraints=constraints, laws=laws, currents=currents)
     problem = VarProProblem(layout, prepared)
@@ -301,6 +300,28 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
                  "constraints": {n: t.expr for n, t in layout.ties.items()},
                  "laws": {n: law.form for n, law in layout.laws.items()}},
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+
+
+def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, laws: Mapping[str, str] | None,
+                    fixed: Mapping[str, Any] | None, n_currents: int) -> tuple[dict[str, str], dict[str, str]]:
+    """The caller's ties and laws, or (None) the model's defaults that can apply to this fit.
+
+    A default is dropped when the user fixed a parameter it names, and a default law
+    when the fit has no more currents than the law has coefficients (it would
+    constrain nothing, or could not be fitted); given ties and laws are kept as given.
+    """
+    import re
+
+    from ..current_laws import LawForm
+
+    held = {k for k, v in (fixed or {}).items() if v is not None}
+    if constraints is None:
+        constraints = {n: e for n, e in model_class.default_constraints.items()
+                       if not ({n} | set(re.findall(r"[A-Za-z_]\w*", e))) & held}
+    if laws is None:
+        laws = {n: f for n, f in model_class.default_laws.items()
+                if n not in held and len(LawForm(f).suffixes) < n_currents}
+    return dict(constraints), dict(laws)
 
 
 def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, shared, fixed, per_current,
