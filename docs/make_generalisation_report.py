@@ -71,6 +71,8 @@ SETTINGS: list[tuple[Candidate, float]] = [
     (Candidate("dahl", "dahl", PLAIN), 5.0),
     (Candidate("bingham", "bingham", PLAIN), 4.0),
     (Candidate("spencer, release 1 (20 free values)", "spencer", {**PLAIN, **SPENCER_FAST}), 900.0),
+    (Candidate("spencer, release 1, 200 samples/cycle", "spencer",
+               {**PLAIN, "samples_per_cycle": 200, "n_starts": 1}), 400.0),
     (Candidate("spencer, gamma = beta", "spencer",
                {**PLAIN, **SPENCER_FAST, "constraints": {"gamma": "beta"}}), 1200.0),
     (Candidate("spencer, laws alpha poly2, c0 c1 linear", "spencer",
