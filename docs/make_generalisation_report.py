@@ -252,8 +252,8 @@ def write_page(comparison, skipped: list[str], cli_seconds: tuple[float, float] 
         "that matters for a device driven by an unseen motion.  To fit the time budget the Spencer "
         f"settings are fitted on records decimated to {SPENCER_FAST['samples_per_cycle']} samples per cycle "
         "(200 where the label says so) with one local search (a plain `mrid fit --model spencer` uses every "
-        "sample); every score is at the full sample rate.  Each setting states its label's options exactly (`docs/fitting.md`: ties "
-        "`--constrain`, laws `--law`).",
+        "sample); every score is at the full sample rate.  Each label names its options "
+        "(`docs/fitting.md`: ties `--constrain`, laws `--law`).",
         "",
         "Errors are RMSE / max|F| of the held-out force past the burn-in (mean over records) and NRMSE "
         "(RMSE / peak-to-peak, root mean square over records).  Train NRMSE, AIC and BIC come from the fit "
