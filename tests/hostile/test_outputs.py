@@ -58,7 +58,9 @@ def test_sigterm_during_a_run_leaves_no_temporary(tmp_path):
         proc = start(["ceq", str(loops), "-o", str(tmp_path / "t.h5"), "--plot", str(tmp_path / "f.png")],
                      tmp_path)
         time.sleep(delay)
-        proc.send_signal(signal.SIGTERM)
+        # os.kill, not proc.send_signal: that polls first and may reap a run that has
+        # just finished, which finish() (os.wait4) must do itself
+        os.kill(proc.pid, signal.SIGTERM)
         r = finish(proc, tmp_path, t0)
         assert r.status in (0, -signal.SIGTERM), r.stderr
         assert leftovers(tmp_path) == [], delay
