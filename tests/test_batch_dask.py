@@ -164,3 +164,14 @@ def test_an_ensemble_through_a_client_equals_the_serial_ensemble(client):
     serial = simulate_ensemble(table, traj, "PID+IVD", **kwargs)
     pd.testing.assert_frame_equal(spread.to_pandas(), serial.to_pandas())
     assert spread.to_dict() == serial.to_dict()  # nominal, percentiles (NaN as None), counts
+
+
+def test_cross_validation_folds_through_a_client_equal_the_serial_folds(client):
+    import mrid
+
+    records = mrid.load_seed_gearbox()  # 7 currents: 7 folds, one per task
+    serial = mrid.cross_validate(records, "bouc-wen", by="current")
+    on_dask = mrid.cross_validate(records, "bouc-wen", by="current", map_function=batch.dask_map(client))
+    assert [f.label for f in on_dask.folds] == [f.label for f in serial.folds]
+    assert on_dask.rmse_over_max == pytest.approx(serial.rmse_over_max, rel=1e-12)
+    assert on_dask.nrmse == pytest.approx(serial.nrmse, rel=1e-12)

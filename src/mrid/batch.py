@@ -496,6 +496,16 @@ def _sweep_chunk(cases: list[dict[str, Any]], *, table_or_model: Any, trajectory
     return sweep(table_or_model, trajectory, controller, cases=cases, **options)
 
 
+def dask_map(client: Any = None, chunk: int | None = 1) -> Callable[[Callable[..., Any], Any], list[Any]]:
+    """A ``map``-shaped function running on ``client`` through :func:`map_tasks`.
+
+    For the callers that take a map function, e.g. cross-validation folds:
+    ``mrid.cross_validate(records, map_function=dask_map(client))`` fits one fold per
+    task (a fold is a whole fit: seconds of work, so one per task is cheap).
+    """
+    return lambda func, items: map_tasks(func, list(items), client=client, chunk=chunk)
+
+
 def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any = "PID+IVD", *,
              grid: Mapping[str, Sequence[Any]] | None = None, cases: Sequence[Mapping[str, Any]] | None = None,
              chunk: int | None = None, **options: Any):
@@ -537,6 +547,6 @@ def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any 
     return rows
 
 
-__all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect",
+__all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect", "dask_map",
            "check_devices", "dask_available", "device_name", "fit_device", "fit_many", "local_client", "map_tasks",
            "n_workers", "pending", "prepare_client", "source_checksum", "sweep_on"]

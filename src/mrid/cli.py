@@ -1040,8 +1040,8 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
             comparison = compare_models(records, candidates, by="test", samples_per_cycle=samples_per_cycle,
                                         n_starts=n_starts)
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
-                              fit_options={"n_starts": n_starts, **model_options}, method=method, preset=preset or "auto",
-                              progress=bar,
+                              fit_options={"n_starts": n_starts, **model_options}, method=method,
+                              preset=preset or "auto", progress=bar,
                               advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
         # never a report saying "NRMSE inf%"
         _check_finite(_fit_figures_raw(report.fit, None), f"{_where(loops)}: fit result")
