@@ -72,7 +72,7 @@ def bench_fleet(paths: list[Path], out: Path) -> None:
     print(f"  ratio 2 workers / 1 worker: {times[2] / times[1]:.3f}  (target <= 0.65)")
 
 
-def bench_sweep(n_cases: int) -> None:
+def bench_sweep(n_cases: int, threads: bool = True) -> None:
     import numba
 
     from mrid import batch
@@ -87,7 +87,7 @@ def bench_sweep(n_cases: int) -> None:
     numba.set_num_threads(1)
     t_serial, serial = timed(lambda: sweep(None, "step", "PID+IVD", grid=grid, **opts))
     numba.set_num_threads(all_threads)
-    t_threads, _ = timed(lambda: sweep(None, "step", "PID+IVD", grid=grid, **opts))
+    t_threads = timed(lambda: sweep(None, "step", "PID+IVD", grid=grid, **opts))[0] if threads else float("nan")
     with batch.local_client(2) as client:
         workers = batch.n_workers(client)
         batch.sweep_on(client, None, "step", "PID+IVD", grid={"kp": [2.0]}, **opts)  # workers warm
@@ -115,6 +115,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small devices and a 4000-case sweep")
     parser.add_argument("--cases", type=int, help="sweep cases (default 1e5, quick 4000)")
     parser.add_argument("--only", choices=["fleet", "sweep", "overhead"], action="append")
+    parser.add_argument("--no-threads", action="store_true",
+                        help="skip the in-process multi-threaded sweep (saves a third of the sweep's time)")
     args = parser.parse_args()
     only = set(args.only or ["fleet", "sweep", "overhead"])
     print(f"machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}")
@@ -123,7 +125,7 @@ def main() -> None:
             cycles, fs = (3.0, 500.0) if args.quick else (6.0, 2000.0)
             bench_fleet(write_devices(Path(tmp), 13, cycles=cycles, fs=fs), Path(tmp) / "out")
     if "sweep" in only:
-        bench_sweep(args.cases or (4000 if args.quick else 100_000))
+        bench_sweep(args.cases or (4000 if args.quick else 100_000), threads=not args.no_threads)
     if "overhead" in only:
         bench_overhead(200 if args.quick else 1000)
 
