@@ -193,3 +193,12 @@ def test_cli_batch_of_rig_folders_with_the_loop_options(tmp_path):
     assert all(r["n_records"] == 3 and r["nrmse[-]"] < 0.02 for r in rows)
     table = json.loads((out / "damper0.json").read_text())
     assert [row["current"] for row in table["rows"]] == [0.0, 0.5, 1.0]
+
+
+def test_invariant_cells_take_the_units_the_model_declares():
+    import mrid
+    from mrid.fleet import invariant_cells
+
+    cells = invariant_cells(mrid.fit_global(mrid.load_seed_gearbox()))
+    assert "pre_yield_stiffness@0A[N*m/rad]" in cells and "yield_torque@1A[N*m]" in cells
+    assert "shape_ratio@0.5A[-]" in cells

@@ -45,9 +45,12 @@ def invariant_cells(result: Any) -> dict[str, float]:
     inv = result.invariants()
     if not inv:
         return {}
-    rotary = result.kind == "rotary"
-    units = {"yield_torque": "N*m" if rotary else "N", "preyield_stiffness": "N*m/rad" if rotary else "N/m",
-             "shape_ratio": "-"}
+    from .models import get_model
+    from .tables import concrete_unit
+
+    # the model declares its invariants' units (rotary SI); "-" for a dimensionless one
+    declared = get_model(result.model).invariant_units
+    units = {n: "-" if u == "1" else concrete_unit(u, result.kind) for n, u in declared.items()}
     return {f"{name}@{i:g}A[{units.get(name, '-')}]": float(v)
             for name, d in inv.items() for i, v in zip(result.currents, d["value"], strict=True)}
 
