@@ -1,11 +1,12 @@
 """Speed of the real-device fits and of a first run (issue 12), each against its baseline
 measured in the same process.
 
-Run: ``python benchmarks/bench_speed.py [--quick] [--json OUT.json]`` (full: about
+Run: ``python benchmarks/bench_speed.py [--quick] [--start] [--json OUT.json]`` (full: about
 5 minutes on a quiet 2-core machine, most of it the finite-difference Spencer
-baseline; ``--quick`` fits 10 of the 30 UTFSM tests).  ``main(argv=None)`` returns the
-figures as a dict.  The load average (``os.getloadavg``) is printed with the figures:
-on a shared machine wall times scale with it, CPU times much less.
+baseline; ``--quick`` fits 10 of the 30 UTFSM tests, ``--start`` runs figures 5 and 6
+only).  ``main(argv=None)`` returns the figures as a dict.  The load average
+(``os.getloadavg``) is printed with the figures: on a shared machine wall times scale
+with it, CPU times much less.
 
 Figures
     1. Spencer global fit of the UTFSM tests (``--samples-per-cycle 200``, as in the
@@ -23,8 +24,12 @@ Figures
        (a thread per core) record evaluation, and against a finite-difference Jacobian
        (one residual per search coordinate).
     5. ``mrid fit src/mrid/data/seed_gearbox.csv`` as a whole process: cold (empty
-       numba cache: every kernel compiles) against warm (cache filled by the cold run),
-       and the floor of any run (a process importing numpy, scipy.optimize, pandas and numba).
+       numba cache) against warm (cache filled by the cold run), against the floor of
+       any fit (a process importing numpy and scipy.optimize) and the floor of release 1's
+       path (numpy, scipy.optimize, pandas and numba, which that fit imported).
+    6. The seed fit in this process: Bouc-Wen's numpy run-by-run path with the start grid
+       in one vectorised pass (the default) against the stepped numba kernel point by
+       point (what mrid did before), interleaved, with the costs of both optima.
 """
 
 from __future__ import annotations
@@ -144,15 +149,47 @@ def bench_start() -> dict:
                "fit", str(SEED)]
         out["cold"] = dict(zip(("wall_s", "cpu_s"), _run(fit, env), strict=True))
         out["warm"] = dict(zip(("wall_s", "cpu_s"), _run(fit, env), strict=True))
-        floor = [sys.executable, "-c", "import numpy, scipy.optimize, pandas, numba"]
+        floor = [sys.executable, "-c", "import numpy, scipy.optimize"]
         out["imports_only"] = dict(zip(("wall_s", "cpu_s"), _run(floor, env), strict=True))
+        floor = [sys.executable, "-c", "import numpy, scipy.optimize, pandas, numba"]
+        out["imports_release1"] = dict(zip(("wall_s", "cpu_s"), _run(floor, env), strict=True))
     return out
+
+
+def bench_seed_paths(repeats: int = 5) -> dict:
+    """The seed fit in process: run path + vectorised grid against the stepped numba kernel."""
+    from mrid.fitting import fit_global
+    from mrid.loops import read_loops
+    from mrid.models import bouc_wen
+    from mrid.models.base import HysteresisModel
+
+    records = read_loops(SEED)
+    run_path, many = bouc_wen.z_path_runs, bouc_wen.BoucWen.__dict__["design_many"]
+
+    def stepped(on: bool) -> None:  # None from the run path makes BoucWen use the numba kernel
+        bouc_wen.z_path_runs = (lambda *a: None) if on else run_path
+        bouc_wen.BoucWen.design_many = HysteresisModel.__dict__["design_many"] if on else many
+
+    times = {"runs": [], "stepped": []}
+    costs = {}
+    try:
+        for k in range(2 * repeats + 2):
+            mode = ("runs", "stepped")[k % 2]
+            stepped(mode == "stepped")
+            res, wall, _ = _timed(lambda: fit_global(records))
+            if k >= 2:  # the first pair loads numba and scipy
+                times[mode].append(wall)
+            costs[mode] = _cost(res)
+    finally:
+        stepped(False)
+    return {m: {"wall_s": float(np.median(t)), "cost": costs[m]} for m, t in times.items()}
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10 of the 30 UTFSM tests")
     ap.add_argument("--json", help="write the figures to this file")
+    ap.add_argument("--start", action="store_true", help="only the seed fit figures (5 and 6)")
     args = ap.parse_args(argv)
     from threadpoolctl import threadpool_limits
 
@@ -168,8 +205,17 @@ def main(argv=None) -> dict:
     s = figures["start"]
     print(f"mrid fit seed_gearbox.csv  cold {s['cold']['wall_s']:.2f} s wall ({s['cold']['cpu_s']:.2f} s CPU)"
           f"  warm {s['warm']['wall_s']:.2f} s ({s['warm']['cpu_s']:.2f})"
-          f"  imports alone {s['imports_only']['wall_s']:.2f} s ({s['imports_only']['cpu_s']:.2f})"
+          f"  imports numpy+scipy.optimize {s['imports_only']['wall_s']:.2f} s"
+          f"  (+pandas+numba, release 1's: {s['imports_release1']['wall_s']:.2f} s)"
           f"  cold/warm {s['cold']['wall_s'] / s['warm']['wall_s']:.2f}")
+    figures["seed_paths"] = p = bench_seed_paths()
+    print(f"seed fit in process  run path {p['runs']['wall_s']:.3f} s  stepped numba kernel "
+          f"{p['stepped']['wall_s']:.3f} s  (stepped/runs {p['stepped']['wall_s'] / p['runs']['wall_s']:.2f});"
+          f" cost rel. difference {abs(p['runs']['cost'] - p['stepped']['cost']) / p['stepped']['cost']:.1e}")
+    if args.start:
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=1, default=float))
+        return figures
     with threadpool_limits(limits=1, user_api="blas"):
         figures["jacobian"] = j = bench_jacobian(records)
     n = os.cpu_count() or 1

@@ -10,6 +10,8 @@ import pytest
 from mrid.exceptions import LoopFormatError
 from mrid.loops import LoopRecord, RecordSet, read_csv, read_loops, write_csv
 
+pytestmark = pytest.mark.usefixtures("text_parser")  # numpy and pandas parsers (conftest)
+
 
 def _records(kind="rotary", n=200, seed=0):
     rng = np.random.default_rng(seed)

@@ -23,6 +23,8 @@ from mrid.energy import damping_table
 from mrid.exceptions import LoopFormatError
 from mrid.loops import read_loops, write_csv, write_hdf5
 
+pytestmark = pytest.mark.usefixtures("text_parser")  # numpy and pandas parsers (conftest)
+
 FREQ, AMP = 2.0, 0.2          # [Hz], [rad]
 FS = 400.0                     # [Hz]
 CURRENTS = (0.0, 0.5, 1.0)     # [A]

@@ -102,13 +102,16 @@ def test_batch_equals_one_model_at_a_time():
     names = ("alpha", "c", "A", "beta", "gamma")
     for k, row in enumerate(rows):
         ref = BoucWen(**dict(zip(names, row, strict=True))).torque(T, X, velocity=v)
-        assert np.array_equal(out[k], ref)
+        # stepped (numba batch) and run by run (numpy torque): one exact path, equal to
+        # rounding; near the unstable fixed point (gamma << beta: the text-order reading
+        # has gamma/beta = 4e-5) rounding grows by about beta/gamma, hence 1e-10
+        np.testing.assert_allclose(out[k], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
     # one record per set
     Xk = np.vstack([X * (1 + 0.1 * k) for k in range(len(rows))])
     Vk = np.vstack([v * (1 + 0.1 * k) for k in range(len(rows))])
     out2 = bouc_wen_torque_batch(Xk, Vk, P, z0=np.full(len(rows), 1e-3))
     ref = BoucWen(**dict(zip(names, rows[3], strict=True))).torque(T, Xk[3], Vk[3], z0=1e-3)
-    assert np.array_equal(out2[3], ref)
+    np.testing.assert_allclose(out2[3], ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
 def test_batch_rejects_bad_shapes_and_values():

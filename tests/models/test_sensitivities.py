@@ -44,7 +44,9 @@ def test_exact_step_sensitivities_match_central_differences(cls, nl):
     offset, basis, d_off, d_bas = cls.design_sensitivities(T, X, V, wrt, **nl)
     o_ref, b_ref = cls.design(T, X, V, **nl)
     np.testing.assert_array_equal(offset, o_ref)
-    np.testing.assert_array_equal(basis, b_ref)  # the same path, bit for bit
+    # the same exact path: stepped sample by sample by the tangent kernel (numba), run by
+    # run by Bouc-Wen's design (numpy, _bouc_wen_runs), so equal to rounding
+    np.testing.assert_allclose(basis, b_ref, rtol=1e-12, atol=1e-12 * np.abs(b_ref).max())
     for j, name in enumerate(wrt):
         fo, fb = _central(lambda p: cls.design(T, X, V, **p), nl, name, 1e-6)
         assert np.all(d_off[:, j] == 0.0)

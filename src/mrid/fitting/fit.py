@@ -207,7 +207,7 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     start ends as soon as its cost comes within CONFIRM_RTOL of the best one's (it has
     found the same optimum: converging there again would only repeat the first search).
     """
-    costs = np.array([sketch.cost(coords.to_values(u)) for u in grid])
+    costs = sketch.costs([coords.to_values(u) for u in grid])
     order = np.argsort(costs)
     chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
     if not chosen:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -371,31 +372,55 @@ class VarProProblem:
                 mix[j, col] = form.weights(layout.currents[self.records[k].group], nl)[kk]
         return mix
 
+    def _nonlinear_only(self, theta: Mapping[tuple[str, int | None], float], group: int) -> dict[str, float]:
+        linear = self.layout.model_class.linear
+        return {k: v for k, v in self.layout.nonlinear_for_group(theta, group).items() if k not in linear}
+
+    def _finish(self, k: int, r: PreparedRecord, out: Any, theta: Mapping[tuple[str, int | None], float]):
+        """(record, offset, basis of its columns) from a model's ``(offset, basis)`` (None: a wall)."""
+        n = r.time.size
+        linear_names = list(self.layout.model_class.linear)
+        if out is None:
+            offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
+        else:
+            offset, basis = out
+        basis = np.asarray(basis, dtype=float).reshape(n, -1)
+        offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
+        # fixed linear parameters move into the offset
+        for j, name in enumerate(linear_names):
+            if name in self.layout.fixed:
+                offset = offset + basis[:, j] * self.layout.fixed[name]
+        return r, offset, basis @ self._mix(k, theta)
+
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
         model = self.layout.model_class
-        linear_names = list(model.linear)
+
         def design(r):
-            nl = self.layout.nonlinear_for_group(theta, r.group)
-            nl_only = {key: v for key, v in nl.items() if key not in linear_names}
             try:
-                return model.design(r.time, r.displacement, r.velocity, **nl_only, **self.design_options)
+                return model.design(r.time, r.displacement, r.velocity, **self._nonlinear_only(theta, r.group),
+                                    **self.design_options)
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
                 return None
 
         # issue 12: records on a thread pool where it pays (the kernels release the GIL)
         for k, (r, out) in enumerate(zip(self.records, map_records(design, self.records), strict=True)):
-            n = r.time.size
-            if out is None:
-                offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
-            else:
-                offset, basis = out
-            basis = np.asarray(basis, dtype=float).reshape(n, -1)
-            offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
-            # fixed linear parameters move into the offset
-            for j, name in enumerate(linear_names):
-                if name in self.layout.fixed:
-                    offset = offset + basis[:, j] * self.layout.fixed[name]
-            yield r, offset, basis @ self._mix(k, theta)
+            yield self._finish(k, r, out, theta)
+
+    def costs(self, thetas: Sequence[Mapping[tuple[str, int | None], float]]) -> np.ndarray:
+        """:meth:`cost` at many points (the start grid): each record's model outputs at all
+        points in one call of the model's ``design_many``, which may share work between them."""
+        model = self.layout.model_class
+        per_record = [model.design_many(r.time, r.displacement, r.velocity,
+                                        [self._nonlinear_only(th, r.group) for th in thetas],
+                                        **self.design_options) for r in self.records]
+        out = np.empty(len(thetas))
+        for j, theta in enumerate(thetas):
+            self.n_evaluations += 1
+            designs = [self._finish(k, r, per_record[k][j], theta) for k, r in enumerate(self.records)]
+            lam, designs = self.solve(theta, designs)
+            res = np.full(self.n_residuals, 1e3) if lam is None else self.residual_from(lam, designs)
+            out[j] = float(res @ res)
+        return out
 
     def solve(self, theta: Mapping[tuple[str, int | None], float], designs=None):
         """Linear coefficients and the per-record (offset, basis) at given nonlinear values.

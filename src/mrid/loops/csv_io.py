@@ -13,19 +13,22 @@ decimal mark, header line and comments are detected (:mod:`mrid.loops.dialect`).
 Records are the ``test`` groups of rows, each cut at its current setpoints
 (:mod:`mrid.loops.setpoints`), so a measured (noisy) current gives one record per
 setpoint.  Files are parsed by pandas, with its pyarrow engine (multi-threaded)
-whenever the layout allows, so 10 million rows load in seconds.
+whenever the layout allows, so 10 million rows load in seconds; a small plain file
+(header, one-character separator, decimal point, no comments) is read by
+``numpy.loadtxt`` instead, since importing pandas would cost more than the whole read
+(issue 12), and any file that path cannot read goes to pandas, which says what is wrong.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
@@ -38,7 +41,13 @@ from .layout import file_layout, kind_of, parse_rename, require_fields, used_col
 from .record import UNITS, LoopRecord, RecordSet
 from .setpoints import default_tolerance, group_setpoints
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 log = logging.getLogger("mrid")
+
+#: plain files up to this size are parsed by numpy.loadtxt, bigger ones by pandas
+SMALL_FILE_BYTES = 16 * 2**20
 
 _NUMERIC = ("time", "current", "displacement", "torque", "force", "velocity",
             "frequency", "amplitude")
@@ -57,15 +66,19 @@ def open_sample(path: Path, where: str) -> list[str]:
     return lines
 
 
-def numeric_column(values: pd.Series, where: str, column: str, line_offset: int,
+def numeric_column(values: pd.Series | np.ndarray, where: str, column: str, line_offset: int,
                    decimal: str = ".") -> np.ndarray:
     """A float64 array of a column; a non-numeric or non-finite cell raises with its line.
 
     ``line_offset`` is added to the 0-based row index to give the file line number.
     """
-    if pd.api.types.is_numeric_dtype(values.dtype) and not pd.api.types.is_bool_dtype(values.dtype):
+    if isinstance(values, np.ndarray):  # parsed as float by numpy.loadtxt
+        arr = values
+    elif _is_number_dtype(values.dtype):
         arr = values.to_numpy(dtype=float, na_value=np.nan)
     else:
+        import pandas as pd
+
         text = values.str.replace(",", ".", regex=False) if decimal == "," else values
         coerced = pd.to_numeric(text, errors="coerce")
         bad = coerced.isna().to_numpy() & values.notna().to_numpy()
@@ -101,8 +114,46 @@ def _constant(values: np.ndarray, where: str, column: str) -> float:
     return v0
 
 
+def _is_number_dtype(dtype: Any) -> bool:
+    import pandas as pd
+
+    return pd.api.types.is_numeric_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype)
+
+
+def _read_small(path: Path, dialect: Dialect, used: list[Column]) -> dict[int, np.ndarray] | None:
+    """The used columns of a small plain file by ``numpy.loadtxt``; None when pandas must read it.
+
+    Plain: a header, a one-character separator, a decimal point, no comment lines.
+    Any cell loadtxt cannot take (empty, quoted oddly, a ragged row) sends the file
+    to pandas, whose messages name the line; the values are the same either way
+    (both parse decimals correctly rounded; tests compare the two on every layout).
+    """
+    if not (dialect.has_header and dialect.sep != WHITESPACE and dialect.decimal == "."
+            and not dialect.comments and path.stat().st_size <= SMALL_FILE_BYTES):
+        return None
+    options = {"delimiter": dialect.sep, "skiprows": dialect.header_line + 1, "ndmin": 2,
+               "comments": None, "quotechar": '"', "encoding": "utf-8-sig"}
+    numeric = [c.position for c in used if c.field != "test"]
+    text = [c.position for c in used if c.field == "test"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # "input contained no data" and the like
+            values = np.loadtxt(path, dtype=float, usecols=numeric, **options)
+            labels = np.loadtxt(path, dtype=str, usecols=text, **options) if text else None
+    except (ValueError, UserWarning, UnicodeDecodeError):
+        return None
+    if values.shape[0] == 0 or values.shape[1] != len(numeric):
+        return None
+    frame = {pos: values[:, k] for k, pos in enumerate(numeric)}
+    if labels is not None:
+        frame[text[0]] = labels[:, 0].astype(object)
+    return frame
+
+
 def _read_fast(path: Path, dialect: Dialect, used: list[Column]) -> pd.DataFrame:
     """pyarrow engine (multi-threaded): every column, picked by position afterwards."""
+    import pandas as pd
+
     dtype = {dialect.first_fields[c.position]: str for c in used if c.field == "test"} or None
     # encoding utf-8, not utf-8-sig: pyarrow skips a BOM itself, and pandas would
     # otherwise transcode the whole file in Python first
@@ -116,8 +167,14 @@ def _read_fast(path: Path, dialect: Dialect, used: list[Column]) -> pd.DataFrame
     return df
 
 
-def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -> pd.DataFrame:
-    """The used columns of the file, parsed by pandas (pyarrow engine when it can)."""
+def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -> pd.DataFrame | dict:
+    """The used columns of the file: numpy for a small plain file, else pandas
+    (pyarrow engine when it can); a frame or a dict of arrays, by column position."""
+    small = _read_small(path, dialect, used)
+    if small is not None:
+        return small
+    import pandas as pd
+
     if dialect.has_header and dialect.sep != WHITESPACE and not dialect.comments:
         try:
             return _read_fast(path, dialect, used)
@@ -178,10 +235,11 @@ def _si_data(df: pd.DataFrame, used: list[Column], factors: dict[str, float], di
     for c in used:
         if c.field == "test":
             col = df[c.position]
-            if col.isna().any():
-                i = int(np.flatnonzero(col.isna().to_numpy())[0])
+            missing = (col == "") if isinstance(col, np.ndarray) else col.isna().to_numpy()
+            if missing.any():
+                i = int(np.flatnonzero(missing)[0])
                 raise LoopFormatError(f"{where}: column {c.raw!r}, line {i + line0}: missing test id")
-            tests = col.to_numpy(dtype=object)
+            tests = col if isinstance(col, np.ndarray) else col.to_numpy(dtype=object)
         elif c.field in _NUMERIC:
             arr = numeric_column(df[c.position], where, c.raw, line0, dialect.decimal)
             data[c.field] = arr * factors[c.field] if factors[c.field] != 1.0 else arr
@@ -192,7 +250,7 @@ def _test_selections(tests: np.ndarray | None, n: int) -> list[tuple[np.ndarray 
     """Rows of each test id in order of first appearance (a slice when contiguous)."""
     if tests is None:
         return [(slice(0, n), None)]
-    codes, uniq = pd.factorize(tests)
+    codes, uniq = _factorize(tests)
     if np.count_nonzero(np.diff(codes)) + 1 == len(uniq):
         edges = np.concatenate(([0], np.flatnonzero(np.diff(codes)) + 1, [n]))
         return [(slice(int(a), int(b)), str(uniq[codes[a]]))
@@ -200,6 +258,19 @@ def _test_selections(tests: np.ndarray | None, n: int) -> list[tuple[np.ndarray 
     order = np.argsort(codes, kind="stable")
     parts = np.split(order, np.cumsum(np.bincount(codes, minlength=len(uniq)))[:-1])
     return [(rows, str(uniq[k])) for k, rows in enumerate(parts)]
+
+
+def _factorize(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(codes, uniques) in order of first appearance, as ``pandas.factorize``."""
+    if labels.shape[0] > 100_000:  # pandas hashes; sorting millions of strings is slower
+        import pandas as pd
+
+        return pd.factorize(labels)
+    uniq, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return rank[inverse.ravel()], uniq[order]
 
 
 def _sub(rows: np.ndarray | slice, a: int, b: int) -> np.ndarray | slice:
@@ -323,7 +394,7 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     factors, units_found = _unit_factors(used, units, kind, where)
     conditions = _conditions_in_si(conditions, units, units_found, kind, where)
     df = _parse_frame(path, dialect, used, where)
-    if len(df) == 0:
+    if (len(next(iter(df.values()))) if isinstance(df, dict) else len(df)) == 0:
         raise LoopFormatError(f"{where}: no data rows below the header")
     data, tests = _si_data(df, used, factors, dialect, where)
     del df
@@ -382,6 +453,8 @@ def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike
     path : path-like
         Output file; replaced only once it is completely written.
     """
+    import pandas as pd
+
     records = records if isinstance(records, RecordSet) else RecordSet(records)
     kind = records.kind
     u = UNITS[kind]

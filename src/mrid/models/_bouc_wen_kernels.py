@@ -85,10 +85,11 @@ def _advance_unloading(w: float, h: float, A: float, b_load: float, b_unload: fl
     k2 = A * b_unload
     if k2 > 0.0:
         q = b_unload * w * w
-        if q >= A and q <= A * (1.0 + _FIXED_POINT_SLACK):
+        if abs(q - A) <= A * _FIXED_POINT_SLACK:
             # on the unstable fixed point -sqrt(A/b_unload) up to rounding (gamma = 0
-            # after saturation): the exact solution stays there; do not let a rounding
-            # error grow into a blow-up
+            # after saturation, where a saturated z is the fixed point in floating
+            # point): stay there rather than let a rounding error grow into a departure
+            # or a blow-up (_bouc_wen_runs takes the same convention)
             return -math.sqrt(A / b_unload)
     if k2 * h * h > -_HALF_PI_SQ:
         f = _riccati_gain(k2, h)
@@ -288,7 +289,7 @@ def _unloading_tangent(w, dw, h, A, b_load, b_unload, dA, dbl, dbu, out_dw, tmp)
     k2 = A * b_unload
     if k2 > 0.0:
         q = b_unload * w * w
-        if q >= A and q <= A * (1.0 + _FIXED_POINT_SLACK):
+        if abs(q - A) <= A * _FIXED_POINT_SLACK:
             ws = math.sqrt(A / b_unload)
             for j in range(3):
                 out_dw[j] = -0.5 * ws * (dA[j] / A - dbu[j] / b_unload)

@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from numba import njit
 
 from ..exceptions import ModelError, SimulationError
 
@@ -95,43 +94,9 @@ class ParameterSpec:
         return v
 
 
-@njit(cache=True)
-def _gradient_into(out: np.ndarray, t: np.ndarray, x: np.ndarray) -> None:
-    """Second-order finite differences on a non-uniform grid (np.gradient, edge_order=2)."""
-    n = x.shape[0]
-    if n == 2:
-        d = (x[1] - x[0]) / (t[1] - t[0])
-        out[0] = d
-        out[1] = d
-        return
-    for i in range(1, n - 1):
-        h1 = t[i] - t[i - 1]
-        h2 = t[i + 1] - t[i]
-        out[i] = (h1 * h1 * x[i + 1] - h2 * h2 * x[i - 1] + (h2 * h2 - h1 * h1) * x[i]) / (
-            h1 * h2 * (h1 + h2)
-        )
-    h1 = t[1] - t[0]
-    h2 = t[2] - t[1]
-    out[0] = (
-        -(2.0 * h1 + h2) / (h1 * (h1 + h2)) * x[0]
-        + (h1 + h2) / (h1 * h2) * x[1]
-        - h1 / (h2 * (h1 + h2)) * x[2]
-    )
-    h1 = t[n - 2] - t[n - 3]
-    h2 = t[n - 1] - t[n - 2]
-    out[n - 1] = (
-        h2 / (h1 * (h1 + h2)) * x[n - 3]
-        - (h1 + h2) / (h1 * h2) * x[n - 2]
-        + (2.0 * h2 + h1) / (h2 * (h1 + h2)) * x[n - 1]
-    )
-
-
-@njit(cache=True)
 def _strictly_increasing(t: np.ndarray) -> bool:
-    for i in range(1, t.shape[0]):
-        if not t[i] > t[i - 1]:
-            return False
-    return True
+    # numpy, not a numba loop: a Bouc-Wen fit then imports no compiler (issue 12)
+    return bool(np.all(t[1:] > t[:-1]))
 
 
 def _as_series(name: str, values: Any, n: int | None = None) -> np.ndarray:
@@ -179,8 +144,10 @@ def velocity_from_displacement(time: Any, displacement: Any) -> np.ndarray:
         raise ModelError(f"need at least 2 samples to differentiate, got {x.shape[0]}")
     if not _strictly_increasing(t):
         raise ModelError("time must be strictly increasing")
+    from ._gradient_kernel import gradient_into  # numba, imported on first use
+
     out = np.empty_like(x)
-    _gradient_into(out, t, x)
+    gradient_into(out, t, x)
     return out
 
 
@@ -527,3 +494,22 @@ class HysteresisModel:
         Missing nonlinear parameters take their defaults; passing a linear one raises.
         """
         raise NotImplementedError
+
+    @classmethod
+    def design_many(
+        cls, time: Any, displacement: Any, velocity: Any, points: Sequence[Mapping[str, float]],
+        **options: Any,
+    ) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """:meth:`design` at many sets of nonlinear parameters (a fit's start grid).
+
+        Returns one ``(offset, basis)`` per set, None for a set outside the admissible
+        parameters.  A model may override it to share work between the sets
+        (Bouc-Wen evaluates all its paths in one vectorised pass).
+        """
+        out: list[tuple[np.ndarray, np.ndarray] | None] = []
+        for p in points:
+            try:
+                out.append(cls.design(time, displacement, velocity, **p, **options))
+            except (ModelError, ZeroDivisionError, FloatingPointError):
+                out.append(None)
+        return out

@@ -9,15 +9,25 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..exceptions import IntegrationWarning, ModelError
-from ._bouc_wen_kernels import step_z, torque_batch_into, torque_path_into, z_path_into
+from ._bouc_wen_runs import z_path as z_path_runs
+from ._bouc_wen_runs import z_paths as z_paths_runs
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
 
 __all__ = ["GRID_RATIOS", "RATIO_MAX", "BetaGammaSearch", "BoucWen", "bouc_wen_invariants",
-           "bouc_wen_torque_batch", "step_z"]
+           "bouc_wen_torque_batch"]
 
 # step_z(z, dx, A, beta, gamma) -> z: the exact n = 2 step of z over a displacement
-# increment dx (a numba function, callable from other kernels such as the validator's)
+# increment dx (a numba function, callable from other kernels such as the validator's);
+# imported on first use, so that a Bouc-Wen fit imports no numba (issue 12)
+
+
+def __getattr__(name: str):  # noqa: ANN202
+    if name == "step_z":
+        from ._bouc_wen_kernels import step_z
+
+        return step_z
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
 GENERAL_N_TOL = 1e-12
@@ -30,6 +40,13 @@ def _check_beta_gamma(model: str, p: dict[str, float]) -> None:
     if "beta" in p and "gamma" in p and p["beta"] + p["gamma"] < 0.0:
         raise ModelError(f"{model}: beta + gamma = {p['beta'] + p['gamma']!r} must be >= 0 "
                          "(z would grow without bound on loading)")
+
+
+def _design_or_none(cls: type, time: Any, x: np.ndarray, v: np.ndarray, nl: dict) -> Any:
+    try:
+        return cls.design(time, x, v, **nl)
+    except (ModelError, ZeroDivisionError, FloatingPointError):
+        return None
 
 
 #: largest gamma/(beta+gamma) searched (beta down to -0.999 gamma: the UTFSM damper goes there)
@@ -322,13 +339,21 @@ class BoucWen(HysteresisModel):
     def _path(cls, x: np.ndarray, v: np.ndarray, alpha: float, c: float, z0: float,
               p: dict[str, float], *, torque: bool) -> np.ndarray:
         cls._check_z0(z0, p)
-        out = np.empty_like(x)
         if p["n"] == 2.0:
+            # numpy, run by run (no compiler); the stepped numba kernel where a run would
+            # start beyond the unstable fixed point (with gamma >= 0 only by rounding)
+            z = z_path_runs(x, p["A"], p["beta"], p["gamma"], z0)
+            if z is not None:
+                return c * v + alpha * z if torque else z
+            from ._bouc_wen_kernels import torque_path_into, z_path_into
+
+            out = np.empty_like(x)
             if torque:
                 torque_path_into(out, x, v, alpha, c, p["A"], p["beta"], p["gamma"], z0)
             else:
                 z_path_into(out, x, p["A"], p["beta"], p["gamma"], z0)
         else:
+            out = np.empty_like(x)
             from ._bouc_wen_general import torque_path_general_into  # first use only
 
             flagged = torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"],
@@ -379,6 +404,36 @@ class BoucWen(HysteresisModel):
         basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
         basis[:, 2] = 1.0
         return np.zeros(x.shape[0]), basis
+
+    @classmethod
+    def design_many(cls, time: Any, displacement: Any, velocity: Any, points: Any,
+                    **options: Any) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """:meth:`design` at many parameter sets, the n = 2 paths in one vectorised pass
+        (:func:`mrid.models._bouc_wen_runs.z_paths`); as the base class otherwise."""
+        if options:
+            return super().design_many(time, displacement, velocity, points, **options)
+        _, x, v = cls._inputs(time, displacement, velocity)
+        out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(points)
+        batch = []
+        for j, nl in enumerate(points):
+            try:
+                p = cls._design_params(nl)
+            except ModelError:
+                continue  # inadmissible: None
+            if p["n"] == 2.0:
+                batch.append((j, p))
+            else:
+                out[j] = _design_or_none(cls, time, x, v, nl)
+        if batch:
+            Z = z_paths_runs(x, *(np.array([p[k] for _, p in batch]) for k in ("A", "beta", "gamma")))
+            for (j, p), z in zip(batch, Z, strict=True):
+                if not np.isfinite(z).all():  # a run beyond the unstable fixed point
+                    out[j] = _design_or_none(cls, time, x, v, p)
+                    continue
+                basis = np.empty((x.shape[0], 3))
+                basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
+                out[j] = (np.zeros(x.shape[0]), basis)
+        return out
 
     @classmethod
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
@@ -478,6 +533,8 @@ def bouc_wen_torque_batch(
     for k in range(P.shape[0]):
         p = BoucWen._validated(dict(zip(names, P[k], strict=True)))
         BoucWen._check_z0(float(Z0[k]), p)
+    from ._bouc_wen_kernels import torque_batch_into
+
     out = np.empty((P.shape[0], x.shape[1]))
     torque_batch_into(out, x, v, P, Z0)
     return out

@@ -6,7 +6,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._dahl_kernels import dahl_z_path_into
 from ._sensitivities import dahl_sensitivities
 from .base import HysteresisModel, ParameterSpec, scale_warning
 
@@ -67,6 +66,8 @@ class Dahl(HysteresisModel):
 
     @staticmethod
     def _zpath(x: np.ndarray, sigma: float, z0: float) -> np.ndarray:
+        from ._dahl_kernels import dahl_z_path_into  # numba, imported on first use
+
         out = np.empty_like(x)
         dahl_z_path_into(out, x, sigma, z0)
         return out
