@@ -181,3 +181,25 @@ def test_problem_costs_at_many_points_equal_cost_point_by_point():
     one_by_one = np.array([problem.cost(th) for th in thetas])
     np.testing.assert_allclose(together, one_by_one, rtol=1e-9)
     assert np.argmin(together) == np.argmin(one_by_one)
+
+
+def test_design_records_equals_design_record_by_record():
+    rng = np.random.default_rng(5)
+    records, params = [], []
+    for _ in range(6):
+        t = np.linspace(0.0, 1.0, int(rng.integers(50, 700)))
+        x = rng.uniform(0.01, 0.1) * np.sin(2 * np.pi * rng.uniform(1, 4) * t)
+        records.append((t, x, np.gradient(x, t)))
+        params.append({"A": 1.0, "beta": 2e4, "gamma": 5e3, "n": 2.0})
+    params[1] = {"A": 1.0, "beta": -3e3, "gamma": 4e3, "n": 2.0}  # another shape: its own pass
+    params[2] = {"A": 1.0, "beta": 2e2, "gamma": 1e2, "n": 1.5}  # general n: one by one
+    params[3] = {"A": 1.0, "beta": -5e3, "gamma": 1e3, "n": 2.0}  # inadmissible: None
+    records[4] = (records[4][0][:1], records[4][1][:1], records[4][2][:1])  # one sample, no move
+    got = BoucWen.design_records(records, params)
+    assert got[3] is None
+    for (t, x, v), p, g in zip(records, params, got, strict=True):
+        if g is None:
+            continue
+        offset, basis = BoucWen.design(t, x, v, **p)
+        np.testing.assert_array_equal(g[0], offset)
+        np.testing.assert_array_equal(g[1], basis)

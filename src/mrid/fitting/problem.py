@@ -397,13 +397,19 @@ class VarProProblem:
 
         def design(r):
             try:
-                return model.design(r.time, r.displacement, r.velocity, **self._nonlinear_only(theta, r.group),
+                return model.design(r.time, r.displacement, r.velocity, **params_of[id(r)],
                                     **self.design_options)
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
                 return None
 
-        # issue 12: records on a thread pool where it pays (the kernels release the GIL)
-        for k, (r, out) in enumerate(zip(self.records, map_records(design, self.records), strict=True)):
+        params = [self._nonlinear_only(theta, r.group) for r in self.records]
+        params_of = {id(r): p for r, p in zip(self.records, params, strict=True)}
+        if model.designs_records_together(params[0]):  # the model shares work between records
+            outs = model.design_records([(r.time, r.displacement, r.velocity) for r in self.records],
+                                        params, **self.design_options)
+        else:  # issue 12: records on a thread pool where it pays (the kernels release the GIL)
+            outs = map_records(design, self.records)
+        for k, (r, out) in enumerate(zip(self.records, outs, strict=True)):
             yield self._finish(k, r, out, theta)
 
     def costs(self, thetas: Sequence[Mapping[tuple[str, int | None], float]]) -> np.ndarray:

@@ -107,25 +107,52 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
     Conditions as :func:`._bouc_wen_kernels.z_path_into` (A > 0, beta + gamma >= 0,
     z0 inside the unstable fixed point); the caller checks them.
     """
-    n = x.shape[0]
-    out = np.full(n, float(z0))
-    start, sign = monotone_runs(x)
+    out = _paths([x], A, beta, gamma, float(z0))
+    return None if out is None else out[0]
+
+
+def z_path_records(paths: list[np.ndarray], A: float, beta: float, gamma: float) -> list[np.ndarray] | None:
+    """:func:`z_path` from z0 = 0 along each of several paths, in one vectorised pass.
+
+    The records' runs are stacked (z restarts at 0 at each record's first sample), so
+    numpy's per-call cost is paid once per evaluation, not once per record (a fit
+    evaluates every record a few hundred times).  None when a run would diverge.
+    """
+    return _paths(paths, A, beta, gamma, 0.0)
+
+
+def _paths(paths: list[np.ndarray], A: float, beta: float, gamma: float, z0: float) -> list[np.ndarray] | None:
+    sizes = [p.shape[0] for p in paths]
+    offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
+    x = paths[0] if len(paths) == 1 else np.concatenate(paths)
+    out = np.full(x.shape[0], z0)
+    split = [out[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    runs = [monotone_runs(p) for p in paths]
+    start = np.concatenate([st + o for (st, _), o in zip(runs, offsets, strict=False)])
     if start.size == 0:
-        return out
+        return split
+    sign = np.concatenate([sg for _, sg in runs])
+    # each run ends where the next run of its record starts, the last at the record's end
+    ends = np.concatenate([np.append(st[1:], n - 1)[:st.size] + o
+                           for (st, _), n, o in zip(runs, sizes, offsets, strict=False)])
+    first_run = np.cumsum([0] + [st.size for st, _ in runs[:-1]])
+    restart = np.zeros(start.size, dtype=bool)
+    restart[first_run[first_run < start.size]] = True  # a record's first run: z from z0 again
     b_load, b_unload = beta + gamma, beta - gamma
     # |z| <= max(|z0|, sqrt(A/b_load)) holds exactly for gamma >= 0; the kernel clamps to it
     bound = max(abs(z0), math.sqrt(A / b_load)) if (b_load > 0.0 and gamma >= 0.0) else math.inf
-    ends = np.append(start[1:], n - 1)
     length = sign * (x[ends] - x[start])
-    runs = _run_starts(sign.tolist(), length.tolist(), float(z0), A, b_load, b_unload, bound)
-    if runs is None:
+    found = _run_starts(sign.tolist(), length.tolist(), restart.tolist(), z0, A, b_load, b_unload, bound)
+    if found is None:
         return None
-    w_start, load_from, fixed = runs
+    w_start, load_from, fixed = found
     counts = ends - start
-    first = int(start[0]) + 1
-    w0 = np.repeat(w_start, counts)
-    xi = np.repeat(sign, counts) * (x[first:] - np.repeat(x[start], counts))
-    h = xi - np.repeat(load_from, counts)
+    run_of = np.repeat(np.arange(start.size), counts)
+    # the samples after each run's first: start + 1 ... end
+    idx = np.arange(run_of.size) + np.repeat(start + 1 - (np.cumsum(counts) - counts), counts)
+    xi = sign[run_of] * (x[idx] - x[start][run_of])
+    w0 = w_start[run_of]
+    h = xi - load_from[run_of]
     w = np.empty_like(xi)
     load = h >= 0.0  # on the loading branch: from w0 (>= 0), or from 0 after the crossing
     base = np.maximum(w0[load], 0.0)
@@ -133,7 +160,7 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
     w[load] = (base + A * f) / (1.0 + b_load * base * f)
     unload = ~load
     if fixed.any():
-        on_fixed = np.repeat(fixed, counts)
+        on_fixed = fixed[run_of]
         w[on_fixed] = -math.sqrt(A / b_unload)
         unload &= ~on_fixed
     if unload.any():
@@ -142,13 +169,15 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
         w[unload] = (wu + A * f) / (1.0 + b_unload * wu * f)
     if math.isfinite(bound):
         np.clip(w, -bound, bound, out=w)
-    out[first:] = np.repeat(sign, counts) * w
-    return out
+    out[idx] = sign[run_of] * w
+    return split
 
 
-def _run_starts(sign: list, length: list, z: float, A: float, b_load: float, b_unload: float,
-                bound: float):
+def _run_starts(sign: list, length: list, restart: list, z0: float, A: float, b_load: float,
+                b_unload: float, bound: float):
     """The sequential part: w at each run's start, where its loading branch starts, fixed runs.
+
+    ``restart[r]``: run r is its record's first (z starts again from z0).
 
     ``load_from[r]`` is the distance into run r at which w is (back) on the loading
     branch: 0 when the run starts there, the crossing xi* when it starts unloading,
@@ -157,8 +186,11 @@ def _run_starts(sign: list, length: list, z: float, A: float, b_load: float, b_u
     R = len(sign)
     w_start, load_from, fixed = np.empty(R), np.zeros(R), np.zeros(R, dtype=bool)
     k2_load, k2_unload = A * b_load, A * b_unload
+    z = z0
     for r in range(R):
         s, L = sign[r], length[r]
+        if restart[r]:
+            z = z0  # a record's first run
         w = s * z
         w_start[r] = w
         if w >= 0.0:

@@ -496,6 +496,27 @@ class HysteresisModel:
         raise NotImplementedError
 
     @classmethod
+    def designs_records_together(cls, params: Mapping[str, float]) -> bool:
+        """True when :meth:`design_records` evaluates records with these nonlinear
+        parameters in one pass; the fit then calls it rather than :meth:`design` record
+        by record on a thread pool."""
+        return False
+
+    @classmethod
+    def design_records(
+        cls, records: Sequence[tuple[Any, Any, Any]], params: Sequence[Mapping[str, float]], **options: Any,
+    ) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """:meth:`design` for several records ``(time, displacement, velocity)``, each with
+        its nonlinear parameters; None for a record whose parameters are inadmissible."""
+        out: list[tuple[np.ndarray, np.ndarray] | None] = []
+        for (t, x, v), p in zip(records, params, strict=True):
+            try:
+                out.append(cls.design(t, x, v, **p, **options))
+            except (ModelError, ZeroDivisionError, FloatingPointError):
+                out.append(None)
+        return out
+
+    @classmethod
     def design_many(
         cls, time: Any, displacement: Any, velocity: Any, points: Sequence[Mapping[str, float]],
         **options: Any,

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..exceptions import IntegrationWarning, ModelError
 from ._bouc_wen_runs import z_path as z_path_runs
+from ._bouc_wen_runs import z_path_records
 from ._bouc_wen_runs import z_paths as z_paths_runs
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
@@ -404,6 +405,37 @@ class BoucWen(HysteresisModel):
         basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
         basis[:, 2] = 1.0
         return np.zeros(x.shape[0]), basis
+
+    @classmethod
+    def designs_records_together(cls, params: Any) -> bool:
+        return float(params.get("n", 2.0)) == 2.0  # general n: numba kernels, on threads
+
+    @classmethod
+    def design_records(cls, records: Any, params: Any, **options: Any) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """:meth:`design` for several records; those with the same n = 2 parameters (a fit's
+        shared shape) in one vectorised pass (:func:`mrid.models._bouc_wen_runs.z_path_records`)."""
+        if options:
+            return super().design_records(records, params, **options)
+        out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(records)
+        groups: dict[tuple, list[int]] = {}
+        for k, nl in enumerate(params):
+            try:
+                p = cls._design_params(nl)
+            except ModelError:
+                continue  # inadmissible: None
+            key = (p["A"], p["beta"], p["gamma"]) if p["n"] == 2.0 else None
+            groups.setdefault(key, []).append(k)
+        for key, members in groups.items():
+            inputs = [cls._inputs(*records[k]) for k in members]
+            paths = None if key is None else z_path_records([x for _, x, _ in inputs], *key)
+            for k, (t, x, v), z in zip(members, inputs, paths or [None] * len(members), strict=True):
+                if z is None:  # general n, or a run beyond the unstable fixed point
+                    out[k] = _design_or_none(cls, t, x, v, params[k])
+                    continue
+                basis = np.empty((x.shape[0], 3))
+                basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
+                out[k] = (np.zeros(x.shape[0]), basis)
+        return out
 
     @classmethod
     def design_many(cls, time: Any, displacement: Any, velocity: Any, points: Any,
