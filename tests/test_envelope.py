@@ -182,3 +182,107 @@ def read_table_without_envelope(table):
         for name in ENVELOPE_COLUMNS:
             row.pop(name)
     return ParameterTable.from_dict(d)
+
+
+def test_a_table_model_warns_beyond_the_envelope_and_is_silent_inside(fitted):
+    _, table = fitted
+    model = table.model(1.0)
+    fitted_input = _sine(0.010, 1.0, 1.0)  # the fitted stroke and speed at 1 A
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.torque(fitted_input.time, fitted_input.displacement, velocity=fitted_input.velocity)
+    fast = _sine(0.010, 1.5, 1.0)  # same stroke, 1.5 x the fitted peak velocity
+    for evaluate in (model.torque, model.force, model.with_params(c=5000.0).torque):
+        with pytest.warns(EnvelopeWarning) as caught:
+            evaluate(fast.time, fast.displacement, velocity=fast.velocity)
+        assert len(caught) == 1
+        message = str(caught[0].message)
+        assert message.startswith("bouc-wen model at 1 A: outside the fitted operating envelope")
+        assert "peak velocity 0.09425 m/s (1.50 x the fitted 0.06283 m/s)" in message
+        assert "\n" not in message and "displacement" not in message and "frequency" not in message
+        assert caught[0].filename == __file__  # names the caller's line, not mrid's
+    stroke = _sine(0.013, 0.8, 1.0)  # 30 % beyond the fitted stroke at about the fitted speed
+    with pytest.warns(EnvelopeWarning, match=r"displacement -0.013 to 0.013 m \(fitted -0.01 to 0.01 m\)"):
+        model.torque(stroke.time, stroke.displacement)
+
+
+def test_models_without_an_envelope_stay_silent(fitted):
+    _, table = fitted
+    fast = _sine(0.010, 1.5, 1.0)
+    direct = get_model("bouc-wen")(**table.at(1.0))
+    models = [direct, read_table_without_envelope(table).model(1.0), table.model(1.0, envelope=False),
+              direct.with_params(c=5000.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for model in models:
+            assert model.envelope is None
+            model.torque(fast.time, fast.displacement, velocity=fast.velocity)
+    assert table.model(1.0) == direct  # the envelope is not a parameter: equal models
+
+
+def test_the_envelope_check_runs_in_spencer_torque_too():
+    from mrid.envelope import ModelEnvelope
+
+    limits = {"envelope_displacement_min": -0.01, "envelope_displacement_max": 0.01,
+              "envelope_velocity_peak": 0.0628, "envelope_frequency_min": 1.0, "envelope_frequency_max": 1.0}
+    model = get_model("spencer")().with_envelope(ModelEnvelope(0.5, "linear", limits, "spencer"))
+    fast = _sine(0.010, 1.5, 0.5)
+    with pytest.warns(EnvelopeWarning, match="spencer model at 0.5 A: .*peak velocity"):
+        model.torque(fast.time, fast.displacement, velocity=fast.velocity)
+
+
+def test_fits_never_evaluate_model_instances(monkeypatch):
+    # VarPro calls the classmethods (design): an instance's envelope check costs a fit nothing
+    from mrid.models.base import HysteresisModel
+
+    records = RecordSet([_sine(0.010, 1.0, i, seed=k) for k, i in enumerate((0.0, 1.0))])  # made by torque
+    calls = []
+    monkeypatch.setattr(HysteresisModel, "_check_envelope", lambda self, x, v: calls.append(1))
+    fit_global(records, "bouc-wen", n_starts=1).table()
+    assert calls == []
+
+
+def test_the_envelope_figure_draws_every_current_and_the_tests_over_it(fitted):
+    from mrid.envelope import tested_inputs
+    from mrid.plotting import plot_envelope
+
+    records, table = fitted
+    tests = RecordSet([_sine(0.009, 1.05, 0.5, test="inside"), _sine(0.010, 1.5, 1.0, test="fast")])
+    inputs = tested_inputs(table, records, kind="fitted") + tested_inputs(table, tests)
+    assert [(p.label, p.inside) for p in inputs][-2:] == [("inside", True), ("fast", False)]
+    assert all(p.inside for p in inputs[:-2])  # the fitted data lie inside their own envelope
+    fig = plot_envelope(table, inputs)
+    try:
+        velocity, displacement, frequency = fig.axes[:3]
+        assert velocity.get_ylabel() == "peak |velocity| [m/s]" and velocity.get_xlabel() == "current [A]"
+        assert displacement.get_ylabel() == "displacement [m]"
+        assert frequency.get_ylabel() == "excitation frequency [Hz]"
+        lines = {line.get_label(): line for line in velocity.get_lines()}
+        np.testing.assert_array_equal(lines["fitted, per current"].get_xdata(), table.currents)
+        np.testing.assert_allclose(lines["fitted, per current"].get_ydata(), table.envelope["envelope_velocity_peak"])
+        np.testing.assert_allclose(lines["test: outside"].get_ydata(), [0.010 * 2 * np.pi * 1.5], rtol=1e-9)
+        assert [t.get_text() for t in velocity.texts] == ["fast"]  # named where it leaves
+        assert len(displacement.texts) == 0  # its stroke is inside
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def test_the_report_embeds_the_envelope_figure_with_the_tests(fitted):
+    import base64
+    import re
+
+    from mrid.report import Report
+
+    records, table = fitted
+    fit = fit_global(records, "bouc-wen")
+    tests = RecordSet([_sine(0.010, 1.5, 1.0, test="fast")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)
+        scored = predict(table, tests)
+    body = Report.from_results(records, fit, table, tested=scored).section("envelope").body
+    images = re.findall(r'<img alt="operating envelope" src="data:image/png;base64,([^"]+)"', body)
+    assert len(images) == 1 and base64.b64decode(images[0])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "1 of 5 inputs leave the envelope" in body and "test fast at 1 A" in body
+    assert "inputs leave" not in Report.from_results(records, fit, table).section("envelope").body

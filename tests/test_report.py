@@ -115,7 +115,7 @@ def test_self_contained(seed_report):
     assert not re.search(r"https?://", text)
     assert "<link" not in text and "<script" not in text and "@import" not in text
     p = _parse(text)
-    assert len(p.imgs) == 6  # damping, loops, velocity loops, parameters, residuals, closed loop
+    assert len(p.imgs) == 7  # envelope, damping, loops, velocity loops, parameters, residuals, closed loop
     for src in p.imgs:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"

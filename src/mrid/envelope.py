@@ -13,12 +13,19 @@ nothing in the models) the displacement check compares the swept span (max - min
 with 1.1 x the fitted span instead of absolute angles.  Between tabulated currents the envelope is the union of
 the two neighbouring rows (the fitted data nearest in current); outside the table,
 the end row.  A non-periodic input (no clear frequency) is not checked in frequency.
+
+A model from :meth:`mrid.tables.ParameterTable.model` carries the envelope at its
+current (:class:`ModelEnvelope`, the model's ``envelope`` attribute) and warns when
+its ``torque``/``force`` is evaluated beyond it; a model built directly carries none.
 """
 
 from __future__ import annotations
 
+import os
+import sys
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -152,3 +159,133 @@ def warn_outside(where: str, excess: Sequence[str], stacklevel: int = 3) -> None
         warnings.warn(f"{where}: outside the fitted operating envelope by more than "
                       f"{ENVELOPE_TOLERANCE:.0%}: " + "; ".join(excess) + " (the prediction extrapolates)",
                       EnvelopeWarning, stacklevel=stacklevel)
+
+
+@dataclass(frozen=True)
+class ModelEnvelope:
+    """The operating envelope a model instance carries: one table row at one current.
+
+    Set by :meth:`mrid.tables.ParameterTable.model`; the model's ``torque``/``force``
+    then warns (:class:`EnvelopeWarning`, one line per call) for an input whose
+    displacement range or peak |velocity| leaves ``limits`` by more than 10 %.  The
+    frequency is not checked there: a model evaluates any history, periodic or not
+    (``mrid predict`` checks a record's frequency).
+
+    Attributes
+    ----------
+    current : float
+        The model's current [A].
+    kind : {"rotary", "linear"}
+        Device kind (units of the messages; a rotary device checks the angle span).
+    limits : mapping of str to float
+        The envelope at ``current`` (:func:`envelope_at`).
+    model : str
+        Registry name of the model, for the message.
+    """
+
+    current: float
+    kind: str
+    limits: Mapping[str, float]
+    model: str = "model"
+
+    def excess(self, displacement: np.ndarray, velocity: np.ndarray | None) -> list[str]:
+        """What an input [rad or m, rad/s or m/s] does outside the envelope (empty: inside)."""
+        return envelope_excess(self.limits, displacement, velocity, None, kind=self.kind)
+
+    def warn(self, displacement: np.ndarray, velocity: np.ndarray | None) -> None:
+        """One :class:`EnvelopeWarning` line, pointing at the caller's code, when the input leaves it."""
+        excess = self.excess(displacement, velocity)
+        if excess:
+            warn_outside(f"{self.model} model at {self.current:g} A", excess, stacklevel=_user_stacklevel())
+
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def _user_stacklevel() -> int:
+    """The ``stacklevel`` of ``warn_outside``'s ``warnings.warn`` that names the first frame outside mrid.
+
+    A model's torque reaches the warning through one to three mrid frames (a subclass's
+    ``torque`` calling the base's, ``force`` calling ``torque``); the warning should
+    name the user's line, not one of them.
+    """
+    frame, level = sys._getframe(1), 2  # 1: warnings.warn inside warn_outside, 2: its caller
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_DIR + os.sep):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+@dataclass(frozen=True)
+class TestedInput:
+    """One input reduced to what the envelope checks, for drawing it over the envelope.
+
+    Attributes
+    ----------
+    label : str
+        The test's name (``"5mm2A"``, ``"stair (PID)"``).
+    current : float
+        Its current [A] (a closed-loop run: the mean current).
+    displacement_min, displacement_max : float
+        Its displacement range [rad or m].
+    velocity_peak : float
+        Its peak |velocity| [rad/s or m/s].
+    frequency : float or None
+        Its excitation frequency [Hz]; None when not known or not periodic.
+    inside : bool
+        True when it stays inside the table's envelope (10 % margin).
+    source : str
+        What it is: ``"fitted"`` (a record the table was fitted on), ``"test"`` (a
+        record or prediction), ``"closed loop"`` (a validator run).
+    """
+
+    label: str
+    current: float
+    displacement_min: float
+    displacement_max: float
+    velocity_peak: float
+    frequency: float | None
+    inside: bool
+    source: str = "test"
+
+
+def tested_inputs(table, source, *, kind: str = "test") -> list[TestedInput]:
+    """The inputs of ``source`` against ``table``'s envelope, one :class:`TestedInput` each.
+
+    Parameters
+    ----------
+    table : ParameterTable
+        The table whose envelope judges the inputs (it must have one for ``inside``
+        to mean anything; without one every input is inside).
+    source : Prediction, ScenarioResults or sequence of records
+        A :func:`mrid.fitting.predict` result (its ``in_envelope`` flags are kept, they
+        include the frequency check), the validator's runs (each run at its mean
+        current, angles in the units the table reads, as the validator checks), or
+        records with ``test``, ``current`` [A], ``displacement`` [rad or m] and
+        ``velocity`` [rad/s or m/s] (a ``frequency`` [Hz] is checked when present).
+    kind : str
+        The :attr:`TestedInput.source` of the results.
+    """
+    if hasattr(source, "responses"):  # ScenarioResults of the validator
+        from .validation.conventions import unit_scale
+
+        out = []
+        for (scenario, mode), resp in source.responses.items():
+            scale = unit_scale(resp.case.conventions.gearbox_units)
+            out.append(_tested(table, f"{scenario} ({mode})", float(np.mean(resp.current)),
+                               resp.position * scale, resp.velocity * scale, None, None, "closed loop"))
+        return out
+    flags = list(source.in_envelope) if hasattr(source, "in_envelope") else None
+    records = list(source.records) if flags is not None else list(source)
+    return [_tested(table, str(r.test), float(r.current), r.displacement, r.velocity,
+                    getattr(r, "frequency", None), None if flags is None else flags[k], kind)
+            for k, r in enumerate(records)]
+
+
+def _tested(table, label: str, current: float, displacement, velocity, frequency: float | None,
+            inside: bool | None, kind: str) -> TestedInput:
+    x = np.asarray(displacement, float)
+    v = np.asarray(velocity, float)
+    if inside is None:
+        inside = not table.envelope_excess(current, x, v, frequency)
+    return TestedInput(label, current, float(x.min()), float(x.max()), float(np.max(np.abs(v))),
+                       float(frequency) if frequency else None, bool(inside), kind)

@@ -557,6 +557,176 @@ def plot_ensemble(ensemble: Any, path: str | os.PathLike[str] | None = None, *, 
     return _finish(fig, path)
 
 
-__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_ensemble", "plot_fit", "plot_parameters",
-           "plot_residuals", "plot_response", "plot_scenario", "plot_velocity_loops",
+# ---- operating envelope -------------------------------------------------------------------
+#: marker of each kind of tested input (mrid.envelope.TestedInput.source)
+_INPUT_MARKERS = {"fitted": "o", "test": "D", "closed loop": "^"}
+INSIDE_COLOUR = "C0"
+
+
+def _envelope_grid(currents: Any, extra: Sequence[float]) -> Any:
+    """Currents [A] at which the envelope is drawn: every row, just inside each interval, and the ends.
+
+    Between two tabulated currents the envelope is the union of the two rows
+    (:func:`mrid.envelope.envelope_at`), so it steps at each row; evaluating just
+    inside each interval draws those steps as they are checked.
+    """
+    import numpy as np
+
+    cur = np.asarray(currents, float)
+    lo, hi = min([cur[0], *extra]), max([cur[-1], *extra])
+    pad = 0.05 * (hi - lo) if hi > lo else 0.1
+    points = [lo - pad, hi + pad, *cur]
+    for a, b in zip(cur[:-1], cur[1:], strict=True):
+        d = 1e-6 * (b - a)
+        points += [a + d, b - d]
+    return np.unique(points)
+
+
+def plot_envelope(table: Any, inputs: Sequence[Any] = (), path: str | os.PathLike[str] | None = None, *,
+                  annotate: int = 8) -> Any:
+    """The fitted operating envelope per current, with tested inputs drawn over it.
+
+    Panels against current [A]: the peak |velocity| [rad/s or m/s]; the displacement
+    range [m] (linear) or the angle span [rad] (rotary, where only the span is
+    checked); the excitation-frequency range [Hz] when the table has one.  Grey
+    squares are the fitted values per current, the grey line the envelope as the
+    check reads it (between tabulated currents the union of the neighbouring rows,
+    outside the table the end row), the shaded band the 10 % margin before a warning.
+
+    Parameters
+    ----------
+    table : ParameterTable
+        A table with an operating envelope.
+    inputs : sequence of TestedInput
+        Inputs to draw over it (:func:`mrid.envelope.tested_inputs`): blue inside,
+        red outside; marker by kind (circle: fitted records, diamond: tests, triangle:
+        closed-loop runs).
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    annotate : int
+        Name at most this many inputs outside the envelope next to their marker.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+
+    Raises
+    ------
+    InputError
+        The table carries no envelope.
+    """
+    import numpy as np
+
+    from .envelope import ENVELOPE_TOLERANCE, envelope_at
+    from .exceptions import InputError
+
+    if table.envelope is None:
+        raise InputError("this parameter table carries no operating envelope (it was not written by a fit)")
+    env, cur, tol = table.envelope, table.currents, ENVELOPE_TOLERANCE
+    inputs = list(inputs)
+    grid = _envelope_grid(cur, [p.current for p in inputs])
+    rows = [envelope_at(env, cur, float(i)) for i in grid]
+
+    def limits_at(current: float) -> dict[str, float]:
+        return envelope_at(env, cur, float(current))
+
+    def along(name: str) -> Any:
+        return np.array([r[name] for r in rows])
+
+    xu, vu, _, _ = _units(table.kind)
+    rotary = table.kind == "rotary"
+    with_frequency = bool(np.any(np.isfinite(env["envelope_frequency_min"])))
+    with _styled() as plt:
+        fig, axes = _grid(plt, 3 if with_frequency else 2, 3, (3.9, 3.2))
+        ax_v, ax_x = axes.flat[0], axes.flat[1]
+        v_peak = along("envelope_velocity_peak")
+        _envelope_band(ax_v, grid, 0 * v_peak, (1 + tol) * v_peak, [v_peak], cur, [env["envelope_velocity_peak"]])
+        _inputs_over(ax_v, inputs, lambda p: [p.velocity_peak], annotate, limits_at,
+                     lambda p, e: p.velocity_peak > (1 + tol) * e["envelope_velocity_peak"])
+        ax_v.set_ylabel(f"peak |velocity| [{vu}]")
+        ax_v.set_title("peak velocity")
+        if rotary:
+            span = along("envelope_displacement_max") - along("envelope_displacement_min")
+            fitted = env["envelope_displacement_max"] - env["envelope_displacement_min"]
+            _envelope_band(ax_x, grid, 0 * span, (1 + tol) * span, [span], cur, [fitted])
+            _inputs_over(ax_x, inputs, lambda p: [p.displacement_max - p.displacement_min], annotate, limits_at,
+                         lambda p, e: p.displacement_max - p.displacement_min
+                         > (1 + tol) * (e["envelope_displacement_max"] - e["envelope_displacement_min"]))
+            ax_x.set_ylabel(f"angle span (max - min) [{xu}]")
+            ax_x.set_title("angle span")
+        else:
+            lo, hi = along("envelope_displacement_min"), along("envelope_displacement_max")
+            _envelope_band(ax_x, grid, lo - tol * (hi - lo), hi + tol * (hi - lo), [lo, hi], cur,
+                           [env["envelope_displacement_min"], env["envelope_displacement_max"]])
+            _inputs_over(ax_x, inputs, lambda p: [p.displacement_min, p.displacement_max], annotate, limits_at,
+                         lambda p, e: _beyond_range(p.displacement_min, p.displacement_max,
+                                                    e["envelope_displacement_min"], e["envelope_displacement_max"],
+                                                    tol))
+            ax_x.set_ylabel(f"displacement [{xu}]")
+            ax_x.set_title("displacement range")
+        if with_frequency:
+            ax_f = axes.flat[2]
+            f_lo, f_hi = along("envelope_frequency_min"), along("envelope_frequency_max")
+            _envelope_band(ax_f, grid, f_lo / (1 + tol), (1 + tol) * f_hi, [f_lo, f_hi], cur,
+                           [env["envelope_frequency_min"], env["envelope_frequency_max"]])
+            _inputs_over(ax_f, [p for p in inputs if p.frequency], lambda p: [p.frequency], annotate, limits_at,
+                         lambda p, e: not e["envelope_frequency_min"] / (1 + tol) <= p.frequency
+                         <= (1 + tol) * e["envelope_frequency_max"])
+            ax_f.set_ylabel("excitation frequency [Hz]")
+            ax_f.set_title("frequency range")
+        for ax in list(axes.flat)[: 3 if with_frequency else 2]:
+            ax.set_xlabel("current [A]")
+        fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="outside right upper")
+        outside = sum(not p.inside for p in inputs)
+        tested = f"; {outside} of {len(inputs)} inputs outside" if inputs else ""
+        fig.suptitle(f"{table.model_name}: operating envelope of the fitted data (margin +{tol:.0%}){tested}",
+                     fontsize=9)
+    return _finish(fig, path)
+
+
+def _envelope_band(ax: Any, grid: Any, lower: Any, upper: Any, edges: Sequence[Any], currents: Any,
+                   fitted: Sequence[Any]) -> None:
+    """The margin band, the envelope's edges along ``grid`` and the fitted values at each row."""
+    ax.fill_between(grid, lower, upper, color=LAW_COLOUR, alpha=0.12, lw=0, label="envelope + margin")
+    for k, edge in enumerate(edges):
+        ax.plot(grid, edge, color=LAW_COLOUR, lw=1.0, label="envelope" if k == 0 else None)
+    for k, values in enumerate(fitted):
+        ax.plot(currents, values, "s", ms=4.5, color=LAW_COLOUR, label="fitted, per current" if k == 0 else None)
+
+
+def _beyond_range(lo: float, hi: float, fitted_lo: float, fitted_hi: float, tol: float) -> bool:
+    """True when [lo, hi] reaches beyond the fitted range by more than ``tol`` of its width."""
+    margin = tol * (fitted_hi - fitted_lo)
+    return lo < fitted_lo - margin or hi > fitted_hi + margin
+
+
+def _inputs_over(ax: Any, inputs: Sequence[Any], values: Any, annotate: int, limits_at: Any, beyond: Any) -> None:
+    """Each input's value(s) at its current: a marker per value, a segment joining a range.
+
+    Inputs outside the envelope are red in every panel; ``beyond(input, limits)`` picks
+    those this panel's quantity puts outside (``limits_at(current)``: the envelope
+    there), which are named (at most ``annotate``).
+    """
+    groups: dict[tuple[str, bool], list[Any]] = {}
+    for p in inputs:
+        groups.setdefault((p.source, p.inside), []).append(p)
+    for (source, inside), members in groups.items():
+        colour = INSIDE_COLOUR if inside else MODEL_COLOUR
+        marker = _INPUT_MARKERS.get(source, "D")
+        xs = [p.current for p in members for _ in values(p)]
+        ys = [y for p in members for y in values(p)]
+        ax.plot(xs, ys, marker, ls="none", ms=4.0 if source == "fitted" else 5.0, mfc="none" if inside else colour,
+                color=colour, label=f"{source}: {'inside' if inside else 'outside'}")
+        for p in members:
+            if len(values(p)) == 2:
+                ax.plot([p.current] * 2, values(p), color=colour, lw=0.8, alpha=0.7)
+    named = [p for p in inputs if not p.inside and beyond(p, limits_at(p.current))]
+    for p in named[:annotate]:
+        ax.annotate(p.label, (p.current, max(values(p))), xytext=(4, 2), textcoords="offset points",
+                    fontsize=7, color=MODEL_COLOUR)
+
+
+__all__ = ["figure_png", "plot_closed_loop", "plot_damping", "plot_ensemble", "plot_envelope", "plot_fit",
+           "plot_parameters", "plot_residuals", "plot_response", "plot_scenario", "plot_velocity_loops",
            "save_scenario_figures"]

@@ -192,6 +192,8 @@ class Report:
             ``title``, ``method`` (the table's current law, for captions),
             ``validation_warnings`` (the closed loop leaving the operating envelope),
             ``comparison`` (a model comparison, :func:`mrid.compare_models`),
+            ``tested`` (test records or a :func:`mrid.fitting.predict` result, drawn over
+            the operating envelope with the fitted records and the closed-loop runs),
             ``progress`` (receives stage messages).
         """
         return _from_results(cls, records, fit, table, **kwargs)
@@ -419,18 +421,46 @@ def _parameter_table_section(table: Any) -> str:
             + html_table(head, rows))
 
 
-def envelope_section(table: Any) -> str:
-    """The fitted operating envelope per current (what the table may be trusted on), as an HTML table."""
+def envelope_section(table: Any, inputs: Sequence[Any] = ()) -> str:
+    """The fitted operating envelope per current (what the table may be trusted on): an HTML
+    table and a figure (:func:`mrid.plotting.plot_envelope`) with ``inputs``
+    (:class:`mrid.envelope.TestedInput`) drawn over it."""
     env = table.envelope
     if env is None:
         return "<p>This table carries no operating envelope.</p>"
+    from . import plotting as P
+
     units = table.to_dict()["units"]
     names = list(env)
     head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
     rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
-    return ("<p>The excitations the table was fitted on; <code>mrid predict</code> warns (and "
-            "<code>--json</code> flags <code>in_envelope: false</code>) for an input beyond them by more "
-            "than 10 %.</p>\n" + html_table(head, rows))
+    outside = [p for p in inputs if not p.inside]
+    listed = "".join(f"<li>{_e(p.source)} {_e(p.label)} at {p.current:g} A</li>" for p in outside)
+    figure = _img(figure_png(P.plot_envelope(table, inputs)), "operating envelope",
+                  "Per current, the fitted envelope (squares; the line is what the check reads, between "
+                  "tabulated currents the larger neighbour) and its 10 % margin (shaded), with the inputs "
+                  "over it: circles the fitted records, diamonds tests, triangles the closed-loop runs "
+                  "(open blue: inside, filled red: outside).")
+    return ("<p>The excitations the table was fitted on; <code>mrid predict</code>, "
+            "<code>table.model(I).torque</code> and the validator warn (and <code>predict --json</code> "
+            "flags <code>in_envelope: false</code>) for an input beyond them by more than 10 %.</p>\n"
+            + html_table(head, rows) + "\n" + figure
+            + (f'<div class="warn">{len(outside)} of {len(inputs)} inputs leave the envelope '
+               f"(the model extrapolates there):<ul>{listed}</ul></div>" if outside else ""))
+
+
+def _envelope_inputs(table: Any, fit: Any, tested: Any, validation: Any) -> list[Any]:
+    """What the report has run the table on: the fitted records, tests given, the closed-loop runs."""
+    if table.envelope is None:
+        return []
+    from .envelope import tested_inputs
+
+    out = tested_inputs(table, fit.records, kind="fitted")
+    if tested is not None:
+        out += tested_inputs(table, tested)
+    if validation is not None:
+        out += tested_inputs(table, validation)
+    return out
 
 
 def comparison_section(comparison: Any) -> str:
@@ -532,7 +562,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                  samples_per_cycle: int | None = None, fit_options: Mapping[str, Any] | None = None,
                  method: str = "pchip", preset: str = "auto",
                  progress: Callable[[str], None] | None = None,
-                 advance: Callable[[str], None] | None = None, comparison: Any = None) -> Report:
+                 advance: Callable[[str], None] | None = None, comparison: Any = None,
+                 tested: Any = None) -> Report:
     """Run the identification chain on loops, then render it with :meth:`Report.from_results`.
 
     Parameters
@@ -558,6 +589,9 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         Called with the stage name after each of :data:`STAGES`.
     comparison : Comparison, optional
         A model comparison (:func:`mrid.compare_models`) to show as a leaderboard.
+    tested : RecordSet or Prediction, optional
+        Tests beyond the fitted loops (records, or :func:`mrid.fitting.predict` of
+        them), drawn over the operating envelope so a reader sees where one leaves it.
 
     Returns
     -------
@@ -598,7 +632,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                                  energy_warnings=energy_warnings, validation=results,
                                  validation_reference=reference, validation_paper=paper,
                                  validation_note=note, validation_warnings=beyond, comparison=comparison,
-                                 title=title,
+                                 tested=tested, title=title,
                                  method=method, progress=say)
     step(STAGES[3])
     step(STAGES[4])
@@ -671,7 +705,7 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
                   damping_error: str | None = None, energy_warnings: Sequence[str] = (),
                   validation: Any = None, validation_reference: Any = None, validation_paper: Any = None,
                   validation_note: str = "", validation_warnings: Sequence[str] = (), comparison: Any = None,
-                  title: str | None = None, method: str = "pchip",
+                  tested: Any = None, title: str | None = None, method: str = "pchip",
                   progress: Callable[[str], None] | None = None) -> Report:
     say = progress or (lambda msg: None)
     u = _units(records.kind)
@@ -685,7 +719,8 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("damping", "Damping table", _damping_section(damping, damping_error)),
         Section("fit", "Fit report", _fit_section(fit)),
         Section("parameters", "Parameter table", _parameter_table_section(table)),
-        Section("envelope", "Operating envelope", envelope_section(table)),
+        Section("envelope", "Operating envelope",
+                envelope_section(table, _envelope_inputs(table, fit, tested, validation))),
         *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
         Section("figures", "Figures", _figures_section(damping, fit, method, u)),
         Section("validation", "Closed-loop validation",

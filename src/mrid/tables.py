@@ -33,7 +33,7 @@ import numpy as np
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
-from .envelope import ENVELOPE_COLUMNS, envelope_at, envelope_excess
+from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
@@ -383,9 +383,22 @@ class ParameterTable:
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
         return {n: float(v[0]) for n, v in self.parameters_at(current, **kwargs).items()}
 
-    def model(self, current: float, **kwargs: Any):
-        """A ready model instance at ``current`` [A] (keyword arguments as :meth:`parameters_at`)."""
-        return self.model_class(**self.at(current, **kwargs))
+    def model(self, current: float, *, envelope: bool = True, **kwargs: Any):
+        """A ready model instance at ``current`` [A] (other keyword arguments as :meth:`parameters_at`).
+
+        For a table with an operating envelope the model carries the envelope at
+        ``current`` (:class:`mrid.envelope.ModelEnvelope`, between tabulated currents the
+        union of the neighbouring rows): its ``torque``/``force`` warns
+        (:class:`~mrid.envelope.EnvelopeWarning`, one line) for an input whose
+        displacement range or peak |velocity| leaves it by more than 10 %.
+        ``envelope=False`` gives a model without the check (for a caller that checks
+        itself, as :func:`mrid.fitting.predict` does with the record's frequency).
+        """
+        model = self.model_class(**self.at(current, **kwargs))
+        if envelope and self.envelope is not None:
+            limits = envelope_at(self.envelope, self.currents, float(current))
+            model = model.with_envelope(ModelEnvelope(float(current), self.kind, limits, self.model_name))
+        return model
 
     def with_options(self, *, method: str | None = None, out_of_range: str | None = None) -> ParameterTable:
         """A copy with another default current law and/or out-of-range policy."""

@@ -167,7 +167,8 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     out, ensembles, outside = [], [], []
     for r in prepared:
         try:
-            model = table.model(r.current, method=method, out_of_range=out_of_range)
+            # the record is checked below, with its frequency: the model need not warn too
+            model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
         except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
             raise type(exc)(f"record {r.test!r}: {exc}") from None
         predicted = np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity))

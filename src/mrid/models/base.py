@@ -28,10 +28,18 @@ and, next to its equations, what a fit needs to know about it (read by
 Instances validate their parameters on construction (unknown names and values
 outside the bounds raise :class:`~mrid.exceptions.ModelError` naming the parameter)
 and are immutable: :meth:`HysteresisModel.with_params` returns a new one.
+
+An instance from :meth:`mrid.tables.ParameterTable.model` also carries the table's
+operating envelope at its current (:attr:`HysteresisModel.envelope`, a
+:class:`mrid.envelope.ModelEnvelope`): its ``torque``/``force`` then warns
+(:class:`~mrid.envelope.EnvelopeWarning`) for an input beyond it.  The fits never
+evaluate instances (they call the classmethods ``design`` and ``_evaluate``), so the
+check costs them nothing.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -302,6 +310,9 @@ class HysteresisModel:
     #: exact derivatives of the design for the outer search: a classmethod with the
     #: contract of :mod:`mrid.models._sensitivities`, or None (central differences)
     design_sensitivities: ClassVar[Any] = None
+    #: the operating envelope at this instance's current (:class:`mrid.envelope.ModelEnvelope`),
+    #: set by :meth:`mrid.tables.ParameterTable.model`; None (a model built directly): no check
+    envelope: Any = None
 
     @classmethod
     def warm_start_model(cls, free: set[str]) -> str | None:
@@ -403,8 +414,18 @@ class HysteresisModel:
         return dict(self._params)
 
     def with_params(self, **changes: float) -> HysteresisModel:
-        """A new model of the same class with some parameters changed."""
-        return type(self)(**{**self._params, **changes})
+        """A new model of the same class with some parameters changed (the envelope kept).
+
+        The envelope describes the data the table was fitted on at this current, which
+        a change of parameters (or of gauge, :meth:`BoucWen.to_gauge`) does not change.
+        """
+        return type(self)(**{**self._params, **changes}).with_envelope(self.envelope)
+
+    def with_envelope(self, envelope: Any) -> HysteresisModel:
+        """A copy that warns beyond ``envelope`` (a :class:`mrid.envelope.ModelEnvelope`; None: never)."""
+        new = copy.copy(self)
+        new.envelope = envelope
+        return new
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe description: ``{"model": name, "params": {...}, "units": {...}}``.
@@ -464,8 +485,16 @@ class HysteresisModel:
         -------
         numpy.ndarray
             The output at every sample [N*m] or [N].
+
+        Warns
+        -----
+        EnvelopeWarning
+            Only for a model from a table with an envelope (:attr:`envelope`): the
+            displacement range or peak |velocity| leaves the fitted envelope at the
+            model's current by more than 10 % (one line per call).
         """
         t, x, v = self._inputs(time, displacement, velocity)
+        self._check_envelope(x, v)
         s0 = self._state0(state0)
         out = self._evaluate(t, x, v, s0, self._params)
         if not np.all(np.isfinite(out)):  # e.g. time steps of 1e300 s overflow the velocity
@@ -481,6 +510,11 @@ class HysteresisModel:
         return self.torque(time, displacement, velocity, state0)
 
     # -- helpers for subclasses ----------------------------------------------------
+    def _check_envelope(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Warn for an input beyond the carried envelope (a subclass's own ``torque`` calls this too)."""
+        if self.envelope is not None:
+            self.envelope.warn(x, v)
+
     @classmethod
     def _inputs(cls, time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, ...]:
         x = _as_series("displacement", displacement)

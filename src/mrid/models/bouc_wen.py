@@ -291,6 +291,11 @@ class BoucWen(HysteresisModel):
         -------
         numpy.ndarray
             Torque at every sample [N*m] (or force [N]).
+        Warns
+        -----
+        EnvelopeWarning
+            For a model from a table with an envelope only: the input leaves it by
+            more than 10 % (see :meth:`HysteresisModel.torque`).
         """
         if z0 is not None:
             if state0 is not None:

@@ -253,10 +253,16 @@ class Spencer(HysteresisModel):
         -------
         numpy.ndarray
             Force at every sample [N].
+        Warns
+        -----
+        EnvelopeWarning
+            For a model from a table with an envelope only: the input leaves it by
+            more than 10 % (see :meth:`HysteresisModel.torque`).
         """
         if not 1e-14 <= tol <= 1e-2:
             raise ModelError(f"Spencer.torque: tol must be in [1e-14, 1e-2], got {tol!r}")
         t, x, v = self._inputs(time, displacement, velocity)
+        self._check_envelope(x, v)
         return self._run(t, x, v, state0, self._params, self._params["k1"], tol)
 
     @classmethod
