@@ -8,6 +8,7 @@ from click.testing import CliRunner
 from synthetic_bouc_wen import make_loops, seed_truth_dict
 
 from mrid.cli import main
+from mrid.envelope import EnvelopeWarning
 from mrid.exceptions import ExtrapolationError, InputError
 from mrid.fitting import fit_global
 from mrid.loops import LoopRecord, RecordSet
@@ -83,7 +84,9 @@ def test_preloaded_damper_predicts_an_unseen_current_faster_and_on_a_random_path
     t, x, v = _sine(0.01, 2.5)  # 2.5x the fitted peak velocity
     truth = _damper_force(t, x, v, 0.75)
     first = t.size // 4  # past the first reversal (z starts at 0 in both)
-    assert _rmse_over_max(model.force(t, x, v)[first:], truth[first:]) < 0.01
+    with pytest.warns(EnvelopeWarning, match=r"at 0.75 A: .*peak velocity .*\(2.50 x the fitted"):
+        predicted = model.force(t, x, v)  # beyond the fitted speed: said, and still accurate here
+    assert _rmse_over_max(predicted[first:], truth[first:]) < 0.01
     rng = np.random.default_rng(11)  # a random displacement path: smoothed random walk, 8 mm peak
     t = np.arange(0.0, 6.0, 1e-3)
     x = np.convolve(rng.normal(size=t.size), np.hanning(301), mode="same")
@@ -91,7 +94,9 @@ def test_preloaded_damper_predicts_an_unseen_current_faster_and_on_a_random_path
     v = np.gradient(x, t)
     truth = _damper_force(t, x, v, 0.75)
     first = 1000
-    assert _rmse_over_max(model.force(t, x, v)[first:], truth[first:]) < 0.01
+    with pytest.warns(EnvelopeWarning, match=r"\(1.29 x the fitted"):  # its fastest stretch is beyond too
+        predicted = model.force(t, x, v)
+    assert _rmse_over_max(predicted[first:], truth[first:]) < 0.01
 
 
 def test_fixing_f0_at_zero_is_the_seed_equation_and_warns_of_the_bias(damper):
