@@ -286,3 +286,68 @@ def test_the_report_embeds_the_envelope_figure_with_the_tests(fitted):
     assert len(images) == 1 and base64.b64decode(images[0])[:8] == b"\x89PNG\r\n\x1a\n"
     assert "1 of 5 inputs leave the envelope" in body and "test fast at 1 A" in body
     assert "inputs leave" not in Report.from_results(records, fit, table).section("envelope").body
+
+
+def _silent(call):
+    """Run ``call`` and return the envelope warnings it gave (the suite turns others into errors)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", EnvelopeWarning)
+        call()
+    return [str(w.message) for w in caught if issubclass(w.category, EnvelopeWarning)]
+
+
+def test_simulate_warns_once_per_setpoint_beyond_the_envelope(fitted):
+    _, table = fitted
+    fast = _sine(0.010, 1.5, 1.0)  # the fitted stroke at 1.5 x the fitted peak velocity
+    t, x, v = fast.time, fast.displacement, fast.velocity
+    with pytest.warns(EnvelopeWarning) as caught:
+        table.simulate(t, x, 1.0, velocity=v)
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith("bouc-wen model at 1 A: outside the fitted operating envelope by more than 10%")
+    assert "peak velocity 0.09425 m/s (1.50 x the fitted 0.06283 m/s)" in message and "\n" not in message
+    assert "displacement" not in message and "frequency" not in message
+    assert caught[0].filename == __file__  # names the caller's line, not mrid's
+    stair = np.where((t > t[-1] / 3) & (t < 2 * t[-1] / 3), 1.0, 0.0)  # 0, 1, 0 A: three stretches, two setpoints
+    messages = _silent(lambda: table.simulate(t, x, stair, velocity=v))
+    assert len(messages) == 2
+    assert messages[0].startswith("bouc-wen model at 0 A:") and messages[1].startswith("bouc-wen model at 1 A:")
+
+
+def test_simulate_is_silent_inside_without_an_envelope_and_when_asked(fitted):
+    records, table = fitted
+    inside = _sine(0.010, 1.0, 1.0)  # the fitted stroke and speed
+    t, x, v = inside.time, inside.displacement, inside.velocity
+    stair = np.where(t < t[-1] / 2, 0.0, 1.0)
+    ramp = np.linspace(0.0, 1.0, t.size)
+    for current in (1.0, stair, ramp):
+        assert _silent(lambda c=current: table.simulate(t, x, c, velocity=v)) == []
+    fast = _sine(0.010, 1.5, 1.0)
+    for sim in (lambda: table.simulate(fast.time, fast.displacement, 1.0, velocity=fast.velocity, envelope=False),
+                lambda: read_table_without_envelope(table).simulate(fast.time, fast.displacement, 1.0),
+                lambda: table.simulate(fast.time, fast.displacement, stair[:fast.time.size], envelope=False)):
+        assert _silent(sim) == []
+    device = table.device()  # the stepping device never checks (a control loop would repeat it every step)
+    assert _silent(lambda: [device.step(xk, 10 * vk, 1.0, 5e-4) for xk, vk in zip(x[:50], v[:50], strict=True)]) == []
+
+
+def test_simulate_judges_each_setpoint_by_its_own_envelope(fitted):
+    _, table = fitted
+    env = {k: np.array(c, float) for k, c in table.envelope.items()}
+    env["envelope_velocity_peak"] = env["envelope_velocity_peak"] * np.array([1.0, 0.5])  # 1 A fitted at half speed
+    narrow = ParameterTable("bouc-wen", table.currents, table.values, kind="linear", envelope=env)
+    same = _sine(0.010, 1.0, 1.0)  # the 0 A speed: inside at 0 A, 2 x the 1 A speed
+    t = same.time
+    stair = np.where(t < t[-1] / 2, 0.0, 1.0)
+    messages = _silent(lambda: narrow.simulate(t, same.displacement, stair, velocity=same.velocity))
+    assert len(messages) == 1 and messages[0].startswith("bouc-wen model at 1 A:")
+    assert "2.00 x the fitted" in messages[0]
+    # a continuous current: one line, against the envelope over the range it spans (0 A's speed included)
+    assert _silent(lambda: narrow.simulate(t, same.displacement, np.linspace(0.0, 1.0, t.size))) == []
+    ramp = np.linspace(0.5, 1.0, t.size)  # between the rows the union: 0 A's speed still counts
+    assert _silent(lambda: narrow.simulate(t, same.displacement, ramp, velocity=same.velocity)) == []
+    fast = _sine(0.010, 1.5, 1.0)
+    ramp = np.linspace(0.2, 0.8, fast.time.size)
+    messages = _silent(lambda: narrow.simulate(fast.time, fast.displacement, ramp, velocity=fast.velocity))
+    assert len(messages) == 1 and messages[0].startswith("bouc-wen model at 0.2 to 0.8 A:")
+    assert "1.50 x the fitted 0.06283 m/s" in messages[0]

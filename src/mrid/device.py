@@ -38,6 +38,7 @@ import numpy as np
 
 from . import _device_kernels as K
 from .current_laws import OUT_OF_RANGE
+from .envelope import warn_history
 from .exceptions import ExtrapolationError, InputError
 from .models import velocity_from_displacement
 
@@ -192,7 +193,7 @@ def _kind(table) -> int:
 
 def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any = None,
              coil: CoilLag | None = None, method: str | None = None, out_of_range: str | None = None,
-             clamp: bool = False) -> np.ndarray:
+             clamp: bool = False, envelope: bool = True) -> np.ndarray:
     """The load of a table's model along a displacement history under a current history.
 
     Parameters
@@ -218,11 +219,26 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
         Policy for currents outside the table (the table's default when omitted).
     clamp : bool
         Shorthand for ``out_of_range="clamp"``.
+    envelope : bool
+        Check the input against the table's operating envelope (below); False: no check.
 
     Returns
     -------
     numpy.ndarray
         Load at every sample [N*m] (rotary) or [N] (linear).
+
+    Warns
+    -----
+    EnvelopeWarning
+        For a table with an operating envelope only, one line per current setpoint
+        whose samples leave it by more than 10 % (displacement range or, rotary, angle
+        span; peak |velocity|; no frequency check on an arbitrary history).  A
+        piecewise-constant current (at most 32 distinct values) is checked at each
+        distinct commanded value with all the samples held at it; a continuously
+        varying one, once against the envelope over the current range it spans (the
+        union of those rows: a line means the input leaves the envelope of every
+        current it passes).  Commanded values are the setpoints: a coil's lag is not
+        judged.  See :func:`mrid.envelope.warn_history`.
 
     Raises
     ------
@@ -248,11 +264,13 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
         i = np.full(x.shape, float(i))
     elif i.shape != x.shape:
         raise InputError(f"current has shape {i.shape}; give one value or one per sample {x.shape}")
-    i = np.ascontiguousarray(i)
+    i = command = np.ascontiguousarray(i)
     if coil is not None:
         i = coil.apply(t, i)
     laws = law_arrays(table, method)
     i = _checked_currents(table, i, _policy(table, out_of_range, clamp), method)
+    if envelope:  # after the checks that raise: a refused history is not also warned about
+        warn_history(table, command, x, v)
     kind = _kind(table)
     out = np.empty_like(x)
     state = _initial_state(kind, float(x[0]) if x.size else 0.0)
@@ -418,6 +436,13 @@ class MRDevice:
         -------
         float
             Load at the end of the step [N*m] or [N].
+
+        Notes
+        -----
+        A step does not check the table's operating envelope, as :func:`simulate` does:
+        in a control loop a check per step would repeat one warning every sample and
+        cost more than the step.  Check a recorded run afterwards
+        (:meth:`mrid.tables.ParameterTable.envelope_excess`, or :func:`simulate` on it).
         """
         if not dt >= 0.0:
             raise InputError(f"dt must be >= 0 [s], got {dt!r}")

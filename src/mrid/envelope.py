@@ -17,6 +17,8 @@ the end row.  A non-periodic input (no clear frequency) is not checked in freque
 A model from :meth:`mrid.tables.ParameterTable.model` carries the envelope at its
 current (:class:`ModelEnvelope`, the model's ``envelope`` attribute) and warns when
 its ``torque``/``force`` is evaluated beyond it; a model built directly carries none.
+:func:`mrid.device.simulate` (``table.simulate``) checks a current history with
+:func:`warn_history`, one line per setpoint; ``MRDevice.step`` does not check.
 """
 
 from __future__ import annotations
@@ -289,3 +291,75 @@ def _tested(table, label: str, current: float, displacement, velocity, frequency
         inside = not table.envelope_excess(current, x, v, frequency)
     return TestedInput(label, current, float(x.min()), float(x.max()), float(np.max(np.abs(v))),
                        float(frequency) if frequency else None, bool(inside), kind)
+
+
+#: a current history with more distinct values than this is judged as continuously varying [1]
+MAX_SETPOINTS = 32
+
+
+def warn_history(table, current: np.ndarray, displacement: np.ndarray, velocity: np.ndarray) -> None:
+    """One :class:`EnvelopeWarning` line per current setpoint of a history that leaves ``table``'s envelope.
+
+    The rule (:func:`mrid.device.simulate`): a piecewise-constant current (at most
+    :data:`MAX_SETPOINTS` distinct values) is checked at each distinct value, with all
+    the samples held at it (the range, or angle span, they reach together, as a model's
+    ``torque`` checks its whole input); a current with more values (a continuous
+    command) is checked once, over the whole history, against the envelope over the
+    current range it spans (the union of its rows: a line then means the input leaves
+    the envelope of every current it passes).  Silent for a table without an envelope.
+
+    Parameters
+    ----------
+    table : ParameterTable
+        The device (its ``envelope``, ``currents``, ``kind``, ``model_name``).
+    current : ndarray
+        Commanded current at every sample [A] (the setpoints, before any coil lag).
+    displacement, velocity : ndarray
+        The input at the samples [rad or m], [rad/s or m/s].
+    """
+    if table.envelope is None or displacement.size == 0:
+        return
+    stacklevel = _user_stacklevel()
+    for where, excess in _history_excess(table, current, displacement, velocity):
+        warn_outside(where, excess, stacklevel=stacklevel)
+
+
+def _history_excess(table, current: np.ndarray, x: np.ndarray, v: np.ndarray) -> list[tuple[str, list[str]]]:
+    """(where, what leaves the envelope) per setpoint outside; see :func:`warn_history`."""
+    name, kind = f"{table.model_name} model", table.kind
+    # a continuous command shows too many values in its first samples already: no pass over the runs then
+    continuous = np.unique(current[:4 * MAX_SETPOINTS + 1]).size > MAX_SETPOINTS
+    if not continuous:
+        starts = np.concatenate(([0], np.flatnonzero(current[1:] != current[:-1]) + 1))
+        values = current[starts]
+        continuous = np.unique(values).size > MAX_SETPOINTS
+    if continuous:
+        lo, hi = float(current.min()), float(current.max())
+        limits = envelope_over(table.envelope, table.currents, lo, hi)
+        excess = envelope_excess(limits, x, v, None, kind=kind)
+        return [(f"{name} at {lo:g} to {hi:g} A", excess)] if excess else []
+    # per stretch of constant current: its extremes in one pass each (reduceat), then per value
+    x_min, x_max = np.minimum.reduceat(x, starts), np.maximum.reduceat(x, starts)
+    v_peak = np.maximum.reduceat(np.abs(v), starts)
+    out = []
+    for value in np.unique(values):
+        held = values == value  # its stretches, together: the range (or span) they reach, as model() checks
+        reach = np.array([float(x_min[held].min()), float(x_max[held].max())])
+        limits = envelope_at(table.envelope, table.currents, float(value))
+        excess = envelope_excess(limits, reach, v_peak[held], None, kind=kind)
+        if excess:
+            out.append((f"{name} at {value:g} A", excess))
+    return out
+
+
+def envelope_over(envelope: Mapping[str, np.ndarray], currents: np.ndarray, lo: float, hi: float) -> dict[str, float]:
+    """The envelope over the currents [lo, hi] [A]: the union of :func:`envelope_at` at both ends and between."""
+    inside = np.flatnonzero((currents > lo) & (currents < hi))
+    rows = [envelope_at(envelope, currents, lo), envelope_at(envelope, currents, hi)]
+    rows += [envelope_at(envelope, currents, float(currents[k])) for k in inside]
+    union = {}
+    for column, reduce in (("envelope_displacement_min", np.nanmin), ("envelope_displacement_max", np.nanmax),
+                           ("envelope_velocity_peak", np.nanmax), ("envelope_frequency_min", np.nanmin),
+                           ("envelope_frequency_max", np.nanmax)):
+        union[column] = _nan_reduce(reduce, np.array([r[column] for r in rows]))
+    return union

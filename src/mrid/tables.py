@@ -202,14 +202,21 @@ class ParameterTable:
 
     # ---- device (delegates to mrid.device) ----------------------------------------------
     def simulate(self, time: Any, displacement: Any, current: Any, *, velocity: Any = None, coil: Any = None,
-                 **options: Any) -> np.ndarray:
+                 envelope: bool = True, **options: Any) -> np.ndarray:
         """Load [N*m or N] along a displacement history [rad or m] under a current history [A].
 
         See :func:`mrid.device.simulate` (options ``method``, ``out_of_range``, ``clamp``).
+        For a table with an operating envelope it warns
+        (:class:`~mrid.envelope.EnvelopeWarning`, one line per current setpoint) where the
+        input leaves it by more than 10 %: a piecewise-constant current (at most 32
+        distinct values) is checked at each distinct value with the samples held at it,
+        a continuously varying one once against the envelope over the current range it
+        spans.  ``envelope=False``: no check.
         """
         from .device import simulate
 
-        return simulate(self, time, displacement, current, velocity=velocity, coil=coil, **options)
+        return simulate(self, time, displacement, current, velocity=velocity, coil=coil, envelope=envelope,
+                        **options)
 
     def device(self, **options: Any):
         """A stepping :class:`mrid.device.MRDevice` of this table's model (options as there)."""
