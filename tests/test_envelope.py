@@ -182,3 +182,172 @@ def read_table_without_envelope(table):
         for name in ENVELOPE_COLUMNS:
             row.pop(name)
     return ParameterTable.from_dict(d)
+
+
+def test_a_table_model_warns_beyond_the_envelope_and_is_silent_inside(fitted):
+    _, table = fitted
+    model = table.model(1.0)
+    fitted_input = _sine(0.010, 1.0, 1.0)  # the fitted stroke and speed at 1 A
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.torque(fitted_input.time, fitted_input.displacement, velocity=fitted_input.velocity)
+    fast = _sine(0.010, 1.5, 1.0)  # same stroke, 1.5 x the fitted peak velocity
+    for evaluate in (model.torque, model.force, model.with_params(c=5000.0).torque):
+        with pytest.warns(EnvelopeWarning) as caught:
+            evaluate(fast.time, fast.displacement, velocity=fast.velocity)
+        assert len(caught) == 1
+        message = str(caught[0].message)
+        assert message.startswith("bouc-wen model at 1 A: outside the fitted operating envelope")
+        assert "peak velocity 0.09425 m/s (1.50 x the fitted 0.06283 m/s)" in message
+        assert "\n" not in message and "displacement" not in message and "frequency" not in message
+        assert caught[0].filename == __file__  # names the caller's line, not mrid's
+    stroke = _sine(0.013, 0.8, 1.0)  # 30 % beyond the fitted stroke at about the fitted speed
+    with pytest.warns(EnvelopeWarning, match=r"displacement -0.013 to 0.013 m \(fitted -0.01 to 0.01 m\)"):
+        model.torque(stroke.time, stroke.displacement)
+
+
+def test_models_without_an_envelope_stay_silent(fitted):
+    _, table = fitted
+    fast = _sine(0.010, 1.5, 1.0)
+    direct = get_model("bouc-wen")(**table.at(1.0))
+    models = [direct, read_table_without_envelope(table).model(1.0), table.model(1.0, envelope=False),
+              direct.with_params(c=5000.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for model in models:
+            assert model.envelope is None
+            model.torque(fast.time, fast.displacement, velocity=fast.velocity)
+    assert table.model(1.0) == direct  # the envelope is not a parameter: equal models
+
+
+def test_the_envelope_check_runs_in_spencer_torque_too():
+    from mrid.envelope import ModelEnvelope
+
+    limits = {"envelope_displacement_min": -0.01, "envelope_displacement_max": 0.01,
+              "envelope_velocity_peak": 0.0628, "envelope_frequency_min": 1.0, "envelope_frequency_max": 1.0}
+    model = get_model("spencer")().with_envelope(ModelEnvelope(0.5, "linear", limits, "spencer"))
+    fast = _sine(0.010, 1.5, 0.5)
+    with pytest.warns(EnvelopeWarning, match="spencer model at 0.5 A: .*peak velocity"):
+        model.torque(fast.time, fast.displacement, velocity=fast.velocity)
+
+
+def test_fits_never_evaluate_model_instances(monkeypatch):
+    # VarPro calls the classmethods (design): an instance's envelope check costs a fit nothing
+    from mrid.models.base import HysteresisModel
+
+    records = RecordSet([_sine(0.010, 1.0, i, seed=k) for k, i in enumerate((0.0, 1.0))])  # made by torque
+    calls = []
+    monkeypatch.setattr(HysteresisModel, "_check_envelope", lambda self, x, v: calls.append(1))
+    fit_global(records, "bouc-wen", n_starts=1).table()
+    assert calls == []
+
+
+def test_the_envelope_figure_draws_every_current_and_the_tests_over_it(fitted):
+    from mrid.envelope import tested_inputs
+    from mrid.plotting import plot_envelope
+
+    records, table = fitted
+    tests = RecordSet([_sine(0.009, 1.05, 0.5, test="inside"), _sine(0.010, 1.5, 1.0, test="fast")])
+    inputs = tested_inputs(table, records, kind="fitted") + tested_inputs(table, tests)
+    assert [(p.label, p.inside) for p in inputs][-2:] == [("inside", True), ("fast", False)]
+    assert all(p.inside for p in inputs[:-2])  # the fitted data lie inside their own envelope
+    fig = plot_envelope(table, inputs)
+    try:
+        velocity, displacement, frequency = fig.axes[:3]
+        assert velocity.get_ylabel() == "peak |velocity| [m/s]" and velocity.get_xlabel() == "current [A]"
+        assert displacement.get_ylabel() == "displacement [m]"
+        assert frequency.get_ylabel() == "excitation frequency [Hz]"
+        lines = {line.get_label(): line for line in velocity.get_lines()}
+        np.testing.assert_array_equal(lines["fitted, per current"].get_xdata(), table.currents)
+        np.testing.assert_allclose(lines["fitted, per current"].get_ydata(), table.envelope["envelope_velocity_peak"])
+        np.testing.assert_allclose(lines["test: outside"].get_ydata(), [0.010 * 2 * np.pi * 1.5], rtol=1e-9)
+        assert [t.get_text() for t in velocity.texts] == ["fast"]  # named where it leaves
+        assert len(displacement.texts) == 0  # its stroke is inside
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
+def test_the_report_embeds_the_envelope_figure_with_the_tests(fitted):
+    import base64
+    import re
+
+    from mrid.report import Report
+
+    records, table = fitted
+    fit = fit_global(records, "bouc-wen")
+    tests = RecordSet([_sine(0.010, 1.5, 1.0, test="fast")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)
+        scored = predict(table, tests)
+    body = Report.from_results(records, fit, table, tested=scored).section("envelope").body
+    images = re.findall(r'<img alt="operating envelope" src="data:image/png;base64,([^"]+)"', body)
+    assert len(images) == 1 and base64.b64decode(images[0])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "1 of 5 inputs leave the envelope" in body and "test fast at 1 A" in body
+    assert "inputs leave" not in Report.from_results(records, fit, table).section("envelope").body
+
+
+def _silent(call):
+    """Run ``call`` and return the envelope warnings it gave (the suite turns others into errors)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", EnvelopeWarning)
+        call()
+    return [str(w.message) for w in caught if issubclass(w.category, EnvelopeWarning)]
+
+
+def test_simulate_warns_once_per_setpoint_beyond_the_envelope(fitted):
+    _, table = fitted
+    fast = _sine(0.010, 1.5, 1.0)  # the fitted stroke at 1.5 x the fitted peak velocity
+    t, x, v = fast.time, fast.displacement, fast.velocity
+    with pytest.warns(EnvelopeWarning) as caught:
+        table.simulate(t, x, 1.0, velocity=v)
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith("bouc-wen model at 1 A: outside the fitted operating envelope by more than 10%")
+    assert "peak velocity 0.09425 m/s (1.50 x the fitted 0.06283 m/s)" in message and "\n" not in message
+    assert "displacement" not in message and "frequency" not in message
+    assert caught[0].filename == __file__  # names the caller's line, not mrid's
+    stair = np.where((t > t[-1] / 3) & (t < 2 * t[-1] / 3), 1.0, 0.0)  # 0, 1, 0 A: three stretches, two setpoints
+    messages = _silent(lambda: table.simulate(t, x, stair, velocity=v))
+    assert len(messages) == 2
+    assert messages[0].startswith("bouc-wen model at 0 A:") and messages[1].startswith("bouc-wen model at 1 A:")
+
+
+def test_simulate_is_silent_inside_without_an_envelope_and_when_asked(fitted):
+    records, table = fitted
+    inside = _sine(0.010, 1.0, 1.0)  # the fitted stroke and speed
+    t, x, v = inside.time, inside.displacement, inside.velocity
+    stair = np.where(t < t[-1] / 2, 0.0, 1.0)
+    ramp = np.linspace(0.0, 1.0, t.size)
+    for current in (1.0, stair, ramp):
+        assert _silent(lambda c=current: table.simulate(t, x, c, velocity=v)) == []
+    fast = _sine(0.010, 1.5, 1.0)
+    for sim in (lambda: table.simulate(fast.time, fast.displacement, 1.0, velocity=fast.velocity, envelope=False),
+                lambda: read_table_without_envelope(table).simulate(fast.time, fast.displacement, 1.0),
+                lambda: table.simulate(fast.time, fast.displacement, stair[:fast.time.size], envelope=False)):
+        assert _silent(sim) == []
+    device = table.device()  # the stepping device never checks (a control loop would repeat it every step)
+    assert _silent(lambda: [device.step(xk, 10 * vk, 1.0, 5e-4) for xk, vk in zip(x[:50], v[:50], strict=True)]) == []
+
+
+def test_simulate_judges_each_setpoint_by_its_own_envelope(fitted):
+    _, table = fitted
+    env = {k: np.array(c, float) for k, c in table.envelope.items()}
+    env["envelope_velocity_peak"] = env["envelope_velocity_peak"] * np.array([1.0, 0.5])  # 1 A fitted at half speed
+    narrow = ParameterTable("bouc-wen", table.currents, table.values, kind="linear", envelope=env)
+    same = _sine(0.010, 1.0, 1.0)  # the 0 A speed: inside at 0 A, 2 x the 1 A speed
+    t = same.time
+    stair = np.where(t < t[-1] / 2, 0.0, 1.0)
+    messages = _silent(lambda: narrow.simulate(t, same.displacement, stair, velocity=same.velocity))
+    assert len(messages) == 1 and messages[0].startswith("bouc-wen model at 1 A:")
+    assert "2.00 x the fitted" in messages[0]
+    # a continuous current: one line, against the envelope over the range it spans (0 A's speed included)
+    assert _silent(lambda: narrow.simulate(t, same.displacement, np.linspace(0.0, 1.0, t.size))) == []
+    ramp = np.linspace(0.5, 1.0, t.size)  # between the rows the union: 0 A's speed still counts
+    assert _silent(lambda: narrow.simulate(t, same.displacement, ramp, velocity=same.velocity)) == []
+    fast = _sine(0.010, 1.5, 1.0)
+    ramp = np.linspace(0.2, 0.8, fast.time.size)
+    messages = _silent(lambda: narrow.simulate(fast.time, fast.displacement, ramp, velocity=fast.velocity))
+    assert len(messages) == 1 and messages[0].startswith("bouc-wen model at 0.2 to 0.8 A:")
+    assert "1.50 x the fitted 0.06283 m/s" in messages[0]
