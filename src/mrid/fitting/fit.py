@@ -16,7 +16,7 @@ from ..loops import LoopRecord, RecordSet
 from .jacobian import ProjectedJacobian, projected_jacobian
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
-from .starts import Coordinates, candidate_starts
+from .starts import Coordinates, candidate_starts, project_start
 
 log = logging.getLogger("mrid.fit")
 
@@ -338,10 +338,16 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     say = progress or (lambda msg: None)
     if (layout.ties or layout.laws) and starts is None:
         say("start from the unconstrained fit")
-        starts = [_unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
-                                        per_current=per_current, velocity=velocity, burn_in=burn_in,
-                                        smooth=smooth, samples_per_cycle=samples_per_cycle,
-                                        n_starts=n_starts, solver=solver), {}]
+        direct, reference = _unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
+                                                  per_current=per_current, velocity=velocity, burn_in=burn_in,
+                                                  smooth=smooth, samples_per_cycle=samples_per_cycle,
+                                                  n_starts=n_starts, solver=solver)
+        untied_laws = None
+        if layout.laws:  # the same ties with the lawed parameters per current: the laws' first start
+            plain = Layout.build(model_class, currents.size, shared, fixed, constraints=constraints, laws={},
+                                 per_current=sorted(set(per_current or ()) | set(layout.laws)), currents=currents)
+            untied_laws = Coordinates(plain, plain.theta_slots(), prepared, currents)
+        starts = [_projected_start(coords, prepared, direct, reference, untied_laws), {}]
 
     # coarse grid, then local trust-region searches from the best distinct points
     seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
@@ -412,12 +418,14 @@ def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, la
 
 
 def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, shared, fixed, per_current,
-                          **options: Any) -> dict[str, Any]:
-    """Starting values for a tied or lawed fit: the same fit without ties and laws.
+                          **options: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The same fit without ties and laws, for a tied or lawed fit's start: (direct start, its values).
 
     Lawed parameters (and the other parameters of a search transform that holds
-    one, so that the model's search coordinates still apply) are fitted per current;
-    each law's coefficients start from a least-squares fit of the law to those values.
+    one, so that the model's search coordinates still apply) are fitted per current.
+    The direct start takes the values as they are, each law's coefficients from a
+    least-squares fit of the law to the per-current values; the values (name -> one
+    per current group [SI]) let :func:`_projected_start` improve on it.
     """
     free = set(layout.laws)
     for tr in layout.model_class.search:
@@ -429,7 +437,48 @@ def _unconstrained_starts(records: RecordSet, model: str, layout: Layout, *, sha
     for n, law in layout.laws.items():
         for c, v in zip(layout.law_coefficients[n], law.start(pre.currents, pre.values[n]), strict=True):
             out[c] = v
-    return {n: (v[0] if n in layout.shared else v) if isinstance(v, np.ndarray) else v for n, v in out.items()}
+    direct = {n: (v[0] if n in layout.shared else v) if isinstance(v, np.ndarray) else v for n, v in out.items()}
+    return direct, {n: np.asarray(v, dtype=float) for n, v in pre.values.items()}
+
+
+def _projected_start(coords: Coordinates, prepared, direct: Mapping[str, Any], reference: Mapping[str, np.ndarray],
+                     untied_laws: Coordinates | None) -> dict[str, Any]:
+    """The tied or lawed fit's start: the point of its parameters closest to the unconstrained
+    fit in the model's search coordinates (:func:`mrid.fitting.starts.project_start`).
+
+    Two starts of that search: the direct one (values as they are, laws fitted to the raw
+    values), and, when there are laws, the laws fitted to the per-current values of the
+    same ties without laws (``untied_laws``: its coordinates), themselves projected first.
+    Taking the unconstrained values as they are broke the UTFSM thesis form (beta = gamma,
+    gamma by an exp law): the free fit had beta = -0.999 gamma at 0 A (gamma 3.7e10, beta +
+    gamma 3.7e7), so ``beta = gamma`` made beta + gamma 2000 times too large (a yield
+    displacement of 4 um, where z saturates at once): the start's NRMSE was 28 %, and the
+    fit could end there (27 % against the free fit's 4 %).
+    """
+    layout = coords.layout
+    starts = [candidate_starts(coords, prepared, dict(direct))[0]]
+    if untied_laws is not None:
+        u = project_start(untied_laws, reference, candidate_starts(untied_laws, prepared, dict(direct))[:1])
+        theta = untied_laws.to_values(u)
+        per_group = [untied_laws.layout.nonlinear_for_group(theta, g) for g in range(layout.n_groups)]
+        staged = {**direct, **_overrides(theta, layout.n_groups)}
+        for name, law in layout.laws.items():
+            if name in per_group[0]:  # not a linear parameter's law (its coefficients are solved exactly)
+                values = np.array([p[name] for p in per_group])
+                staged.update(zip(layout.law_coefficients[name], law.start(layout.currents, values), strict=True))
+        starts.append(candidate_starts(coords, prepared, staged)[0])
+    return _overrides(coords.to_values(project_start(coords, reference, starts)), layout.n_groups)
+
+
+def _overrides(values: Mapping[tuple[str, int | None], float], n_groups: int) -> dict[str, Any]:
+    """Start overrides (name -> scalar, or one value per current group) from slot values."""
+    out: dict[str, Any] = {}
+    for (name, g), v in values.items():
+        if g is None:
+            out[name] = v
+        else:
+            out.setdefault(name, np.zeros(n_groups))[g] = v
+    return out
 
 
 def fit_records(records: RecordSet | Sequence[LoopRecord], model: str | None = None,

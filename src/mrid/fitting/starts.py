@@ -185,3 +185,70 @@ def _decade_grid(coords: Coordinates, u_base: np.ndarray, ov: Mapping[str, objec
             break
         starts = grown
     return starts
+
+
+def search_point(coords: Coordinates, values: Mapping[str, float]) -> list[float]:
+    """One current group's nonlinear model parameters in the model's search coordinates.
+
+    Parameters of a model search transform (Bouc-Wen's beta, gamma) become its
+    coordinates (``log((beta+gamma) X^2)``, ``gamma/(beta+gamma)``) over their scales,
+    the others their value over the declared scale; gauge-fixed and linear
+    parameters are left out.  Measured in these units, distances between parameter
+    sets say how different the loops are, which raw values do not (a gamma of 4e10
+    with beta = -0.999 gamma is the loop of gamma = 2e7 with beta = gamma).
+    """
+    layout = coords.layout
+    model = layout.model_class
+    names = [n for n in model.parameter_names() if n not in model.linear and n not in layout.fixed]
+    out: list[float] = []
+    done: set[str] = set()
+    for tr in model.search:
+        if all(p in names for p in tr.params):
+            u = tr.from_values([values[p] for p in tr.params], coords.x_scale)
+            out += [c / s for c, s in zip(u, tr.scales, strict=True)]
+            done |= set(tr.params)
+    return out + [values[n] / (layout.specs[n].scale or 1.0) for n in names if n not in done]
+
+
+def project_start(coords: Coordinates, reference: Mapping[str, np.ndarray], starts: Sequence[np.ndarray]
+                  ) -> np.ndarray:
+    """The search vector of a tied or lawed fit closest to an unconstrained fit's values.
+
+    ``reference``: every nonlinear model parameter's value at every current group
+    (the fit without ties and laws) [SI].  The distance is measured in the model's
+    search coordinates (:func:`search_point`), not in raw values: a tie or law then
+    keeps what the loops determine (the yield displacement, from beta + gamma) rather
+    than a value the unconstrained fit left unidentified (gamma alone when beta
+    tends to -gamma), and a law is fitted to the coordinates (log(beta + gamma):
+    values spanning decades weigh alike).  No model is evaluated.  A least-squares
+    search runs from each of ``starts``; the closest end point is returned (a start
+    itself when nothing comes closer).
+    """
+    from scipy.optimize import least_squares
+
+    layout = coords.layout
+    if not coords.names:
+        return starts[0]
+    target = np.concatenate([search_point(coords, {n: float(v[g]) for n, v in reference.items()})
+                             for g in range(layout.n_groups)])
+
+    def residual(u: np.ndarray) -> np.ndarray:
+        theta = coords.to_values(u)
+        with np.errstate(all="ignore"):
+            r = np.concatenate([search_point(coords, layout.nonlinear_for_group(theta, g))
+                                for g in range(layout.n_groups)]) - target
+        return np.where(np.isfinite(r), r, 1e6)  # a tie or law that cannot be evaluated: a wall
+
+    lo, hi = (np.array(b, dtype=float) for b in zip(*coords.bounds, strict=True))
+    best = None
+    for u0 in starts:
+        u0 = np.clip(u0, lo, hi)
+        r0 = residual(u0)
+        # no relative-cost stop: coordinates a tie holds (gamma/(beta+gamma) = 0.5 against the free
+        # fit's 1000) leave a large constant residual that would end the search at once
+        sol = least_squares(residual, u0, bounds=(lo, hi), x_scale="jac", method="trf", ftol=None,
+                            xtol=1e-12, gtol=1e-12, max_nfev=200 * (u0.size + 1))
+        for cost, u in ((0.5 * float(r0 @ r0), u0), (float(sol.cost), sol.x)):
+            if best is None or cost < best[0]:
+                best = (cost, u)
+    return best[1]
