@@ -268,8 +268,9 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         language (``{"gamma": "beta"}``), and laws in current fitted inside the fit
         (``{"alpha": "poly2"}``, forms :data:`mrid.current_laws.FIT_LAWS`; the
         coefficients are fitted, the table evaluates the law exactly); both start from
-        the unconstrained fit, projected in the model's search coordinates.  None applies the model's ``default_constraints`` /
-        ``default_laws``, ``{}`` none (docs/fitting.md).
+        the unconstrained fit, projected in the model's search coordinates.  None
+        applies the model's ``default_constraints`` / ``default_laws``, ``{}`` none
+        (docs/fitting.md).
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
