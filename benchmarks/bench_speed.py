@@ -157,18 +157,21 @@ def bench_start() -> dict:
 
 
 def bench_seed_paths(repeats: int = 5) -> dict:
-    """The seed fit in process: run path + vectorised grid against the stepped numba kernel."""
+    """The seed fit in process: run path (records stacked, grid vectorised) against the
+    stepped numba kernel record by record and point by point."""
     from mrid.fitting import fit_global
     from mrid.loops import read_loops
     from mrid.models import bouc_wen
     from mrid.models.base import HysteresisModel
 
     records = read_loops(SEED)
-    run_path, many = bouc_wen.z_path_runs, bouc_wen.BoucWen.__dict__["design_many"]
+    cls = bouc_wen.BoucWen
+    saved = bouc_wen.z_path_runs, cls.__dict__["design_many"], cls.__dict__["designs_records_together"]
 
     def stepped(on: bool) -> None:  # None from the run path makes BoucWen use the numba kernel
-        bouc_wen.z_path_runs = (lambda *a: None) if on else run_path
-        bouc_wen.BoucWen.design_many = HysteresisModel.__dict__["design_many"] if on else many
+        bouc_wen.z_path_runs = (lambda *a: None) if on else saved[0]
+        cls.design_many = HysteresisModel.__dict__["design_many"] if on else saved[1]
+        cls.designs_records_together = HysteresisModel.__dict__["designs_records_together"] if on else saved[2]
 
     times = {"runs": [], "stepped": []}
     costs = {}

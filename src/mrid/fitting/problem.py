@@ -349,11 +349,17 @@ class VarProProblem:
             self._feeds.append(feeds)
         self._static_mix = None
         self._static_mix = [self._mix(k, {}) for k in range(len(records))] if not layout.laws else None
+        # a mix that is the identity selects every design column as is: no product needed
+        self._identity_mix = [m is not None and m.shape[0] == m.shape[1] and np.array_equal(m, np.eye(m.shape[0]))
+                              for m in (self._static_mix or [None] * len(records))]
+        self._blocks = [np.ix_(c, c) for c in self.columns]
         self.n_residuals = int(sum(r.n_used for r in records))
         specs = layout.specs
         self._lam_lower = np.array([float(specs[n].lower) for n, _ in self.lambda_slots])
         self._lam_upper = np.array([float(specs[n].upper) for n, _ in self.lambda_slots])
         self.n_evaluations = 0
+        #: what the model keeps between evaluations of these records (``design_records``)
+        self._model_cache: dict = {}
 
     def _mix(self, k: int, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
         """(model's linear parameters x record k's columns): their values = mix @ lam[columns[k]]."""
@@ -390,7 +396,7 @@ class VarProProblem:
         for j, name in enumerate(linear_names):
             if name in self.layout.fixed:
                 offset = offset + basis[:, j] * self.layout.fixed[name]
-        return r, offset, basis @ self._mix(k, theta)
+        return r, offset, basis if self._identity_mix[k] else basis @ self._mix(k, theta)
 
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
         model = self.layout.model_class
@@ -406,7 +412,7 @@ class VarProProblem:
         params_of = {id(r): p for r, p in zip(self.records, params, strict=True)}
         if model.designs_records_together(params[0]):  # the model shares work between records
             outs = model.design_records([(r.time, r.displacement, r.velocity) for r in self.records],
-                                        params, **self.design_options)
+                                        params, self._model_cache, **self.design_options)
         else:  # issue 12: records on a thread pool where it pays (the kernels release the GIL)
             outs = map_records(design, self.records)
         for k, (r, out) in enumerate(zip(self.records, outs, strict=True)):
@@ -445,9 +451,8 @@ class VarProProblem:
             w2 = r.weight * r.weight
             b = basis[r.first:]
             res = r.load[r.first:] - offset[r.first:]
-            cols = self.columns[k]
-            normal[np.ix_(cols, cols)] += w2 * (b.T @ b)
-            rhs[cols] += w2 * (b.T @ res)
+            normal[self._blocks[k]] += w2 * (b.T @ b)
+            rhs[self.columns[k]] += w2 * (b.T @ res)
             designs.append((offset, basis))
         if m == 0:
             return np.zeros(0), designs
@@ -481,13 +486,21 @@ class VarProProblem:
 
     def residual_from(self, lam: np.ndarray, designs) -> np.ndarray:
         """Weighted residual vector (measured - model) over the masked samples."""
-        parts = []
+        out = np.empty(self.n_residuals)
+        at = 0
         for k, r in enumerate(self.records):
             offset, basis = designs[k]
             f = r.first
-            pred = offset[f:] + basis[f:] @ lam[self.columns[k]] if lam.size else offset[f:]
-            parts.append(r.weight * (r.load[f:] - pred))
-        return np.concatenate(parts)
+            part = out[at:at + r.time.size - f]
+            at += part.size
+            if lam.size:
+                np.matmul(basis[f:], lam[self.columns[k]], out=part)
+                part += offset[f:]
+            else:
+                part[:] = offset[f:]
+            np.subtract(r.load[f:], part, out=part)
+            part *= r.weight
+        return out
 
     def residual(self, theta: Mapping[tuple[str, int | None], float]) -> np.ndarray:
         """The projected residual: linear parameters solved exactly at these nonlinear values."""

@@ -107,7 +107,7 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
     Conditions as :func:`._bouc_wen_kernels.z_path_into` (A > 0, beta + gamma >= 0,
     z0 inside the unstable fixed point); the caller checks them.
     """
-    out = _paths([x], A, beta, gamma, float(z0))
+    out = PathPlan([x]).z(A, beta, gamma, float(z0))
     return None if out is None else out[0]
 
 
@@ -118,59 +118,77 @@ def z_path_records(paths: list[np.ndarray], A: float, beta: float, gamma: float)
     numpy's per-call cost is paid once per evaluation, not once per record (a fit
     evaluates every record a few hundred times).  None when a run would diverge.
     """
-    return _paths(paths, A, beta, gamma, 0.0)
+    return PathPlan(paths).z(A, beta, gamma, 0.0)
 
 
-def _paths(paths: list[np.ndarray], A: float, beta: float, gamma: float, z0: float) -> list[np.ndarray] | None:
-    sizes = [p.shape[0] for p in paths]
-    offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
-    x = paths[0] if len(paths) == 1 else np.concatenate(paths)
-    out = np.full(x.shape[0], z0)
-    split = [out[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
-    runs = [monotone_runs(p) for p in paths]
-    start = np.concatenate([st + o for (st, _), o in zip(runs, offsets, strict=False)])
-    if start.size == 0:
+class PathPlan:
+    """What the paths alone decide: their runs, and each sample's run and distance into it.
+
+    Built once for a fit's records (:meth:`BoucWen.design_records` keeps it in the
+    fit's cache) and evaluated at every parameter set by :meth:`z`.
+    """
+
+    def __init__(self, paths: list[np.ndarray]):
+        sizes = [p.shape[0] for p in paths]
+        self.offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
+        x = paths[0] if len(paths) == 1 else np.concatenate(paths)
+        self.n = x.shape[0]
+        runs = [monotone_runs(p) for p in paths]
+        start = np.concatenate([st + o for (st, _), o in zip(runs, self.offsets, strict=False)])
+        self.n_runs = start.size
+        if start.size == 0:
+            return
+        sign = np.concatenate([sg for _, sg in runs])
+        # each run ends where the next run of its record starts, the last at the record's end
+        ends = np.concatenate([np.append(st[1:], n - 1)[:st.size] + o
+                               for (st, _), n, o in zip(runs, sizes, self.offsets, strict=False)])
+        first_run = np.cumsum([0] + [st.size for st, _ in runs[:-1]])
+        restart = np.zeros(start.size, dtype=bool)
+        restart[first_run[first_run < start.size]] = True  # a record's first run: z from z0 again
+        counts = ends - start
+        self.run_of = np.repeat(np.arange(start.size), counts)
+        # the samples after each run's first: start + 1 ... end
+        self.idx = np.arange(self.run_of.size) + np.repeat(start + 1 - (np.cumsum(counts) - counts), counts)
+        self.sign_of = sign[self.run_of]
+        self.xi = self.sign_of * (x[self.idx] - x[start][self.run_of])
+        # the sequential part takes Python floats
+        self.sign, self.length = sign.tolist(), (sign * (x[ends] - x[start])).tolist()
+        self.restart = restart.tolist()
+
+    def z(self, A: float, beta: float, gamma: float, z0: float) -> list[np.ndarray] | None:
+        """z along every path, or None when a run would diverge."""
+        out = np.full(self.n, z0)
+        split = [out[a:b] for a, b in zip(self.offsets[:-1], self.offsets[1:], strict=True)]
+        if self.n_runs == 0:
+            return split
+        b_load, b_unload = beta + gamma, beta - gamma
+        # |z| <= max(|z0|, sqrt(A/b_load)) holds exactly for gamma >= 0; the kernel clamps to it
+        bound = max(abs(z0), math.sqrt(A / b_load)) if (b_load > 0.0 and gamma >= 0.0) else math.inf
+        found = _run_starts(self.sign, self.length, self.restart, z0, A, b_load, b_unload, bound)
+        if found is None:
+            return None
+        w_start, load_from, fixed = found
+        run_of, xi = self.run_of, self.xi
+        w0 = w_start[run_of]
+        h = xi - load_from[run_of]
+        w = np.empty_like(xi)
+        load = h >= 0.0  # on the loading branch: from w0 (>= 0), or from 0 after the crossing
+        base = np.maximum(w0[load], 0.0)
+        f = _gains(A * b_load, h[load])
+        w[load] = (base + A * f) / (1.0 + b_load * base * f)
+        unload = ~load
+        if fixed.any():
+            on_fixed = fixed[run_of]
+            w[on_fixed] = -math.sqrt(A / b_unload)
+            unload &= ~on_fixed
+        if unload.any():
+            wu = w0[unload]
+            f = _gains(A * b_unload, xi[unload])
+            w[unload] = (wu + A * f) / (1.0 + b_unload * wu * f)
+        if math.isfinite(bound):
+            np.clip(w, -bound, bound, out=w)
+        out[self.idx] = self.sign_of * w
         return split
-    sign = np.concatenate([sg for _, sg in runs])
-    # each run ends where the next run of its record starts, the last at the record's end
-    ends = np.concatenate([np.append(st[1:], n - 1)[:st.size] + o
-                           for (st, _), n, o in zip(runs, sizes, offsets, strict=False)])
-    first_run = np.cumsum([0] + [st.size for st, _ in runs[:-1]])
-    restart = np.zeros(start.size, dtype=bool)
-    restart[first_run[first_run < start.size]] = True  # a record's first run: z from z0 again
-    b_load, b_unload = beta + gamma, beta - gamma
-    # |z| <= max(|z0|, sqrt(A/b_load)) holds exactly for gamma >= 0; the kernel clamps to it
-    bound = max(abs(z0), math.sqrt(A / b_load)) if (b_load > 0.0 and gamma >= 0.0) else math.inf
-    length = sign * (x[ends] - x[start])
-    found = _run_starts(sign.tolist(), length.tolist(), restart.tolist(), z0, A, b_load, b_unload, bound)
-    if found is None:
-        return None
-    w_start, load_from, fixed = found
-    counts = ends - start
-    run_of = np.repeat(np.arange(start.size), counts)
-    # the samples after each run's first: start + 1 ... end
-    idx = np.arange(run_of.size) + np.repeat(start + 1 - (np.cumsum(counts) - counts), counts)
-    xi = sign[run_of] * (x[idx] - x[start][run_of])
-    w0 = w_start[run_of]
-    h = xi - load_from[run_of]
-    w = np.empty_like(xi)
-    load = h >= 0.0  # on the loading branch: from w0 (>= 0), or from 0 after the crossing
-    base = np.maximum(w0[load], 0.0)
-    f = _gains(A * b_load, h[load])
-    w[load] = (base + A * f) / (1.0 + b_load * base * f)
-    unload = ~load
-    if fixed.any():
-        on_fixed = fixed[run_of]
-        w[on_fixed] = -math.sqrt(A / b_unload)
-        unload &= ~on_fixed
-    if unload.any():
-        wu = w0[unload]
-        f = _gains(A * b_unload, xi[unload])
-        w[unload] = (wu + A * f) / (1.0 + b_unload * wu * f)
-    if math.isfinite(bound):
-        np.clip(w, -bound, bound, out=w)
-    out[idx] = sign[run_of] * w
-    return split
 
 
 def _run_starts(sign: list, length: list, restart: list, z0: float, A: float, b_load: float,

@@ -538,10 +538,15 @@ class HysteresisModel:
 
     @classmethod
     def design_records(
-        cls, records: Sequence[tuple[Any, Any, Any]], params: Sequence[Mapping[str, float]], **options: Any,
+        cls, records: Sequence[tuple[Any, Any, Any]], params: Sequence[Mapping[str, float]],
+        cache: dict | None = None, **options: Any,
     ) -> list[tuple[np.ndarray, np.ndarray] | None]:
         """:meth:`design` for several records ``(time, displacement, velocity)``, each with
-        its nonlinear parameters; None for a record whose parameters are inadmissible."""
+        its nonlinear parameters; None for a record whose parameters are inadmissible.
+
+        ``cache``: a dict the caller keeps while the records stay the same (a fit's
+        problem); a model may keep there what the records alone decide.
+        """
         out: list[tuple[np.ndarray, np.ndarray] | None] = []
         for (t, x, v), p in zip(records, params, strict=True):
             try:

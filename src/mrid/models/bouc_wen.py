@@ -9,8 +9,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..exceptions import IntegrationWarning, ModelError
+from ._bouc_wen_runs import PathPlan
 from ._bouc_wen_runs import z_path as z_path_runs
-from ._bouc_wen_runs import z_path_records
 from ._bouc_wen_runs import z_paths as z_paths_runs
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
@@ -416,11 +416,13 @@ class BoucWen(HysteresisModel):
         return float(params.get("n", 2.0)) == 2.0  # general n: numba kernels, on threads
 
     @classmethod
-    def design_records(cls, records: Any, params: Any, **options: Any) -> list[tuple[np.ndarray, np.ndarray] | None]:
+    def design_records(cls, records: Any, params: Any, cache: dict | None = None,
+                       **options: Any) -> list[tuple[np.ndarray, np.ndarray] | None]:
         """:meth:`design` for several records; those with the same n = 2 parameters (a fit's
-        shared shape) in one vectorised pass (:func:`mrid.models._bouc_wen_runs.z_path_records`)."""
+        shared shape) in one vectorised pass (:class:`mrid.models._bouc_wen_runs.PathPlan`,
+        kept in ``cache`` with the validated inputs, for the next call on the same records)."""
         if options:
-            return super().design_records(records, params, **options)
+            return super().design_records(records, params, cache, **options)
         out: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(records)
         groups: dict[tuple, list[int]] = {}
         for k, nl in enumerate(params):
@@ -430,9 +432,13 @@ class BoucWen(HysteresisModel):
                 continue  # inadmissible: None
             key = (p["A"], p["beta"], p["gamma"]) if p["n"] == 2.0 else None
             groups.setdefault(key, []).append(k)
+        cache = {} if cache is None else cache
         for key, members in groups.items():
-            inputs = [cls._inputs(*records[k]) for k in members]
-            paths = None if key is None else z_path_records([x for _, x, _ in inputs], *key)
+            if tuple(members) not in cache:
+                inputs = [cls._inputs(*records[k]) for k in members]
+                cache[tuple(members)] = (inputs, PathPlan([x for _, x, _ in inputs]))
+            inputs, plan = cache[tuple(members)]
+            paths = None if key is None else plan.z(*key, 0.0)
             for k, (t, x, v), z in zip(members, inputs, paths or [None] * len(members), strict=True):
                 if z is None:  # general n, or a run beyond the unstable fixed point
                     out[k] = _design_or_none(cls, t, x, v, params[k])
