@@ -53,7 +53,10 @@ def _design_or_none(cls: type, time: Any, x: np.ndarray, v: np.ndarray, nl: dict
 #: largest gamma/(beta+gamma) searched (beta down to -0.999 gamma: the UTFSM damper goes there)
 RATIO_MAX = 1e3
 #: shape ratios gamma/(beta+gamma) of the start grid
-GRID_RATIOS = (0.0, 0.25, 0.5, 0.75, 1.0, 2.0, 5.0)
+#: (1e-4 and 1e-2: loops whose unloading leaves saturation almost flat, slope
+#: 2*A*gamma/(beta+gamma), where the seed's own Table 1 device sits at 1.9e-4; from the
+#: grid's 0.25 the search crawled there in 106 evaluations, from 1e-4 it takes 35)
+GRID_RATIOS = (0.0, 1e-4, 1e-2, 0.25, 0.5, 0.75, 1.0, 2.0, 5.0)
 
 
 class BetaGammaSearch(SearchTransform):
