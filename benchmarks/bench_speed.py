@@ -27,9 +27,10 @@ Figures
        numba cache) against warm (cache filled by the cold run), against the floor of
        any fit (a process importing numpy and scipy.optimize) and the floor of release 1's
        path (numpy, scipy.optimize, pandas and numba, which that fit imported).
-    6. The seed fit in this process: Bouc-Wen's numpy run-by-run path with the start grid
-       in one vectorised pass (the default) against the stepped numba kernel point by
-       point (what mrid did before), interleaved, with the costs of both optima.
+    6. The Bouc-Wen fits of the seed data and of the UTFSM tests in this process: the
+       numpy run-by-run path (records stacked, start grid in one vectorised pass; the
+       default) against the stepped numba kernel record by record and point by point
+       (what mrid did before), interleaved, with the costs of both optima.
 """
 
 from __future__ import annotations
@@ -156,15 +157,15 @@ def bench_start() -> dict:
     return out
 
 
-def bench_seed_paths(repeats: int = 5) -> dict:
-    """The seed fit in process: run path (records stacked, grid vectorised) against the
-    stepped numba kernel record by record and point by point."""
+def bench_seed_paths(repeats: int = 5, source: Path = SEED) -> dict:
+    """A Bouc-Wen fit in process (the seed's, or ``source``'s): run path (records stacked,
+    grid vectorised) against the stepped numba kernel record by record and point by point."""
     from mrid.fitting import fit_global
     from mrid.loops import read_loops
     from mrid.models import bouc_wen
     from mrid.models.base import HysteresisModel
 
-    records = read_loops(SEED)
+    records = read_loops(source)
     cls = bouc_wen.BoucWen
     saved = bouc_wen.z_path_runs, cls.__dict__["design_many"], cls.__dict__["designs_records_together"]
 
@@ -211,10 +212,12 @@ def main(argv=None) -> dict:
           f"  imports numpy+scipy.optimize {s['imports_only']['wall_s']:.2f} s"
           f"  (+pandas+numba, release 1's: {s['imports_release1']['wall_s']:.2f} s)"
           f"  cold/warm {s['cold']['wall_s'] / s['warm']['wall_s']:.2f}")
-    figures["seed_paths"] = p = bench_seed_paths()
-    print(f"seed fit in process  run path {p['runs']['wall_s']:.3f} s  stepped numba kernel "
-          f"{p['stepped']['wall_s']:.3f} s  (stepped/runs {p['stepped']['wall_s'] / p['runs']['wall_s']:.2f});"
-          f" cost rel. difference {abs(p['runs']['cost'] - p['stepped']['cost']) / p['stepped']['cost']:.1e}")
+    for key, source, reps in (("seed_paths", SEED, 5), ("utfsm_paths", UTFSM, 3)):
+        figures[key] = p = bench_seed_paths(reps, source)
+        runs, step = p["runs"], p["stepped"]
+        print(f"{source.name} Bouc-Wen fit in process  run path {runs['wall_s']:.3f} s  stepped numba "
+              f"kernel {step['wall_s']:.3f} s  (stepped/runs {step['wall_s'] / runs['wall_s']:.2f});"
+              f" cost rel. difference {abs(runs['cost'] - step['cost']) / step['cost']:.1e}")
     if args.start:
         if args.json:
             Path(args.json).write_text(json.dumps(figures, indent=1, default=float))
