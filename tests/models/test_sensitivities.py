@@ -2,9 +2,9 @@
 
 The tangent kernels differentiate the discrete solution the models evaluate, so their
 derivatives must agree with central differences of ``design`` to the differences'
-own accuracy (1e-6 relative asked; the exact steps reach ~1e-9).  Spencer's adaptive
-integrator is compared at a tight tolerance, where the step sizes the error control
-picks no longer move the differences.
+own accuracy (1e-6 relative asked; the exact steps reach ~1e-9).  The adaptive
+integrators (Spencer, general-n Bouc-Wen) are compared at tight tolerances, where the
+step sizes the error control picks no longer move the differences.
 """
 
 from __future__ import annotations
@@ -90,8 +90,57 @@ def test_spencer_model_hook_is_its_design():
     assert d_off.shape == (T.size, 2) and d_bas.shape == (T.size, 1, 2)
 
 
-def test_bouc_wen_general_n_has_no_exact_sensitivity():
-    with pytest.raises(NotImplementedError, match="n = 2"):
+GENERAL_N_CASES = [
+    ({"A": 1.0, "beta": 2e4, "gamma": 5e3, "n": 1.5}, 0.0),  # unloading in r (beta > gamma)
+    ({"A": 1.0, "beta": 5e7, "gamma": 7e7, "n": 3.0}, 0.0),  # beta - gamma < 0: w integrated
+    ({"A": 1.0, "beta": -3e4, "gamma": 4e4, "n": 1.7}, 0.0),  # beta < 0, beta + gamma > 0
+    ({"A": 2.0, "beta": 2e6, "gamma": 2e6, "n": 2.5}, 0.0),  # beta - gamma = 0 (series length)
+    ({"A": 1.3, "beta": 1e3, "gamma": 3e3, "n": 1.2}, 5e-3),  # z0 above w*: the bound is |z0|
+    ({"A": 1.0, "beta": 5e3, "gamma": 4.9e3, "n": 1.5}, 0.0),  # small beta - gamma > 0: series length
+]
+
+
+@pytest.mark.parametrize(("nl", "z0"), GENERAL_N_CASES)
+def test_general_n_sensitivities_match_central_differences(nl, z0):
+    wrt = ("A", "beta", "gamma", "n")
+    offset, basis, d_off, d_bas = BoucWen.design_sensitivities(T, X, V, wrt, state0=(z0,), **nl)
+    o_ref, b_ref = BoucWen.design(T, X, V, state0=(z0,), **nl)
+    np.testing.assert_array_equal(offset, o_ref)
+    np.testing.assert_array_equal(basis, b_ref)  # the same operations as the forward kernel
+    assert np.ptp(basis[:, 1]) > 0.0
+    for j, name in enumerate(wrt):
+        _, fb = _central(lambda p: BoucWen.design(T, X, V, state0=(z0,), **p), nl, name, 1e-6)
+        assert np.all(d_off[:, j] == 0.0)
+        assert _rel(d_bas[:, :, j], fb) < 1e-6, name
+        assert np.max(np.abs(d_bas[:, 1, j])) > 0.0
+        assert np.all(d_bas[:, [0, 2], j] == 0.0)
+
+
+def test_n_sensitivity_at_n_2_matches_central_differences():
+    # the design steps n = 2 exactly, and n = 2 +- h with the general kernel
+    nl = {"A": 1.0, "beta": 2e4, "gamma": 5e3, "n": 2.0}
+    _, basis, _, d_bas = BoucWen.design_sensitivities(T, X, V, ("gamma", "n"), **nl)
+    np.testing.assert_allclose(basis, BoucWen.design(T, X, V, **nl)[1], rtol=1e-12, atol=1e-15)
+    for j, name in enumerate(("gamma", "n")):
+        _, fb = _central(lambda p: BoucWen.design(T, X, V, **p), nl, name, 1e-6)
+        assert _rel(d_bas[:, :, j], fb) < 1e-6, name
+
+
+def test_general_n_sensitivities_refuse_unknown_parameters():
+    with pytest.raises(NotImplementedError, match="alpha"):
+        BoucWen.design_sensitivities(T, X, V, ("beta", "alpha"), beta=1e4, gamma=1e3, n=1.5)
+
+
+def test_general_n_sensitivities_warn_on_floor_or_cap(monkeypatch):
+    import mrid.models._bouc_wen_general_tangent as tangent
+
+    def flagged(out, dout, *args):
+        out.fill(0.0)
+        dout.fill(0.0)
+        return 2
+
+    monkeypatch.setattr(tangent, "z_path_general_tangent_into", flagged)
+    with pytest.warns(IntegrationWarning, match=r"n = 1.5.*floor or iteration cap at 2 of 801"):
         BoucWen.design_sensitivities(T, X, V, ("beta",), beta=1e4, gamma=1e3, n=1.5)
 
 

@@ -27,26 +27,43 @@ def _unsupported(model: str, wrt: Sequence[str], known: Sequence[str]) -> None:
 
 
 def bouc_wen_sensitivities(x: np.ndarray, v: np.ndarray, z0: float, p: dict,
-                           wrt: Sequence[str]):
+                           wrt: Sequence[str], tol: float):
     """Basis ``[v, z, 1]`` (the last column carries the load offset f0) and its
-    derivatives for n = 2 (exact step); n != 2 unsupported."""
-    from ._bouc_wen_kernels import SENSITIVITY_PARAMETERS, z_path_tangent_into
+    derivatives with respect to A, beta, gamma, n; also the number of samples whose
+    general-n step hit the integrator's step-size floor or iteration cap.
 
-    if p["n"] != 2.0:
-        raise NotImplementedError("bouc-wen: exact sensitivities only for n = 2")
-    _unsupported("bouc-wen", wrt, SENSITIVITY_PARAMETERS)
+    n = 2: the exact step's tangent (:func:`~mrid.models._bouc_wen_kernels.z_path_tangent_into`),
+    and for d/dn the general-n tangent at n = 2 (the design takes the general-n kernel
+    on either side of n = 2, which agrees with the exact step to the tolerance ``tol``);
+    other n: the tangent of the general-n kernel
+    (:func:`~mrid.models._bouc_wen_general_tangent.z_path_general_tangent_into`).
+    """
+    from ._bouc_wen_general_tangent import SENSITIVITY_PARAMETERS as GENERAL
+    from ._bouc_wen_general_tangent import z_path_general_tangent_into
+
+    _unsupported("bouc-wen", wrt, GENERAL)
     N = x.shape[0]
     z = np.empty(N)
-    dz = np.empty((N, 3))
-    z_path_tangent_into(z, dz, x, p["A"], p["beta"], p["gamma"], z0)
+    dz = np.empty((N, 4))
+    flagged = 0
+    if p["n"] != 2.0 or "n" in wrt:
+        flagged = z_path_general_tangent_into(z, dz, x, p["A"], p["beta"], p["gamma"], p["n"],
+                                              z0, tol)
+    if p["n"] == 2.0:
+        from ._bouc_wen_kernels import z_path_tangent_into
+
+        dz_exact = np.empty((N, 3))
+        z_path_tangent_into(z, dz_exact, x, p["A"], p["beta"], p["gamma"], z0)
+        dz[:, :3] = dz_exact
+        flagged = 0  # the design's path is the exact step's
     basis = np.empty((N, 3))
     basis[:, 0] = v
     basis[:, 1] = z
     basis[:, 2] = 1.0
     d_basis = np.zeros((N, 3, len(wrt)))
     for j, name in enumerate(wrt):
-        d_basis[:, 1, j] = dz[:, SENSITIVITY_PARAMETERS.index(name)]
-    return np.zeros(N), basis, np.zeros((N, len(wrt))), d_basis
+        d_basis[:, 1, j] = dz[:, GENERAL.index(name)]
+    return np.zeros(N), basis, np.zeros((N, len(wrt))), d_basis, flagged
 
 
 def dahl_sensitivities(x: np.ndarray, v: np.ndarray, z0: float, p: dict, wrt: Sequence[str]):

@@ -176,6 +176,15 @@ def bouc_wen_invariants(params: Any) -> dict[str, np.ndarray]:
     return {"yield_torque": ty, "pre_yield_stiffness": a * A, "shape_ratio": shape}
 
 
+def _warn_flagged(flagged: int, n: float, samples: int, stacklevel: int = 4) -> None:
+    """IntegrationWarning for samples whose general-n step missed the tolerance."""
+    if flagged:
+        warnings.warn(f"BoucWen (n = {n:g}): the integrator hit its step-size "
+                      f"floor or iteration cap at {flagged} of {samples} samples "
+                      "(the result may miss the tolerance)", IntegrationWarning,
+                      stacklevel=stacklevel)
+
+
 class BoucWen(HysteresisModel):
     r"""Bouc-Wen hysteresis, the seed's Eq. 2-3 as printed.
 
@@ -367,11 +376,7 @@ class BoucWen(HysteresisModel):
 
             flagged = torque_path_general_into(out, x, v, alpha, c, p["A"], p["beta"],
                                                p["gamma"], p["n"], z0, GENERAL_N_TOL, torque)
-            if flagged:
-                warnings.warn(f"BoucWen (n = {p['n']:g}): the integrator hit its step-size "
-                              f"floor or iteration cap at {flagged} of {x.shape[0]} samples "
-                              "(the result may miss the tolerance)", IntegrationWarning,
-                              stacklevel=3)
+            _warn_flagged(flagged, p["n"], x.shape[0])
         return out
 
     @classmethod
@@ -485,13 +490,22 @@ class BoucWen(HysteresisModel):
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
                              state0: Any = None, **nonlinear_params: float):
         """:meth:`design` and its exact derivatives with respect to the nonlinear
-        parameters named in ``wrt`` (A, beta, gamma; n = 2 only), see
-        :mod:`mrid.models._sensitivities`."""
+        parameters named in ``wrt`` (A, beta, gamma, n), see
+        :mod:`mrid.models._sensitivities`.
+
+        Warns
+        -----
+        IntegrationWarning
+            As :meth:`design`, when a general-n step hit the integrator's step-size
+            floor or iteration cap.
+        """
         p = cls._design_params(nonlinear_params)
         _, x, v = cls._inputs(time, displacement, velocity)
         z0 = float(cls._state0(state0)[0])
         cls._check_z0(z0, p)
-        return bouc_wen_sensitivities(x, v, z0, p, tuple(wrt))
+        *design, flagged = bouc_wen_sensitivities(x, v, z0, p, tuple(wrt), GENERAL_N_TOL)
+        _warn_flagged(flagged, p["n"], x.shape[0], stacklevel=3)
+        return tuple(design)
 
     # -- gauge and invariants ------------------------------------------------------
     def to_gauge(self, A: float = 1.0) -> BoucWen:
