@@ -33,6 +33,11 @@ step-size floor (or the integration stops at the iteration cap); the path kernel
 the samples where that happened and :class:`~mrid.models.BoucWen` warns
 (:class:`~mrid.exceptions.IntegrationWarning`).
 
+The derivatives of this discrete solution with respect to (A, beta, gamma, n) come from
+its tangent-linear twin, :mod:`mrid.models._bouc_wen_general_tangent` (the fit's exact
+Jacobian); a change to the steps here must be mirrored there (a test compares the two
+paths bit for bit and the derivatives with central differences).
+
 Conditions: A > 0, beta + gamma > 0 (or beta = gamma = 0, z = z0 + A*x), n >= 1, and
 |z0| below the unloading branch's unstable fixed point (A/(beta - gamma))**(1/n) when
 beta > gamma.

@@ -94,7 +94,7 @@ def _p_partials(sigma: float, e: float, n: float) -> tuple[float, float, float]:
     return p, p - n * math.exp((n - 1.0) * lg), -math.exp(n * lg) * lg / se
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rhs_partials(mode: int, y: float, s: float, kappa: float, sigma: float, n: float,
                   A: float, b_load: float, b_unload: float, dkappa: np.ndarray):
     """Partial derivatives of :func:`_rhs`: (d/dy, d/ds, and the four parameter
@@ -195,7 +195,7 @@ def _dopri_tangent(mode: int, y: float, dy: np.ndarray, s0: float, ds0: np.ndarr
     return y, status
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _step_tangent(mode, dy, ds0, ds1, s0, span, s, dt, y, y2, y3, y4, y5, y6,
                   k1, k2, k3, k4, k5, k6, kappa, dkappa, sigma, n, A, b_load, b_unload):
     """Advance the tangent ``dy`` over one accepted step (step = a fixed fraction of the
