@@ -351,3 +351,28 @@ def test_simulate_judges_each_setpoint_by_its_own_envelope(fitted):
     messages = _silent(lambda: narrow.simulate(fast.time, fast.displacement, ramp, velocity=fast.velocity))
     assert len(messages) == 1 and messages[0].startswith("bouc-wen model at 0.2 to 0.8 A:")
     assert "1.50 x the fitted 0.06283 m/s" in messages[0]
+
+
+def test_mrid_report_draws_tests_given_with_tested(fitted, tmp_path, monkeypatch):
+    import mrid.report
+
+    records, _ = fitted
+    write_loops(records, tmp_path / "fit.h5")
+    write_loops(RecordSet([_sine(0.010, 1.5, 1.0, test="fast")]), tmp_path / "fast.h5")
+    seen = {}
+    real = mrid.report.build_report
+
+    def spy(recs, *args, tested=None, **kwargs):  # the closed-loop check is not needed here
+        seen["tested"] = tested
+        return real(recs, *args, tested=tested, **kwargs)
+
+    monkeypatch.setattr(mrid.report, "build_report", spy)
+    out = CliRunner().invoke(main, ["-q", "report", str(tmp_path / "fit.h5"), "--tested", str(tmp_path / "fast.h5"),
+                                    "-o", str(tmp_path / "r.html")])
+    assert out.exit_code == 0, out.output
+    assert [r.test for r in seen["tested"]] == ["fast"]
+    html = (tmp_path / "r.html").read_text()
+    assert "test fast at 1 A" in html and "inputs leave the envelope" in html
+    bad = CliRunner().invoke(main, ["report", str(tmp_path / "fit.h5"), "--tested", str(tmp_path / "none.h5"),
+                                    "-o", str(tmp_path / "r2.html")])
+    assert bad.exit_code == 2 and "none.h5" in bad.output and not (tmp_path / "r2.html").exists()

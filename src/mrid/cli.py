@@ -1000,6 +1000,9 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 @click.option("--compare", "compare_models_", metavar="MODELS",
               help="Add a cross-validated leaderboard of these models (as mrid compare; leave one "
                    "excitation out), e.g. bouc-wen,tanh,dahl.")
+@click.option("--tested", "tested_paths", multiple=True, metavar="LOOPS",
+              help="Further tests (loop files, read with the same options; repeatable), e.g. tests held "
+                   "out of the fit: drawn on the operating-envelope figure, those outside it named.")
 @click.option("-o", "--output", metavar="REPORT.html", required=True,
               help="Write the self-contained HTML report here.")
 @click.pass_context
@@ -1007,7 +1010,7 @@ def _batch_text(summary: Any, out_dir: str) -> str:
 def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str,
                    samples_per_cycle: int | None, n_starts: int, model_options: dict[str, Any], method: str,
                    preset: str | None, title: str | None, output: str, fleet: str | None = None,
-                   compare_models_: str | None = None) -> None:
+                   compare_models_: str | None = None, tested_paths: tuple[str, ...] = ()) -> None:
     """One self-contained HTML identification report of LOOPS.
 
     Data summary, damping table (seed Eq. 1), global fit with standard errors and
@@ -1031,6 +1034,7 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(list(loops), **loop_options)
+        tested = read_loops(list(tested_paths), **loop_options) if tested_paths else None
         bar.advance(message="loops read")
         comparison = None
         if candidates:
@@ -1042,7 +1046,8 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
         report = build_report(records, model, title=title, samples_per_cycle=samples_per_cycle,
                               fit_options={"n_starts": n_starts, **model_options}, method=method,
                               preset=preset or "auto", progress=bar,
-                              advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison)
+                              advance=lambda stage: bar.advance(message=f"{stage} done"), comparison=comparison,
+                              tested=tested)
         # never a report saying "NRMSE inf%"
         _check_finite(_fit_figures_raw(report.fit, None), f"{_where(loops)}: fit result")
         if fleet is not None:
