@@ -30,43 +30,17 @@ import math
 import numpy as np
 from numba import njit, prange
 
-_SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
+from . import _bouc_wen_runs as _scalar
+
+# one source for the closed-form pieces: the numpy run path's scalar functions, compiled
+_SERIES = _scalar._SERIES  # |k^2 h^2| below which the series of tanh(x)/x is used
+_FIXED_POINT_SLACK = _scalar._FIXED_POINT_SLACK  # band of b*w^2 - A held on the unstable fixed point
 _HALF_PI_SQ = (0.5 * math.pi) ** 2  # (k h)^2 limit of the tan branch before its pole
-_FIXED_POINT_SLACK = 1e-9  # relative band of b*w^2 - A treated as the unstable fixed point
 
-
-@njit(cache=True, inline="always")
-def _riccati_gain(k2: float, h: float) -> float:
-    """tanh(k h)/k for k2 = k^2 > 0, tan(|k| h)/|k| for k2 < 0, h for k2 = 0."""
-    x2 = k2 * h * h
-    if abs(x2) < _SERIES:
-        # tanh(x)/x and tan(x)/x share one series in the signed x2
-        return h * (1.0 - x2 / 3.0 + 2.0 * x2 * x2 / 15.0 - 17.0 * x2 * x2 * x2 / 315.0)
-    if k2 > 0.0:
-        k = math.sqrt(k2)
-        # tanh(y) = -expm1(-2y)/(2 + expm1(-2y)): same accuracy (< 1 ulp here), faster
-        e = math.expm1(-2.0 * k * h)
-        return -e / ((2.0 + e) * k)
-    k = math.sqrt(-k2)
-    return math.tan(k * h) / k
-
-
-@njit(cache=True, inline="always")
-def _distance_to_zero(w: float, A: float, b: float) -> float:
-    """Path length after which w < 0 reaches 0 under dw/dxi = A - b w^2 (inf if never)."""
-    if A <= 0.0:
-        return math.inf
-    q = -w / A
-    y2 = A * b * q * q
-    if y2 >= 1.0:
-        return math.inf  # at or beyond the unstable fixed point -sqrt(A/b)
-    if abs(y2) < _SERIES:
-        return q * (1.0 + y2 / 3.0 + y2 * y2 / 5.0 + y2 * y2 * y2 / 7.0)
-    if y2 > 0.0:
-        y = math.sqrt(y2)
-        return q * math.atanh(y) / y
-    y = math.sqrt(-y2)
-    return q * math.atan(y) / y
+#: tanh(k h)/k for k2 = k^2 > 0, tan(|k| h)/|k| for k2 < 0, h for k2 = 0
+_riccati_gain = njit(cache=True, inline="always")(_scalar._gain)
+#: path length after which w < 0 reaches 0 under dw/dxi = A - b w^2 (inf if never)
+_distance_to_zero = njit(cache=True, inline="always")(_scalar._distance_to_zero)
 
 
 @njit(cache=True)

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-# the numba kernel's constants, so that both take the same branches
+# shared with the numba kernel, which compiles _gain and _distance_to_zero from here
 _SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
 _FIXED_POINT_SLACK = 1e-9  # relative band of b*w^2 - A treated as the unstable fixed point
 
@@ -40,9 +40,11 @@ def _gain(k2: float, h: float) -> float:
     """tanh(k h)/k for k2 = k^2 > 0, tan(|k| h)/|k| for k2 < 0, h for k2 = 0 (scalar)."""
     x2 = k2 * h * h
     if abs(x2) < _SERIES:
+        # tanh(x)/x and tan(x)/x share one series in the signed x2
         return h * (1.0 - x2 / 3.0 + 2.0 * x2 * x2 / 15.0 - 17.0 * x2 * x2 * x2 / 315.0)
     if k2 > 0.0:
         k = math.sqrt(k2)
+        # tanh(y) = -expm1(-2y)/(2 + expm1(-2y)): same accuracy (< 1 ulp here), faster
         e = math.expm1(-2.0 * k * h)
         return -e / ((2.0 + e) * k)
     k = math.sqrt(-k2)
@@ -75,7 +77,7 @@ def _distance_to_zero(w: float, A: float, b: float) -> float:
     q = -w / A
     y2 = A * b * q * q
     if y2 >= 1.0:
-        return math.inf
+        return math.inf  # at or beyond the unstable fixed point -sqrt(A/b)
     if abs(y2) < _SERIES:
         return q * (1.0 + y2 / 3.0 + y2 * y2 / 5.0 + y2 * y2 * y2 / 7.0)
     if y2 > 0.0:

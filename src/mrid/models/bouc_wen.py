@@ -43,6 +43,13 @@ def _check_beta_gamma(model: str, p: dict[str, float]) -> None:
                          "(z would grow without bound on loading)")
 
 
+def _offset_and_basis(v: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bouc-Wen's design: zero offset and the basis ``[v, z, 1]`` of ``(c, alpha, f0)``."""
+    basis = np.empty((z.shape[0], 3))
+    basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
+    return np.zeros(z.shape[0]), basis
+
+
 def _design_or_none(cls: type, time: Any, x: np.ndarray, v: np.ndarray, nl: dict) -> Any:
     try:
         return cls.design(time, x, v, **nl)
@@ -413,11 +420,7 @@ class BoucWen(HysteresisModel):
         p = cls._design_params(nonlinear_params)
         t, x, v = cls._inputs(time, displacement, velocity)
         s0 = cls._state0(state0)
-        basis = np.empty((x.shape[0], 3))
-        basis[:, 0] = v
-        basis[:, 1] = cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False)
-        basis[:, 2] = 1.0
-        return np.zeros(x.shape[0]), basis
+        return _offset_and_basis(v, cls._path(x, v, 0.0, 0.0, float(s0[0]), p, torque=False))
 
     @classmethod
     def designs_records_together(cls, params: Any) -> bool:
@@ -451,9 +454,7 @@ class BoucWen(HysteresisModel):
                 if z is None:  # general n, or a run beyond the unstable fixed point
                     out[k] = _design_or_none(cls, t, x, v, params[k])
                     continue
-                basis = np.empty((x.shape[0], 3))
-                basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
-                out[k] = (np.zeros(x.shape[0]), basis)
+                out[k] = _offset_and_basis(v, z)
         return out
 
     @classmethod
@@ -481,9 +482,7 @@ class BoucWen(HysteresisModel):
                 if not np.isfinite(z).all():  # a run beyond the unstable fixed point
                     out[j] = _design_or_none(cls, time, x, v, p)
                     continue
-                basis = np.empty((x.shape[0], 3))
-                basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
-                out[j] = (np.zeros(x.shape[0]), basis)
+                out[j] = _offset_and_basis(v, z)
         return out
 
     @classmethod
