@@ -25,7 +25,7 @@ Figures
        (one residual per search coordinate).
     5. ``mrid fit src/mrid/data/seed_gearbox.csv`` as a whole process: cold (empty
        numba cache) against warm (cache filled by the cold run), against the floor of
-       any fit (a process importing numpy and scipy.optimize) and the floor of release 1's
+       any fit (a process importing numpy and scipy.optimize) and the floor of the previous
        path (numpy, scipy.optimize, pandas and numba, which that fit imported).
     6. The Bouc-Wen fits of the seed data and of the UTFSM tests in this process: the
        numpy run-by-run path (records stacked, start grid in one vectorised pass; the
@@ -210,7 +210,7 @@ def main(argv=None) -> dict:
     print(f"mrid fit seed_gearbox.csv  cold {s['cold']['wall_s']:.2f} s wall ({s['cold']['cpu_s']:.2f} s CPU)"
           f"  warm {s['warm']['wall_s']:.2f} s ({s['warm']['cpu_s']:.2f})"
           f"  imports numpy+scipy.optimize {s['imports_only']['wall_s']:.2f} s"
-          f"  (+pandas+numba, release 1's: {s['imports_release1']['wall_s']:.2f} s)"
+          f"  (+pandas+numba, as before: {s['imports_release1']['wall_s']:.2f} s)"
           f"  cold/warm {s['cold']['wall_s'] / s['warm']['wall_s']:.2f}")
     for key, source, reps in (("seed_paths", SEED, 5), ("utfsm_paths", UTFSM, 3)):
         figures[key] = p = bench_seed_paths(reps, source)
