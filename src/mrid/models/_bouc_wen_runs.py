@@ -113,16 +113,6 @@ def z_path(x: np.ndarray, A: float, beta: float, gamma: float, z0: float) -> np.
     return None if out is None else out[0]
 
 
-def z_path_records(paths: list[np.ndarray], A: float, beta: float, gamma: float) -> list[np.ndarray] | None:
-    """:func:`z_path` from z0 = 0 along each of several paths, in one vectorised pass.
-
-    The records' runs are stacked (z restarts at 0 at each record's first sample), so
-    numpy's per-call cost is paid once per evaluation, not once per record (a fit
-    evaluates every record a few hundred times).  None when a run would diverge.
-    """
-    return PathPlan(paths).z(A, beta, gamma, 0.0)
-
-
 class PathPlan:
     """What the paths alone decide: their runs, and each sample's run and distance into it.
 
@@ -249,19 +239,14 @@ def z_paths(x: np.ndarray, A: np.ndarray, beta: np.ndarray, gamma: np.ndarray) -
     A, beta, gamma = (np.asarray(a, dtype=float).ravel() for a in (A, beta, gamma))
     n = x.shape[0]
     out = np.zeros((A.size, n))
-    start, sign = monotone_runs(x)
-    if start.size == 0 or A.size == 0:
+    plan = PathPlan([x])
+    if plan.n_runs == 0 or A.size == 0:
         return out
-    ends = np.append(start[1:], n - 1)
-    counts = ends - start
-    first = int(start[0]) + 1
-    run_of = np.repeat(np.arange(start.size), counts)
-    xi = sign[run_of] * (x[first:] - x[start][run_of])
-    length = sign * (x[ends] - x[start])
+    sign, length = np.array(plan.sign), np.array(plan.length)
     step = max(1, BLOCK_ELEMENTS // max(n, 1))
     for a in range(0, A.size, step):
         s = slice(a, a + step)
-        out[s, first:] = _block(xi, run_of, sign, length, A[s, None], beta[s, None], gamma[s, None])
+        out[s, plan.idx] = _block(plan.xi, plan.run_of, sign, length, A[s, None], beta[s, None], gamma[s, None])
     return out
 
 
