@@ -400,6 +400,8 @@ class VarProProblem:
 
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
         model = self.layout.model_class
+        params = [self._nonlinear_only(theta, r.group) for r in self.records]
+        params_of = {id(r): p for r, p in zip(self.records, params, strict=True)}
 
         def design(r):
             try:
@@ -408,8 +410,6 @@ class VarProProblem:
             except (ModelError, ZeroDivisionError, FloatingPointError):  # outside the admissible set: a wall
                 return None
 
-        params = [self._nonlinear_only(theta, r.group) for r in self.records]
-        params_of = {id(r): p for r, p in zip(self.records, params, strict=True)}
         if model.designs_records_together(params[0]):  # the model shares work between records
             outs = model.design_records([(r.time, r.displacement, r.velocity) for r in self.records],
                                         params, self._model_cache, **self.design_options)
