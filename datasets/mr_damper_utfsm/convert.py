@@ -23,7 +23,9 @@ import argparse
 import shutil
 from pathlib import Path
 
-from mrid.loops import read_loops, write_hdf5
+import numpy as np
+
+from mrid.loops import RecordSet, read_loops, write_hdf5
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -47,8 +49,26 @@ PROVENANCE = {
     "source_folder": "Cap7_ModeloMR/BoucWen Ajuste 2/Preprocesamiento-sinusoidales/Preprocesados/",
     "licence": "MIT, copyright (c) 2022 mequiroz (see mr_damper_utfsm.LICENSE)",
     "converter": "datasets/mr_damper_utfsm/convert.py",
-    "note": "record amplitude/frequency attributes are the nominal values of the file names",
+    "note": "record amplitude/frequency attributes are the nominal values of the file names; each "
+            "record's metadata moving_average is the author's causal moving average (a tenth of the "
+            "nominal period, both channels), which mrid applies to the model's output too",
 }
+
+
+def author_filter_width(sample_interval: float, frequency: float) -> float:
+    """The author's moving-average width [s]: ``round(1 / (10 Ts f))`` samples (sincronize.m)."""
+    return round(1.0 / (10.0 * sample_interval * frequency)) * sample_interval
+
+
+def declare_filter(records: RecordSet) -> RecordSet:
+    """Each record with the moving average the author applied to it (``metadata["moving_average"]``),
+    so a fit filters the model's output the same way (mrid.fitting.measurement_filter)."""
+    out = []
+    for r in records:
+        ts = round(float(np.median(np.diff(r.time))), 6)
+        width = author_filter_width(ts, r.frequency)
+        out.append(r.with_(metadata={**r.metadata, "moving_average": f"{width:.6g}s"}))
+    return RecordSet(out, metadata=records.metadata)
 
 
 def main() -> None:
@@ -56,7 +76,7 @@ def main() -> None:
     parser.add_argument("source", nargs="?", type=Path, default=DEFAULT_SOURCE)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args()
-    records = read_loops(args.source, **OPTIONS)
+    records = declare_filter(read_loops(args.source, **OPTIONS))
     args.out.mkdir(parents=True, exist_ok=True)
     target = args.out / "mr_damper_utfsm.h5"
     write_hdf5(records, target, compression="gzip", compression_opts=9,

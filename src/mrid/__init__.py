@@ -72,6 +72,7 @@ _EXPORTS: dict[str, str] = {
     # bundled data
     "load_seed_gearbox": "mrid.datasets",
     "load_utfsm": "mrid.datasets",
+    "load_utfsm_fast": "mrid.datasets",
 }
 
 

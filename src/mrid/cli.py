@@ -514,6 +514,29 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def _moving_average_value(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    """Check a --moving-average width early; the fit reads it again (``auto``/``none`` pass)."""
+    if value.strip().lower() != "auto":
+        from .exceptions import InputError as _InputError
+        from .fitting.measurement_filter import parse_moving_average
+
+        try:
+            parse_moving_average(value, "--moving-average")
+        except _InputError as exc:
+            raise click.BadParameter(str(exc).split(": ", 1)[1]) from None
+    return value
+
+
+def moving_average_option() -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """--moving-average: the filter the rig applied to the loops, applied to the model's output too."""
+    return click.option("--moving-average", "moving_average", metavar="WIDTH", default="auto", show_default=True,
+                        callback=_moving_average_value,
+                        help="Moving average the loops went through on the rig (both channels), e.g. "
+                             "'0.1cycle' or '25ms'; the model's output is smoothed the same way before "
+                             "it meets the data. 'auto' takes the width a file declares (the bundled "
+                             "UTFSM tests do), 'none' ignores it.")
+
+
 def _policy(clamp: bool, extrapolate: bool) -> str | None:
     if clamp and extrapolate:
         raise click.BadParameter("give --clamp or --extrapolate, not both")
@@ -524,7 +547,8 @@ def _policy(clamp: bool, extrapolate: bool) -> str | None:
 _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
-_FIT_OPTION_NAMES = ("model", "shared", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+_FIT_OPTION_NAMES = ("model", "shared", "velocity", "burn_in", "moving_average", "n_starts", "samples_per_cycle",
+                     "max_nfev")
 
 
 def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -550,6 +574,7 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
                       show_default=True, help="Measured velocity when present, else Savitzky-Golay."),
         click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True,
                       help="Cycles of travel left out of the residual at the start of each record."),
+        moving_average_option(),
         click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True,
                       help="Local trust-region searches from the best points of the start grid."),
         click.option("--samples-per-cycle", type=click.IntRange(min=20),
@@ -564,12 +589,13 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return fit_shape_options(wrapper)
 
 
-def _fit_options(model: str, shared: str | None, velocity: str, burn_in: float, n_starts: int,
-                 samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
+def _fit_options(model: str, shared: str | None, velocity: str, burn_in: float, moving_average: str,
+                 n_starts: int, samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
     """The fit command's search options as keyword arguments of :func:`mrid.fitting.fit_global`
     (what is fitted, --fix/--per-current/--constrain/--law, comes from :func:`fit_shape_options`)."""
     return {"model": model, "shared": _name_list(shared), "velocity": velocity,
-            "burn_in": burn_in, "n_starts": n_starts, "samples_per_cycle": samples_per_cycle,
+            "burn_in": burn_in, "moving_average": moving_average, "n_starts": n_starts,
+            "samples_per_cycle": samples_per_cycle,
             "solver": None if max_nfev is None else {"max_nfev": max_nfev}}
 
 
@@ -636,7 +662,7 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
 
 def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
-    names = ("shared", "velocity", "burn_in", "n_starts", "samples_per_cycle", "max_nfev")
+    names = ("shared", "velocity", "burn_in", "moving_average", "n_starts", "samples_per_cycle", "max_nfev")
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -653,6 +679,7 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
                      show_default=True),
         click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True),
+        moving_average_option(),
         click.option("--starts", "n_starts", type=click.IntRange(min=1), default=3, show_default=True),
         click.option("--samples-per-cycle", type=click.IntRange(min=20),
                      help="Decimate records to about this many samples per cycle (slow models)."),
@@ -715,15 +742,21 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
 @loop_input_options
 @click.option("--models", default="bouc-wen,spencer,tanh,dahl,bingham", show_default=True,
               help="Models to compare, comma-separated.")
+@click.option("--test", "test_loops", multiple=True, metavar="LOOPS",
+              help="Separate test loops no fit sees (e.g. faster tests), read with the same input "
+                   "options: each model's fit on all LOOPS is scored on them too; repeatable.")
 @cv_fit_options
 @click.pass_context
 @handle_errors
 def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], models: str, by: str,
-                    output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+                    test_loops: tuple[str, ...], output: str | None, as_json: bool,
+                    fit_options: dict[str, Any]) -> None:
     """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
 
     Every model is fitted on all the loops (train NRMSE, AIC, BIC, fit time) and
     cross-validated on the same folds (--by); best cross-validated RMSE/max|F| first.
+    With --test, each all-loops fit is also scored on the test loops (test NRMSE and
+    RMSE/max|F|); the order stays by cross-validated error.
     """
     from .crossval import compare_models
     from .loops import read_loops
@@ -738,10 +771,11 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     if fit_options["shared"] is not None or fit_options["fixed"] is not None:
         raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
     records = read_loops(list(loops), **loop_options)
+    test_records = read_loops(list(test_loops), **loop_options) if test_loops else None
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
-        result = compare_models(records, names, by=by, **fit_options)
-    _check_finite(result.rows, f"{_where(loops)}: model comparison")
+        result = compare_models(records, names, by=by, test_records=test_records, **fit_options)
+    _check_finite(result.plain_rows(), f"{_where(loops)}: model comparison")
     if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
@@ -792,6 +826,7 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 @click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
               show_default=True)
 @click.option("--burn-in", type=click.FloatRange(min=0), default=0.75, show_default=True)
+@moving_average_option()
 @click.option("-o", "--output", metavar="OUT.csv",
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
@@ -801,7 +836,7 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 @click.option("--seed", type=int, help="Seed of the --samples draws.")
 @handle_errors
 def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
-                    clamp: bool, extrapolate: bool, velocity: str, burn_in: float,
+                    clamp: bool, extrapolate: bool, velocity: str, burn_in: float, moving_average: str,
                     output: str | None, as_json: bool, plot: str | None = None, samples: int = 0,
                     seed: int | None = None) -> None:
     """Run a parameter table's model on each record's displacement and score the match.
@@ -823,7 +858,7 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
     try:
         with _one_line_warnings(EnvelopeWarning):
             result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
-                             burn_in=burn_in, samples=samples, seed=seed)
+                             burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
         raise type(exc)(f"{_where(loops)}: {exc}") from None
     summary = result.summary()

@@ -47,7 +47,7 @@ from .loops import LoopRecord, RecordSet
 GROUPINGS = ("test", "record", "current")
 _BY_TEXT = {"test": "excitation (all its currents)", "group": "given group"}
 #: options of :func:`mrid.fitting.predict` that must match the fit's
-_PREDICT_OPTIONS = ("velocity", "burn_in", "smooth")
+_PREDICT_OPTIONS = ("velocity", "burn_in", "smooth", "moving_average")
 
 
 # ---- grouping -------------------------------------------------------------------------------
@@ -402,25 +402,39 @@ def information_criteria(record_fits: Sequence[Any], n_parameters: int) -> tuple
     return loglik_term + 2 * n_parameters, loglik_term + n_parameters * math.log(n), n
 
 
-def leaderboard_row(records: RecordSet, candidate: Candidate, cv: CrossValidation, **options: Any) -> dict[str, Any]:
+def leaderboard_row(records: RecordSet, candidate: Candidate, cv: CrossValidation, *,
+                    test_records: RecordSet | None = None, **options: Any) -> dict[str, Any]:
     """One leaderboard row: fit ``candidate`` on all records, score it at the full sample rate.
 
     Train NRMSE, AIC and BIC come from the fitted table's prediction of every record at
     its full rate (the same samples for every candidate, however its fit was decimated).
+    With ``test_records`` (tests no fit saw, e.g. faster ones) the row also carries
+    ``test_nrmse``, ``test_rmse_over_max`` and ``test_prediction`` (the
+    :class:`mrid.fitting.Prediction` of the all-records fit on them; not JSON).
     """
     from .fitting import fit_global, predict
 
     opts = {**options, **candidate.options}
+    predict_opts = {k: opts[k] for k in _PREDICT_OPTIONS if k in opts}
     fit = fit_global(records, candidate.model, **opts)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvelopeWarning)  # the fitted records: inside by construction
-        full = predict(fit.table(), records, **{k: opts[k] for k in _PREDICT_OPTIONS if k in opts})
+        full = predict(fit.table(), records, **predict_opts)
     k = len(fit.labels)
     aic, bic, n = information_criteria(full.records, k)
-    return {"label": candidate.label, "model": candidate.model, "n_parameters": k,
-            "train_nrmse": float(np.sqrt(np.mean([r.nrmse ** 2 for r in full.records]))),
-            "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
-            "n_samples": n, "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed}
+    row = {"label": candidate.label, "model": candidate.model, "n_parameters": k,
+           "train_nrmse": float(np.sqrt(np.mean([r.nrmse ** 2 for r in full.records]))),
+           "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
+           "n_samples": n, "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed}
+    if test_records is not None:
+        with warnings.catch_warnings():
+            # leaving the envelope is the point of a test set; in_envelope records it per test
+            warnings.simplefilter("ignore", EnvelopeWarning)
+            test = predict(fit.table(), test_records, **predict_opts)
+        row.update(test_nrmse=float(np.sqrt(np.mean([r.nrmse ** 2 for r in test.records]))),
+                   test_rmse_over_max=float(np.mean([r.rmse_over_max for r in test.records])),
+                   test_prediction=test)
+    return row
 
 
 @dataclass(frozen=True)
@@ -446,27 +460,48 @@ class Comparison:
     rows: list[dict[str, Any]]
     cross_validations: list[CrossValidation]
 
+    @property
+    def has_test(self) -> bool:
+        """True when the rows score a separate test set (``test_records``)."""
+        return bool(self.rows) and "test_rmse_over_max" in self.rows[0]
+
     def report(self) -> str:
         """Aligned text leaderboard."""
-        head = (f"{'model':<28s} {'params':>6s} {'train NRMSE':>11s} {'CV NRMSE':>9s} {'CV RMSE/max':>11s} "
-                f"{'AIC':>12s} {'BIC':>12s} {'fit[s]':>7s} {'CV[s]':>7s}")
+        test_head = f" {'test NRMSE':>10s} {'test RMSE/max':>13s}" if self.has_test else ""
+        head = (f"{'model':<28s} {'params':>6s} {'train NRMSE':>11s} {'CV NRMSE':>9s} {'CV RMSE/max':>11s}"
+                f"{test_head} {'AIC':>12s} {'BIC':>12s} {'fit[s]':>7s} {'CV[s]':>7s}")
         lines = [f"model comparison (cross-validated: leave one {_BY_TEXT.get(self.by, self.by)} out)", head]
         for r in self.rows:
+            test = f" {r['test_nrmse']:10.4%} {r['test_rmse_over_max']:13.4%}" if self.has_test else ""
             lines.append(f"{r['label']:<28s} {r['n_parameters']:6d} {r['train_nrmse']:11.4%} {r['cv_nrmse']:9.4%} "
-                         f"{r['cv_rmse_over_max']:11.4%} {r['aic']:12.6g} {r['bic']:12.6g} "
+                         f"{r['cv_rmse_over_max']:11.4%}{test} {r['aic']:12.6g} {r['bic']:12.6g} "
                          f"{r['fit_time_s']:7.2f} {r['cv_time_s']:7.1f}")
+        if self.has_test:
+            lines.append("test: each model's fit on all the loops, run on the separate test loops (never fitted)")
         return "\n".join(lines)
+
+    def plain_rows(self) -> list[dict[str, Any]]:
+        """The rows without their ``test_prediction`` objects, plus ``test_records`` (the
+        per-test rows of that prediction) when there is a test set."""
+        out = []
+        for r in self.rows:
+            row = {k: v for k, v in r.items() if k != "test_prediction"}
+            if "test_prediction" in r:
+                row["test_records"] = r["test_prediction"].summary()
+            out.append(row)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: the leaderboard rows and every cross-validation."""
-        return _json_safe({"by": self.by, "leaderboard": self.rows,
+        return _json_safe({"by": self.by, "leaderboard": self.plain_rows(),
                            "cross_validations": [cv.to_dict() for cv in self.cross_validations]})
 
     def to_pandas(self):
-        """The leaderboard as a DataFrame (one row per model, columns as :attr:`rows`)."""
+        """The leaderboard as a DataFrame (one row per model, columns as :attr:`rows`, without
+        the per-test details)."""
         import pandas as pd
 
-        return pd.DataFrame(self.rows)
+        return pd.DataFrame([{k: v for k, v in r.items() if k != "test_records"} for r in self.plain_rows()])
 
 
 def _candidate(item: str | Candidate | tuple) -> Candidate:
@@ -480,7 +515,8 @@ def _candidate(item: str | Candidate | tuple) -> Candidate:
 def compare_models(records: RecordSet | Sequence[LoopRecord],
                    models: Sequence[str | Candidate | tuple[str, str, Mapping[str, Any]]], *,
                    by: str = "test", groups: Mapping[str, Sequence[str]] | None = None,
-                   map_function: Callable[[Callable, Iterable], Iterable] = map, **options: Any) -> Comparison:
+                   map_function: Callable[[Callable, Iterable], Iterable] = map,
+                   test_records: RecordSet | Sequence[LoopRecord] | None = None, **options: Any) -> Comparison:
     """Fit and cross-validate several models (or settings) on the same folds.
 
     Parameters
@@ -492,6 +528,11 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
         settings of one model (e.g. per-current shape: ``shared=["A", "n"]``).
     by, groups, map_function
         As :func:`cross_validate`.
+    test_records : RecordSet or sequence of LoopRecord, optional
+        A separate test set no fit sees (e.g. tests faster than any fitted one): each
+        model's fit on all ``records`` is also scored on it (``test_nrmse``,
+        ``test_rmse_over_max``; the ranking stays by cross-validated error, since
+        choosing by the test set would make it a training set).
     **options
         Fit options common to every candidate (a candidate's own options override).
     """
@@ -499,11 +540,15 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
     candidates = [_candidate(m) for m in models]
     if not candidates:
         raise InputError("compare: no model given")
+    if test_records is not None:
+        test_records = test_records if isinstance(test_records, RecordSet) else RecordSet(list(test_records))
+        if test_records.kind != records.kind:
+            raise InputError(f"compare: the test loops are {test_records.kind}, the fitted loops {records.kind}")
     rows, cvs = [], []
     for c in candidates:
         cv = cross_validate(records, c.model, by=by, groups=groups, map_function=map_function,
                             label=c.label, **{**options, **c.options})
-        rows.append(leaderboard_row(records, c, cv, **options))
+        rows.append(leaderboard_row(records, c, cv, test_records=test_records, **options))
         cvs.append(cv)
     order = np.argsort([r["cv_rmse_over_max"] for r in rows], kind="stable")
     return Comparison(cvs[0].by, [rows[k] for k in order], [cvs[k] for k in order])

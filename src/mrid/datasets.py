@@ -6,6 +6,10 @@
 - ``mr_damper_utfsm``: 30 real force-displacement tests of a linear MR damper
   (UTFSM 2022, MIT licence in ``mr_damper_utfsm.LICENSE``), converted by
   ``datasets/mr_damper_utfsm/convert.py``.
+- ``mr_damper_utfsm_fast``: the same damper's two sine tests at 126 mm/s (5 mm @ 4 Hz,
+  10 mm @ 2 Hz) at the same 5 currents, which the thesis held out of its fit; built
+  from windows of the raw DAQ files by ``datasets/mr_damper_utfsm_fast/convert.py``
+  (same licence).
 """
 
 from __future__ import annotations
@@ -43,6 +47,11 @@ def utfsm_license_path() -> Path:
     return _data_path("mr_damper_utfsm.LICENSE")
 
 
+def utfsm_fast_path() -> Path:
+    """Path of the UTFSM damper's fast (126 mm/s) sine tests (HDF5, gzip)."""
+    return _data_path("mr_damper_utfsm_fast.h5")
+
+
 def load_seed_gearbox() -> RecordSet:
     """The seed-gearbox loops: 7 rotary records (0-1 A), rad and N*m."""
     from .loops.hdf5_io import read_hdf5
@@ -55,3 +64,11 @@ def load_utfsm() -> RecordSet:
     from .loops.hdf5_io import read_hdf5
 
     return read_hdf5(utfsm_path())
+
+
+def load_utfsm_fast() -> RecordSet:
+    """The UTFSM damper's 126 mm/s sine tests, never fitted: 10 linear records
+    (5 mm @ 4 Hz and 10 mm @ 2 Hz x 5 currents), m and N."""
+    from .loops.hdf5_io import read_hdf5
+
+    return read_hdf5(utfsm_fast_path())

@@ -185,3 +185,34 @@ def test_cli_cv_compare_and_holdout(device, tmp_path):
     assert [r["label"] for r in json.loads(res.output)["leaderboard"]] == ["bouc-wen", "bingham"]
     res = runner.invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen,nosuch"])
     assert res.exit_code == 2 and "mrid: error:" in res.output
+
+
+def test_compare_scores_a_separate_test_set_it_never_fits(device, tmp_path):
+    # a faster excitation (2 Hz, so twice the peak velocity) of the same device: never fitted
+    fast = _device(seed=11, amplitudes=(0.15,), frequency=2.0)
+    with_test = compare_models(device, ["bouc-wen", "bingham"], by="current", test_records=fast)
+    without = compare_models(device, ["bouc-wen", "bingham"], by="current")
+    for a, b in zip(with_test.rows, without.rows, strict=True):
+        # the test set changes no fit: same train error, same folds
+        assert a["train_nrmse"] == b["train_nrmse"] and a["cv_rmse_over_max"] == b["cv_rmse_over_max"]
+    bw = next(r for r in with_test.rows if r["model"] == "bouc-wen")
+    bingham = next(r for r in with_test.rows if r["model"] == "bingham")
+    # the right model extrapolates in velocity to the noise floor (1 % noise); Bingham does not
+    assert bw["test_rmse_over_max"] < 0.02 < bingham["test_rmse_over_max"]
+    assert [r.test for r in bw["test_prediction"].records] == [r.test for r in fast]
+    assert not any(bw["test_prediction"].in_envelope)  # 2x the fitted velocity: outside, flagged
+    d = with_test.to_dict()
+    assert [r["test"] for r in d["leaderboard"][0]["test_records"]] == [r.test for r in fast]
+    assert "test RMSE/max" in with_test.report() and "test_prediction" not in with_test.to_pandas().columns
+    # the command line: --test, and a test set of the other kind refused
+    loops, test = tmp_path / "loops.h5", tmp_path / "fast.h5"
+    write_loops(device, loops)
+    write_loops(fast, test)
+    res = CliRunner().invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen", "--by", "current",
+                                    "--test", str(test), "--json"])
+    assert res.exit_code == 0, res.output
+    row = json.loads(res.output)["leaderboard"][0]
+    assert row["test_rmse_over_max"] == pytest.approx(bw["test_rmse_over_max"], rel=1e-9)
+    linear = RecordSet([r.with_(kind="linear") for r in fast])
+    with pytest.raises(InputError, match="test loops are linear"):
+        compare_models(device, ["bingham"], by="current", test_records=linear)

@@ -25,8 +25,9 @@ def test_bouc_wen_fits_all_thirty_tests(utfsm):
     res = fit_global(utfsm)
     assert res.kind == "linear" and res.currents.tolist() == [0.0, 0.25, 0.5, 0.75, 1.0]
     assert len(res.records) == 30
-    # the seed's model cannot follow the damper's low-velocity roll-off: ~0.13, not 0.10
-    assert _mean_rmse_over_max(res) < 0.14
+    # with the author's moving average applied to the model too (the records declare it): about
+    # 0.075; the seed's model driven without it could not follow the rounded corners (0.11)
+    assert res.options["moving_average"] == "auto" and _mean_rmse_over_max(res) < 0.085
     assert max(r.nrmse for r in res.records) < 0.11
     # damping grows with current, as an MR damper's must
     assert np.all(np.diff(res.values["alpha"]) > 0) and np.all(np.diff(res.values["c"]) > 0)
@@ -39,9 +40,14 @@ def test_spencer_beats_the_thesis_on_held_out_tests(utfsm):
     held = utfsm.select(tests=[r.test for r in ends if r.test.startswith(("2mm5Hz", "25mm0x5Hz"))])
     res = fit_global(train, "spencer", samples_per_cycle=100, n_starts=1)
     bw = fit_global(train, "bouc-wen", samples_per_cycle=100)
-    assert _mean_rmse_over_max(res) < 0.10 < _mean_rmse_over_max(bw)
+    assert _mean_rmse_over_max(res) < _mean_rmse_over_max(bw) < 0.08  # Spencer's extra dashpot helps
     with pytest.warns(EnvelopeWarning) as caught:  # 5 Hz was never fitted: one warning per such record
         scored = predict(res.table(method="linear"), held)
     assert [str(w.message).split(":")[0] for w in caught] == ["record '2mm5Hz0A' at 0 A", "record '2mm5Hz1A' at 1 A"]
     assert scored.in_envelope == [True, True, False, False]  # 25mm0x5Hz inside, 2mm5Hz outside
-    assert float(np.mean([r.rmse_over_max for r in scored.records])) < 0.12
+    held_out = float(np.mean([r.rmse_over_max for r in scored.records]))
+    # the same fit with the model's output left unfiltered predicts the unseen tests worse (0.093)
+    plain = fit_global(train, "spencer", samples_per_cycle=100, n_starts=1, moving_average=None)
+    with pytest.warns(EnvelopeWarning):
+        unfiltered = predict(plain.table(method="linear"), held, moving_average=None)
+    assert held_out < 0.085 < float(np.mean([r.rmse_over_max for r in unfiltered.records]))

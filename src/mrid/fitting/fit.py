@@ -14,6 +14,7 @@ import numpy as np
 from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
 from .jacobian import ProjectedJacobian, projected_jacobian
+from .measurement_filter import parse_moving_average
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts, project_start
@@ -239,7 +240,7 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
                per_current: Sequence[str] | None = None, constraints: Mapping[str, str] | None = None,
                laws: Mapping[str, str] | None = None,
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
-               samples_per_cycle: int | None = None, n_starts: int = 3,
+               moving_average: object = "auto", samples_per_cycle: int | None = None, n_starts: int = 3,
                starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
                solver: Mapping[str, Any] | None = None,
                progress: Callable[[str], None] | None = None) -> FitResult:
@@ -280,6 +281,13 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     smooth : {"auto", "never", "always"}
         Savitzky-Golay smoothing of the displacement driving the model; ``auto``
         smooths quantised encoder signals only.
+    moving_average : "auto", None or a width
+        The moving average the rig applied to the loops (displacement and load
+        alike); the model's output goes through it too before it meets the data
+        (:mod:`mrid.fitting.measurement_filter`).  ``"auto"`` reads each record's
+        ``metadata["moving_average"]`` (the bundled UTFSM tests carry theirs); a width
+        (``"0.1cycle"``, ``"25ms"``, seconds) applies to every record; None to none.
+        The fitted model is the device, unfiltered.
     samples_per_cycle : int, optional
         Decimate records to about this many samples per cycle before fitting (for
         slow models on oversampled, filtered data); None keeps every sample.
@@ -313,12 +321,13 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit_global(records, model, shared=shared, fixed=fixed, per_current=per_current,
                            constraints=constraints, laws=laws, velocity=velocity, burn_in=burn_in,
-                           smooth=smooth, samples_per_cycle=samples_per_cycle, n_starts=n_starts,
+                           smooth=smooth, moving_average=moving_average,
+                           samples_per_cycle=samples_per_cycle, n_starts=n_starts,
                            starts=starts, solver=solver, progress=progress)
 
 
 def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth,
-                samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
+                moving_average, samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
     from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()
@@ -330,7 +339,7 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
         records = RecordSet(list(records))
     solver_opts = {**DEFAULT_SOLVER, **(solver or {})}
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
-                                          samples_per_cycle=samples_per_cycle)
+                                          moving_average=moving_average, samples_per_cycle=samples_per_cycle)
     constraints, laws = _apply_defaults(model_class, constraints, laws, fixed, currents.size)
     layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
                           constraints=constraints, laws=laws, currents=currents)
@@ -341,7 +350,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
         say("start from the unconstrained fit")
         direct, reference = _unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
                                                   per_current=per_current, velocity=velocity, burn_in=burn_in,
-                                                  smooth=smooth, samples_per_cycle=samples_per_cycle,
+                                                  smooth=smooth, moving_average=moving_average,
+                                                  samples_per_cycle=samples_per_cycle,
                                                   n_starts=n_starts, solver=solver)
         untied_laws = None
         if layout.laws:  # the same ties with the lawed parameters per current: the laws' first start
@@ -389,6 +399,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
         records=record_fits, kind=records.kind, lmfit_result=res, attempts=attempts,
         elapsed=elapsed, solver={k: v for k, v in solver_opts.items()},
         options={"velocity": velocity, "burn_in": burn_in, "smooth": smooth,
+                 "moving_average": moving_average if isinstance(moving_average, str) or moving_average is None
+                 else str(parse_moving_average(moving_average)),
                  "samples_per_cycle": samples_per_cycle, "n_starts": n_starts,
                  "shared": sorted(layout.shared), "fixed": layout.fixed,
                  "constraints": {n: t.expr for n, t in layout.ties.items()},

@@ -109,8 +109,9 @@ class ProjectedJacobian:
                                                    **self.problem.design_options)
         except NotImplementedError:
             offset, basis, d_off, d_bas = self._central(r, nl_only, wrt)
-        basis = np.asarray(basis, dtype=float).reshape(r.time.size, -1)
-        offset = np.array(offset, dtype=float)
+        basis = r.smooth(np.asarray(basis, dtype=float).reshape(r.time.size, -1))
+        offset = r.smooth(np.array(offset, dtype=float))
+        d_off, d_bas = r.smooth(np.asarray(d_off, dtype=float)), r.smooth(np.asarray(d_bas, dtype=float))
         for j, n in enumerate(self.linear_names):  # fixed linear parameters move into the offset
             if n in layout.fixed:
                 offset += basis[:, j] * layout.fixed[n]
@@ -151,11 +152,11 @@ class ProjectedJacobian:
         phi = np.zeros((problem.n_residuals, m))
         row = 0
         for k, (r, (_, basis, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
-            f, w, cols = r.first, r.weight, problem.columns[k]
+            f, w, cols = r.used, r.weight, problem.columns[k]
             rows = slice(row, row + r.n_used)
-            phi[rows, cols] = w * basis[f:]
-            a[rows, slots] = w * (d_off[f:] + np.einsum("nmk,m->nk", d_bas[f:], lam[cols]))
-            g[np.ix_(cols, slots)] += w * np.einsum("nmk,n->mk", d_bas[f:], res[rows])
+            phi[rows, cols] = w * basis[f]
+            a[rows, slots] = w * (d_off[f] + np.einsum("nmk,m->nk", d_bas[f], lam[cols]))
+            g[np.ix_(cols, slots)] += w * np.einsum("nmk,n->mk", d_bas[f], res[rows])
             row += r.n_used
         free = ~_at_bounds(lam, problem._lam_lower, problem._lam_upper)
         jac = -a
@@ -189,7 +190,7 @@ def design_derivatives(problem, coords, theta, lam: np.ndarray) -> list[np.ndarr
     for k, (r, (_, _, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
         block = np.zeros((r.n_used, len(problem.theta_slots)))
         lam_k = lam[problem.columns[k]]
-        block[:, slots] = -r.weight * (d_off[r.first:] + np.einsum("nmk,m->nk", d_bas[r.first:], lam_k))
+        block[:, slots] = -r.weight * (d_off[r.used] + np.einsum("nmk,m->nk", d_bas[r.used], lam_k))
         out.append(block)
     return out
 

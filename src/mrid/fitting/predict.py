@@ -125,7 +125,8 @@ class Prediction:
 
 def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
             out_of_range: str | None = None, velocity: str = "auto", burn_in: float = 0.75,
-            smooth: str = "auto", samples: int = 0, seed: int | None = None) -> Prediction:
+            smooth: str = "auto", moving_average: object = "auto", samples: int = 0,
+            seed: int | None = None) -> Prediction:
     """Model output at each record's current on its own displacement history.
 
     Parameters
@@ -136,8 +137,10 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         Measured loops, possibly at currents the table never saw.
     method, out_of_range : str, optional
         Current law and out-of-range policy (the table's defaults when omitted).
-    velocity, burn_in, smooth
-        As in :func:`mrid.fitting.fit_global`; the quality figures skip the burn-in.
+    velocity, burn_in, smooth, moving_average
+        As in :func:`mrid.fitting.fit_global`; the quality figures skip the burn-in
+        (and the filter's tail).  A record smoothed on the rig (``moving_average``)
+        is compared with the model's output smoothed the same way.
     samples : int
         Number of parameter sets drawn from the table's covariance
         (:meth:`ParameterTable.sample`) for prediction bands; 0 for none.
@@ -163,7 +166,8 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
         raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
     draws = table.sample(int(samples), seed) if samples else []
-    prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth)
+    prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
+                                  moving_average=moving_average)
     out, ensembles, outside = [], [], []
     for r in prepared:
         try:
@@ -171,13 +175,13 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
         except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
             raise type(exc)(f"record {r.test!r}: {exc}") from None
-        predicted = np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity))
+        predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         _check_finite(predicted, f"record {r.test!r}: the model's prediction")
         out.append(RecordFit.from_arrays(r, predicted))
         if draws:
             try:
-                ensemble = np.array([d.model(r.current, method=method, out_of_range=out_of_range)
-                                     .torque(r.time, r.displacement, velocity=r.velocity) for d in draws])
+                ensemble = np.array([r.smooth(np.asarray(d.model(r.current, method=method, out_of_range=out_of_range)
+                                     .torque(r.time, r.displacement, velocity=r.velocity))) for d in draws])
             except ComputationError as exc:
                 raise ComputationError(f"record {r.test!r}: a parameter set drawn from the covariance: {exc}") from None
             _check_finite(ensemble, f"record {r.test!r}: a prediction of the ensemble")

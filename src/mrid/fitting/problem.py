@@ -27,6 +27,7 @@ from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
 from .derived import Tie, law_coefficient_specs
 from .jacobian import map_records
+from .measurement_filter import METADATA_KEY, centred_moving_average, half_width, parse_moving_average
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
 
 
@@ -46,30 +47,54 @@ class PreparedRecord:
     ptp: float
     amplitude: float
     frequency: float | None
+    #: width [samples] of the centred moving average the model's output goes through
+    #: (:mod:`mrid.fitting.measurement_filter`); 0 when the loops were not smoothed
+    smoothing: float = 0.0
+    #: end (exclusive) of the samples in the residual; None for the record's end
+    stop: int | None = None
+
+    @property
+    def used(self) -> slice:
+        """The samples in the residual: after the burn-in, before the filter's tail."""
+        return slice(self.first, self.time.size if self.stop is None else self.stop)
 
     @property
     def mask(self) -> np.ndarray:
-        """True for the samples in the residual (all after the burn-in)."""
+        """True for the samples in the residual."""
         m = np.zeros(self.time.shape, dtype=bool)
-        m[self.first:] = True
+        m[self.used] = True
         return m
 
     @property
     def n_used(self) -> int:
         """Samples in the residual."""
-        return int(self.time.size - self.first)
+        used = self.used
+        return int(used.stop - used.start)
+
+    def smooth(self, values: np.ndarray) -> np.ndarray:
+        """The model output as the rig's filter would have left it (identity when none)."""
+        if self.smoothing <= 1.0:
+            return values
+        return centred_moving_average(values, self.smoothing)
 
     def decimated(self, step: int) -> PreparedRecord:
         """Every ``step``-th sample (z depends only on the path, so a coarse path is a
         faithful sketch of the loop for a start grid)."""
         if step <= 1:
             return self
-        first = -(-self.first // step)
-        n_used = self.time[::step].size - first
-        return PreparedRecord(self.test, self.current, self.group, self.time[::step],
-                              self.displacement[::step], self.velocity[::step], self.load[::step],
-                              first, 1.0 / (self.ptp * np.sqrt(max(n_used, 1))), self.ptp,
-                              self.amplitude, self.frequency)
+        return _with_samples(self, slice(None, None, step), self.smoothing / step)
+
+
+def _with_samples(r: PreparedRecord, pick: slice, smoothing: float) -> PreparedRecord:
+    """``r`` on the samples ``pick`` (a step), its residual span and weight recomputed."""
+    t = r.time[pick]
+    edge = half_width(smoothing)
+    first = max(-(-r.first // pick.step), edge)
+    stop = t.size - edge if smoothing > 1.0 else None
+    n_used = (t.size if stop is None else stop) - first
+    return PreparedRecord(r.test, r.current, r.group, t, r.displacement[pick], r.velocity[pick], r.load[pick],
+                          first, 1.0 / (r.ptp * np.sqrt(max(n_used, 1))), r.ptp, r.amplitude, r.frequency,
+                          smoothing, stop)
 
 
 def _burn_in_start(x: np.ndarray, cycles: float) -> int:
@@ -87,6 +112,7 @@ def _burn_in_start(x: np.ndarray, cycles: float) -> int:
 
 def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str = "auto",
                     burn_in: float = 0.75, smooth: str = "auto", samples_per_cycle: int | None = None,
+                    moving_average: object = "auto",
                     current_decimals: int = 9) -> tuple[list[PreparedRecord], np.ndarray]:
     """Arrays, masks and weights for every record; and the sorted unique currents [A].
 
@@ -106,6 +132,12 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
     samples_per_cycle : int, optional
         Decimate each record (after the velocity is computed at the full rate) to
         about this many samples per excitation cycle; None keeps every sample.
+    moving_average : "auto", None or a width
+        The moving average the loops went through on the rig (displacement and load
+        alike), which the model's output then goes through too
+        (:mod:`mrid.fitting.measurement_filter`): ``"auto"`` takes each record's
+        ``metadata["moving_average"]`` (none when absent), a width (``"0.1cycle"``,
+        ``"25ms"``, seconds) applies to every record, None or ``"none"`` to none.
     """
     if samples_per_cycle is not None and samples_per_cycle < 20:
         raise InputError(f"samples_per_cycle must be at least 20, got {samples_per_cycle}")
@@ -114,6 +146,8 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
     if velocity not in ("auto", "measured", "savgol"):
         raise InputError(f"velocity must be 'auto', 'measured' or 'savgol', got {velocity!r}")
     records = list(records)
+    auto = isinstance(moving_average, str) and moving_average.strip().lower() == "auto"
+    given = None if auto else parse_moving_average(moving_average)
     currents = np.unique(np.round([r.current for r in records], current_decimals))
     out = []
     for r in records:
@@ -131,22 +165,29 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
         else:
             v = savgol_velocity(r.time, x, freq)
         t, y = r.time, r.load
+        dt = float(np.mean(np.diff(t)))
+        width = (parse_moving_average(r.metadata.get(METADATA_KEY), f"{r.source}: metadata moving_average")
+                 if auto else given)
+        smoothing = width.seconds(freq) / dt if width is not None else 0.0
         if samples_per_cycle is not None and freq:
-            step = int(1.0 / (freq * float(np.mean(np.diff(t))) * samples_per_cycle))
+            step = int(1.0 / (freq * dt * samples_per_cycle))
             if step > 1:
                 t, x, v, y = t[::step], x[::step], v[::step], y[::step]
-        first = _burn_in_start(x, burn_in)
-        n_used = x.size - first
-        travel = float(np.abs(np.diff(x[first:])).sum()) if n_used > 1 else 0.0
+                smoothing /= step
+        edge = half_width(smoothing)
+        first = max(_burn_in_start(x, burn_in), edge)
+        stop = x.size - edge if smoothing > 1.0 else None
+        n_used = (x.size if stop is None else stop) - first
+        travel = float(np.abs(np.diff(x[first:stop])).sum()) if n_used > 1 else 0.0
         # one full cycle is 2 peak-to-peak strokes; 5 % slack for samples that miss the peaks
         if n_used < 10 or travel < 1.9 * ptp_x:
             raise SegmentationError(f"{r.source}: no full cycle left after the burn-in "
                                     f"({burn_in:g} cycle) for the fit ({travel / (2 * ptp_x):.2g} cycle(s) "
                                     "of travel left)")
-        ptp = float(np.ptp(y[first:])) or 1.0
+        ptp = float(np.ptp(y[first:stop])) or 1.0
         group = int(np.searchsorted(currents, round(r.current, current_decimals)))
         out.append(PreparedRecord(r.test, r.current, group, t, x, v, y, first,
-                                  1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, freq))
+                                  1.0 / (ptp * np.sqrt(n_used)), ptp, 0.5 * ptp_x, freq, smoothing, stop))
     return out, currents
 
 
@@ -390,8 +431,8 @@ class VarProProblem:
             offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
         else:
             offset, basis = out
-        basis = np.asarray(basis, dtype=float).reshape(n, -1)
-        offset = np.broadcast_to(np.asarray(offset, dtype=float), (n,))
+        basis = r.smooth(np.asarray(basis, dtype=float).reshape(n, -1))
+        offset = r.smooth(np.broadcast_to(np.asarray(offset, dtype=float), (n,)))
         # fixed linear parameters move into the offset
         for j, name in enumerate(linear_names):
             if name in self.layout.fixed:
@@ -449,8 +490,8 @@ class VarProProblem:
             if not (np.all(np.isfinite(offset)) and np.all(np.isfinite(basis))):
                 return None, None
             w2 = r.weight * r.weight
-            b = basis[r.first:]
-            res = r.load[r.first:] - offset[r.first:]
+            b = basis[r.used]
+            res = r.load[r.used] - offset[r.used]
             normal[self._blocks[k]] += w2 * (b.T @ b)
             rhs[self.columns[k]] += w2 * (b.T @ res)
             designs.append((offset, basis))
@@ -490,15 +531,15 @@ class VarProProblem:
         at = 0
         for k, r in enumerate(self.records):
             offset, basis = designs[k]
-            f = r.first
-            part = out[at:at + r.time.size - f]
+            f = r.used
+            part = out[at:at + r.n_used]
             at += part.size
             if lam.size:
-                np.matmul(basis[f:], lam[self.columns[k]], out=part)
-                part += offset[f:]
+                np.matmul(basis[f], lam[self.columns[k]], out=part)
+                part += offset[f]
             else:
-                part[:] = offset[f:]
-            np.subtract(r.load[f:], part, out=part)
+                part[:] = offset[f]
+            np.subtract(r.load[f], part, out=part)
             part *= r.weight
         return out
 

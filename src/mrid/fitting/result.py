@@ -48,7 +48,7 @@ class RecordFit:
     @classmethod
     def from_arrays(cls, r: PreparedRecord, predicted: np.ndarray) -> RecordFit:
         """Quality figures of ``predicted`` [N*m or N] against the record's load, past its burn-in."""
-        m, p = r.load[r.first:], predicted[r.first:]
+        m, p = r.load[r.used], predicted[r.used]
         err = m - p
         rmse = float(np.sqrt(np.mean(err * err)))
         ss_tot = float(np.sum((m - m.mean()) ** 2)) or 1.0
@@ -535,9 +535,9 @@ def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]
     def record_residual(k: int, design) -> np.ndarray:
         r = problem.records[k]
         offset, basis = design
-        f = r.first
-        pred = offset[f:] + basis[f:] @ lam[problem.columns[k]] if lam.size else offset[f:]
-        return r.weight * (r.load[f:] - pred)
+        f = r.used
+        pred = offset[f] + basis[f] @ lam[problem.columns[k]] if lam.size else offset[f]
+        return r.weight * (r.load[f] - pred)
 
     factors, ssr, n = [], 0.0, 0
     for k, r in enumerate(problem.records):
@@ -549,7 +549,7 @@ def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]
             block[:, :p_theta] = exact[k]
         for j, (d_shift, h) in enumerate(shifted):
             block[:, j] = (record_residual(k, d_shift[k]) - r0) / h
-        block[:, p_theta + problem.columns[k]] = -r.weight * designs[k][1][r.first:]
+        block[:, p_theta + problem.columns[k]] = -r.weight * designs[k][1][r.used]
         factors.append(np.linalg.qr(block, mode="r"))
     stack = np.vstack(factors)
     dof = max(n - (p_theta + p_lam), 1)
