@@ -45,14 +45,19 @@ from mrid.datasets import load_utfsm, load_utfsm_fast, utfsm_path
 
 OUT = Path(__file__).with_name("generalisation.md")
 BW_DEFAULT = "bouc-wen (f0 fitted, no tie)"
-SPENCER_DEFAULT = "spencer (20 free values)"
-SPENCER_RELEASE_1 = "spencer, model output unfiltered (release 1)"
+SPENCER_DEFAULT = "spencer (per-current shape, 28 values)"
+SPENCER_SHARED = "spencer, shape shared (Spencer 1997 form, 20 values)"
+SPENCER_RELEASE_1 = "spencer, shape shared, model output unfiltered (release 1)"
+#: Spencer's parameters shared by all currents in Spencer et al. (1997) and in release 1
+SHAPE_SHARED = ["k0", "k1", "x0", "A", "beta", "gamma", "n"]
 #: the thesis' RMSE/max|F| on its unseen tests: the two 126 mm/s sine tests, in the order of the
 #: issue's figures for mrid's release-1 fit on them (10 mm @ 2 Hz, then 5 mm @ 4 Hz), and the
 #: earthquake-type record
 THESIS = {"10mm2Hz": 0.072, "5mm4Hz": 0.081, "earthquake": 0.10}
 FAST_TESTS = ("10mm2Hz", "5mm4Hz")
 HARDEST = "0.005m@3Hz"
+#: cross-validated differences smaller than this (RMSE/max, as a fraction) are not evidence
+NOISE_POINTS = 0.0025
 
 #: explicit "no ties, no laws", so a setting means the same whatever the model's defaults are
 PLAIN = {"constraints": {}, "laws": {}}
@@ -70,18 +75,25 @@ SETTINGS: list[tuple[Candidate, float]] = [
     (Candidate("bouc-wen, f0 = 0", "bouc-wen", {**PLAIN, "fixed": {"f0": 0.0}}), 30.0),
     (Candidate("bouc-wen, gamma = beta", "bouc-wen", {**PLAIN, "constraints": {"gamma": "beta"}}), 60.0),
     (Candidate("bouc-wen, per-current shape", "bouc-wen", {**PLAIN, "shared": ["A", "n"]}), 60.0),
+    (Candidate("bouc-wen, centred velocity (savgol)", "bouc-wen", {**PLAIN, "velocity": "savgol"}), 30.0),
     (Candidate("tanh", "tanh", PLAIN), 15.0),
     (Candidate("dahl", "dahl", PLAIN), 10.0),
     (Candidate("bingham", "bingham", PLAIN), 8.0),
     (Candidate(SPENCER_DEFAULT, "spencer", {**PLAIN, **SPENCER_FAST}), 120.0),
-    (Candidate("spencer, 200 samples/cycle", "spencer", {**PLAIN, "samples_per_cycle": 200, "n_starts": 1}), 200.0),
-    (Candidate(SPENCER_RELEASE_1, "spencer", {**PLAIN, **SPENCER_FAST, **UNFILTERED}), 60.0),
-    (Candidate("spencer, gamma = beta", "spencer",
-               {**PLAIN, **SPENCER_FAST, "constraints": {"gamma": "beta"}}), 900.0),
-    (Candidate("spencer, laws alpha poly2, c0 c1 linear", "spencer",
+    (Candidate("spencer, per-current shape, 200 samples/cycle", "spencer",
+               {**PLAIN, "samples_per_cycle": 200, "n_starts": 1}), 200.0),
+    (Candidate("spencer, per-current shape, centred velocity (savgol)", "spencer",
+               {**PLAIN, **SPENCER_FAST, "velocity": "savgol"}), 120.0),
+    (Candidate("spencer, per-current shape, laws alpha poly2, c0 c1 linear", "spencer",
                {**PLAIN, **SPENCER_FAST, "laws": SPENCER_LAWS}), 900.0),
+    (Candidate(SPENCER_SHARED, "spencer", {**PLAIN, **SPENCER_FAST, "shared": SHAPE_SHARED}), 120.0),
+    (Candidate(SPENCER_RELEASE_1, "spencer", {**PLAIN, **SPENCER_FAST, **UNFILTERED, "shared": SHAPE_SHARED}), 60.0),
+    (Candidate("spencer, shape shared, gamma = beta", "spencer",
+               {**PLAIN, **SPENCER_FAST, "shared": SHAPE_SHARED, "constraints": {"gamma": "beta"}}), 900.0),
+    (Candidate("spencer, shape shared, laws alpha poly2, c0 c1 linear", "spencer",
+               {**PLAIN, **SPENCER_FAST, "shared": SHAPE_SHARED, "laws": SPENCER_LAWS}), 900.0),
     (Candidate("spencer, thesis form (beta = gamma, gamma exp, laws)", "spencer",
-               {**PLAIN, **SPENCER_FAST, "constraints": {"beta": "gamma"},
+               {**PLAIN, **SPENCER_FAST, "shared": SHAPE_SHARED, "constraints": {"beta": "gamma"},
                 "laws": {**SPENCER_LAWS, "gamma": "exp"}}), 1200.0),
 ]
 
@@ -160,23 +172,42 @@ def hardest_section(comparison) -> list[str]:
 
 def prediction_lines(comparison) -> list[str]:
     """What the cross-validation predicted for tests faster than any in training, what the unseen
-    126 mm/s tests then gave, and both against the thesis."""
+    126 mm/s tests then gave for the default setting, and both against the thesis."""
     rows = {r["label"]: r for r in comparison.rows}
-    best_cv = comparison.cross_validations[0]
+    cvs = {cv.label: cv for cv in comparison.cross_validations}
     best_row = comparison.rows[0]
-    hard = best_cv.fold(HARDEST)
-    fast = _fast_means(best_row)
-    lines = [f"- What the cross-validation predicted: the best setting by cross-validation ({best_cv.label}) "
-             f"predicts the fastest training excitation, held out, at {_pct(hard.rmse_over_max)} RMSE/max|F| "
-             f"(mean of five currents), and an unseen excitation at {_pct(best_cv.rmse_over_max)} on "
-             "average over the six folds."]
+    label = SPENCER_DEFAULT if SPENCER_DEFAULT in rows else best_row["label"]
+    row, cv = rows[label], cvs[label]
+    hard, fast = cv.fold(HARDEST), _fast_means(row)
+    lines = [f"- What the cross-validation predicted: the default Spencer fit ({label}) predicts the "
+             f"fastest training excitation, held out, at {_pct(hard.rmse_over_max)} RMSE/max|F| (mean of five "
+             f"currents), and an excitation it never saw at {_pct(cv.rmse_over_max)} on average over the six "
+             "folds.  "
+             + ("Both are below the thesis' figures on its unseen tests, so the cross-validation predicted "
+                "that the default would beat them" if hard.rmse_over_max <= min(THESIS[t] for t in FAST_TESTS)
+                and cv.rmse_over_max <= THESIS["earthquake"] else
+                "The cross-validation predicted that the default would not beat the thesis everywhere")
+             + ", with the caveat that the unseen tests are faster again than the fastest fold."]
+    if best_row["label"] != label:
+        gap = row["cv_rmse_over_max"] - best_row["cv_rmse_over_max"]
+        twin = cvs.get("spencer, per-current shape, 200 samples/cycle")
+        spread = (max(abs(twin.fold(f.label).rmse_over_max - cv.fold(f.label).rmse_over_max) for f in cv.folds)
+                  if twin is not None else float("nan"))
+        lines.append(f"- The best setting by cross-validation is {best_row['label']} "
+                     f"({_pct(best_row['cv_rmse_over_max'])}, {100 * gap:.2f} points better than the default).  "
+                     f"Differences under {100 * NOISE_POINTS:.2f} points are not taken as evidence here (one fold's "
+                     f"error moves by up to {100 * spread:.2f} points between the 100 and 200 samples-per-cycle "
+                     "fits of the default setting), "
+                     + ("so the default is the simplest setting within that margin of the best: no tie, no law, "
+                        "the measured velocity." if gap < NOISE_POINTS else
+                        "and this gap is larger: the evidence says the default should change."))
     verdict = []
     for t in FAST_TESTS:
         ok = fast[t] <= THESIS[t]
         verdict.append(f"{t} {_pct(fast[t])} against the thesis' {THESIS[t]:.3f} "
                        + ("(met)" if ok else f"(missed by {100 * (fast[t] - THESIS[t]):.2f} points)"))
-    lines.append("- What the unseen tests gave: its fit on all 30 tests predicts the two 126 mm/s tests "
-                 "(never fitted, 1.3 x the fastest fitted velocity) at " + "; ".join(verdict) + ".  "
+    lines.append("- What the unseen tests gave: the default's fit on all 30 tests predicts the two 126 mm/s "
+                 "tests (never fitted, faster than any fitted test) at " + "; ".join(verdict) + ".  "
                  "The thesis gives one figure per test; which of 0.072 and 0.081 belongs to which test is "
                  "not stated, so the pairing here is the order of the issue's figures for release 1 "
                  "(its 10 mm / 2 Hz error is the lower one); the stricter reading, both at most 0.072, "
@@ -185,24 +216,24 @@ def prediction_lines(comparison) -> list[str]:
     base = rows.get(SPENCER_RELEASE_1)
     if base is not None:
         old = _fast_means(base)
-        lines.append(f"- Against release 1's Spencer fit ({SPENCER_RELEASE_1}: the model's output not "
-                     f"filtered): cross-validated {_pct(base['cv_rmse_over_max'])} -> "
-                     f"{_pct(best_row['cv_rmse_over_max'])}; unseen 10mm2Hz {_pct(old['10mm2Hz'])} -> "
-                     f"{_pct(fast['10mm2Hz'])}, 5mm4Hz {_pct(old['5mm4Hz'])} -> {_pct(fast['5mm4Hz'])}.")
+        lines.append(f"- Against release 1's Spencer fit ({SPENCER_RELEASE_1}): cross-validated "
+                     f"{_pct(base['cv_rmse_over_max'])} -> {_pct(row['cv_rmse_over_max'])}; unseen 10mm2Hz "
+                     f"{_pct(old['10mm2Hz'])} -> {_pct(fast['10mm2Hz'])}, 5mm4Hz {_pct(old['5mm4Hz'])} -> "
+                     f"{_pct(fast['5mm4Hz'])}.")
     best_fast = min(comparison.rows, key=lambda r: float(np.mean(list(_fast_means(r).values()))))
-    if best_fast["label"] != best_row["label"]:
+    if best_fast["label"] != label:
         bf = _fast_means(best_fast)
         lines.append(f"- The setting best on the unseen tests is {best_fast['label']} (10mm2Hz {_pct(bf['10mm2Hz'])}, "
                      f"5mm4Hz {_pct(bf['5mm4Hz'])}; cross-validated {_pct(best_fast['cv_rmse_over_max'])}).  "
-                     "The defaults stay with the cross-validated best: choosing by the test set would "
-                     "make it a training set.")
+                     "The defaults are not chosen by the test set: that would make it a training set.")
     eq = THESIS["earthquake"]
     lines.append(f"- The earthquake-type record (the thesis' 0.121; target {eq}) is not in the public source "
                  "(datasets/mr_damper_utfsm_fast/README.md); the mean over the six cross-validation folds, "
                  "each an excitation the fit never saw, is the closest stand-in: "
-                 f"{_pct(best_cv.rmse_over_max)} for {best_cv.label}, "
-                 + ("within the target." if best_cv.rmse_over_max <= eq else
-                    f"{100 * (best_cv.rmse_over_max - eq):.2f} points above it."))
+                 f"{_pct(cv.rmse_over_max)} for the default, "
+                 + ("within the target." if cv.rmse_over_max <= eq else
+                    f"{100 * (cv.rmse_over_max - eq):.2f} points above it.")
+                 + "  An earthquake record is broadband, not a sine: the folds do not test that.")
     spencers = [r for r in comparison.rows if r["model"] == "spencer" and r["label"] != SPENCER_RELEASE_1]
     if base is not None and spencers:
         lines.append(f"- Spencer settings against release 1's ({_pct(base['cv_rmse_over_max'])} cross-validated): "
@@ -223,24 +254,27 @@ def defaults_section(comparison) -> list[str]:
         ties, laws = dict(model.default_constraints), dict(model.default_laws)
         same = [cv for cv in comparison.cross_validations if cv.model == name
                 and dict(cv.options.get("constraints", {})) == ties and dict(cv.options.get("laws", {})) == laws
-                and not {"fixed", "shared", "moving_average"} & set(cv.options)]
+                and not {"fixed", "shared", "moving_average", "velocity"} & set(cv.options)]
+        same.sort(key=lambda cv: cv.label not in (BW_DEFAULT, SPENCER_DEFAULT))  # the plain label first
         text = (f"setting **{same[0].label}**: mean held-out RMSE/max {_pct(same[0].rmse_over_max)}, "
                 f"5 mm / 3 Hz fold {_pct(same[0].fold(HARDEST).rmse_over_max)}" if same else "no setting above")
-        lines.append(f"- `{name}`: ties {ties or 'none'}, laws {laws or 'none'}: {text}.")
+        varying = ", ".join(spec.name for spec in model.parameters if spec.per_current)
+        lines.append(f"- `{name}`: per current {varying}; ties {ties or 'none'}, laws {laws or 'none'}: {text}.")
     return lines
 
 
 def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list[str]:
     """The conclusions, each computed from the comparison."""
     best = comparison.rows[0]
-    overfit = [r["label"] for r in comparison.rows[1:] if r["aic"] < best["aic"]]
+    overfit = [r["label"] for r in comparison.rows[1:]
+               if r["aic"] < best["aic"] and r["n_parameters"] > best["n_parameters"]]
     rows = {r["label"]: r for r in comparison.rows}
     lines = ["## Reading the numbers", "",
              *prediction_lines(comparison),
-             "- A lower AIC than the cross-validated best together with a worse cross-validated error is "
-             "the signature of fitting the training loops rather than the device: "
+             "- A lower AIC than the cross-validated best with more parameters and a worse cross-validated "
+             "error is the signature of fitting the training loops rather than the device: "
              + (", ".join(overfit) + " show it here." if overfit else "no setting shows it here.")]
-    for filtered, plain in ((BW_DEFAULT, "bouc-wen, model output unfiltered"), (SPENCER_DEFAULT, SPENCER_RELEASE_1)):
+    for filtered, plain in ((BW_DEFAULT, "bouc-wen, model output unfiltered"), (SPENCER_SHARED, SPENCER_RELEASE_1)):
         if filtered in rows and plain in rows:
             f, u = rows[filtered], rows[plain]
             lines.append(f"- The author's moving average applied to the model's output too ({filtered} against "
@@ -250,17 +284,24 @@ def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list
                          f"{_pct(np.mean(list(_fast_means(f).values())))} (mean of both): the filter rounds the "
                          "loops' corners by a tenth of a cycle at every frequency, and a model not filtered "
                          "alike bends its shape to copy that (docs/fitting.md, 'Loops smoothed on the rig').")
-    shared, free = rows.get(BW_DEFAULT), rows.get("bouc-wen, per-current shape")
-    if shared and free:
+    for model, shared_label, free_label, what in (
+            ("Bouc-Wen", BW_DEFAULT, "bouc-wen, per-current shape", "beta, gamma and f0"),
+            ("Spencer", SPENCER_SHARED, SPENCER_DEFAULT, "beta and gamma")):
+        shared, free = rows.get(shared_label), rows.get(free_label)
+        if not (shared and free):
+            continue
         gap = 100 * (shared["cv_rmse_over_max"] - free["cv_rmse_over_max"])
-        better = (f"generalises better by {gap:.2f} points" if gap > 0.5 else
-                  f"generalises about as well ({gap:+.2f} points)" if gap > -0.5 else
+        better = (f"generalises better by {gap:.2f} points" if gap > 0.25 else
+                  f"generalises about as well ({gap:+.2f} points)" if gap > -0.25 else
                   f"generalises worse by {-gap:.2f} points")
-        lines.append(f"- Shape per current (beta, gamma and f0 free at every current: {free['n_parameters']} values "
+        f_fast, s_fast = _fast_means(free), _fast_means(shared)
+        lines.append(f"- {model}, shape per current ({what} free at every current: {free['n_parameters']} values "
                      f"against {shared['n_parameters']}) fits the training tests to "
                      f"{_pct(free['train_nrmse'])} NRMSE against {_pct(shared['train_nrmse'])} and {better}: "
                      f"{_pct(free['cv_rmse_over_max'])} cross-validated RMSE/max against "
-                     f"{_pct(shared['cv_rmse_over_max'])}.")
+                     f"{_pct(shared['cv_rmse_over_max'])}; on the unseen 126 mm/s tests "
+                     f"{_pct(f_fast['10mm2Hz'])} / {_pct(f_fast['5mm4Hz'])} against "
+                     f"{_pct(s_fast['10mm2Hz'])} / {_pct(s_fast['5mm4Hz'])} (10mm2Hz / 5mm4Hz).")
     if cli_seconds is not None:
         seconds, load = cli_seconds
         lines.append(f"- Speed: `mrid -q cv mr_damper_utfsm.h5 --model bouc-wen` (6 folds, a fresh process, "

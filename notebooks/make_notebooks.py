@@ -170,6 +170,21 @@ error both on the fitted and on the held-out tests; both models generalise to
 amplitudes and frequencies they were not fitted on with a modest loss."""),
     ("code", """assert scores.loc["Spencer", "held-out RMSE/max [%]"] < scores.loc["Bouc-Wen", "held-out RMSE/max [%]"]
 assert scores["held-out RMSE/max [%]"].max() < 25"""),
+    ("md", """## Faster than anything fitted: the thesis' 126 mm/s tests
+
+The same damper was also driven at 5 mm / 4 Hz and 10 mm / 2 Hz (126 mm/s nominal peak
+velocity, against 88 mm/s at most in the 30 tests above), at the same five currents.
+`mrid.load_utfsm_fast()` holds these ten records; no fit here or in `docs/` ever sees
+them.  Every UTFSM record declares the moving average the author applied to it (a tenth
+of its period, `metadata["moving_average"]`), and `fit_global` and `predict` pass the
+model's output through the same filter (`docs/fitting.md`)."""),
+    ("code", """fast = mrid.load_utfsm_fast()
+print({r.test: r.metadata["moving_average"] for r in fast})
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", mrid.EnvelopeWarning)  # 1.3x the fitted velocity: known
+    unseen = mrid.predict(sp.table(), fast)
+print(unseen.report())"""),
+    ("code", """assert np.mean([r.rmse_over_max for r in unseen.records]) < 0.12"""),
 ]
 
 CLOSED = [

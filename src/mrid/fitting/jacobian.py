@@ -109,9 +109,9 @@ class ProjectedJacobian:
                                                    **self.problem.design_options)
         except NotImplementedError:
             offset, basis, d_off, d_bas = self._central(r, nl_only, wrt)
-        basis = r.smooth(np.asarray(basis, dtype=float).reshape(r.time.size, -1))
-        offset = r.smooth(np.array(offset, dtype=float))
-        d_off, d_bas = r.smooth(np.asarray(d_off, dtype=float)), r.smooth(np.asarray(d_bas, dtype=float))
+        offset, basis, d_off, d_bas = r.smooth(np.array(offset, dtype=float),
+                                               np.asarray(basis, dtype=float).reshape(r.time.size, -1),
+                                               np.asarray(d_off, dtype=float), np.asarray(d_bas, dtype=float))
         for j, n in enumerate(self.linear_names):  # fixed linear parameters move into the offset
             if n in layout.fixed:
                 offset += basis[:, j] * layout.fixed[n]

@@ -71,11 +71,23 @@ class PreparedRecord:
         used = self.used
         return int(used.stop - used.start)
 
-    def smooth(self, values: np.ndarray) -> np.ndarray:
-        """The model output as the rig's filter would have left it (identity when none)."""
+    def smooth(self, *arrays: np.ndarray):
+        """The model outputs (each of shape (n, ...)) as the rig's filter would have left them:
+        one array for one, a tuple for several (filtered in one pass); identity when unfiltered.
+        A constant (a broadcast offset) is left as it is: its average is itself."""
         if self.smoothing <= 1.0:
-            return values
-        return centred_moving_average(values, self.smoothing)
+            return arrays[0] if len(arrays) == 1 else arrays
+        n = self.time.size
+        varying = [k for k, a in enumerate(arrays) if not (a.ndim == 1 and a.strides[0] == 0)]
+        out = list(arrays)
+        if varying:
+            flat = [np.asarray(arrays[k], dtype=float).reshape(n, -1) for k in varying]
+            done = centred_moving_average(flat[0] if len(flat) == 1 else np.hstack(flat), self.smoothing)
+            at = 0
+            for k, f in zip(varying, flat, strict=True):
+                out[k] = done[:, at:at + f.shape[1]].reshape(arrays[k].shape)
+                at += f.shape[1]
+        return out[0] if len(out) == 1 else tuple(out)
 
     def decimated(self, step: int) -> PreparedRecord:
         """Every ``step``-th sample (z depends only on the path, so a coarse path is a
@@ -431,8 +443,8 @@ class VarProProblem:
             offset, basis = np.full(n, np.nan), np.zeros((n, len(linear_names)))
         else:
             offset, basis = out
-        basis = r.smooth(np.asarray(basis, dtype=float).reshape(n, -1))
-        offset = r.smooth(np.broadcast_to(np.asarray(offset, dtype=float), (n,)))
+        offset, basis = r.smooth(np.broadcast_to(np.asarray(offset, dtype=float), (n,)),
+                                 np.asarray(basis, dtype=float).reshape(n, -1))
         # fixed linear parameters move into the offset
         for j, name in enumerate(linear_names):
             if name in self.layout.fixed:

@@ -47,7 +47,8 @@ def _offset_and_basis(v: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndar
     """Bouc-Wen's design: zero offset and the basis ``[v, z, 1]`` of ``(c, alpha, f0)``."""
     basis = np.empty((z.shape[0], 3))
     basis[:, 0], basis[:, 1], basis[:, 2] = v, z, 1.0
-    return np.zeros(z.shape[0]), basis
+    # a read-only broadcast zero: a filtered fit (measurement_filter) knows it needs no averaging
+    return np.broadcast_to(0.0, (z.shape[0],)), basis
 
 
 def _design_or_none(cls: type, time: Any, x: np.ndarray, v: np.ndarray, nl: dict) -> Any:

@@ -142,6 +142,14 @@ class Spencer(HysteresisModel):
     current laws :func:`spencer_current_law`).  Because z has the dimension of
     length here, beta and gamma are in m^-2 (n = 2).
 
+    **What varies with current** (the fit's default sharing): ``alpha``, ``c0``, ``c1`` as
+    in Spencer et al., and also the shape ``beta``, ``gamma``, which Spencer kept
+    constant.  Chosen by cross-validation on the real UTFSM damper: one shape per
+    current predicts unseen excitations at 6.3 % RMSE/max|F| against 7.2 % for a
+    shared one, and the thesis' unseen 126 mm/s tests at 5.6 % and 6.9 % against 6.3 %
+    and 8.3 % (docs/generalisation.md).  ``shared=["k0", "k1", "x0", "A", "beta",
+    "gamma", "n"]`` (``--shared k0,k1,x0,A,beta,gamma,n``) is Spencer's own form.
+
     **Evaluation**: the displacement is linear between samples; (y, z) are
     integrated by an adaptive Rosenbrock method (:mod:`mrid.models._spencer_kernels`,
     tolerance :data:`SPENCER_TOL`).  The output at a sample uses the velocity
@@ -171,9 +179,11 @@ class Spencer(HysteresisModel):
         ParameterSpec("x0", "rad", 0.143, -1e3, 1e3, 0.1, False,
                       "initial displacement of spring k1"),
         ParameterSpec("A", "1", 301.0, 1e-9, 1e9, 100.0, False, "Bouc-Wen A"),
-        ParameterSpec("beta", "rad^-n", 3.63e6, -1e15, 1e15, 1e6, False,
+        # the hysteresis shape per current by default: on the real UTFSM damper it predicts
+        # unseen excitations 0.9 points better than one shared shape (docs/generalisation.md)
+        ParameterSpec("beta", "rad^-n", 3.63e6, -1e15, 1e15, 1e6, True,
                       "Bouc-Wen beta (coefficient of v|z|^n)"),
-        ParameterSpec("gamma", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, False,
+        ParameterSpec("gamma", "rad^-n", 3.63e6, 0.0, 1e15, 1e6, True,
                       "Bouc-Wen gamma (coefficient of |v| z|z|^(n-1))"),
         ParameterSpec("n", "1", 2.0, 1.0, 10.0, 1.0, False, "Bouc-Wen exponent"),
     )
