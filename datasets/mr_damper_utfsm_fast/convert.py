@@ -162,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     target = args.out / "mr_damper_utfsm_fast.h5"
     write_hdf5(records, target, compression="gzip", compression_opts=9, attrs=PROVENANCE)
     for r in records:
+        v_peak = np.max(np.abs(r.velocity)) * 1e3
         print(f"{r.test:12s} {r.current:5.2f} A  {r.time.size:5d} samples  x {np.ptp(r.displacement) * 500:5.2f} mm"
-              f"  v_peak {np.max(np.abs(r.velocity)) * 1e3:6.1f} mm/s  F {np.min(r.load):8.1f}..{np.max(r.load):7.1f} N")
+              f"  v_peak {v_peak:6.1f} mm/s  F {np.min(r.load):8.1f}..{np.max(r.load):7.1f} N")
     print(f"wrote {target} ({len(records)} records, {target.stat().st_size / 1e3:.0f} kB)")
     return 0
 

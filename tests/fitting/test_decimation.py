@@ -79,4 +79,8 @@ def test_a_later_start_stops_when_it_reaches_the_best_cost():
     later = [a for a in res.attempts[1:] if a["start"] != "best of the above"]
     assert later, "a second start ran"
     stopped = [a for a in later if a["message"].startswith("stopped: at the best start's optimum")]
-    assert stopped and all(a["cost"] <= res.attempts[0]["cost"] * (1 + fit_module.CONFIRM_RTOL) for a in stopped)
+    # searches on a sketch that a polish follows confirm the basin (BASIN_RTOL), on every sample the optimum
+    sketched = res.attempts[0]["samples"] < res.attempts[-1]["samples"]
+    rtol = fit_module.BASIN_RTOL if sketched else fit_module.CONFIRM_RTOL
+    assert f"(cost within {rtol:g})" in stopped[0]["message"]
+    assert stopped and all(a["cost"] <= res.attempts[0]["cost"] * (1 + rtol) for a in stopped)

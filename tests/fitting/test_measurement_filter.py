@@ -10,7 +10,7 @@ from synthetic_bouc_wen import seed_truth_dict
 
 from mrid.cli import main
 from mrid.envelope import EnvelopeWarning
-from mrid.exceptions import InputError
+from mrid.exceptions import InputError, SegmentationError
 from mrid.fitting import fit_global, predict
 from mrid.fitting.jacobian import ProjectedJacobian
 from mrid.fitting.measurement_filter import (
@@ -141,6 +141,8 @@ def test_residual_span_leaves_out_the_filter_tail_and_decimation_keeps_it(filter
     assert none[0].smoothing == 0.0 and none[0].stop is None and none[0].n_used == none[0].time.size - none[0].first
     spec, _ = prepare_records(train, moving_average="0.05cycle")
     assert spec[0].smoothing == pytest.approx(100.0)  # a given width wins over the metadata
+    with pytest.raises(SegmentationError, match="moving average's ends"):  # wider than the record
+        prepare_records(train, moving_average="20s")
 
 
 def test_exact_jacobian_of_the_filtered_residual_matches_central_differences(filtered):

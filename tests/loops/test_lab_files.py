@@ -214,10 +214,13 @@ def test_files_without_current_column(tmp_path, canonical):
     for cur, part in df.groupby("current"):
         part.drop(columns="current").rename(columns={"load": "torque"}).to_csv(
             folder / f"test_{cur:g}A.csv", index=False)
-    assert_same_table(read_loops(folder, pattern=r"test_(?P<current>[0-9.]+)A\.csv"), canonical)
+    by_name = read_loops(folder, pattern=r"test_(?P<current>[0-9.]+)A\.csv")
+    assert_same_table(by_name, canonical)
     one = folder / "test_0.5A.csv"
     rs = read_loops(one, current=0.5)
     assert len(rs) == 1 and rs[0].current == 0.5
+    # a current from the file name or --current is no measurement: no current_trace is made up
+    assert all(r.current_trace is None for r in (*by_name, *rs))
     with pytest.raises(LoopFormatError, match="missing column current; give --current"):
         read_loops(one)
     with pytest.raises(LoopFormatError, match="applies to one file"):

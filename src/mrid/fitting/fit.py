@@ -119,13 +119,13 @@ class _Stop(Exception):
 
 
 def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any],
-               stop_at: float | None = None):
+               stop_at: float | None = None, stop_rtol: float = 1e-6):
     """One trust-region reflective search (scipy.optimize.least_squares) from u0: (outcome, u).
 
     ``solver`` holds scipy's options (``DEFAULT_SOLVER``); ``max_nfev`` counts every
     residual evaluation, finite differences included (as lmfit counts them).  Another
     ``method`` goes to ``lmfit.minimize``.  ``stop_at``: the cost of an optimum already
-    found; the search ends at the first point whose cost lies within CONFIRM_RTOL of it
+    found; the search ends at the first point whose cost lies within ``stop_rtol`` of it
     on either side (the same optimum, or one as good), and ``outcome.reached_known``
     then is True.  A search whose cost steps past it on the way to a lower optimum goes
     on (it was stopped there until a fit with shared alpha showed it).
@@ -151,7 +151,7 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         if nfev[0] > budget:
             raise _Stop(u, f"Fit aborted: number of function evaluations > {budget}", False)
         r = problem.residual(coords.to_values(u))
-        if stop_at is not None and abs(float(r @ r) - stop_at) <= CONFIRM_RTOL * stop_at:
+        if stop_at is not None and abs(float(r @ r) - stop_at) <= stop_rtol * stop_at:
             raise _Stop(u, "stopped at an optimum found before", True)
         return r
 
@@ -198,14 +198,20 @@ def _attempt(start: Any, cost: float, samples: int, res: Any) -> dict[str, Any]:
 
 #: relative cost difference within which two starts have found the same optimum
 CONFIRM_RTOL = 1e-6
+#: the same for searches on a sketch that a polish on every sample follows: they need only
+#: find the basin.  Spencer with a shape per current ends its searches from different starts
+#: within 1.2e-5 of each other on the UTFSM sketch (a flat valley of beta and gamma), and the
+#: polish then moves the cost by 3 %: confirming to 1e-6 there cost two more full searches.
+BASIN_RTOL = 1e-4
 
 
 def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarray], n_starts: int,
-                 solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None]):
+                 solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None],
+                 rtol: float = CONFIRM_RTOL):
     """Local searches from the best ``n_starts`` grid points; (cost, u, lmfit result, attempts) of the best.
 
     Stops when two starts agree on the optimum (further starts add nothing); a later
-    start ends as soon as its cost comes within CONFIRM_RTOL of the best one's (it has
+    start ends as soon as its cost comes within ``rtol`` of the best one's (it has
     found the same optimum: converging there again would only repeat the first search).
     """
     costs = sketch.costs([coords.to_values(u) for u in grid])
@@ -218,13 +224,13 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     for k, u0 in enumerate(chosen):
         say(f"local search {k + 1}/{len(chosen)}")
         stop = None if best is None else best[0]
-        res, u = _local_fit(sketch, coords, u0, solver, stop_at=stop)
+        res, u = _local_fit(sketch, coords, u0, solver, stop_at=stop, stop_rtol=rtol)
         cost = sketch.cost(coords.to_values(u))
         attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
         if res is not None and res.reached_known:
-            attempts[-1]["message"] = f"stopped: at the best start's optimum (cost within {CONFIRM_RTOL:g})"
+            attempts[-1]["message"] = f"stopped: at the best start's optimum (cost within {rtol:g})"
             break
-        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= CONFIRM_RTOL * min(best[0], cost)
+        confirmed = best is not None and np.isfinite(cost) and abs(best[0] - cost) <= rtol * min(best[0], cost)
         if np.isfinite(cost) and (best is None or cost < best[0]):
             best = (cost, u, res)
         if confirmed:
@@ -374,7 +380,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     # searches that a polish follows need only find the basin: the polish moves the
     # last digits anyway (to the full data's optimum)
     rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
-    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say)
+    cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say,
+                                          CONFIRM_RTOL if sketch is full else BASIN_RTOL)
     if sketch is not full:
         say("polishing on the full data")
         res, u = _local_fit(full, coords, u, solver_opts)

@@ -180,7 +180,8 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
         dt = float(np.mean(np.diff(t)))
         width = (parse_moving_average(r.metadata.get(METADATA_KEY), f"{r.source}: metadata moving_average")
                  if auto else given)
-        smoothing = width.seconds(freq) / dt if width is not None else 0.0
+        width_s = width.seconds(freq) if width is not None else 0.0
+        smoothing = width_s / dt
         if samples_per_cycle is not None and freq:
             step = int(1.0 / (freq * dt * samples_per_cycle))
             if step > 1:
@@ -193,8 +194,10 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
         travel = float(np.abs(np.diff(x[first:stop])).sum()) if n_used > 1 else 0.0
         # one full cycle is 2 peak-to-peak strokes; 5 % slack for samples that miss the peaks
         if n_used < 10 or travel < 1.9 * ptp_x:
+            tail = (f" and the moving average's ends ({width} = {width_s:.3g} s, half of it at each end)"
+                    if smoothing > 1.0 else "")
             raise SegmentationError(f"{r.source}: no full cycle left after the burn-in "
-                                    f"({burn_in:g} cycle) for the fit ({travel / (2 * ptp_x):.2g} cycle(s) "
+                                    f"({burn_in:g} cycle){tail} for the fit ({travel / (2 * ptp_x):.2g} cycle(s) "
                                     "of travel left)")
         ptp = float(np.ptp(y[first:stop])) or 1.0
         group = int(np.searchsorted(currents, round(r.current, current_decimals)))

@@ -402,7 +402,7 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     trace = _file_current(data, n, current, conditions, where)
     records = _build_records(data, tests, trace, kind, current_tolerance, conditions,
                              {c.field: c.raw for c in used}, where, dialect.first_data_line,
-                             units_found)
+                             units_found, measured="current" in data)
     return RecordSet(records, metadata={"source": where, "format": "csv",
                                         "units": dict(units_found),
                                         "dialect": dialect.describe()})
@@ -411,7 +411,9 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
 def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace: np.ndarray,
                    kind: str, tolerance: float | None, conditions: Mapping[str, Any],
                    raw_names: Mapping[str, str], where: str, line0: int,
-                   units_found: Mapping[str, str]) -> list[LoopRecord]:
+                   units_found: Mapping[str, str], measured: bool = True) -> list[LoopRecord]:
+    """Records cut at test ids and current setpoints; ``measured``: the current is a column
+    (kept as each record's ``current_trace``), not a constant from ``--current`` or a file name."""
     load_field = "torque" if kind == "rotary" else "force"
     if tests is None and "test" in conditions:
         tests = np.full(trace.shape[0], conditions["test"], dtype=object)
@@ -432,7 +434,7 @@ def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace:
             time=t, displacement=data["displacement"][rows], load=data[load_field][rows],
             current=cur, kind=kind,  # type: ignore[arg-type]
             velocity=data["velocity"][rows] if "velocity" in data else None,
-            test=name, metadata=meta, current_trace=trace[rows], **fields))
+            test=name, metadata=meta, current_trace=trace[rows] if measured else None, **fields))
     return records
 
 
