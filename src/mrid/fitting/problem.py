@@ -97,12 +97,17 @@ class PreparedRecord:
         return _with_samples(self, slice(None, None, step), self.smoothing / step)
 
 
+def _residual_span(n: int, first: int, smoothing: float) -> tuple[int, int | None]:
+    """(first, stop) of the residual on n samples: after ``first`` (the burn-in) and clear of
+    the moving average's half-width at both ends (stop None: to the end)."""
+    edge = half_width(smoothing)
+    return max(first, edge), (n - edge if smoothing > 1.0 else None)
+
+
 def _with_samples(r: PreparedRecord, pick: slice, smoothing: float) -> PreparedRecord:
     """``r`` on the samples ``pick`` (a step), its residual span and weight recomputed."""
     t = r.time[pick]
-    edge = half_width(smoothing)
-    first = max(-(-r.first // pick.step), edge)
-    stop = t.size - edge if smoothing > 1.0 else None
+    first, stop = _residual_span(t.size, -(-r.first // pick.step), smoothing)
     n_used = (t.size if stop is None else stop) - first
     return PreparedRecord(r.test, r.current, r.group, t, r.displacement[pick], r.velocity[pick], r.load[pick],
                           first, 1.0 / (r.ptp * np.sqrt(max(n_used, 1))), r.ptp, r.amplitude, r.frequency,
@@ -180,16 +185,17 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
         dt = float(np.mean(np.diff(t)))
         width = (parse_moving_average(r.metadata.get(METADATA_KEY), f"{r.source}: metadata moving_average")
                  if auto else given)
-        width_s = width.seconds(freq) if width is not None else 0.0
+        try:
+            width_s = width.seconds(freq) if width is not None else 0.0
+        except InputError as exc:
+            raise InputError(f"{r.source}: {exc}") from None
         smoothing = width_s / dt
         if samples_per_cycle is not None and freq:
             step = int(1.0 / (freq * dt * samples_per_cycle))
             if step > 1:
                 t, x, v, y = t[::step], x[::step], v[::step], y[::step]
                 smoothing /= step
-        edge = half_width(smoothing)
-        first = max(_burn_in_start(x, burn_in), edge)
-        stop = x.size - edge if smoothing > 1.0 else None
+        first, stop = _residual_span(x.size, _burn_in_start(x, burn_in), smoothing)
         n_used = (x.size if stop is None else stop) - first
         travel = float(np.abs(np.diff(x[first:stop])).sum()) if n_used > 1 else 0.0
         # one full cycle is 2 peak-to-peak strokes; 5 % slack for samples that miss the peaks
