@@ -51,3 +51,18 @@ def test_spencer_beats_the_thesis_on_held_out_tests(utfsm):
     with pytest.warns(EnvelopeWarning):
         unfiltered = predict(plain.table(method="linear"), held, moving_average=None)
     assert held_out < 0.07 < 0.075 < float(np.mean([r.rmse_over_max for r in unfiltered.records]))
+
+
+def test_default_spencer_beats_the_thesis_on_its_unseen_126_mm_s_tests(utfsm):
+    """The thesis' test set (5 mm @ 4 Hz, 10 mm @ 2 Hz, never fitted): RMSE/max|F| 0.072 and 0.081."""
+    from mrid.datasets import load_utfsm_fast
+
+    fast = load_utfsm_fast()
+    assert len(fast) == 10 and all(r.metadata["moving_average"] in ("0.025s", "0.05s") for r in fast)
+    fit = fit_global(utfsm, "spencer", samples_per_cycle=100, n_starts=1)  # the default form, as CV ran it
+    with pytest.warns(EnvelopeWarning):  # 1.3x the fastest fitted velocity
+        scored = predict(fit.table(), fast)
+    assert not any(scored.in_envelope)
+    mean = {t: float(np.mean([r.rmse_over_max for r in scored.records if r.test.startswith(t)]))
+            for t in ("10mm2Hz", "5mm4Hz")}
+    assert mean["10mm2Hz"] < 0.072 and mean["5mm4Hz"] < 0.081  # measured 0.0555 and 0.0691
