@@ -1,16 +1,15 @@
-"""Many devices and big sweeps on Dask: :func:`fit_many`, :func:`map_tasks`, :func:`sweep_on`.
+"""Many devices on Dask: :func:`fit_many` (resumable), one fit per device.
 
-One pure function is mapped over items with ``dask.distributed`` (``Client.submit``
-of chunks, gathered as they finish); without a client the same function runs
-serially in this process, so every result is the same either way.
+The scheduling (clients, workers, :func:`map_tasks`) is :mod:`mrid.parallel`'s, whose
+names are re-exported here; the distributed closed-loop sweep is
+:func:`mrid.validation.batch.sweep_on` (also readable as ``mrid.batch.sweep_on``).
 
 >>> df = fit_many(["unit01.csv", "unit02.csv"], out_dir="fits")     # doctest: +SKIP
 >>> with local_client(2) as client:                                  # doctest: +SKIP
 ...     df = fit_many(paths, client=client, out_dir="fits", model="bouc-wen")
 
-Workers: one BLAS and one numba thread each (a worker runs one task at a time, so
-threads inside a task only compete with the other workers), and the numba kernels
-are loaded once per worker at its start (:class:`WorkerSetup`), not per task.
+Workers load the numba kernels of a fit once at their start (this module's warm-up,
+registered with :func:`mrid.parallel.warm_up_on_workers`), not per task.
 
 ``dask[distributed]`` is the optional extra ``mrid[dask]``; :func:`fit_many` and
 :func:`map_tasks` without a client need nothing beyond mrid.
@@ -25,57 +24,41 @@ import logging
 import math
 import os
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .exceptions import InputError, MridError, SimulationError
+from .exceptions import InputError, MridError
 from .limits import MAX_TABLE_BYTES, json_loads, regular_file
+from .parallel import (
+    INSTALL_HINT,
+    TASKS_PER_WORKER,
+    WORKER_ENV,
+    WorkerSetup,
+    connect,
+    dask_available,
+    dask_map,
+    local_client,
+    map_tasks,
+    n_workers,
+    prepare_client,
+    warm_up_on_workers,
+)
 
 log = logging.getLogger("mrid.batch")
 
-#: what to tell a user who has no dask
-INSTALL_HINT = "pip install 'mrid[dask]'"
 #: the summary file inside the output folder
 SUMMARY_NAME = "summary.csv"
-#: tasks per worker a sweep is cut into (enough to balance, few enough to keep overhead low)
-TASKS_PER_WORKER = 4
-#: fewest sweep cases per task (below this, scheduling costs more than the cases)
-MIN_SWEEP_CHUNK = 200
 
 
-# ---- Dask: availability, clients, workers --------------------------------------------------
-def dask_available() -> bool:
-    """Whether ``dask.distributed`` can be imported (the ``mrid[dask]`` extra)."""
-    try:
-        import distributed  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def _require_dask(what: str) -> None:
-    if not dask_available():
-        raise InputError(f"{what} needs dask.distributed, which is not installed ({INSTALL_HINT})")
-
-
-def _limit_threads() -> Any:
-    """One BLAS/OpenMP and one numba thread in this process; returns the threadpoolctl handle."""
-    import numba
-    from threadpoolctl import threadpool_limits
-
-    numba.set_num_threads(1)
-    return threadpool_limits(limits=1)
-
-
+@warm_up_on_workers
 def _warm_up() -> None:
-    """Load the numba kernels of a Bouc-Wen fit and of the closed-loop validator (from the cache)."""
+    """Load the numba kernels of a Bouc-Wen fit (from the cache) on a worker."""
     from .fitting import fit_global
     from .loops import LoopRecord, RecordSet
     from .models import BoucWen
-    from .validation import step, sweep
 
     t = np.arange(0.0, 2.0, 0.01)
     x = 0.1 * np.sin(2 * np.pi * t)
@@ -85,177 +68,6 @@ def _warm_up() -> None:
         records.append(LoopRecord(t, x, load, current, test=f"warm{current:g}", frequency=1.0))
     with contextlib.suppress(MridError):
         fit_global(RecordSet(records), n_starts=1, solver={"max_nfev": 5})
-    sweep(None, step(duration=0.05), "PID")
-
-
-class WorkerSetup:
-    """A Dask worker plugin: thread limits and kernel warm-up when a worker starts.
-
-    Registered by :func:`prepare_client` on every client mrid uses, so it applies to
-    workers of a local cluster, of an existing scheduler and of a batch queue alike,
-    and again to a worker restarted after a crash.
-    """
-
-    name = "mrid-worker-setup"
-
-    def __init__(self, warm_up: bool = True) -> None:
-        self.warm_up = warm_up
-        self._limits: Any = None
-
-    def setup(self, worker: Any = None) -> None:
-        self._limits = _limit_threads()
-        if self.warm_up:
-            t0 = time.perf_counter()
-            _warm_up()
-            log.debug("worker warm-up: %.2f s", time.perf_counter() - t0)
-
-    def teardown(self, worker: Any = None) -> None:
-        self._limits = None
-
-
-#: ids of the clients whose workers already have the setup plugin
-_PREPARED: set[str] = set()
-
-
-def prepare_client(client: Any, *, warm_up: bool = True) -> Any:
-    """Register :class:`WorkerSetup` on ``client``'s workers, once per client; returns the client.
-
-    :func:`map_tasks` (hence :func:`fit_many` and :func:`sweep_on`) calls it on any client
-    it is given, so a Client made by hand (e.g. on a dask-jobqueue cluster) is set up too.
-    """
-    if client.id in _PREPARED:
-        return client
-    from distributed.diagnostics.plugin import WorkerPlugin
-
-    plugin = type("MridWorkerSetup", (WorkerSetup, WorkerPlugin), {})(warm_up)
-    client.register_plugin(plugin, name=WorkerSetup.name)
-    _PREPARED.add(client.id)
-    return client
-
-
-#: environment of local worker processes: one thread for every BLAS/OpenMP/numba pool
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMBA_NUM_THREADS": "1"}
-
-
-@contextlib.contextmanager
-def local_client(n_workers: int | None = None, *, warm_up: bool = True, **cluster_options: Any) -> Iterator[Any]:
-    """A ``dask.distributed`` LocalCluster of worker processes and its prepared Client.
-
-    Parameters
-    ----------
-    n_workers : int, optional
-        Worker processes, one thread each; default: the machine's cores.
-    warm_up : bool
-        Load the numba kernels on each worker at its start.
-    **cluster_options
-        Passed to ``distributed.LocalCluster`` (e.g. ``memory_limit``).
-    """
-    _require_dask("a local cluster")
-    from distributed import Client, LocalCluster
-
-    n = n_workers or os.cpu_count() or 1
-    if n < 1:
-        raise InputError(f"--workers must be at least 1, got {n}")
-    # the scheduler serves HTTP even without a dashboard: on a free port, never a clash on 8787
-    opts = {"n_workers": n, "threads_per_worker": 1, "processes": True, "dashboard_address": ":0",
-            "env": dict(WORKER_ENV), **cluster_options}
-    with LocalCluster(**opts) as cluster, Client(cluster) as client:
-        yield prepare_client(client, warm_up=warm_up)
-
-
-@contextlib.contextmanager
-def connect(address: str, *, timeout: float = 30.0, warm_up: bool = True) -> Iterator[Any]:
-    """A prepared Client of the running scheduler at ``address`` (e.g. ``tcp://host:8786``).
-
-    Raises
-    ------
-    InputError
-        No scheduler answers at ``address`` within ``timeout`` [s].
-    """
-    _require_dask("--scheduler")
-    from distributed import Client
-
-    try:
-        client = Client(address, timeout=timeout)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--scheduler {address}: no Dask scheduler answers ({exc})") from None
-    with client:
-        yield prepare_client(client, warm_up=warm_up)
-
-
-def n_workers(client: Any) -> int:
-    """Threads the client's cluster offers (at least 1)."""
-    return max(1, sum(client.nthreads().values()))
-
-
-# ---- mapping a function over items ---------------------------------------------------------
-def _run_chunk(func: Callable[..., Any], items: Sequence[Any], common: Mapping[str, Any]) -> list[Any]:
-    return [func(item, **common) for item in items]
-
-
-def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = None, chunk: int | None = None,
-              common: Mapping[str, Any] | None = None, retries: int = 2,
-              on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
-    """``[func(item, **common) for item in items]``, on a Dask cluster when a client is given.
-
-    The generic helper behind :func:`fit_many` and :func:`sweep_on` (and the place for
-    cross-validation folds and validation ensembles).
-
-    Parameters
-    ----------
-    func : callable
-        A pure, picklable (module-level) function of one item and the ``common`` keywords.
-    items : sequence
-        The work, in order.
-    client : distributed.Client, optional
-        Where to run; None runs serially in this process.
-    chunk : int, optional
-        Items per task; default: about :data:`TASKS_PER_WORKER` tasks per worker.  Each
-        task should run for a second or more, so that the scheduler's few milliseconds
-        per task do not count.
-    common : mapping, optional
-        Keyword arguments shared by every call; sent to the workers once, not per task.
-    retries : int
-        Times a task that raised is run again (a worker that dies is handled by the
-        scheduler: its tasks move to the other workers).
-    on_result : callable, optional
-        Called as ``on_result(index, result)`` in this process as each item's result
-        arrives (in completion order), e.g. to write it at once.
-
-    Returns
-    -------
-    list
-        The results in the order of ``items``.
-    """
-    items = list(items)
-    common = dict(common or {})
-    done = on_result or (lambda index, result: None)
-    if client is None:
-        out = []
-        for k, item in enumerate(items):
-            out.append(func(item, **common))
-            done(k, out[-1])
-        return out
-    if not items:
-        return []
-    from distributed import as_completed
-
-    prepare_client(client)
-    size = chunk or max(1, math.ceil(len(items) / (TASKS_PER_WORKER * n_workers(client))))
-    if size < 1:
-        raise InputError(f"chunk must be at least 1, got {size}")
-    starts = list(range(0, len(items), size))
-    [shared] = client.scatter([common], broadcast=True, hash=False)
-    futures = {client.submit(_run_chunk, func, items[s:s + size], shared, retries=retries, pure=False): s
-               for s in starts}
-    out: list[Any] = [None] * len(items)
-    for future in as_completed(futures):
-        s = futures[future]
-        for k, result in enumerate(future.result()):
-            out[s + k] = result
-            done(s + k, result)
-    return out
 
 
 # ---- fitting many devices ------------------------------------------------------------------
@@ -469,8 +281,8 @@ def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *,
         row = {**outcome["row"], "reused": False}
         row["error"] = row["error"].replace(path, str(paths[k]))  # the path as the user gave it
         if folder is not None and outcome["table"] is not None:
-            table = outcome["table"]
-            table.metadata["batch"] = {"source_checksum": checksum, "options_key": key, "row": _json_row(row)}
+            table = outcome["table"].with_metadata(
+                batch={"source_checksum": checksum, "options_key": key, "row": _json_row(row)})
             table.write(folder / f"{row['device']}.json")
         rows[k] = row
         say(f"{row['device']}: {row['status']}")
@@ -488,65 +300,16 @@ def _fit_task(task: Mapping[str, Any], **options: Any) -> dict[str, Any]:
     return fit_device(task["path"], checksum=task["checksum"], **options)
 
 
-# ---- distributed closed-loop sweeps --------------------------------------------------------
-def _sweep_chunk(cases: list[dict[str, Any]], *, table_or_model: Any, trajectory: Any, controller: Any,
-                 options: Mapping[str, Any]):
-    from .validation import sweep
+def __getattr__(name: str) -> Any:
+    """``sweep_on`` and ``MIN_SWEEP_CHUNK`` live with the validator (:mod:`mrid.validation.batch`);
+    read from here on first use, so ``import mrid.batch`` loads no validator."""
+    if name in ("sweep_on", "MIN_SWEEP_CHUNK"):
+        from .validation import batch as validation_batch
 
-    return sweep(table_or_model, trajectory, controller, cases=cases, **options)
-
-
-def dask_map(client: Any = None, chunk: int | None = 1) -> Callable[[Callable[..., Any], Any], list[Any]]:
-    """A ``map``-shaped function running on ``client`` through :func:`map_tasks`.
-
-    For the callers that take a map function, e.g. cross-validation folds:
-    ``mrid.cross_validate(records, map_function=dask_map(client))`` fits one fold per
-    task (a fold is a whole fit: seconds of work, so one per task is cheap).
-    """
-    return lambda func, items: map_tasks(func, list(items), client=client, chunk=chunk)
+        return getattr(validation_batch, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any = "PID+IVD", *,
-             grid: Mapping[str, Sequence[Any]] | None = None, cases: Sequence[Mapping[str, Any]] | None = None,
-             chunk: int | None = None, **options: Any):
-    """:func:`mrid.validation.sweep` with its cases spread over a Dask cluster.
-
-    The cases (explicit ones first, then the grid's) are cut into chunks of at least
-    :data:`MIN_SWEEP_CHUNK`, about :data:`TASKS_PER_WORKER` per worker; each chunk is
-    one serial sweep on a worker.  The rows come back in the serial order and equal
-    the serial sweep's.  ``client=None`` runs the chunks in this process.
-
-    Returns
-    -------
-    pandas.DataFrame
-        As :func:`mrid.validation.sweep`.
-    """
-    import pandas as pd
-
-    from .validation import expand_grid
-
-    all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
-    if not all_cases:
-        all_cases = [{}]
-    errors = options.pop("errors", "raise")
-    workers = n_workers(client) if client is not None else 1
-    size = chunk or max(MIN_SWEEP_CHUNK, math.ceil(len(all_cases) / (TASKS_PER_WORKER * workers)))
-    chunks = [all_cases[s:s + size] for s in range(0, len(all_cases), size)]
-    # chunks flag divergence; raising is done here, so the message numbers the case in the whole sweep
-    common = {"table_or_model": table_or_model, "trajectory": trajectory, "controller": controller,
-              "options": {**options, "errors": "flag" if errors == "raise" else errors}}
-    frames = map_tasks(_sweep_chunk, chunks, client=client, chunk=1, common=common)
-    rows = pd.concat(frames, ignore_index=True)
-    diverged = np.flatnonzero(rows["status"].to_numpy() != "ok")
-    if errors == "raise" and diverged.size:
-        first = int(diverged[0])
-        try:  # the serial sweep of that one case gives the exact message (time of failure)
-            _sweep_chunk([all_cases[first]], **{**common, "options": {**options, "errors": "raise"}})
-        except SimulationError as exc:
-            raise SimulationError(str(exc).replace("case 0 ", f"case {first} ", 1)) from None
-    return rows
-
-
-__all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect", "dask_map",
-           "check_devices", "dask_available", "device_name", "fit_device", "fit_many", "local_client", "map_tasks",
-           "n_workers", "pending", "prepare_client", "source_checksum", "sweep_on"]
+__all__ = ["INSTALL_HINT", "SUMMARY_NAME", "TASKS_PER_WORKER", "WORKER_ENV", "WorkerSetup", "check_fit_options",
+           "connect", "dask_map", "check_devices", "dask_available", "device_name", "fit_device", "fit_many",
+           "local_client", "map_tasks", "n_workers", "pending", "prepare_client", "source_checksum"]

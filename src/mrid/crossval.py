@@ -30,8 +30,6 @@ score the extrapolated law instead.
 
 from __future__ import annotations
 
-import json
-import math
 import time as _time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -42,6 +40,7 @@ import numpy as np
 
 from .envelope import EnvelopeWarning
 from .exceptions import InputError
+from .jsonsafe import json_safe
 from .loops import LoopRecord, RecordSet
 
 GROUPINGS = ("test", "record", "current")
@@ -182,7 +181,7 @@ class FoldResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: label, train NRMSE and fit time, held-out scores per record and their means."""
-        return _json_safe({"fold": self.label, "train_tests": self.train_tests,
+        return json_safe({"fold": self.label, "train_tests": self.train_tests,
                            "held_out_tests": self.held_out_tests, "train_nrmse": self.fit.nrmse,
                            "fit_time_s": self.fit.elapsed, "n_parameters": len(self.fit.labels),
                            "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
@@ -306,7 +305,7 @@ class CrossValidation:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe summary: settings, means and every fold."""
-        return _json_safe({"model": self.model, "label": self.label or self.model, "by": self.by,
+        return json_safe({"model": self.model, "label": self.label or self.model, "by": self.by,
                            "options": self.options, "elapsed_s": self.elapsed,
                            "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
                            "folds": [f.to_dict() for f in self.folds]})
@@ -370,7 +369,7 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
     t0 = _time.perf_counter()
     results = list(map_function(fit_fold, tasks))
     return CrossValidation(model, by if groups is None else "group", results, _time.perf_counter() - t0,
-                           label or model, _json_safe(options))
+                           label or model, json_safe(options))
 
 
 # ---- model comparison -----------------------------------------------------------------------
@@ -389,17 +388,18 @@ def information_criteria(record_fits: Sequence[Any], n_parameters: int) -> tuple
 
     Notes
     -----
-    Gaussian log-likelihood of the residuals normalised per record by the peak-to-peak
-    of its measured load (the fit's own objective, so records of different load weigh
-    alike): SSR = sum over records of n_r NRMSE_r^2; AIC = n ln(SSR/n) + 2k,
-    BIC = n ln(SSR/n) + k ln n.  Samples are treated as independent; densely sampled,
-    filtered loops are not, so both criteria penalise parameters too little: read them
-    with the cross-validated error beside them.
+    The ``aic``, ``bic`` and ``ndata`` of :class:`mrid.fitting.statistics.FitStatistics`
+    (lmfit's definitions): the Gaussian log-likelihood of the residuals normalised per
+    record by the peak-to-peak of its measured load (the fit's own objective, so records of
+    different load weigh alike), chisqr = sum over records of n_r NRMSE_r^2;
+    AIC = n ln(chisqr/n) + 2k, BIC = n ln(chisqr/n) + k ln n.  Samples are treated as
+    independent; densely sampled, filtered loops are not, so both criteria penalise
+    parameters too little: read them with the cross-validated error beside them.
     """
-    n = sum(int(r.mask.sum()) for r in record_fits)
-    ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in record_fits)
-    loglik_term = n * math.log(max(ssr, 1e-300) / n)
-    return loglik_term + 2 * n_parameters, loglik_term + n_parameters * math.log(n), n
+    from .fitting.statistics import FitStatistics
+
+    stats = FitStatistics.of(record_fits, n_parameters)
+    return stats.aic, stats.bic, stats.ndata
 
 
 def leaderboard_row(records: RecordSet, candidate: Candidate, cv: CrossValidation, *,
@@ -420,12 +420,11 @@ def leaderboard_row(records: RecordSet, candidate: Candidate, cv: CrossValidatio
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvelopeWarning)  # the fitted records: inside by construction
         full = predict(fit.table(), records, **predict_opts)
-    k = len(fit.labels)
-    aic, bic, n = information_criteria(full.records, k)
-    row = {"label": candidate.label, "model": candidate.model, "n_parameters": k,
+    stats = full.statistics(fit.nvarys)  # the full-rate samples: the same for every candidate
+    row = {"label": candidate.label, "model": candidate.model, "n_parameters": fit.nvarys,
            "train_nrmse": float(np.sqrt(np.mean([r.nrmse ** 2 for r in full.records]))),
-           "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": aic, "bic": bic,
-           "n_samples": n, "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed}
+           "cv_nrmse": cv.nrmse, "cv_rmse_over_max": cv.rmse_over_max, "aic": stats.aic, "bic": stats.bic,
+           "n_samples": stats.ndata, "fit_time_s": fit.elapsed, "cv_time_s": cv.elapsed}
     if test_records is not None:
         with warnings.catch_warnings():
             # leaving the envelope is the point of a test set; in_envelope records it per test
@@ -493,7 +492,7 @@ class Comparison:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: the leaderboard rows and every cross-validation."""
-        return _json_safe({"by": self.by, "leaderboard": self.plain_rows(),
+        return json_safe({"by": self.by, "leaderboard": self.plain_rows(),
                            "cross_validations": [cv.to_dict() for cv in self.cross_validations]})
 
     def to_pandas(self):
@@ -553,8 +552,3 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
     order = np.argsort([r["cv_rmse_over_max"] for r in rows], kind="stable")
     return Comparison(cvs[0].by, [rows[k] for k in order], [cvs[k] for k in order])
 
-
-def _json_safe(obj: Any) -> Any:
-    """Plain JSON types (numpy values as lists and floats, NaN and infinities as None)."""
-    text = json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
-    return json.loads(text, parse_constant=lambda _: None)

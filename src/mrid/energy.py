@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ._atomic import atomic_path, write_text_atomic
+from .frozen import FrozenAttributes, thaw
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
 from .units import KIND_UNITS
@@ -228,8 +229,9 @@ def record_damping(record: LoopRecord | Segmentation, *, frequency_from: str = "
         ceq_std=float(np.std(ceqs, ddof=ddof)), nominal_test=nominal_test(r, seg))
 
 
-class DampingTable:
-    """The damping table of a record set: one row per record, sorted by current.
+class DampingTable(FrozenAttributes):
+    """The damping table of a record set: one row per record, sorted by current (immutable:
+    rows and segmentations are tuples, the metadata a read-only mapping).
 
     Parameters
     ----------
@@ -253,6 +255,10 @@ class DampingTable:
         self.kind = kind
         self.segmentations = tuple(segmentations)
         self.metadata = dict(metadata or {})
+        self._freeze("metadata")
+
+    def __reduce__(self) -> tuple[Any, ...]:  # a mappingproxy cannot be pickled
+        return type(self), (self.rows, self.kind, self.segmentations, thaw(self.metadata))
 
     @property
     def units(self) -> dict[str, str]:

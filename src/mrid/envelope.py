@@ -23,11 +23,13 @@ its ``torque``/``force`` is evaluated beyond it; a model built directly carries 
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -263,28 +265,35 @@ def tested_inputs(table, source, *, kind: str = "test") -> list[TestedInput]:
         include the frequency check), the validator's runs (each run at its mean
         current, angles in the units the table reads, as the validator checks), or
         records with ``test``, ``current`` [A], ``displacement`` [rad or m] and
-        ``velocity`` [rad/s or m/s] (a ``frequency`` [Hz] is checked when present).
+        ``velocity`` [rad/s or m/s] (a :class:`~mrid.loops.LoopRecord`'s ``frequency``
+        [Hz] is checked when known).
     kind : str
         The :attr:`TestedInput.source` of the results.
+
+    Notes
+    -----
+    Dispatched on the type of ``source`` (:func:`inputs_tested`): the packages that
+    define a result type register how its inputs are read (``fitting`` the prediction,
+    ``validation`` the closed-loop runs), so this module imports neither.
     """
-    if hasattr(source, "responses"):  # ScenarioResults of the validator
-        from .validation.conventions import unit_scale
-
-        out = []
-        for (scenario, mode), resp in source.responses.items():
-            scale = unit_scale(resp.case.conventions.gearbox_units)
-            out.append(_tested(table, f"{scenario} ({mode})", float(np.mean(resp.current)),
-                               resp.position * scale, resp.velocity * scale, None, None, "closed loop"))
-        return out
-    flags = list(source.in_envelope) if hasattr(source, "in_envelope") else None
-    records = list(source.records) if flags is not None else list(source)
-    return [_tested(table, str(r.test), float(r.current), r.displacement, r.velocity,
-                    getattr(r, "frequency", None), None if flags is None else flags[k], kind)
-            for k, r in enumerate(records)]
+    return inputs_tested(source, table, kind)
 
 
-def _tested(table, label: str, current: float, displacement, velocity, frequency: float | None,
-            inside: bool | None, kind: str) -> TestedInput:
+@functools.singledispatch
+def inputs_tested(source: Any, table: Any, kind: str) -> list[TestedInput]:
+    """:func:`tested_inputs` with ``source`` first, dispatched on its type; this default
+    reads a sequence of records (:class:`~mrid.loops.LoopRecord` or a fit's records)."""
+    from .loops.record import LoopRecord
+
+    return [tested_input(table, str(r.test), float(r.current), r.displacement, r.velocity,
+                         r.frequency if isinstance(r, LoopRecord) else None, None, kind)
+            for r in source]
+
+
+def tested_input(table, label: str, current: float, displacement, velocity, frequency: float | None,
+                 inside: bool | None, kind: str) -> TestedInput:
+    """One input [rad or m, rad/s or m/s] at ``current`` [A] against ``table``'s envelope
+    (``inside`` None: judged here by :meth:`ParameterTable.envelope_excess`)."""
     x = np.asarray(displacement, float)
     v = np.asarray(velocity, float)
     if inside is None:

@@ -233,9 +233,11 @@ def _as_record_fits(result: Any, kind: str | None = None) -> tuple[list[Any], st
     """(records with time/displacement/velocity/measured[/predicted/mask], kind, has model)."""
     import numpy as np
 
-    records = getattr(result, "records", None)
-    if records is not None:
-        return list(records), kind or getattr(result, "kind", "rotary"), True
+    from .fitting import FitResult, Prediction
+    from .loops import RecordSet
+
+    if isinstance(result, FitResult | Prediction):
+        return list(result.records), kind or result.kind, True
     from types import SimpleNamespace
 
     out = []
@@ -243,7 +245,9 @@ def _as_record_fits(result: Any, kind: str | None = None) -> tuple[list[Any], st
         v = r.velocity if r.velocity is not None else np.gradient(r.displacement, r.time)
         out.append(SimpleNamespace(test=r.test, current=r.current, time=r.time, displacement=r.displacement,
                                    velocity=v, measured=r.load, mask=np.ones(r.time.size, bool)))
-    return out, kind or getattr(result, "kind", "rotary"), False
+    if kind is None:  # a record set knows its kind; so does each record of a plain sequence
+        kind = result.kind if isinstance(result, RecordSet) else (result[0].kind if len(result) else "rotary")
+    return out, kind, False
 
 
 def _record_panels(result: Any, path: Any, *, max_columns: int, x: str, kind: str | None) -> Any:
@@ -412,9 +416,7 @@ def plot_closed_loop(results: Any, path: str | os.PathLike[str] | None = None, *
     The position axes are drawn by :func:`plot_response` (the seed's Fig. 7 and 8),
     in degrees.
     """
-    responses = getattr(results, "responses", None)
-    if responses is None:
-        responses = {(results.scenario, results.mode): results}
+    responses = _responses(results)
     names = list(scenarios) if scenarios is not None else list(dict.fromkeys(s for s, _ in responses))
     with _styled() as plt:
         fig = _draw_closed_loop(plt, results, names)
@@ -442,15 +444,22 @@ def plot_response(resp: Any, ax: Any = None, *, show_reference: bool = True, **k
     return ax
 
 
+def _responses(results: Any) -> dict[tuple[str, str], Any]:
+    """(scenario, mode) -> ArmResponse of a :class:`ScenarioResults` or of one :class:`ArmResponse`."""
+    from .validation import ScenarioResults
+
+    if isinstance(results, ScenarioResults):
+        return dict(results.responses)
+    return {(results.scenario, results.mode): results}
+
+
 def _draw_closed_loop(plt: Any, results: Any, scenarios: list[str]) -> Any:
     """Arm position (with the reference) and VD/IVD currents, one column per scenario.
 
     ``results`` is a :class:`ScenarioResults` or one :class:`ArmResponse`; ``plt`` is
     :mod:`matplotlib.pyplot` (under whatever style the caller set).  Returns the figure.
     """
-    responses = getattr(results, "responses", None)
-    if responses is None:
-        responses = {(results.scenario, results.mode): results}
+    responses = _responses(results)
     fig, axes = plt.subplots(2, len(scenarios), figsize=(4.2 * len(scenarios), 5.0), squeeze=False,
                              sharex="col", gridspec_kw={"height_ratios": [2, 1]}, layout="constrained")
     for col, scen in enumerate(scenarios):
@@ -471,7 +480,9 @@ def _draw_closed_loop(plt: Any, results: Any, scenarios: list[str]) -> Any:
             ax_pos.get_legend().remove()
         elif ax_cur.lines:
             ax_cur.legend(loc="best")
-    preset = getattr(results, "preset", None)
+    from .validation import ScenarioResults
+
+    preset = results.preset if isinstance(results, ScenarioResults) else None
     if preset is not None:
         fig.suptitle(f"closed loop (preset: {preset})", fontsize=10)
     return fig

@@ -473,18 +473,13 @@ def comparison_section(comparison: Any) -> str:
 
 
 def _validation_skip_reason(table: Any) -> str | None:
-    if table.model_name != "bouc-wen":
-        return (f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
-                f"this table is a {table.model_name} table")
-    if table.kind != "rotary":
-        return "the seed's arm needs a rotary device (torque in N*m); these loops are linear (force in N)"
-    if "n" in table.values and not np.allclose(table.values["n"], 2.0):
-        return "the validator's kernel is the exact n = 2 Bouc-Wen step; this table has n != 2"
-    lo, hi = table.current_range
-    if lo > 0.0 + 1e-9 or hi < 1.0 - 1e-9:
-        return (f"the seed's VD/IVD controllers switch between 0 and 1 A; the table covers only "
-                f"{lo:g}-{hi:g} A")
-    return None
+    """Why the closed-loop check is skipped (the validator's own rules, at the seed's controller
+    currents, not clamped); None when the table can be the seed's gearbox."""
+    from .validation.controllers import Controller
+    from .validation.plant import gearbox_refusal
+
+    refusal = gearbox_refusal(table, Controller().currents)
+    return None if refusal is None else str(refusal)
 
 
 def _same_conventions(results: Any, reference: Any) -> bool:

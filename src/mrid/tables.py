@@ -35,6 +35,7 @@ from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
+from .frozen import FrozenAttributes, thaw
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
 
@@ -56,8 +57,14 @@ def concrete_unit(unit: str, kind: str) -> str:
     return unit
 
 
-class ParameterTable:
-    """Model parameters tabulated against coil current.
+class ParameterTable(FrozenAttributes):
+    """Model parameters tabulated against coil current (immutable).
+
+    A table cannot be changed once built: its arrays are read-only, its mappings
+    read-only views (:func:`mrid.frozen.freeze`), and assigning an attribute raises
+    :class:`dataclasses.FrozenInstanceError`; so a current law it has cached never goes
+    stale.  A changed table is a new table (:meth:`with_values`, :meth:`with_metadata`,
+    :meth:`with_options`, :meth:`to_gauge`).
 
     Parameters
     ----------
@@ -127,7 +134,7 @@ class ParameterTable:
         if unknown:
             raise TableError(f"parameter table: {', '.join(unknown)} is not a parameter of model "
                              f"{model!r} (its parameters: {', '.join(names)})")
-        self.values: dict[str, np.ndarray] = {}
+        columns: dict[str, np.ndarray] = {}
         for name in names:
             if name not in values and name == cls.load_offset and cls.spec(name).default == 0.0:
                 values = {**values, name: np.zeros(cur.shape)}  # no offset column: the seed's f0 = 0
@@ -139,20 +146,60 @@ class ParameterTable:
             if not np.all(np.isfinite(v)):
                 row = int(np.flatnonzero(~np.isfinite(v))[0])
                 raise TableError(f"parameter table: {name} is not finite ({float(v[row])}) at current {cur[row]:g} A")
-            self.values[name] = v
+            columns[name] = v
+        self.values: Mapping[str, np.ndarray] = columns
         self.stderr = {n: np.full(cur.shape, np.nan) for n in names}
         for n, v in (stderr or {}).items():
             if n in self.stderr:
                 self.stderr[n] = np.asarray(v, dtype=float).ravel()
         self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
-        self.metadata: dict[str, Any] = dict(metadata or {})
+        self.metadata: Mapping[str, Any] = dict(metadata or {})
         self.envelope = _check_envelope(envelope, cur)
         # a table whose every row is admissible gives admissible models
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
-        self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        self._laws: dict[tuple[str, str], CurrentLaw] = {}  # a cache: the values it reads are frozen
         self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
         self.covariance = self._checked_covariance(covariance)
+        self._freeze("currents", "values", "stderr", "quality", "metadata", "envelope", "fitted_laws", "covariance")
+
+    def _init_arguments(self) -> dict[str, Any]:
+        """The constructor's arguments that rebuild this table, as plain (writeable) values."""
+        return {"model": self.model_name, "currents": thaw(self.currents), "values": thaw(self.values),
+                "stderr": thaw(self.stderr), "quality": thaw(self.quality), "kind": self.kind,
+                "method": self.method, "out_of_range": self.out_of_range, "metadata": thaw(self.metadata),
+                "covariance": thaw(self.covariance), "envelope": thaw(self.envelope),
+                "laws": {n: law.to_dict() for n, law in self.fitted_laws.items()}}
+
+    def __reduce__(self) -> tuple[Any, ...]:  # pickling (Dask) rebuilds through the checks, frozen
+        return _rebuild_table, (self._init_arguments(),)
+
+    def with_values(self, values: Mapping[str, Sequence[float] | np.ndarray]) -> ParameterTable:
+        """A new table with some parameter columns replaced (SI, one value per current).
+
+        The standard errors and fitted laws of the replaced columns, the covariance (when it
+        names one of them) and the fit quality are dropped: they described the fitted values.
+        The operating envelope and the metadata are kept.
+        """
+        unknown = sorted(set(values) - set(self.values))
+        if unknown:
+            raise TableError(f"parameter table: {', '.join(unknown)} is not a parameter of model "
+                             f"{self.model_name!r} (its parameters: {', '.join(self.values)})")
+        args = self._init_arguments()
+        args["values"].update({n: np.asarray(v, dtype=float) for n, v in values.items()})
+        args["stderr"] = {n: v for n, v in args["stderr"].items() if n not in values}
+        args["laws"] = {n: d for n, d in args["laws"].items() if n not in values}
+        cov = args["covariance"]
+        if cov is not None and any(_split_label(label)[0] in values for label in cov["parameters"]):
+            args["covariance"] = None
+        args["quality"] = {}
+        return ParameterTable(**args)
+
+    def with_metadata(self, **entries: Any) -> ParameterTable:
+        """A new table whose metadata has ``entries`` added or replaced (JSON-safe values)."""
+        args = self._init_arguments()
+        args["metadata"].update(thaw(entries))
+        return ParameterTable(**args)
 
     def _fitted_law(self, name: str, d: Any) -> FittedLaw:
         """A stored law, checked against the tabulated values of its parameter."""
@@ -465,7 +512,7 @@ class ParameterTable:
             "shared": self.shared,
             "interpolation": self.method,
             "out_of_range": self.out_of_range,
-            "metadata": self.metadata,
+            "metadata": thaw(self.metadata),
             **({"covariance": {"parameters": list(self.covariance["parameters"]),
                                "matrix": [[float(v) if math.isfinite(v) else None for v in row]
                                           for row in self.covariance["matrix"]]}}
@@ -634,6 +681,10 @@ def _check_header_types(d: Mapping[str, Any], source: str) -> None:
         if value is not None and not isinstance(value, kind):
             want = "an object" if kind is Mapping else "a string"
             raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
+def _rebuild_table(arguments: dict[str, Any]) -> ParameterTable:
+    return ParameterTable(**arguments)
 
 
 def _split_label(label: str) -> tuple[str, int | None]:

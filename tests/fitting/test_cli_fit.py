@@ -1,5 +1,6 @@
 """mrid fit / predict / table through click's CliRunner."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -143,9 +144,8 @@ def test_inadmissible_fitted_parameters_exit_1_no_table(loops_csv, tmp_path, mon
     build = result_module.FitResult.build.__func__
 
     def negative_c(cls, **kwargs):
-        res = build(cls, **kwargs)
-        res.values["c"] = -res.values["c"]
-        return res
+        res = build(cls, **kwargs)  # a result is immutable: the changed one is a new one
+        return dataclasses.replace(res, values={**res.values, "c": -res.values["c"]})
 
     monkeypatch.setattr(result_module.FitResult, "build", classmethod(negative_c))
     out = tmp_path / "p.json"

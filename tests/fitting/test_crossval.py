@@ -151,6 +151,7 @@ def test_information_criteria_and_leaderboard(device):
     ssr = sum(int(r.mask.sum()) * r.nrmse ** 2 for r in bw.records)
     assert k == 9  # alpha, c at 3 currents; beta, gamma and the load offset f0 shared
     assert aic == pytest.approx(n * np.log(ssr / n) + 2 * k) and bic - aic == pytest.approx(k * (np.log(n) - 2))
+    assert (bw.aic, bw.bic, bw.ndata, bw.nvarys) == (aic, bic, n, k)  # the fit's own statistics
     # the leaderboard scores the fitted table at the full rate: the fit's own samples here
     row = next(r for r in comparison.rows if r["label"] == "bouc-wen")
     assert row["n_samples"] == n and row["aic"] == pytest.approx(aic, rel=1e-9)

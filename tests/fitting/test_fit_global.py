@@ -150,6 +150,6 @@ def test_a_search_coordinate_at_its_bound_is_named_in_the_users_parameters():
     """gamma = 0: the shape ratio gamma/(beta+gamma) sits at 0; the report says so in those names."""
     recs, _ = make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=0.0, seed=8)
     res = fit_global(recs)
-    assert res.at_bounds == ["gamma/(beta + gamma)"]
+    assert res.at_bounds == ("gamma/(beta + gamma)",)
     assert "gamma/(beta + gamma) is at a bound of its search range" in res.warnings
     assert "log_bsum" not in res.report() and "gamma_ratio" not in res.report()

@@ -8,13 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from ..envelope import warn_outside
+from ..envelope import TestedInput, inputs_tested, tested_input, warn_outside
 from ..exceptions import ComputationError, ExtrapolationError, InputError
 from ..jsonsafe import json_safe
 from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
 from .problem import prepare_records
 from .result import RecordFit
+from .statistics import FitStatistics
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,12 @@ class Prediction:
                 row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
                 row["measured_in_band"] = float(np.mean((r.measured >= lo) & (r.measured <= hi)))
         return out
+
+    def statistics(self, nvarys: int) -> FitStatistics:
+        """lmfit's statistics (ndata, nfree, chisqr, redchi, aic, bic) of this match for a fit
+        with ``nvarys`` free values (a :class:`FitResult`'s ``nvarys``): comparable between
+        models scored on the same records, whatever each fit's decimation."""
+        return FitStatistics.of(self.records, nvarys)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: kind, out-of-range policy and the per-record rows of :meth:`summary`."""
@@ -121,6 +128,14 @@ class Prediction:
                 lines.append(f"  {row['test']:<22s} RMS width {row['band_width_rms']:.5g} {unit}; "
                              f"measured inside {row['measured_in_band']:.1%}")
         return "\n".join(lines)
+
+
+@inputs_tested.register(Prediction)
+def _prediction_inputs(source: Prediction, table: Any, kind: str) -> list[TestedInput]:
+    """A prediction's records against ``table``'s envelope; its own flags (frequency included) kept."""
+    flags = list(source.in_envelope)
+    return [tested_input(table, str(r.test), float(r.current), r.displacement, r.velocity, None, flags[k], kind)
+            for k, r in enumerate(source.records)]
 
 
 def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,

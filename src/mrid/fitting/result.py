@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..exceptions import FitError, ModelError, TableError
+from ..frozen import FrozenData
 from ..jsonsafe import json_safe
 from .diagnostics import data_scales, residual_warnings, value_warnings
 from .jacobian import design_derivatives
 from .problem import Layout, PreparedRecord, VarProProblem
+from .statistics import FitStatistics
 
 Slot = tuple[str, int | None]
 #: a correlation above this warns when one of the pair is also poorly fixed ...
@@ -24,8 +26,9 @@ CORRELATED_RELATIVE_ERROR = 0.1
 
 
 @dataclass(frozen=True)
-class RecordFit:
-    """Measured and modelled load of one record, and the quality of the match.
+class RecordFit(FrozenData):
+    """Measured and modelled load of one record, and the quality of the match (immutable:
+    read-only arrays).
 
     ``rmse`` [N*m or N], ``nrmse`` = RMSE / peak-to-peak of the measured load [-],
     ``r2`` [-] and ``rmse_over_max`` = RMSE / max|measured| [-], all over the samples
@@ -76,8 +79,14 @@ def _slot_label(slot: Slot, currents: np.ndarray) -> str:
 
 
 @dataclass(frozen=True, kw_only=True)
-class FitResult:
-    """The outcome of :func:`mrid.fitting.fit_global` (immutable; built by keyword).
+class FitResult(FrozenData):
+    """The outcome of :func:`mrid.fitting.fit_global` (immutable all the way down; built by keyword).
+
+    Containers are read-only: mappings are :class:`types.MappingProxyType`, sequences
+    tuples, arrays read-only (:func:`mrid.frozen.freeze`); a changed result is a new one.
+    The fit statistics (:attr:`ndata`, :attr:`nvarys`, :attr:`nfree`, :attr:`chisqr`,
+    :attr:`redchi`, :attr:`aic`, :attr:`bic`) follow lmfit's definitions
+    (:class:`mrid.fitting.statistics.FitStatistics`).
 
     Attributes
     ----------
@@ -87,24 +96,24 @@ class FitResult:
         ``"rotary"`` (N*m, rad) or ``"linear"`` (N, m).
     currents : ndarray
         Fitted currents, sorted [A].
-    values : dict of str to ndarray
+    values : mapping of str to ndarray
         Every model parameter at every current [SI]; shared and fixed ones repeat.
-    stderr : dict of str to ndarray
+    stderr : mapping of str to ndarray
         Standard errors (NaN for fixed parameters) [SI].
-    slots : list of (str, int or None)
+    slots : tuple of (str, int or None)
         The free values in covariance order: (parameter, current index), None when
         the parameter is shared across currents.
-    labels : list of str
+    labels : tuple of str
         ``slots`` as text: ``name`` (shared) or ``name@<current>A``.
     covariance : ndarray
         Covariance of the free values, in ``slots`` order [SI products].
     correlation : ndarray
         Correlation matrix of the free values, in ``slots`` order [1].
-    records : list of RecordFit
+    records : tuple of RecordFit
         Per-record match.
-    fixed : dict of str to float
+    fixed : mapping of str to float
         Parameters held fixed (the model's gauge unless freed, and ``fixed=``) [SI].
-    shared : list of str
+    shared : tuple of str
         Parameters with one value for all currents.
     n_evaluations : int
         Residual evaluations, all starts included.
@@ -114,31 +123,31 @@ class FitResult:
         Whether the final local search converged.
     message : str
         The solver's final message.
-    solver : dict
+    solver : mapping
         The solver options used.
-    options : dict
+    options : mapping
         The fit's options (velocity, burn-in, smoothing, starts, sharing, fixed).
     checksum : str
         SHA-256 of the input records' currents and arrays.
-    attempts : list of dict
+    attempts : tuple of mapping
         Every local search: start, cost, samples, success, message.
-    at_bounds : list of str
+    at_bounds : tuple of str
         Search coordinates that ended at a bound, named in the user's parameters
         (e.g. ``"beta + gamma"``, ``"f_c@1A"``).
-    units : dict of str to str
+    units : mapping of str to str
         SI unit of every parameter for this ``kind``.
-    invariant_values : dict or None
+    invariant_values : mapping or None
         The model's gauge invariants per current, ``name -> {"value", "stderr"}``
         (delta method with the full covariance); None for a model without any.
     source : str or None
         Where the records came from.
-    laws : dict
+    laws : mapping or None
         Laws in current fitted inside the fit: parameter -> ``{"form", "coefficients",
         "stderr"}`` (coefficients named ``<parameter>_<suffix>``, units in
         ``coefficient_units``; their correlations are in ``correlation``).
-    constraints : dict
+    constraints : mapping or None
         Tied parameters: name -> expression (lmfit's ``expr`` language).
-    coefficient_units : dict
+    coefficient_units : mapping or None
         SI unit of every law coefficient (rotary spelling).
     warnings : tuple of str
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
@@ -147,31 +156,31 @@ class FitResult:
     model: str
     kind: str
     currents: np.ndarray
-    values: dict[str, np.ndarray]
-    stderr: dict[str, np.ndarray]
-    slots: list[Slot]
-    labels: list[str]
+    values: Mapping[str, np.ndarray]
+    stderr: Mapping[str, np.ndarray]
+    slots: Sequence[Slot]
+    labels: Sequence[str]
     covariance: np.ndarray
     correlation: np.ndarray
-    records: list[RecordFit]
-    fixed: dict[str, float]
-    shared: list[str]
+    records: Sequence[RecordFit]
+    fixed: Mapping[str, float]
+    shared: Sequence[str]
     n_evaluations: int
     elapsed: float
     success: bool
     message: str
-    solver: dict[str, Any]
-    options: dict[str, Any]
+    solver: Mapping[str, Any]
+    options: Mapping[str, Any]
     checksum: str
-    attempts: list[dict[str, Any]]
-    at_bounds: list[str]
-    units: dict[str, str]
-    invariant_values: dict[str, dict[str, np.ndarray]] | None = None
+    attempts: Sequence[Mapping[str, Any]]
+    at_bounds: Sequence[str]
+    units: Mapping[str, str]
+    invariant_values: Mapping[str, Mapping[str, np.ndarray]] | None = None
     source: str | None = None
-    laws: dict[str, dict[str, Any]] | None = None
-    constraints: dict[str, str] | None = None
-    coefficient_units: dict[str, str] | None = None
-    warnings: tuple[str, ...] = ()
+    laws: Mapping[str, Mapping[str, Any]] | None = None
+    constraints: Mapping[str, str] | None = None
+    coefficient_units: Mapping[str, str] | None = None
+    warnings: Sequence[str] = ()
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -254,6 +263,47 @@ class FitResult:
         """Root mean square of the per-record NRMSE [-]."""
         return float(np.sqrt(np.mean([r.nrmse**2 for r in self.records])))
 
+    # ---- fit statistics (lmfit's definitions; mrid.fitting.statistics) -------------------------
+    @property
+    def statistics(self) -> FitStatistics:
+        """ndata, nvarys, nfree, chisqr, redchi, aic and bic of this fit, on the samples it fitted."""
+        return FitStatistics.of(self.records, len(self.slots))
+
+    @property
+    def ndata(self) -> int:
+        """Samples in the residual, all records [1]."""
+        return self.statistics.ndata
+
+    @property
+    def nvarys(self) -> int:
+        """Free values (search values and linear coefficients; ``len(slots)``) [1]."""
+        return len(self.slots)
+
+    @property
+    def nfree(self) -> int:
+        """Degrees of freedom, ``ndata - nvarys`` [1]."""
+        return self.statistics.nfree
+
+    @property
+    def chisqr(self) -> float:
+        """Sum of squared residuals, each over its record's load peak-to-peak [1]."""
+        return self.statistics.chisqr
+
+    @property
+    def redchi(self) -> float:
+        """Reduced chi-square, ``chisqr / max(1, nfree)`` [1]."""
+        return self.statistics.redchi
+
+    @property
+    def aic(self) -> float:
+        """Akaike information criterion, ``ndata ln(chisqr/ndata) + 2 nvarys`` [1]."""
+        return self.statistics.aic
+
+    @property
+    def bic(self) -> float:
+        """Bayesian information criterion, ``ndata ln(chisqr/ndata) + nvarys ln(ndata)`` [1]."""
+        return self.statistics.bic
+
     def table(self, method: str = "pchip", out_of_range: str = "refuse"):
         """The fitted :class:`mrid.tables.ParameterTable` (one row per current).
 
@@ -279,8 +329,8 @@ class FitResult:
             quality["n_records"].append(float(len(rs)))
         meta = {"gauge": ", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none",
                 "source": self.source, "source_checksum": self.checksum, "solver": json_safe(self.solver),
-                "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
-                "fit_success": self.success, "constraints": self.constraints or {}}
+                "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": list(self.shared),
+                "fit_success": self.success, "constraints": dict(self.constraints or {})}
         envelope = envelope_from_records(self.records, self.currents)  # what the fit saw, per current
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
@@ -302,7 +352,8 @@ class FitResult:
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
             "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
-            "invariants": inv, "nrmse": self.nrmse, "records": [r.to_dict() for r in self.records],
+            "invariants": inv, "nrmse": self.nrmse, **self.statistics.to_dict(),
+            "records": [r.to_dict() for r in self.records],
             "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
             "attempts": self.attempts, "laws": self.laws or {}, "constraints": self.constraints or {},
@@ -334,6 +385,7 @@ class FitResult:
         """Text report in lmfit's manner: statistics, parameters, correlations, warnings."""
         cur = self.currents
         n_samples = sum(int(r.mask.sum()) for r in self.records)
+        stats = self.statistics
         lines = ["[[Model]]", f"    {self.model} ({self.kind}); fixed: "
                  + (", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none")]
         lines += ["[[Fit Statistics]]",
@@ -341,6 +393,12 @@ class FitResult:
                   f"    # currents         = {cur.size}",
                   f"    # samples used     = {n_samples}",
                   f"    # function evals   = {self.n_evaluations}",
+                  f"    # data points      = {stats.ndata}",
+                  f"    # variables        = {stats.nvarys}",
+                  f"    chi-square         = {stats.chisqr:.6g}",
+                  f"    reduced chi-square = {stats.redchi:.6g}",
+                  f"    Akaike info crit   = {stats.aic:.6g}",
+                  f"    Bayesian info crit = {stats.bic:.6g}",
                   f"    sum of NRMSE^2     = {sum(r.nrmse ** 2 for r in self.records):.6g}",
                   f"    NRMSE (rms)        = {self.nrmse:.4%}",
                   f"    elapsed            = {self.elapsed:.3f} s",

@@ -414,8 +414,6 @@ class HysteresisModel:
             params = data["params"]
         except (KeyError, TypeError):
             raise ModelError("model description needs the keys 'model' and 'params'") from None
-        from .registry import get_model
-
         model_cls = get_model(name)
         if cls is not HysteresisModel and not issubclass(model_cls, cls):
             raise ModelError(f"description is of model {name!r}, not {cls.name!r}")
@@ -573,3 +571,24 @@ class HysteresisModel:
             except (ModelError, ZeroDivisionError, FloatingPointError):
                 out.append(None)
         return out
+
+
+#: model name -> class; filled by :mod:`mrid.models.registry` (which imports the models, so
+#: the base class reads the registry here without importing it)
+MODELS: dict[str, type[HysteresisModel]] = {}
+
+
+def get_model(name: str) -> type[HysteresisModel]:
+    """The model class registered under ``name``.
+
+    Raises
+    ------
+    ModelError
+        For an unknown name; the message lists the valid ones.
+    """
+    try:
+        return MODELS[name]
+    except (KeyError, TypeError):
+        raise ModelError(
+            f"unknown model {name!r} (expected one of {', '.join(sorted(MODELS))})"
+        ) from None

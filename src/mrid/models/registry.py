@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 from ..exceptions import ModelError
-from .base import HysteresisModel
+from .base import MODELS, HysteresisModel, get_model
 from .bingham import Bingham
 from .bouc_wen import BoucWen
 from .dahl import Dahl
 from .spencer import Spencer
 from .tanh import HyperbolicTangent
 
-#: model name -> class
-MODELS: dict[str, type[HysteresisModel]] = {
-    cls.name: cls for cls in (BoucWen, Spencer, Bingham, Dahl, HyperbolicTangent)
-}
+# model name -> class: the bundled models (MODELS lives in base.py, where from_dict reads it)
+MODELS.update({cls.name: cls for cls in (BoucWen, Spencer, Bingham, Dahl, HyperbolicTangent)})
 
 
 #: the model fitted when none is named: the seed's (Eq. 2-3)
@@ -44,17 +42,4 @@ def register_model(model_class: type[HysteresisModel]) -> type[HysteresisModel]:
     return model_class
 
 
-def get_model(name: str) -> type[HysteresisModel]:
-    """The model class registered under ``name``.
-
-    Raises
-    ------
-    ModelError
-        For an unknown name; the message lists the valid ones.
-    """
-    try:
-        return MODELS[name]
-    except (KeyError, TypeError):
-        raise ModelError(
-            f"unknown model {name!r} (expected one of {', '.join(sorted(MODELS))})"
-        ) from None
+__all__ = ["DEFAULT_MODEL", "MODELS", "get_model", "register_model"]

@@ -19,13 +19,17 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InputError, SimulationError
+from ..parallel import TASKS_PER_WORKER, map_tasks, n_workers, warm_up_on_workers
 from ..units import DEG_PER_RAD
 from . import _kernel as K
 from .controllers import Controller
 from .plant import Gearbox
 from .response import ArmMetrics
 from .simulate import make_case
-from .trajectories import Trajectory, build
+from .trajectories import Trajectory, build, step
+
+#: fewest sweep cases per task (below this, scheduling costs more than the cases)
+MIN_SWEEP_CHUNK = 200
 
 
 def expand_grid(grid: Mapping[str, Sequence[Any]] | None) -> list[dict[str, Any]]:
@@ -66,7 +70,7 @@ def sweep(
         On a diverged case: raise :class:`~mrid.exceptions.SimulationError`, or keep
         it with ``status = "diverged"`` and NaN metrics (flagged, never silent).
     client : distributed.Client, optional
-        Spread the cases over this Dask cluster in chunks (:func:`mrid.batch.sweep_on`);
+        Spread the cases over this Dask cluster in chunks (:func:`sweep_on`);
         the rows equal the serial sweep's.
     **options
         Options common to every case (as for :func:`~mrid.validation.simulate`).
@@ -82,9 +86,7 @@ def sweep(
     """
     import pandas as pd
 
-    if client is not None:  # the distribution lives in mrid.batch (Dask); each chunk comes back here
-        from ..batch import sweep_on
-
+    if client is not None:  # chunks of cases on the cluster (mrid.parallel); each comes back here
         return sweep_on(client, table_or_model, trajectory, controller, grid=grid, cases=cases,
                         errors=errors, **options)
     if errors not in ("raise", "flag"):
@@ -152,3 +154,54 @@ def _row(i: int, case: Mapping[str, Any], c: Any, traj: Trajectory, ev_out: np.n
         row[f"overshoot_deg_{j}"] = m.overshoot[j] * DEG_PER_RAD
         row[f"settling_s_{j}"] = m.settling[j]
     return row
+
+
+# ---- distributed closed-loop sweeps --------------------------------------------------------
+@warm_up_on_workers
+def _warm_up() -> None:
+    """Load the validator's numba kernels (from the cache) on a worker."""
+    sweep(None, step(duration=0.05), "PID")
+
+
+def _sweep_chunk(cases: list[dict[str, Any]], *, table_or_model: Any, trajectory: Any, controller: Any,
+                 options: Mapping[str, Any]):
+    return sweep(table_or_model, trajectory, controller, cases=cases, **options)
+
+
+def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any = "PID+IVD", *,
+             grid: Mapping[str, Sequence[Any]] | None = None, cases: Sequence[Mapping[str, Any]] | None = None,
+             chunk: int | None = None, **options: Any):
+    """:func:`sweep` with its cases spread over a Dask cluster (:func:`mrid.parallel.map_tasks`).
+
+    The cases (explicit ones first, then the grid's) are cut into chunks of at least
+    :data:`MIN_SWEEP_CHUNK`, about :data:`mrid.parallel.TASKS_PER_WORKER` per worker; each
+    chunk is one serial sweep on a worker.  The rows come back in the serial order and equal
+    the serial sweep's.  ``client=None`` runs the chunks in this process.
+
+    Returns
+    -------
+    pandas.DataFrame
+        As :func:`sweep`.
+    """
+    import pandas as pd
+
+    all_cases = [dict(c) for c in (cases or [])] + expand_grid(grid)
+    if not all_cases:
+        all_cases = [{}]
+    errors = options.pop("errors", "raise")
+    workers = n_workers(client) if client is not None else 1
+    size = chunk or max(MIN_SWEEP_CHUNK, math.ceil(len(all_cases) / (TASKS_PER_WORKER * workers)))
+    chunks = [all_cases[s:s + size] for s in range(0, len(all_cases), size)]
+    # chunks flag divergence; raising is done here, so the message numbers the case in the whole sweep
+    common = {"table_or_model": table_or_model, "trajectory": trajectory, "controller": controller,
+              "options": {**options, "errors": "flag" if errors == "raise" else errors}}
+    frames = map_tasks(_sweep_chunk, chunks, client=client, chunk=1, common=common)
+    rows = pd.concat(frames, ignore_index=True)
+    diverged = np.flatnonzero(rows["status"].to_numpy() != "ok")
+    if errors == "raise" and diverged.size:
+        first = int(diverged[0])
+        try:  # the serial sweep of that one case gives the exact message (time of failure)
+            _sweep_chunk([all_cases[first]], **{**common, "options": {**options, "errors": "raise"}})
+        except SimulationError as exc:
+            raise SimulationError(str(exc).replace("case 0 ", f"case {first} ", 1)) from None
+    return rows

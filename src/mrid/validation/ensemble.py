@@ -10,7 +10,7 @@ parameter sets) run as the cases of one :func:`~mrid.validation.sweep`, so their
 metrics come from the same kernel and the same metric function as every other run,
 and 1000 samples of the 5 s step cost about a 1000-case sweep (seconds, no traces
 kept).  With ``client=`` the sweep is spread over a Dask cluster
-(:func:`mrid.batch.sweep_on`); the metrics equal the serial run's.
+(:func:`mrid.validation.batch.sweep_on`); the metrics equal the serial run's.
 
 A metric a sample does not have (overshoot of a move the arm never reached, settling
 time of an arm that did not settle) is NaN for that sample; the percentiles of a
@@ -268,10 +268,10 @@ def simulate_ensemble(table: ParameterTable, trajectory: Trajectory | str, contr
     seed : int, optional
         Seed of the draws: the same seed gives the same draws and percentiles.
     client : distributed.Client, optional
-        Run the sweep on this Dask cluster (:func:`mrid.batch.sweep_on`); the result
+        Run the sweep on this Dask cluster (:func:`mrid.validation.batch.sweep_on`); the result
         equals the serial one.
     chunk : int, optional
-        Cases per Dask task (default: :func:`mrid.batch.sweep_on`'s); only with ``client``.
+        Cases per Dask task (default: :func:`mrid.validation.batch.sweep_on`'s); only with ``client``.
     **options
         Options of :func:`~mrid.validation.simulate`, shared by every run.
 

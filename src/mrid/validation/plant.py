@@ -88,21 +88,46 @@ class GearboxGrid:
 Gearbox = ParameterTable | BoucWen
 
 
-def _table_values(table: ParameterTable, lo: float, hi: float, clamp: bool,
-                  points: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The table's current grid over [lo, hi] [A] and its parameters there."""
-    if not issubclass(table.model_class, BoucWen):
-        raise InputError(f"the validator needs a Bouc-Wen gearbox model, got {table.model_name!r}")
-    if not clamp:
-        t_lo, t_hi = table.current_range
+def gearbox_refusal(gearbox: object, currents: tuple[float, float] = (0.0, 1.0), *,
+                    clamp: bool = False) -> InputError | None:
+    """Why ``gearbox`` cannot be the seed's arm's gearbox at the controller ``currents``
+    [A], as the exception to raise; None when it can.
+
+    The one statement of the rules (the validator raises the answer, the report prints
+    it when it skips the closed loop): a :class:`~mrid.tables.ParameterTable` of a
+    Bouc-Wen model, rotary (torque [N*m] against angle [rad]), with n = 2 (the exact step
+    of seed Eq. 3), whose current range holds ``currents`` unless ``clamp``; or one
+    :class:`~mrid.models.BoucWen` model with n = 2.
+
+    Returns
+    -------
+    InputError, ExtrapolationError or None
+        :class:`~mrid.exceptions.ExtrapolationError` for currents outside the table's
+        range, :class:`~mrid.exceptions.InputError` for anything else.
+    """
+    if isinstance(gearbox, BoucWen):
+        n = np.asarray(gearbox.params["n"], dtype=float)
+    elif isinstance(gearbox, ParameterTable):
+        if not issubclass(gearbox.model_class, BoucWen):
+            return InputError(f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
+                              f"this table is a {gearbox.model_name} table")
+        if gearbox.kind != "rotary":
+            return InputError("the seed's arm needs a rotary gearbox (torque [N*m] against angle [rad]); "
+                              f"got a {gearbox.kind} (force) table")
+        n = np.asarray(gearbox.values["n"], dtype=float)
+    else:
+        return InputError(f"the gearbox must be a ParameterTable or a BoucWen model, got {type(gearbox).__name__}")
+    if not np.allclose(n, 2.0):
+        return InputError("the validator's exact Bouc-Wen step needs n = 2 (seed Eq. 3)")
+    lo, hi = float(currents[0]), float(currents[1])
+    if isinstance(gearbox, ParameterTable) and not clamp:
+        t_lo, t_hi = gearbox.current_range
         tol = 1e-12 * max(1.0, abs(t_hi))
         if lo < t_lo - tol or hi > t_hi + tol:
-            raise ExtrapolationError(
+            return ExtrapolationError(
                 f"controller currents [{lo:g}, {hi:g}] A lie outside the table's range "
-                f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True (mrid validate --clamp) to clamp them"
-            )
-    grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
-    return grid, table.parameters_at(grid, clamp=clamp)
+                f"[{t_lo:g}, {t_hi:g}] A; pass clamp=True (mrid validate --clamp) to clamp them")
+    return None
 
 
 def gearbox_grid(
@@ -137,21 +162,18 @@ def gearbox_grid(
         If the controller currents lie outside the table's current range and ``clamp``
         is False.
     """
+    refusal = gearbox_refusal(gearbox, currents, clamp=clamp)
+    if refusal is not None:
+        raise refusal
     lo, hi = float(currents[0]), float(currents[1])
     if isinstance(gearbox, BoucWen):
         grid = np.array([lo])
         params = {k: np.array([v]) for k, v in gearbox.params.items()}
         source = f"model {type(gearbox).__name__} (no current dependence)"
-    elif isinstance(gearbox, ParameterTable):
-        if gearbox.kind != "rotary":
-            raise InputError("the seed's arm needs a rotary gearbox (torque [N*m] against angle [rad]); "
-                             f"got a {gearbox.kind} (force) table")
-        grid, params = _table_values(gearbox, lo, hi, clamp, points)
-        source = f"table {gearbox.model_name}"
     else:
-        raise InputError(f"the gearbox must be a ParameterTable or a BoucWen model, got {type(gearbox).__name__}")
-    if not np.allclose(np.asarray(params["n"], dtype=float), 2.0):
-        raise InputError("the validator's exact Bouc-Wen step needs n = 2 (seed Eq. 3)")
+        grid = np.linspace(lo, hi, points) if hi > lo else np.array([lo])
+        params = gearbox.parameters_at(grid, clamp=clamp)
+        source = f"table {gearbox.model_name}"
     values = np.vstack([np.broadcast_to(np.asarray(params[k], dtype=float), grid.shape)
                         for k in PARAMETER_NAMES])
     if not np.all(np.isfinite(values)):

@@ -13,11 +13,14 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .. import seed
+from ..envelope import TestedInput, inputs_tested, tested_input
 from ..exceptions import InputError
 from ..jsonsafe import json_safe
 from .controllers import MODES, Controller, normalise_mode
-from .conventions import AUTO, choose_preset, preset_options
+from .conventions import AUTO, choose_preset, preset_options, unit_scale
 from .response import ArmResponse
 from .simulate import simulate
 from .trajectories import SCENARIOS, build
@@ -166,6 +169,18 @@ class ScenarioResults:
                     ]
                     lines.append(f"{'':16s}{'  reduction':24s}" + "".join(f"{x:>12s}" for x in red))
         return "\n".join(lines)
+
+
+@inputs_tested.register(ScenarioResults)
+def _closed_loop_inputs(source: ScenarioResults, table: Any, kind: str) -> list[TestedInput]:
+    """Each run at its mean current [A], angles in the units the table reads (as the validator
+    checks), against ``table``'s envelope (:func:`mrid.envelope.tested_inputs`)."""
+    out = []
+    for (scenario, mode), resp in source.responses.items():
+        scale = unit_scale(resp.case.conventions.gearbox_units)
+        out.append(tested_input(table, f"{scenario} ({mode})", float(np.mean(resp.current)),
+                                resp.position * scale, resp.velocity * scale, None, None, "closed loop"))
+    return out
 
 
 def _fmt(x: float, missing: str = "not settled") -> str:

@@ -214,7 +214,7 @@ def simulate(
     """
     case = make_case(table_or_model, trajectory, controller, arm=arm, conventions=conventions, **options)
     response = run(case)
-    if hasattr(table_or_model, "envelope_excess"):  # a fitted table knows what it was fitted on
+    if isinstance(table_or_model, ParameterTable):  # a fitted table knows what it was fitted on
         from ..envelope import warn_outside
 
         scale = unit_scale(case.conventions.gearbox_units)
