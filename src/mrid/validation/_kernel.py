@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..models._bouc_wen_kernels import step_z
+from ..models.kernels import bouc_wen_step_z as step_z
 
 # --- p: scalar parameters of one case, in this order (the one list both sides read) ---
 #: (name, meaning) of every entry of ``p``; :meth:`mrid.validation.simulate.Case.parameter_vector`
