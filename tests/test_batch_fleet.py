@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from batch_devices import write_fleet
-from mrid import batch, fit_many
+from mrid import batch, fit_many, parallel
 from mrid.cli import main
 from mrid.exceptions import InputError
 from mrid.fleet import MAD_TO_SIGMA, flag_outliers, fleet_position, read_summary, robust_band, write_summary
@@ -115,7 +115,8 @@ def test_cli_batch_in_process_text_plot_and_exit_0(fleet, tmp_path):
 
 
 def test_cli_batch_without_dask_runs_serially_and_says_how(fleet, tmp_path, monkeypatch):
-    monkeypatch.setattr(batch, "dask_available", lambda: False)
+    for module in (batch, parallel):  # batch re-exports parallel's name
+        monkeypatch.setattr(module, "dask_available", lambda: False)
     res = CliRunner().invoke(main, ["batch", str(fleet[0]), str(fleet[1]), "-o", str(tmp_path / "o"),
                                     "--starts", "1"])
     assert res.exit_code == 0, res.output

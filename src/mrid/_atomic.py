@@ -69,7 +69,7 @@ def remove_stale(target: Path) -> list[Path]:
     """Remove temporaries of ``target`` left by processes that no longer run; returns them."""
     folder = target.parent if str(target.parent) else Path(".")
     pattern = re.compile(rf"\.{re.escape(target.name)}\.(\d+)\.[^/]*\.tmp")
-    removed = []
+    removed: list[Path] = []
     try:
         names = os.listdir(folder)
     except OSError:

@@ -26,7 +26,7 @@ import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,6 +46,9 @@ from .parallel import (
     prepare_client,
     warm_up_on_workers,
 )
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 log = logging.getLogger("mrid.batch")
 
@@ -175,7 +178,8 @@ def _json_row(row: Mapping[str, Any]) -> dict[str, Any]:
 
 def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """Absolute device paths; refuse a missing one and two devices of one name."""
-    out, seen = [], {}
+    out: list[str] = []
+    seen: dict[str, str | os.PathLike[str]] = {}
     for p in paths:
         path = Path(p)
         if not path.exists():
@@ -190,7 +194,8 @@ def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     return out
 
 
-def _plan(devices: Sequence[str], folder: Path | None, key: str):
+def _plan(devices: Sequence[str], folder: Path | None,
+          key: str) -> tuple[list[dict[str, Any] | None], list[tuple[int, str, str]]]:
     """Rows of devices whose table in ``folder`` is current (else None), and (index, path, checksum) to fit."""
     rows: list[dict[str, Any] | None] = [None] * len(devices)
     todo = []
@@ -221,7 +226,7 @@ def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *,
              out_dir: str | os.PathLike[str] | None = None, force: bool = False,
              loop_options: Mapping[str, Any] | None = None, method: str = "pchip",
              outlier_k: float = 3.5, progress: Callable[[str], None] | None = None,
-             **fit_options: Any):
+             **fit_options: Any) -> pd.DataFrame:
     """Fit many devices the same way, on a Dask cluster when a client is given.
 
     Parameters

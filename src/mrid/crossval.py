@@ -34,7 +34,7 @@ import time as _time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +42,9 @@ from .envelope import EnvelopeWarning
 from .exceptions import InputError
 from .jsonsafe import json_safe
 from .loops import LoopRecord, RecordSet
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 GROUPINGS = ("test", "record", "current")
 _BY_TEXT = {"test": "excitation (all its currents)", "group": "given group"}
@@ -173,7 +176,7 @@ class FoldResult:
             lines += ["outside the fitted operating envelope (+10 %):", *outside]
         return "\n".join(lines)
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """One row per held-out record: test, current [A], rmse [N*m or N], nrmse, rmse_over_max, r2, in_envelope."""
         import pandas as pd
 
@@ -310,7 +313,7 @@ class CrossValidation:
                            "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
                            "folds": [f.to_dict() for f in self.folds]})
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """One row per held-out record: fold, test, current [A], rmse [N*m or N], nrmse, rmse_over_max, r2."""
         import pandas as pd
 
@@ -495,7 +498,7 @@ class Comparison:
         return json_safe({"by": self.by, "leaderboard": self.plain_rows(),
                            "cross_validations": [cv.to_dict() for cv in self.cross_validations]})
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """The leaderboard as a DataFrame (one row per model, columns as :attr:`rows`, without
         the per-test details)."""
         import pandas as pd

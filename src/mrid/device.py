@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -41,6 +41,9 @@ from .current_laws import OUT_OF_RANGE
 from .envelope import warn_history
 from .exceptions import ExtrapolationError, InputError
 from .models import velocity_from_displacement
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .tables import ParameterTable  # the device reads a table; tables imports the device
 
 _KINDS = {"bouc-wen": K.BOUC_WEN, "dahl": K.DAHL, "spencer": K.SPENCER, "bingham": K.BINGHAM,
           "tanh": K.TANH}
@@ -356,7 +359,7 @@ class MRDevice:
     take :attr:`compiled` and call its ``step`` from ``numba.njit`` code.
     """
 
-    def __init__(self, table, *, method: str | None = None, out_of_range: str | None = None,
+    def __init__(self, table: ParameterTable, *, method: str | None = None, out_of_range: str | None = None,
                  clamp: bool = False, displacement: float = 0.0):
         self.table = table
         self.model_name = table.model_name

@@ -28,7 +28,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,6 +37,9 @@ from .frozen import FrozenAttributes, thaw
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
 from .units import KIND_UNITS
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 log = logging.getLogger("mrid")
 
@@ -289,7 +292,7 @@ class DampingTable(FrozenAttributes):
                         for k, v in d.items()})
         return out
 
-    def to_pandas(self):  # -> pandas.DataFrame
+    def to_pandas(self) -> pd.DataFrame:
         """The table as a DataFrame; units in ``df.attrs["units"]``."""
         import pandas as pd
 

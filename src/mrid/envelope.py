@@ -27,11 +27,17 @@ import functools
 import os
 import sys
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from numpy.typing import ArrayLike
+
+    from .tables import ParameterTable
 
 #: relative margin before an input counts as outside the envelope [-]
 ENVELOPE_TOLERANCE = 0.10
@@ -106,7 +112,7 @@ def envelope_at(envelope: Mapping[str, np.ndarray], currents: np.ndarray, curren
             "envelope_frequency_max": _nan_reduce(np.nanmax, pick["envelope_frequency_max"])}
 
 
-def _nan_reduce(func, values: np.ndarray) -> float:
+def _nan_reduce(func: Callable[[np.ndarray], Any], values: np.ndarray) -> float:
     return float(func(values)) if np.any(np.isfinite(values)) else float("nan")
 
 
@@ -213,7 +219,8 @@ def _user_stacklevel() -> int:
     ``torque`` calling the base's, ``force`` calling ``torque``); the warning should
     name the user's line, not one of them.
     """
-    frame, level = sys._getframe(1), 2  # 1: warnings.warn inside warn_outside, 2: its caller
+    frame: FrameType | None = sys._getframe(1)
+    level = 2  # 1: warnings.warn inside warn_outside, 2: its caller
     while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_DIR + os.sep):
         frame, level = frame.f_back, level + 1
     return level
@@ -252,7 +259,7 @@ class TestedInput:
     source: str = "test"
 
 
-def tested_inputs(table, source, *, kind: str = "test") -> list[TestedInput]:
+def tested_inputs(table: ParameterTable, source: Any, *, kind: str = "test") -> list[TestedInput]:
     """The inputs of ``source`` against ``table``'s envelope, one :class:`TestedInput` each.
 
     Parameters
@@ -290,7 +297,8 @@ def inputs_tested(source: Any, table: Any, kind: str) -> list[TestedInput]:
             for r in source]
 
 
-def tested_input(table, label: str, current: float, displacement, velocity, frequency: float | None,
+def tested_input(table: ParameterTable, label: str, current: float, displacement: ArrayLike, velocity: ArrayLike,
+                 frequency: float | None,
                  inside: bool | None, kind: str) -> TestedInput:
     """One input [rad or m, rad/s or m/s] at ``current`` [A] against ``table``'s envelope
     (``inside`` None: judged here by :meth:`ParameterTable.envelope_excess`)."""
@@ -306,7 +314,7 @@ def tested_input(table, label: str, current: float, displacement, velocity, freq
 MAX_SETPOINTS = 32
 
 
-def warn_history(table, current: np.ndarray, displacement: np.ndarray, velocity: np.ndarray) -> None:
+def warn_history(table: ParameterTable, current: np.ndarray, displacement: np.ndarray, velocity: np.ndarray) -> None:
     """One :class:`EnvelopeWarning` line per current setpoint of a history that leaves ``table``'s envelope.
 
     The rule (:func:`mrid.device.simulate`): a piecewise-constant current (at most
@@ -333,8 +341,12 @@ def warn_history(table, current: np.ndarray, displacement: np.ndarray, velocity:
         warn_outside(where, excess, stacklevel=stacklevel)
 
 
-def _history_excess(table, current: np.ndarray, x: np.ndarray, v: np.ndarray) -> list[tuple[str, list[str]]]:
+def _history_excess(table: ParameterTable, current: np.ndarray, x: np.ndarray,
+                    v: np.ndarray) -> list[tuple[str, list[str]]]:
     """(where, what leaves the envelope) per setpoint outside; see :func:`warn_history`."""
+    envelope = table.envelope
+    if envelope is None:
+        return []
     name, kind = f"{table.model_name} model", table.kind
     # a continuous command shows too many values in its first samples already: no pass over the runs then
     continuous = np.unique(current[:4 * MAX_SETPOINTS + 1]).size > MAX_SETPOINTS
@@ -344,7 +356,7 @@ def _history_excess(table, current: np.ndarray, x: np.ndarray, v: np.ndarray) ->
         continuous = np.unique(values).size > MAX_SETPOINTS
     if continuous:
         lo, hi = float(current.min()), float(current.max())
-        limits = envelope_over(table.envelope, table.currents, lo, hi)
+        limits = envelope_over(envelope, table.currents, lo, hi)
         excess = envelope_excess(limits, x, v, None, kind=kind)
         return [(f"{name} at {lo:g} to {hi:g} A", excess)] if excess else []
     # per stretch of constant current: its extremes in one pass each (reduceat), then per value
@@ -354,7 +366,7 @@ def _history_excess(table, current: np.ndarray, x: np.ndarray, v: np.ndarray) ->
     for value in np.unique(values):
         held = values == value  # its stretches, together: the range (or span) they reach, as model() checks
         reach = np.array([float(x_min[held].min()), float(x_max[held].max())])
-        limits = envelope_at(table.envelope, table.currents, float(value))
+        limits = envelope_at(envelope, table.currents, float(value))
         excess = envelope_excess(limits, reach, v_peak[held], None, kind=kind)
         if excess:
             out.append((f"{name} at {value:g} A", excess))

@@ -222,11 +222,11 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
     common = dict(common or {})
     done = on_result or (lambda index, result: None)
     if client is None:
-        out = []
+        serial: list[Any] = []
         for k, item in enumerate(items):
-            out.append(func(item, **common))
-            done(k, out[-1])
-        return out
+            serial.append(func(item, **common))
+            done(k, serial[-1])
+        return serial
     if not items:
         return []
     from distributed import as_completed

@@ -26,7 +26,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,12 +39,18 @@ from .frozen import FrozenAttributes, thaw
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
 
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+    from .device import MRDevice
+    from .models.base import HysteresisModel
+
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
 QUALITY_COLUMNS = ("nrmse", "r2", "rmse", "n_records")
 
 
-def _model_class(name: str):
+def _model_class(name: str) -> type[HysteresisModel]:
     from .models import get_model
 
     return get_model(name)
@@ -148,10 +154,10 @@ class ParameterTable(FrozenAttributes):
                 raise TableError(f"parameter table: {name} is not finite ({float(v[row])}) at current {cur[row]:g} A")
             columns[name] = v
         self.values: Mapping[str, np.ndarray] = columns
-        self.stderr = {n: np.full(cur.shape, np.nan) for n in names}
-        for n, v in (stderr or {}).items():
+        self.stderr: dict[str, np.ndarray] = {n: np.full(cur.shape, np.nan) for n in names}
+        for n, given in (stderr or {}).items():
             if n in self.stderr:
-                self.stderr[n] = np.asarray(v, dtype=float).ravel()
+                self.stderr[n] = np.asarray(given, dtype=float).ravel()
         self.quality = {n: np.asarray(v, dtype=float).ravel() for n, v in (quality or {}).items()}
         self.metadata: Mapping[str, Any] = dict(metadata or {})
         self.envelope = _check_envelope(envelope, cur)
@@ -265,7 +271,7 @@ class ParameterTable(FrozenAttributes):
         return simulate(self, time, displacement, current, velocity=velocity, coil=coil, envelope=envelope,
                         **options)
 
-    def device(self, **options: Any):
+    def device(self, **options: Any) -> MRDevice:
         """A stepping :class:`mrid.device.MRDevice` of this table's model (options as there)."""
         from .device import MRDevice
 
@@ -277,7 +283,7 @@ class ParameterTable(FrozenAttributes):
 
         return current_for(self, time, displacement, load, **options)
 
-    def to_iosys(self, name: str | None = None, **options: Any):
+    def to_iosys(self, name: str | None = None, **options: Any) -> Any:  # control.NonlinearIOSystem
         """The model as a python-control ``NonlinearIOSystem``; see :func:`mrid.device.to_iosys`."""
         from .device import to_iosys
 
@@ -437,7 +443,7 @@ class ParameterTable(FrozenAttributes):
         """Parameters at one current [A], as floats (keyword arguments as :meth:`parameters_at`)."""
         return {n: float(v[0]) for n, v in self.parameters_at(current, **kwargs).items()}
 
-    def model(self, current: float, *, envelope: bool = True, **kwargs: Any):
+    def model(self, current: float, *, envelope: bool = True, **kwargs: Any) -> HysteresisModel:
         """A ready model instance at ``current`` [A] (other keyword arguments as :meth:`parameters_at`).
 
         For a table with an operating envelope the model carries the envelope at
@@ -472,11 +478,12 @@ class ParameterTable(FrozenAttributes):
         """
         if "A" not in self.values:
             raise InputError(f"model {self.model_name!r} has no Bouc-Wen gauge parameter A")
+        gauged: Any = self.model_class  # a Bouc-Wen-type class: it has A and to_gauge
         values = {n: np.empty_like(v) for n, v in self.values.items()}
         stderr = {n: np.array(v, dtype=float) for n, v in self.stderr.items()}
         for k in range(self.currents.size):
             row = {n: float(v[k]) for n, v in self.values.items()}
-            new = self.model_class(**row).to_gauge(A).params
+            new = gauged(**row).to_gauge(A).params
             for n in values:
                 values[n][k] = new[n]
                 stderr[n][k] *= abs(self._gauge_factor(row, new, n, A))
@@ -484,7 +491,7 @@ class ParameterTable(FrozenAttributes):
         laws = {}
         for n, law in self.fitted_laws.items():  # the gauge factor is the same at every current (A shared)
             row = {m: float(v[0]) for m, v in self.values.items()}
-            factor = self._gauge_factor(row, self.model_class(**row).to_gauge(A).params, n, A)
+            factor = self._gauge_factor(row, gauged(**row).to_gauge(A).params, n, A)
             scaled = {k: v * factor if law.form.linear[i] else v
                       for i, (k, v) in enumerate(law.to_dict()["coefficients"].items())}
             laws[n] = {"form": law.form.form, "coefficients": scaled}
@@ -496,7 +503,8 @@ class ParameterTable(FrozenAttributes):
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
         if row[name] != 0.0:
             return new[name] / row[name]
-        probe = self.model_class(**{**row, name: 1.0}) if name != "A" else None
+        gauged: Any = self.model_class  # a Bouc-Wen-type class: it has A and to_gauge
+        probe = gauged(**{**row, name: 1.0}) if name != "A" else None
         return probe.to_gauge(A).params[name] if probe is not None else A / row["A"]
 
     # ---- serialisation ------------------------------------------------------------------
@@ -555,14 +563,14 @@ class ParameterTable(FrozenAttributes):
         if version > FORMAT_VERSION:
             raise TableError(f"{source}: table format version {version!r} is newer than this mrid "
                              f"({__version__}) reads (up to {FORMAT_VERSION})")
-        rows = d.get("rows")
+        rows: Any = d.get("rows")  # what the file holds, checked here
         if not isinstance(rows, list) or not rows:
             raise TableError(f"{source}: no rows")
         _check_header_types(d, source)
         bad = next((k for k, row in enumerate(rows) if not isinstance(row, Mapping)), None)
         if bad is not None:
             raise TableError(f"{source}: row {bad} is a JSON {type(rows[bad]).__name__}, not an object")
-        model = d.get("model")
+        model: Any = d.get("model")  # a name, or whatever the file holds: get_model refuses the rest
         try:
             mcls = _model_class(model)
         except InputError as exc:
@@ -603,7 +611,7 @@ class ParameterTable(FrozenAttributes):
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """The rows as a pandas DataFrame (columns: current and parameters, SI)."""
         import pandas as pd
 

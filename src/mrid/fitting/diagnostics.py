@@ -17,9 +17,12 @@ doi:10.1214/ss/1177011137); white noise gives ``n_eff = n``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.base import HysteresisModel
 
 #: standard errors of the mean beyond which a record's mean residual is systematic
 MEAN_SIGMAS = 3.0
@@ -45,7 +48,7 @@ def effective_sample_size(e: np.ndarray) -> float:
     return float(n) / tau
 
 
-def _offset_hint(model_class: type, fixed: Mapping[str, float], shared: Sequence[str]) -> str:
+def _offset_hint(model_class: type[HysteresisModel], fixed: Mapping[str, float], shared: Sequence[str]) -> str:
     name = model_class.load_offset
     if name is None:
         return "the model misses an offset (it has no offset parameter)"
@@ -56,7 +59,7 @@ def _offset_hint(model_class: type, fixed: Mapping[str, float], shared: Sequence
     return "the model misses an offset"
 
 
-def residual_warnings(records: Sequence[Any], model_class: type, fixed: Mapping[str, float],
+def residual_warnings(records: Sequence[Any], model_class: type[HysteresisModel], fixed: Mapping[str, float],
                       shared: Sequence[str], load_unit: str) -> list[str]:
     """Systematic residuals of each record (:class:`~mrid.fitting.result.RecordFit`)."""
     out = []

@@ -7,7 +7,7 @@ import logging
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from .measurement_filter import parse_moving_average
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts, project_start
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.base import HysteresisModel
 
 log = logging.getLogger("mrid.fit")
 
@@ -69,7 +72,7 @@ def _search_problems(problem: VarProProblem, prepared, layout: Layout,
     return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)], options)
 
 
-def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
+def _warm_starts(seed_name: str, model_class: type[HysteresisModel], prepared, currents: np.ndarray,
                  solver: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Start sets from a quick fit of the model's warm-start model to the same loops.
 
@@ -415,7 +418,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
         checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
 
 
-def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, laws: Mapping[str, str] | None,
+def _apply_defaults(model_class: type[HysteresisModel], constraints: Mapping[str, str] | None,
+                    laws: Mapping[str, str] | None,
                     fixed: Mapping[str, Any] | None, n_currents: int) -> tuple[dict[str, str], dict[str, str]]:
     """The caller's ties and laws, or (None) the model's defaults that can apply to this fit.
 

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +17,12 @@ from ..units import KIND_UNITS
 from .problem import prepare_records
 from .result import RecordFit
 from .statistics import FitStatistics
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..tables import ParameterTable
 
 
 @dataclass(frozen=True)
@@ -76,19 +83,19 @@ class Prediction:
         """JSON-safe: kind, out-of-range policy and the per-record rows of :meth:`summary`."""
         return json_safe({"kind": self.kind, "out_of_range": self.out_of_range, "records": self.summary()})
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """One row per record: the quality figures of :meth:`to_dict`."""
         import pandas as pd
 
         return pd.DataFrame(self.summary())
 
-    def plot(self, path=None, **kwargs: Any):
+    def plot(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> Figure | None:
         """Measured and predicted loops (:func:`mrid.plotting.plot_fit`)."""
         from ..plotting import plot_fit
 
         return plot_fit(self, path, **kwargs)
 
-    def write_csv(self, path, kind: str | None = None) -> None:
+    def write_csv(self, path: str | os.PathLike[str], kind: str | None = None) -> None:
         """Write test, current, time, displacement, measured and predicted load per sample (SI)."""
         kind = kind or self.kind
         import pandas as pd
@@ -138,7 +145,7 @@ def _prediction_inputs(source: Prediction, table: Any, kind: str) -> list[Tested
             for k, r in enumerate(source.records)]
 
 
-def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
+def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
             out_of_range: str | None = None, velocity: str = "auto", burn_in: float = 0.75,
             smooth: str = "auto", moving_average: object = "auto", samples: int = 0,
             seed: int | None = None) -> Prediction:

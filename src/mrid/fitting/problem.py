@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,9 @@ from .derived import Tie, law_coefficient_specs
 from .jacobian import map_records
 from .measurement_filter import METADATA_KEY, centred_moving_average, half_width, parse_moving_average
 from .velocity import is_quantised, savgol_displacement, savgol_velocity
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.base import HysteresisModel, ParameterSpec
 
 
 @dataclass
@@ -222,13 +225,13 @@ class Layout:
     current (:mod:`mrid.fitting.derived`).
     """
 
-    model_class: type
+    model_class: type[HysteresisModel]
     n_groups: int
     fixed: dict[str, float]
     shared: set[str]
     linear: list[str]
     nonlinear: list[str]
-    specs: dict[str, object] = field(default_factory=dict)
+    specs: dict[str, ParameterSpec] = field(default_factory=dict)
     currents: np.ndarray | None = None
     ties: dict[str, Tie] = field(default_factory=dict)
     laws: dict[str, LawForm] = field(default_factory=dict)
@@ -236,7 +239,7 @@ class Layout:
     law_coefficients: dict[str, list[str]] = field(default_factory=dict)
 
     @classmethod
-    def build(cls, model_class: type, n_groups: int, shared: Sequence[str] | None,
+    def build(cls, model_class: type[HysteresisModel], n_groups: int, shared: Sequence[str] | None,
               fixed: Mapping[str, float] | None, *, per_current: Sequence[str] | None = None,
               constraints: Mapping[str, str] | None = None, laws: Mapping[str, str] | None = None,
               currents: np.ndarray | None = None) -> Layout:
@@ -342,13 +345,14 @@ class Layout:
         return out
 
 
-def _check_name(model_class: type, specs: Mapping, name: str, what: str) -> None:
+def _check_name(model_class: type[HysteresisModel], specs: Mapping, name: str, what: str) -> None:
     if name not in specs:
         raise InputError(f"{what}: {name!r} is not a parameter of model {model_class.name!r} "
                          f"(its parameters: {', '.join(specs)})")
 
 
-def _fixed(model_class: type, specs: Mapping, fixed: Mapping[str, float | None] | None) -> dict[str, float]:
+def _fixed(model_class: type[HysteresisModel], specs: Mapping,
+           fixed: Mapping[str, float | None] | None) -> dict[str, float]:
     """The model's gauge, updated by the user's ``fixed`` (None frees a gauge default)."""
     fixed_d = {k: float(v) for k, v in model_class.gauge.items()}
     for k, v in (fixed or {}).items():
@@ -363,7 +367,7 @@ def _fixed(model_class: type, specs: Mapping, fixed: Mapping[str, float | None] 
     return fixed_d
 
 
-def _shared(model_class: type, specs: Mapping, shared: Sequence[str] | None,
+def _shared(model_class: type[HysteresisModel], specs: Mapping, shared: Sequence[str] | None,
             per_current: Sequence[str] | None) -> set[str]:
     """Parameters with one value for all currents: the model's default or ``shared``, minus ``per_current``."""
     names = list(specs)

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +17,13 @@ from .diagnostics import data_scales, residual_warnings, value_warnings
 from .jacobian import design_derivatives
 from .problem import Layout, PreparedRecord, VarProProblem
 from .statistics import FitStatistics
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from ..models.base import HysteresisModel
+    from ..tables import ParameterTable
 
 Slot = tuple[str, int | None]
 #: a correlation above this warns when one of the pair is also poorly fixed ...
@@ -213,7 +221,7 @@ class FitResult(FrozenData):
                 for n in layout.laws}
         success = bool(lmfit_result.success) if lmfit_result is not None else True
         slot_values = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
-        fields = dict(
+        fields: dict[str, Any] = dict(
             model=model, kind=kind, currents=currents, values=values, stderr=stderr, slots=slots,
             labels=[_slot_label(s, currents) for s in slots], covariance=cov, correlation=corr,
             records=records, fixed=dict(layout.fixed), shared=sorted(layout.shared),
@@ -245,7 +253,7 @@ class FitResult(FrozenData):
         return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in self.slots],
                 "matrix": np.asarray(self.covariance, dtype=float)}
 
-    def invariants(self) -> dict[str, dict[str, np.ndarray]] | None:
+    def invariants(self) -> Mapping[str, Mapping[str, np.ndarray]] | None:
         """The model's gauge-invariant quantities per current, with standard errors.
 
         For Bouc-Wen-type models (:func:`mrid.models.bouc_wen.bouc_wen_invariants`):
@@ -304,7 +312,7 @@ class FitResult(FrozenData):
         """Bayesian information criterion, ``ndata ln(chisqr/ndata) + nvarys ln(ndata)`` [1]."""
         return self.statistics.bic
 
-    def table(self, method: str = "pchip", out_of_range: str = "refuse"):
+    def table(self, method: str = "pchip", out_of_range: str = "refuse") -> ParameterTable:
         """The fitted :class:`mrid.tables.ParameterTable` (one row per current).
 
         Raises
@@ -320,7 +328,7 @@ class FitResult(FrozenData):
         if method not in METHODS or out_of_range not in OUT_OF_RANGE:
             raise TableError(f"method must be one of {', '.join(METHODS)} and out_of_range one of "
                              f"{', '.join(OUT_OF_RANGE)}, got {method!r} and {out_of_range!r}")
-        quality = {"nrmse": [], "r2": [], "rmse": [], "n_records": []}
+        quality: dict[str, list[float]] = {"nrmse": [], "r2": [], "rmse": [], "n_records": []}
         for cur in self.currents:
             rs = [r for r in self.records if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
             quality["nrmse"].append(float(np.sqrt(np.mean([r.nrmse**2 for r in rs]))))
@@ -340,7 +348,7 @@ class FitResult(FrozenData):
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
 
-    def model_at(self, current: float, **kwargs: Any):
+    def model_at(self, current: float, **kwargs: Any) -> HysteresisModel:
         """A ready model at ``current`` [A], through the fitted table's current law."""
         return self.table().model(current, **kwargs)
 
@@ -364,7 +372,7 @@ class FitResult(FrozenData):
         """Deprecated alias of :meth:`to_dict` (kept for existing callers)."""
         return self.to_dict()
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """The parameters as a DataFrame: one row per current [A], a column per parameter
         and its ``_stderr`` (SI, units in :attr:`units`)."""
         import pandas as pd
@@ -375,7 +383,7 @@ class FitResult(FrozenData):
             cols[f"{n}_stderr"] = self.stderr[n]
         return pd.DataFrame(cols).set_index("current")
 
-    def plot(self, path=None, **kwargs: Any):
+    def plot(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> Figure | None:
         """Measured and fitted loops (:func:`mrid.plotting.plot_fit`)."""
         from ..plotting import plot_fit
 
@@ -386,6 +394,7 @@ class FitResult(FrozenData):
         cur = self.currents
         n_samples = sum(int(r.mask.sum()) for r in self.records)
         stats = self.statistics
+        constraints, laws, coefficient_units = self.constraints or {}, self.laws or {}, self.coefficient_units or {}
         lines = ["[[Model]]", f"    {self.model} ({self.kind}); fixed: "
                  + (", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none")]
         lines += ["[[Fit Statistics]]",
@@ -408,23 +417,23 @@ class FitResult(FrozenData):
             if n in self.shared or n in self.fixed:
                 v, se = float(self.values[n][0]), float(self.stderr[n][0])
                 tag = " (fixed)" if n in self.fixed else _pm(v, se)
-                if n in (self.constraints or {}):
-                    tag += f" (tied: {n} = {self.constraints[n]})"
+                if n in constraints:
+                    tag += f" (tied: {n} = {constraints[n]})"
                 lines.append(f"    {n:<8s} = {_fmt(v)}{tag} [{self.units[n]}]")
         per = [n for n in self.values if n not in self.shared and n not in self.fixed]
         if per:
             lines.append("[[Per-current parameters]]")
             for n in per:
-                how = f" (law {self.laws[n]['form']})" if n in (self.laws or {}) else (
-                    f" (tied: {n} = {self.constraints[n]})" if n in (self.constraints or {}) else "")
+                how = f" (law {laws[n]['form']})" if n in laws else (
+                    f" (tied: {n} = {constraints[n]})" if n in constraints else "")
                 lines.append(f"    {n} [{self.units[n]}]{how}:")
                 for g, i in enumerate(cur):
                     v, se = self.values[n][g], self.stderr[n][g]
                     lines.append(f"      {i:8.4g} A: {_fmt(v)}{_pm(v, se)}")
-        for n, law in (self.laws or {}).items():
+        for n, law in laws.items():
             lines.append(f"[[Current law]] {n} = {_law_text(law['form'], n)} [{self.units[n]}]")
             for c, v in law["coefficients"].items():
-                unit = _concrete(self.coefficient_units[c], self.kind)
+                unit = _concrete(coefficient_units[c], self.kind)
                 lines.append(f"    {c:<10s} = {_fmt(v)}{_pm(v, law['stderr'][c])} [{unit}]")
         inv = self.invariants()
         if inv is not None:
@@ -511,7 +520,7 @@ def _linear_at_bounds(problem: VarProProblem, lam: np.ndarray, currents: np.ndar
 
 def _at_bounds(coords: Any, lmfit_result: Any) -> list[str]:
     """Labels (user parameter names) of the search coordinates that ended at a bound."""
-    out = []
+    out: list[str] = []
     if lmfit_result is None:
         return out
     for name, label, (lo, hi), scale in zip(coords.names, coords.labels, coords.bounds, coords.scales,
@@ -523,7 +532,7 @@ def _at_bounds(coords: Any, lmfit_result: Any) -> list[str]:
     return out
 
 
-def _values_at(layout: Layout, problem: VarProProblem, theta: Mapping[Slot, float], lam: np.ndarray):
+def _values_at(layout: Layout, problem: VarProProblem, theta: Mapping[Slot, float], lam: np.ndarray) -> Any:
     """Every parameter per current as a function of a step ``h`` along free slot ``j``."""
     p_theta = len(problem.theta_slots)
     base = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
@@ -568,7 +577,7 @@ def _delta_method(values_at: Any, slots: list[Slot], cov: np.ndarray, fn: Any) -
     return out
 
 
-def _invariants(model_class: type, values_at: Any, slots: list[Slot],
+def _invariants(model_class: type[HysteresisModel], values_at: Any, slots: list[Slot],
                 cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
     """The model's invariants per current; standard errors by the delta method, full covariance."""
     return _delta_method(values_at, slots, cov, model_class.invariants_of) or None
@@ -590,7 +599,7 @@ def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float]
     exact = design_derivatives(problem, coords, theta, lam)
     shifted = _shifted_designs(problem, coords, theta) if exact is None else []
 
-    def record_residual(k: int, design) -> np.ndarray:
+    def record_residual(k: int, design: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         r = problem.records[k]
         offset, basis = design
         f = r.used

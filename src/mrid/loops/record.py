@@ -183,7 +183,7 @@ class RecordSet(Sequence[LoopRecord]):
             seen.add(r.test)
         self._records = tuple(records)
 
-    def __getitem__(self, index):  # type: ignore[override]
+    def __getitem__(self, index: Any) -> Any:  # type: ignore[override]
         if isinstance(index, slice):
             return RecordSet(self._records[index], self.metadata)
         return self._records[index]

@@ -51,7 +51,7 @@ def _offset_and_basis(v: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndar
     return np.broadcast_to(0.0, (z.shape[0],)), basis
 
 
-def _design_or_none(cls: type, time: Any, x: np.ndarray, v: np.ndarray, nl: dict) -> Any:
+def _design_or_none(cls: type[BoucWen], time: Any, x: np.ndarray, v: np.ndarray, nl: dict) -> Any:
     try:
         return cls.design(time, x, v, **nl)
     except (ModelError, ZeroDivisionError, FloatingPointError):
@@ -488,7 +488,7 @@ class BoucWen(HysteresisModel):
 
     @classmethod
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
-                             state0: Any = None, **nonlinear_params: float):
+                             state0: Any = None, **nonlinear_params: float) -> tuple[np.ndarray, ...]:
         """:meth:`design` and its exact derivatives with respect to the nonlinear
         parameters named in ``wrt`` (A, beta, gamma, n), see
         :mod:`mrid.models._sensitivities`.

@@ -102,7 +102,7 @@ class Dahl(HysteresisModel):
 
     @classmethod
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
-                             state0: Any = None, **nonlinear_params: float):
+                             state0: Any = None, **nonlinear_params: float) -> tuple[np.ndarray, ...]:
         """:meth:`design` and its exact derivative with respect to ``sigma`` [1/rad]
         (:mod:`mrid.models._sensitivities`)."""
         p = cls._design_params(nonlinear_params)

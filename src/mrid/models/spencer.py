@@ -299,7 +299,8 @@ class Spencer(HysteresisModel):
 
     @classmethod
     def design_sensitivities(cls, time: Any, displacement: Any, velocity: Any, wrt: Any, *,
-                             state0: Any = None, tol: float = SPENCER_TOL, **nonlinear_params: float):
+                             state0: Any = None, tol: float = SPENCER_TOL,
+                             **nonlinear_params: float) -> tuple[np.ndarray, ...]:
         """:meth:`design` and its exact derivatives with respect to the nonlinear
         parameters named in ``wrt`` (any but k1), see :mod:`mrid.models._sensitivities`."""
         p = cls._design_params(nonlinear_params)

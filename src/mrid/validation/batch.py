@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,8 +25,11 @@ from . import _kernel as K
 from .controllers import Controller
 from .plant import Gearbox
 from .response import ArmMetrics
-from .simulate import make_case
+from .simulate import Case, make_case
 from .trajectories import Trajectory, build, step
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
 
 #: fewest sweep cases per task (below this, scheduling costs more than the cases)
 MIN_SWEEP_CHUNK = 200
@@ -50,7 +53,7 @@ def sweep(
     errors: str = "raise",
     client: Any = None,
     **options: Any,
-):
+) -> pd.DataFrame:
     """Run many variants of one scenario in parallel and tabulate their metrics.
 
     Parameters
@@ -104,7 +107,7 @@ def sweep(
     return pd.DataFrame(rows)
 
 
-def _resolve(table_or_model: Any, traj: Trajectory, controller: Controller | str, opts: dict[str, Any]):
+def _resolve(table_or_model: Any, traj: Trajectory, controller: Controller | str, opts: dict[str, Any]) -> Case:
     """One case of a sweep: its ``table`` and ``mode`` overrides applied, resolved by make_case."""
     table = opts.pop("table", table_or_model)
     mode = opts.pop("mode", None)
@@ -164,13 +167,13 @@ def _warm_up() -> None:
 
 
 def _sweep_chunk(cases: list[dict[str, Any]], *, table_or_model: Any, trajectory: Any, controller: Any,
-                 options: Mapping[str, Any]):
+                 options: Mapping[str, Any]) -> pd.DataFrame:
     return sweep(table_or_model, trajectory, controller, cases=cases, **options)
 
 
 def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any = "PID+IVD", *,
              grid: Mapping[str, Sequence[Any]] | None = None, cases: Sequence[Mapping[str, Any]] | None = None,
-             chunk: int | None = None, **options: Any):
+             chunk: int | None = None, **options: Any) -> pd.DataFrame:
     """:func:`sweep` with its cases spread over a Dask cluster (:func:`mrid.parallel.map_tasks`).
 
     The cases (explicit ones first, then the grid's) are cut into chunks of at least

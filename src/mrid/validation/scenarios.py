@@ -9,9 +9,10 @@ seed's three qualitative claims checked.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +25,10 @@ from .conventions import AUTO, choose_preset, preset_options, unit_scale
 from .response import ArmResponse
 from .simulate import simulate
 from .trajectories import SCENARIOS, build
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+    from matplotlib.figure import Figure
 
 #: preset keys that say how the seed's Table 1 is read; not applied to a given table
 TABLE_READING_KEYS = ("reading", "gearbox_units")
@@ -100,7 +105,7 @@ class ScenarioResults:
         return json_safe({"preset": self.preset, "preset_reason": self.preset_reason,
                           "options": self.options, "records": self.records()})
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """One row per (scenario, mode): the metrics and reductions of :meth:`records`."""
         import pandas as pd
 
@@ -115,7 +120,7 @@ class ScenarioResults:
             lines += ["Notes:", *notes]
         return "\n".join(lines)
 
-    def plot(self, path=None, **kwargs: Any):
+    def plot(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> Figure | None:
         """The closed-loop responses (:func:`mrid.plotting.plot_closed_loop`)."""
         from ..plotting import plot_closed_loop
 
