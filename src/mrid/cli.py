@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from . import __version__
-from .exceptions import ComputationError, ExtrapolationError, InputError
+from .exceptions import ComputationError, ExtrapolationError, InputError, TableError
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 log = logging.getLogger("mrid")
@@ -305,6 +305,16 @@ def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: st
         click.echo(table.report())
 
 
+def _samples_value(ctx: click.Context, param: click.Parameter, value: int) -> int:
+    """Check ``--samples`` against mrid.limits.MAX_SAMPLES before any work."""
+    from .limits import sample_count
+
+    try:
+        return sample_count(value, "--samples")
+    except InputError as exc:
+        raise click.BadParameter(str(exc).split(": ", 1)[1]) from None
+
+
 # --- mrid validate ---
 
 _VALIDATE_SCENARIOS = ("step", "pick-and-place", "stair", "disturbance", "all")
@@ -325,9 +335,10 @@ _VALIDATE_PRESETS = ("seed", "si")
               help="Print the seed's Table 2 beside mrid's numbers.")
 @click.option("--clamp", is_flag=True,
               help="Clamp controller currents outside the table's range instead of failing.")
-@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Parameter sets drawn from the fit's covariance: p05/p50/p95 of every metric.")
-@click.option("--seed", type=int, help="Seed of the --samples draws.")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True, callback=_samples_value,
+              help="Parameter sets drawn from the fit's covariance: p05/p50/p95 of every metric "
+                   "(at most 10000).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the --samples draws (a whole number >= 0).")
 @click.pass_context
 @handle_errors
 def validate_command(ctx: click.Context, params: str | None, scenario: str, preset: str, as_json: bool,
@@ -787,17 +798,22 @@ def _load_unit(kind: str) -> str:
 
 @contextlib.contextmanager
 def _one_line_warnings(category: type[Warning]) -> Any:
-    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", category)
-        try:
+    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two.
+
+    Other warnings are re-emitted after the recording context has closed, so a
+    re-emitted warning is never recorded (and re-emitted) again.
+    """
+    caught: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", category)
             yield
-        finally:
-            for w in caught:
-                if issubclass(w.category, category):
-                    click.echo(f"mrid: warning: {w.message}", err=True)
-                else:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    finally:
+        for w in caught:
+            if issubclass(w.category, category):
+                click.echo(f"mrid: warning: {w.message}", err=True)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
@@ -831,9 +847,10 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
-@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands.")
-@click.option("--seed", type=int, help="Seed of the --samples draws.")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True, callback=_samples_value,
+              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands "
+                   "(at most 10000, and as many as hold 256 MiB of predictions).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the --samples draws (a whole number >= 0).")
 @handle_errors
 def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float, moving_average: str,
@@ -861,6 +878,8 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
                              burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
         raise type(exc)(f"{_where(loops)}: {exc}") from None
+    except TableError as exc:  # e.g. a covariance --samples cannot draw from: name the table
+        raise type(exc)(f"{params}: {exc}") from None
     summary = result.summary()
     _check_finite(summary, f"{_where(loops)}: prediction")
     if plot is not None:

@@ -97,9 +97,10 @@ def envelope_at(envelope: Mapping[str, np.ndarray], currents: np.ndarray, curren
     if k < currents.size and np.isclose(currents[k], current, rtol=0, atol=1e-9):
         rows = [k]
     pick = {name: np.asarray(envelope[name])[rows] for name in ENVELOPE_COLUMNS}
-    return {"envelope_displacement_min": float(np.nanmin(pick["envelope_displacement_min"])),
-            "envelope_displacement_max": float(np.nanmax(pick["envelope_displacement_max"])),
-            "envelope_velocity_peak": float(np.nanmax(pick["envelope_velocity_peak"])),
+    # a column a table leaves empty (null) gives NaN: that quantity is not checked
+    return {"envelope_displacement_min": _nan_reduce(np.nanmin, pick["envelope_displacement_min"]),
+            "envelope_displacement_max": _nan_reduce(np.nanmax, pick["envelope_displacement_max"]),
+            "envelope_velocity_peak": _nan_reduce(np.nanmax, pick["envelope_velocity_peak"]),
             "envelope_frequency_min": _nan_reduce(np.nanmin, pick["envelope_frequency_min"]),
             "envelope_frequency_max": _nan_reduce(np.nanmax, pick["envelope_frequency_max"])}
 

@@ -40,6 +40,10 @@ MAX_HEADER_BYTES = 64 * 2**10
 MAX_LINE_BYTES = 2**20
 #: deepest nesting of JSON arrays/objects (tables, metadata)
 MAX_JSON_DEPTH = 64
+#: most parameter sets drawn from a fit's covariance (``predict``/``validate --samples``)
+MAX_SAMPLES = 10_000
+#: largest ensemble of predictions held at once (sets x samples of the records, float64) [bytes]
+MAX_ENSEMBLE_BYTES = 2**28
 
 _KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
@@ -222,6 +226,35 @@ def time_steps(t: np.ndarray, where: str, error: type[InputError] = InputError) 
         i = int(np.argmax(dt < MIN_TIME_STEP)) + 1
         raise error(f"{where}: time step {float(dt[i - 1]):g} s at sample {i} is below mrid's "
                     f"smallest time step {MIN_TIME_STEP:g} s (time in the wrong unit?)")
+
+
+def sample_count(samples: Any, where: str = "samples", values_per_set: int = 0,
+                 error: type[InputError] = InputError) -> int:
+    """``samples`` as an int in ``[0, MAX_SAMPLES]`` whose ensemble fits ``MAX_ENSEMBLE_BYTES``.
+
+    ``values_per_set`` is how many float64 values one drawn parameter set produces
+    (a prediction's samples over all records); 0 skips the memory check.
+    """
+    if not isinstance(samples, int | np.integer) or isinstance(samples, bool) or samples < 0:
+        raise error(f"{where}: {_short(samples)} is not a whole number >= 0")
+    if samples > MAX_SAMPLES:
+        raise error(f"{where}: {int(samples)} parameter sets is more than the {MAX_SAMPLES} mrid draws "
+                    "(see docs/limits.md)")
+    need = int(samples) * int(values_per_set) * 8
+    if need > MAX_ENSEMBLE_BYTES:
+        raise error(f"{where}: {int(samples)} parameter sets x {int(values_per_set)} samples would hold "
+                    f"{need / 2**20:.0f} MiB of predictions, more than the {MAX_ENSEMBLE_BYTES // 2**20} MiB "
+                    "mrid holds (fewer sets, or fewer or shorter records)")
+    return int(samples)
+
+
+def random_seed(seed: Any, where: str = "seed", error: type[InputError] = InputError) -> int | None:
+    """A random seed: None or a whole number >= 0 (numpy's ``default_rng`` refuses negatives)."""
+    if seed is None:
+        return None
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
+        raise error(f"{where}: {_short(seed)} is not a whole number >= 0")
+    return int(seed)
 
 
 def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -> list[tuple[str, Any]]:

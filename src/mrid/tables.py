@@ -35,7 +35,17 @@ from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
-from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
+from .limits import (
+    MAX_TABLE_BYTES,
+    finite_number,
+    hdf5_array,
+    hdf5_members,
+    json_loads,
+    random_seed,
+    regular_file,
+    sample_count,
+    samples_in_range,
+)
 from .units import KIND_UNITS
 
 FORMAT = "mrid-parameter-table"
@@ -251,18 +261,24 @@ class ParameterTable:
         Raises
         ------
         TableError
-            The table has no covariance, or too few draws are admissible.
+            The table has no covariance, its covariance is not symmetric positive
+            semidefinite, or too few draws are admissible.
+        InputError
+            ``n`` is not a whole number in [0, :data:`mrid.limits.MAX_SAMPLES`], or
+            ``seed`` is negative.
         """
+        n = sample_count(n, "samples")
+        seed = random_seed(seed, "seed")
         if self.covariance is None or not self.covariance["parameters"]:
             raise TableError("this parameter table has no covariance (it was not written by a fit)")
-        labels, cov = self.covariance["parameters"], self.covariance["matrix"]
+        labels, cov = self.covariance["parameters"], _positive_semidefinite(self.covariance["matrix"])
         mean = np.array([self.values[nm][0 if r is None else r] for nm, r in map(_split_label, labels)])
         rng = np.random.default_rng(seed)
         out: list[ParameterTable] = []
         for _ in range(max_tries * max(n, 1)):
             if len(out) == n:
                 break
-            draw = rng.multivariate_normal(mean, np.nan_to_num(cov), method="eigh")
+            draw = rng.multivariate_normal(mean, cov, method="eigh")
             values = {k: v.copy() for k, v in self.values.items()}
             for label, value in zip(labels, draw, strict=True):
                 name, row = _split_label(label)
@@ -634,6 +650,24 @@ def _check_header_types(d: Mapping[str, Any], source: str) -> None:
         if value is not None and not isinstance(value, kind):
             want = "an object" if kind is Mapping else "a string"
             raise TableError(f"{source}: field {key!r} must be {want}, got a JSON {type(value).__name__}")
+
+
+def _positive_semidefinite(matrix: Any) -> np.ndarray:
+    """A covariance (``null`` entries as 0) checked symmetric positive semidefinite.
+
+    numpy's sampler only warns on such a matrix and then draws from a different one;
+    a fit's covariance is semidefinite up to rounding (relative 1e-8 of its largest
+    eigenvalue is allowed).
+    """
+    cov = np.nan_to_num(np.asarray(matrix, dtype=float))
+    scale = float(np.max(np.abs(cov), initial=0.0))
+    if not np.allclose(cov, cov.T, rtol=1e-8, atol=1e-12 * scale):
+        raise TableError("covariance: the matrix is not symmetric")
+    eig = np.linalg.eigvalsh(cov) if cov.size else np.zeros(0)
+    if eig.size and eig[0] < -1e-8 * max(float(eig[-1]), 0.0):
+        raise TableError(f"covariance: the matrix is not positive semidefinite (eigenvalue {eig[0]:.3g}); "
+                         "it was not written by a fit")
+    return cov
 
 
 def _split_label(label: str) -> tuple[str, int | None]:

@@ -11,6 +11,7 @@ import numpy as np
 from ..envelope import warn_outside
 from ..exceptions import ComputationError, ExtrapolationError, InputError
 from ..jsonsafe import json_safe
+from ..limits import sample_count
 from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
 from .problem import prepare_records
@@ -163,11 +164,12 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         One line per record whose displacement range, peak velocity or frequency
         leaves the table's fitted operating envelope by more than 10 %.
     """
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
-        raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
-    draws = table.sample(int(samples), seed) if samples else []
+    sample_count(samples, "samples")
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
+    # the ensemble holds every drawn set's prediction of every record: bounded before drawing
+    samples = sample_count(samples, "samples", values_per_set=sum(r.time.size for r in prepared))
+    draws = table.sample(samples, seed) if samples else []
     out, ensembles, outside = [], [], []
     for r in prepared:
         try:
