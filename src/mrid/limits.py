@@ -34,6 +34,11 @@ MIN_TIME_STEP = 1e-9
 MAX_TABLE_BYTES = 16 * 2**20
 #: largest HDF5 dataset, as declared by the file (before anything is read) [bytes]
 MAX_DATASET_BYTES = 2**30
+#: most numbers one loop file may hold, as float64: the sum over every dataset an HDF5
+#: file declares (before anything is read), or every cell of a delimited file [bytes]
+MAX_FILE_VALUES_BYTES = 2**28
+#: longest text attribute of an HDF5 file mrid reads (metadata, units, header, test) [bytes]
+MAX_ATTRIBUTE_BYTES = 2**20
 #: largest CSV header line [bytes] (the csv module stops at 128 KiB)
 MAX_HEADER_BYTES = 64 * 2**10
 #: longest data line of a whitespace-separated rig file [bytes]
@@ -158,16 +163,33 @@ def json_loads(text: str, source: str, error: type[InputError] = InputError,
         raise error(f"{source}: not usable JSON ({str(exc).splitlines()[0]})") from None
 
 
-_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
-
-
 def json_depth(text: str) -> int:
-    """Deepest nesting of arrays/objects in JSON text (strings skipped), without parsing it."""
-    code = np.frombuffer(_JSON_STRING.sub('""', text).encode("utf-8", "replace"), dtype=np.uint8)
-    step = np.zeros(code.shape, dtype=np.int64)
+    """Deepest nesting of arrays/objects in JSON text (strings skipped), without parsing it.
+
+    One linear pass over the bytes (no regex: a backtracking string pattern needs
+    memory per character, 1.7 GB for one 15 MiB string).  A quote is escaped when an
+    odd run of backslashes precedes it; brackets between unescaped quotes are text.
+    """
+    code = np.frombuffer(text.encode("utf-8", "replace"), dtype=np.uint8)
+    if code.size == 0:
+        return 0
+    index = np.arange(code.size, dtype=np.int64 if code.size >= 2**31 else np.int32)
+    backslash = code == ord("\\")
+    last_plain = np.maximum.accumulate(np.where(backslash, -1, index))  # last non-backslash at or before i
+    del index
+    run_before = np.empty(code.size, dtype=last_plain.dtype)  # backslashes just before i
+    run_before[0] = 0
+    run_before[1:] = np.arange(code.size - 1, dtype=last_plain.dtype) - last_plain[:-1]
+    del last_plain, backslash
+    quote = (code == ord('"')) & (run_before % 2 == 0)
+    del run_before
+    outside = (np.cumsum(quote, dtype=np.int32 if code.size < 2**31 else np.int64) % 2) == 0
+    del quote
+    step = np.zeros(code.shape, dtype=np.int8)
     step[(code == ord("[")) | (code == ord("{"))] = 1
     step[(code == ord("]")) | (code == ord("}"))] = -1
-    return int(np.cumsum(step).max(initial=0))
+    step[~outside] = 0
+    return int(np.cumsum(step, dtype=np.int32 if code.size < 2**31 else np.int64).max(initial=0))
 
 
 def finite_number(value: Any, what: str, error: type[InputError] = InputError) -> float:
@@ -280,6 +302,32 @@ def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -
     return out
 
 
+def hdf5_declared_within(fh: Any, where: str, error: type[InputError] = InputError,
+                         max_bytes: int = MAX_FILE_VALUES_BYTES) -> None:
+    """Refuse an HDF5 file whose datasets together declare more than ``max_bytes`` as float64.
+
+    Summed over every dataset reachable by hard links, from the declared shapes, before
+    any data is read: three never-written chunked datasets with a fill value cost a
+    61 KB file nothing, and their reader 5 GB.
+    """
+    import h5py
+
+    total = [0, 0]  # values, datasets
+
+    def add(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "iufc":
+            total[0] += int(obj.size)
+            total[1] += 1
+
+    try:
+        fh.visititems(add)  # hard links only: soft and external links are not followed
+    except (KeyError, OSError, RuntimeError) as exc:
+        raise error(f"{where}: cannot be walked ({str(exc).splitlines()[0]})") from None
+    if total[0] * 8 > max_bytes:
+        raise error(f"{where}: its {total[1]} datasets declare {total[0]} values ({total[0] * 8} bytes as "
+                    f"float64), more than the {max_bytes} bytes mrid reads from one file (see docs/limits.md)")
+
+
 def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,
                max_bytes: int = MAX_DATASET_BYTES, ndim: int | None = 1) -> np.ndarray:
     """A real numeric HDF5 dataset read as float64, after checking what the file declares.
@@ -306,7 +354,12 @@ def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,
 
 
 def attr_text(value: Any, where: str, error: type[InputError] = InputError) -> str:
-    """An HDF5 attribute as text; bytes that are not UTF-8 are an error naming the attribute."""
+    """An HDF5 attribute as text; bytes that are not UTF-8, or longer than
+    ``MAX_ATTRIBUTE_BYTES``, are an error naming the attribute."""
+    size = len(value) if isinstance(value, bytes | str) else 0
+    if size > MAX_ATTRIBUTE_BYTES:
+        raise error(f"{where}: attribute holds {size} bytes of text, more than the {MAX_ATTRIBUTE_BYTES} "
+                    "mrid reads (see docs/limits.md)")
     if isinstance(value, bytes | np.bytes_):
         try:
             return bytes(value).decode("utf-8")

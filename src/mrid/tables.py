@@ -37,8 +37,10 @@ from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_exc
 from .exceptions import ComputationError, InputError, TableError
 from .limits import (
     MAX_TABLE_BYTES,
+    attr_text,
     finite_number,
     hdf5_array,
+    hdf5_declared_within,
     hdf5_members,
     json_loads,
     random_seed,
@@ -766,11 +768,13 @@ def _read_hdf5(path: Path) -> ParameterTable:
 
     try:
         with h5py.File(path, "r") as f:
+            hdf5_declared_within(f, str(path), TableError, max_bytes=MAX_TABLE_BYTES)
             if "header" not in f.attrs:
                 raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
             text = f.attrs["header"]
             if not isinstance(text, str):
                 raise TableError(f"{path}: not an mrid parameter table (the header attribute is not text)")
+            text = attr_text(text, f"{path}: header", TableError)
             header = json_loads(text, f"{path}: not an mrid parameter table: header attribute", TableError)
             if not isinstance(header, dict):
                 raise TableError(f"{path}: not an mrid parameter table (the header is not a JSON object)")

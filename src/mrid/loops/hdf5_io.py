@@ -30,7 +30,16 @@ import numpy as np
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
 from ..jsonsafe import json_safe
-from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads, regular_file
+from ..limits import (
+    attr_text,
+    decoded_text,
+    hdf5_array,
+    hdf5_declared_within,
+    hdf5_members,
+    is_special,
+    json_loads,
+    regular_file,
+)
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -176,10 +185,16 @@ def _open(path: Path, where: str) -> Any:
 
     regular_file(path, LoopFormatError)  # before h5py opens it: a FIFO or device never blocks
     try:
-        return h5py.File(path, "r")
+        fh = h5py.File(path, "r")
     except OSError as exc:
         reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
         raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
+    try:  # the whole file's declared numbers, before any dataset is read
+        hdf5_declared_within(fh, where, LoopFormatError)
+    except BaseException:
+        fh.close()
+        raise
+    return fh
 
 
 def _group_datasets(g: Any, rkind: str, gwhere: str) -> tuple[dict[str, Any], str]:
