@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -48,6 +49,8 @@ log = logging.getLogger("mrid")
 
 #: plain files up to this size are parsed by numpy.loadtxt, bigger ones by pandas
 SMALL_FILE_BYTES = 16 * 2**20
+
+_EXTRA_FIELDS = re.compile(r"Expected \d+ fields in line (\d+), saw (\d+)")
 
 _NUMERIC = ("time", "current", "displacement", "torque", "force", "velocity",
             "frequency", "amplitude")
@@ -144,10 +147,32 @@ def _read_small(path: Path, dialect: Dialect, used: list[Column]) -> dict[int, n
         return None
     if values.shape[0] == 0 or values.shape[1] != len(numeric):
         return None
+    if not _fields_per_row_match(path, dialect):  # loadtxt's usecols ignores extra fields
+        return None
     frame = {pos: values[:, k] for k, pos in enumerate(numeric)}
     if labels is not None:
         frame[text[0]] = labels[:, 0].astype(object)
     return frame
+
+
+def _fields_per_row_match(path: Path, dialect: Dialect) -> bool:
+    """True when every non-blank row below the header has as many fields as the header.
+
+    Counted as separators per line on the raw bytes; a file with quotes (which may hold
+    separators) is not counted here: pandas, which counts per row, reads it.
+    """
+    raw = np.fromfile(path, dtype=np.uint8)
+    if np.any(raw == ord('"')):
+        return False
+    ends = np.flatnonzero(raw == 10)
+    if ends.size == 0 or ends[-1] != raw.size - 1:
+        ends = np.append(ends, raw.size)
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    seps = np.concatenate(([0], np.cumsum(raw == ord(dialect.sep), dtype=np.int64)))
+    count = seps[ends] - seps[starts]
+    length = ends - starts - (raw[np.maximum(ends - 1, 0)] == 13)  # without a '\r' before '\n'
+    rows = slice(dialect.header_line + 1, None)
+    return bool(np.all((count[rows] == len(dialect.first_fields) - 1) | (length[rows] <= 0)))
 
 
 def _read_fast(path: Path, dialect: Dialect, used: list[Column]) -> pd.DataFrame:
@@ -182,15 +207,28 @@ def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -
             pass
     positions = [c.position for c in used]
     max_line_bytes(path, error=LoopFormatError)  # one 10 MB line makes the C engine abort (bad_alloc)
+    skip = dialect.header_line + (1 if dialect.has_header else 0)
+    n_fields = len(dialect.first_fields)
     try:
-        return pd.read_csv(path, engine="c", sep=dialect.sep, header=None, usecols=positions,
-                           skiprows=dialect.header_line + (1 if dialect.has_header else 0),
-                           dtype={c.position: str for c in used if c.field == "test"} or None,
-                           decimal=dialect.decimal, comment="#", skip_blank_lines=True,
-                           encoding="utf-8-sig")
+        # every field named, none picked by usecols: the C engine then refuses a row with
+        # more fields than the header (with usecols it would drop them: '1,5' read as 1)
+        frame = pd.read_csv(path, engine="c", sep=dialect.sep, header=None, names=list(range(n_fields)),
+                            skiprows=skip, index_col=False,
+                            dtype={c.position: str for c in used if c.field == "test"} or None,
+                            decimal=dialect.decimal, comment="#", skip_blank_lines=True,
+                            encoding="utf-8-sig")
+        return frame[positions]
     except pd.errors.EmptyDataError:
         raise LoopFormatError(f"{where}: no data rows below the header") from None
-    except Exception as exc:  # pandas ParserError, UnicodeDecodeError, ValueError
+    except pd.errors.ParserError as exc:
+        extra = _EXTRA_FIELDS.search(str(exc))
+        if extra is None:
+            raise LoopFormatError(f"{where}: cannot parse ({dialect.describe()}): "
+                                  f"{str(exc).strip().splitlines()[0]}") from None
+        line, saw = int(extra.group(1)), int(extra.group(2))  # pandas counts the skipped lines too
+        raise LoopFormatError(f"{where}: line {line}: {saw} fields, but the header has {n_fields} "
+                              f"({dialect.describe()}; a decimal comma in a comma-separated file?)") from None
+    except Exception as exc:  # UnicodeDecodeError, ValueError
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise LoopFormatError(f"{where}: cannot parse ({dialect.describe()}): {msg}") from None
 
@@ -200,6 +238,12 @@ def _unit_factors(used: list[Column], units: str | Mapping[str, str] | None, kin
     """SI factor and unit as written of every used column (``units`` for unitless headers)."""
     defaults = parse_units_option(units, where)
     load_field = "torque" if kind == "rotary" else "force"
+    other_load = "force" if kind == "rotary" else "torque"
+    if other_load in defaults:
+        raise LoopFormatError(f"{where}: the units option gives {other_load}={defaults[other_load]}, but "
+                              f"the file's load is {load_field} (a {kind} record)")
+    for field, unit in defaults.items():  # every unit given must fit its field, used here or not
+        si_factor(field, unit, kind, f"{where}: units option {field}={unit}")
     factors, found = {}, {}
     for c in used:
         if c.field == "test":

@@ -75,6 +75,7 @@ def read_sample(path: Path, where: str) -> list[str]:
             more = bool(fh.read(1))
     except UnicodeDecodeError:
         raise LoopFormatError(f"{where}: not a text (UTF-8) file") from None
+    text = text.lstrip("\ufeff")  # a file saved twice with a BOM: the header starts after both
     lines = text.split("\n")
     return lines[:-1] if more and len(lines) > 1 else lines
 

@@ -54,12 +54,16 @@ def _is_unit(text: str) -> bool:
 
 
 def split_unit(header: str) -> tuple[str, str | None]:
-    """Split a header into name and unit: ``x[mm]``, ``x (mm)``; no unit -> None."""
+    """Split a header into name and unit: ``x[mm]``, ``x (mm)``; no unit -> None.
+
+    Empty brackets (``time[]``) give the unit ``""``: not SI by default, an error for
+    a column mrid reads (:func:`map_header`).
+    """
     text = str(header).strip()
     for style in (_BRACKETS, _PARENS):
         m = style.match(text)
         if m is not None and m.group(1).strip():
-            return m.group(1).strip(), (m.group(2) or None)
+            return m.group(1).strip(), m.group(2)
     return text, None
 
 
@@ -97,6 +101,9 @@ def map_header(headers: Sequence[str], where: str) -> list[Column]:
     for c in columns:
         if c.field is None:
             continue
+        if c.unit == "":
+            raise LoopFormatError(f"{where}: column {c.label()} has an empty unit; write it "
+                                  f"({c.field}[unit]) or leave the brackets out for SI")
         if c.field in seen:
             raise LoopFormatError(
                 f"{where}: ambiguous header: {seen[c.field].label()} and {c.label()} both map to "
