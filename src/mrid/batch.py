@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import InputError, MridError, SimulationError
+from .exceptions import InputError, LoopFormatError, MridError, SimulationError
 from .limits import MAX_TABLE_BYTES, json_loads, regular_file
 
 log = logging.getLogger("mrid.batch")
@@ -265,11 +265,24 @@ def device_name(path: str | os.PathLike[str]) -> str:
     return p.name if p.is_dir() else p.stem
 
 
-def source_checksum(path: str | os.PathLike[str]) -> str:
-    """``sha256:`` of a device's bytes: the file, or every file under the folder (sorted, with names)."""
+def source_checksum(path: str | os.PathLike[str], pattern: str | None = None) -> str:
+    """``sha256:`` of a device's bytes: the file, or the folder's files the fit reads (with names).
+
+    For a folder, the files :func:`mrid.loops.directory.data_files` lists for ``pattern``
+    (the batch's ``--pattern``): never subfolders or hidden files, so a 50 GB file in
+    ``dev/.cache/`` is not read.
+    """
+    from .loops.directory import data_files
+
     p = Path(path)
     h = hashlib.sha256()
-    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    if p.is_dir():
+        try:
+            files = data_files(p, pattern)
+        except LoopFormatError:  # no data file: the fit says so in the device's row
+            files = []
+    else:
+        files = [p]
     for f in files:
         if p.is_dir():
             h.update(f.relative_to(p).as_posix().encode() + b"\0")
@@ -321,7 +334,7 @@ def fit_device(path: str, *, loop_options: Mapping[str, Any] | None = None, meth
                            "nrmse[-]": math.nan}
     table = None
     try:
-        row["source_checksum"] = checksum or source_checksum(path)
+        row["source_checksum"] = checksum or source_checksum(path, (loop_options or {}).get("pattern"))
         records = read_loops(path, **dict(loop_options or {}))
         result = fit_global(records, **fit_options)
         table = result.table(method=method)
@@ -378,12 +391,12 @@ def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     return out
 
 
-def _plan(devices: Sequence[str], folder: Path | None, key: str):
+def _plan(devices: Sequence[str], folder: Path | None, key: str, pattern: str | None = None):
     """Rows of devices whose table in ``folder`` is current (else None), and (index, path, checksum) to fit."""
     rows: list[dict[str, Any] | None] = [None] * len(devices)
     todo = []
     for k, path in enumerate(devices):
-        checksum = source_checksum(path)
+        checksum = source_checksum(path, pattern)
         previous = None if folder is None else _previous_row(folder / f"{device_name(path)}.json", checksum, key)
         if previous is not None:
             rows[k] = {**previous, "reused": True}
@@ -401,7 +414,7 @@ def pending(paths: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[
     loop_options = {k: v for k, v in dict(loop_options or {}).items() if v is not None}
     key = _options_key(loop_options, method, fit_options)
     folder = Path(out_dir)
-    _, todo = _plan(check_devices(paths), folder if folder.is_dir() else None, key)
+    _, todo = _plan(check_devices(paths), folder if folder.is_dir() else None, key, loop_options.get("pattern"))
     return [path for _, path, _ in todo]
 
 
@@ -457,7 +470,7 @@ def fit_many(paths: Sequence[str | os.PathLike[str]], client: Any = None, *,
             raise InputError(f"{out_dir}: is a file, not an output folder")
         folder.mkdir(parents=True, exist_ok=True)
     key = _options_key(loop_options, method, fit_options)
-    rows, todo = _plan(devices, None if force else folder, key)
+    rows, todo = _plan(devices, None if force else folder, key, loop_options.get("pattern"))
     say = progress or (lambda message: None)
     for row in rows:
         if row is not None:

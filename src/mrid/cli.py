@@ -971,6 +971,7 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
     from . import batch
 
     _check_folder(out_dir, "the output folder")
+    _check_outside_inputs(out_dir, devices)
     if workers is not None and scheduler is not None:
         raise InputError("give --workers or --scheduler, not both")
     batch.check_fit_options(fit_options)
@@ -995,6 +996,23 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
     failed = int((summary["status"] != "ok").sum())
     if failed:
         _fail(f"{failed} of {len(summary)} device(s) failed (see {Path(out_dir) / batch.SUMMARY_NAME})", 1)
+
+
+def _check_outside_inputs(out_dir: str, devices: Sequence[str]) -> None:
+    """Refuse an output folder that is a device folder or holds a device file (exit 2).
+
+    Tables and summary.csv written there would be read as loops by the next fit of
+    that folder.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        return
+    for given in devices:
+        device = Path(given)
+        folder = device if device.is_dir() else device.parent
+        if folder.exists() and folder.samefile(out):
+            what = "is the device folder" if device.is_dir() else "holds the device file"
+            raise InputError(f"{out_dir}: the output folder {what} {given}; write the tables elsewhere")
 
 
 def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:

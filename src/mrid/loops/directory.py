@@ -79,6 +79,23 @@ def _matching_files(folder: Path, regex: re.Pattern[str], default: bool) -> list
     return files
 
 
+def data_files(path: str | os.PathLike[str], pattern: str | None = None) -> list[Path]:
+    """The files :func:`read_directory` reads from the folder ``path`` with ``pattern``, by name.
+
+    Only these: not subfolders, hidden files or (without a pattern) README-like files,
+    so a checksum of a device folder reads what the fit reads and no more.
+
+    Raises
+    ------
+    LoopFormatError
+        Not a folder, a refused pattern, or no file matching.
+    """
+    folder = Path(path)
+    if not folder.is_dir():
+        raise LoopFormatError(f"{folder}: no such directory")
+    return _matching_files(folder, compile_pattern(pattern, str(folder)), pattern is None)
+
+
 def _check_current_source(regex: re.Pattern[str], columns: str | Sequence[str] | None,
                           where: str) -> None:
     if columns is not None and "current" not in regex.groupindex \
