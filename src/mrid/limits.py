@@ -22,6 +22,13 @@ from typing import Any
 
 import numpy as np
 
+try:  # the regex parser of the standard library (``re._parser`` since Python 3.11)
+    from re import _constants as _sre
+    from re import _parser as _sre_parser
+except ImportError:  # pragma: no cover - Python 3.10
+    import sre_constants as _sre  # type: ignore[no-redef]
+    import sre_parse as _sre_parser  # type: ignore[no-redef]
+
 from .exceptions import InputError
 
 #: largest magnitude of any sample or table value in SI units [SI]
@@ -368,20 +375,115 @@ def attr_text(value: Any, where: str, error: type[InputError] = InputError) -> s
     return str(value)
 
 
-_NESTED_REPEAT = re.compile(r"\((?:[^()\\]|\\.)*(?:[*+]|\{\d*,\d*\})(?:[^()\\]|\\.)*\)(?:[*+]|\{\d*,)")
+#: most repeats (``*``, ``+``, ``{m,n}``) of a file-name pattern that can match one same character
+MAX_OVERLAPPING_REPEATS = 3
+#: most quantifiers of any kind in a file-name pattern
+MAX_PATTERN_QUANTIFIERS = 16
 
 
 def safe_pattern(pattern: str, where: str, error: type[InputError] = InputError) -> str:
-    """Refuse a regex with a repeated group that itself repeats (``(a+)+``, ``(\\w*x?)*``).
+    """Refuse a file-name regex whose backtracking can take more than polynomial time.
 
-    Such nested quantifiers backtrack exponentially on a near-miss file name (38 s for
-    one name was seen); Python's ``re`` has no time limit, so they are refused up front.
+    Checked on the parsed pattern, by construction, before it meets any name (Python's
+    ``re`` has no time limit):
+
+    * a repeated group (``*``, ``+``, ``{m,n}`` with n > 1) may hold no quantifier, no
+      alternation and no backreference: ``(a+)+``, ``((a+))+``, ``(a|a)+``, ``(a?)*``
+      can match one name in exponentially many ways;
+    * at most :data:`MAX_OVERLAPPING_REPEATS` repeats may match one same character
+      (``.*a.*a.*a.*b`` tries n^4 splits of a name of ``a``);
+    * at most :data:`MAX_PATTERN_QUANTIFIERS` quantifiers in all.
     """
-    if _NESTED_REPEAT.search(pattern):
-        raise error(f"{where}: pattern {pattern!r} repeats a group that itself repeats (e.g. "
-                    "'(a+)+'), which can take exponential time; write the group without the inner repeat")
+    try:
+        tree = _sre_parser.parse(pattern)
+    except (re.error, OverflowError, RecursionError):
+        return pattern  # not a regex: re.compile says why
+    problem = _backtracking_problem(tree)
+    if problem is not None:
+        raise error(f"{where}: pattern {pattern!r} {problem}, which can take exponential time (or a very "
+                    "long polynomial one) on a near-miss file name; write it without (see docs/limits.md)")
     return pattern
 
+
+_REPEATS = {_sre.MAX_REPEAT, _sre.MIN_REPEAT, getattr(_sre, "POSSESSIVE_REPEAT", _sre.MAX_REPEAT)}
+_CATEGORY_CLASSES = {_sre.CATEGORY_DIGIT: r"\d", _sre.CATEGORY_NOT_DIGIT: r"\D", _sre.CATEGORY_SPACE: r"\s",
+                     _sre.CATEGORY_NOT_SPACE: r"\S", _sre.CATEGORY_WORD: r"\w", _sre.CATEGORY_NOT_WORD: r"\W"}
+_UNIVERSE = [chr(c) for c in range(256)]
+
+
+def _backtracking_problem(tree: Any) -> str | None:
+    """What makes a parsed pattern backtrack badly (the phrase of the message), or None."""
+    repeats: list[set[str]] = []  # characters each repeat (max > 1) can match
+    quantifiers = 0
+    stack = [(tree, False)]  # (subpattern, inside a repeated group)
+    while stack:
+        node, repeated = stack.pop()
+        for op, arg in node:
+            if op in _REPEATS:
+                low, high, body = arg
+                quantifiers += 1
+                if repeated:
+                    return "repeats a group that holds a quantifier (e.g. '(a+)+' or '(a?)*')"
+                if high != 1:
+                    repeats.append(_characters(body))
+                stack.append((body, repeated or high != 1))
+            elif op == _sre.BRANCH:
+                if repeated:
+                    return "repeats an alternation (e.g. '(a|a)+')"
+                stack.extend((branch, repeated) for branch in arg[1])
+            elif op in (_sre.GROUPREF, _sre.GROUPREF_EXISTS) and repeated:
+                return "repeats a backreference"
+            elif op == _sre.SUBPATTERN:
+                stack.append((arg[-1], repeated))
+            elif op in (_sre.ASSERT, _sre.ASSERT_NOT):
+                stack.append((arg[1], repeated))
+            elif op == getattr(_sre, "ATOMIC_GROUP", None):
+                stack.append((arg, repeated))
+    if quantifiers > MAX_PATTERN_QUANTIFIERS:
+        return f"has {quantifiers} quantifiers (mrid takes at most {MAX_PATTERN_QUANTIFIERS})"
+    universe = set(_UNIVERSE).union(*repeats) if repeats else set()
+    for char in sorted(universe, key=lambda c: (not c.isalnum(), c)):  # name a letter if one
+        count = sum(char in chars for chars in repeats)
+        if count > MAX_OVERLAPPING_REPEATS:
+            return (f"has {count} repeats that can all match {char!r} (mrid takes at most "
+                    f"{MAX_OVERLAPPING_REPEATS})")
+    return None
+
+
+def _characters(body: Any) -> set[str]:
+    """The characters (of Latin-1, and any literal named) the atoms of ``body`` can match."""
+    out: set[str] = set()
+    stack = [body]
+    while stack:
+        for op, arg in stack.pop():
+            if op == _sre.LITERAL:
+                out.add(chr(arg))
+            elif op in (_sre.NOT_LITERAL, _sre.ANY):
+                out.update(c for c in _UNIVERSE if op == _sre.ANY or c != chr(arg))
+            elif op == _sre.IN:
+                out.update(_class_members(arg))
+            elif op in _REPEATS:
+                stack.append(arg[2])
+            elif op == _sre.SUBPATTERN:
+                stack.append(arg[-1])
+            elif op == _sre.BRANCH:
+                stack.extend(arg[1])
+    return out
+
+
+def _class_members(items: Any) -> set[str]:
+    """Members of a character class ``[...]`` among Latin-1 (and its literals)."""
+    negate = any(op == _sre.NEGATE for op, _ in items)
+    inside: set[str] = set()
+    for op, arg in items:
+        if op == _sre.LITERAL:
+            inside.add(chr(arg))
+        elif op == _sre.RANGE:
+            inside.update(chr(c) for c in range(arg[0], min(arg[1], 255) + 1))
+        elif op == _sre.CATEGORY and arg in _CATEGORY_CLASSES:
+            cls = re.compile(_CATEGORY_CLASSES[arg])
+            inside.update(c for c in _UNIVERSE if cls.fullmatch(c))
+    return set(_UNIVERSE) - inside if negate else inside
 
 
 @contextlib.contextmanager
