@@ -2,9 +2,11 @@
 
 A **tie** (``constraints={"gamma": "beta"}``, ``mrid fit --constrain gamma=beta``)
 holds a nonlinear parameter at an expression of other nonlinear parameters, written
-in lmfit's constraint language (``Parameter(expr=...)``: Python arithmetic and
-numpy's functions, evaluated by asteval as lmfit does).  It is evaluated at every
-current from the values there.
+in lmfit's constraint language (``Parameter(expr=...)``), evaluated by asteval as lmfit
+does, but with a symbol table of :data:`TIE_FUNCTIONS` only: arithmetic (``+ - * / **``,
+unary minus), numbers, the parameters and those math functions and constants; no
+builtins (``open``, ``print``, ...), attributes, subscripts, comprehensions or
+assignments.  It is evaluated at every current from the values there.
 
 A **law** (``laws={"alpha": "poly2"}``, ``mrid fit --law alpha=poly2``) makes a
 parameter a function of the current whose coefficients are the fitted parameters
@@ -25,6 +27,39 @@ from ..current_laws import LawForm
 from ..exceptions import InputError
 from ..models.base import ParameterSpec
 
+#: the functions and constants a tie's expression may use (docs/fitting.md lists them)
+TIE_FUNCTIONS: dict[str, object] = {
+    "abs": np.abs, "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "log10": np.log10,
+    "sin": np.sin, "cos": np.cos, "tan": np.tan, "arcsin": np.arcsin, "arccos": np.arccos,
+    "arctan": np.arctan, "arctan2": np.arctan2, "sinh": np.sinh, "cosh": np.cosh, "tanh": np.tanh,
+    "min": np.minimum, "max": np.maximum, "pi": np.pi, "e": np.e,
+}
+
+_FUNCTION_NAMES = ", ".join(n for n, f in TIE_FUNCTIONS.items() if callable(f))
+
+#: the only syntax a tie's expression may use (Python ast node classes)
+_TIE_SYNTAX = frozenset({"Module", "Expr", "BinOp", "UnaryOp", "Call", "Constant", "Name", "Load",
+                         "Add", "Sub", "Mult", "Div", "Pow", "USub", "UAdd"})
+#: the same, as asteval node names
+_TIE_NODES = frozenset({"module", "expr", "binop", "unaryop", "call", "constant", "name", "interrupt"})
+
+
+def tie_interpreter() -> object:
+    """An asteval Interpreter whose symbol table holds :data:`TIE_FUNCTIONS` and nothing else.
+
+    asteval's default table has ``open``, ``print`` and much of numpy; a tie is
+    arithmetic on parameters, so everything else is left out (``open(...)`` is then an
+    unknown name, not a call).
+    """
+    from asteval import Interpreter
+    from asteval.asteval import ALL_NODES
+
+    interp = Interpreter(symtable=dict(TIE_FUNCTIONS), use_numpy=False, minimal=True,
+                         config={node: node in _TIE_NODES for node in ALL_NODES})
+    interp.symtable.pop("print", None)  # asteval adds its printer to any table
+    interp.readonly_symbols = set(TIE_FUNCTIONS)
+    return interp
+
 
 @dataclass(frozen=True)
 class Tie:
@@ -37,15 +72,30 @@ class Tie:
     @classmethod
     def parse(cls, name: str, expr: str, allowed: set[str]) -> Tie:
         """Check the expression's syntax and the names it uses (parameters in ``allowed``)."""
-        from asteval import Interpreter, get_ast_names
+        import ast
 
-        interp = Interpreter()
+        from asteval import get_ast_names
+
+        interp = tie_interpreter()
         try:
             node = interp.parse(expr)
-        except SyntaxError:
+        except (SyntaxError, ValueError, RecursionError, MemoryError):
             node = None
         if node is None or interp.error:
             raise InputError(f"constraint {name}={expr!r}: not a valid expression")
+        syntax = sorted({type(n).__name__ for n in ast.walk(node)} - _TIE_SYNTAX)
+        if syntax:
+            raise InputError(f"constraint {name}={expr!r}: uses {', '.join(syntax)}; a tie is arithmetic "
+                             f"(+ - * / **) on parameters, numbers and the functions {_FUNCTION_NAMES}")
+        text = [n.value for n in ast.walk(node) if isinstance(n, ast.Constant)
+                and (isinstance(n.value, bool) or not isinstance(n.value, int | float))]
+        if text:
+            raise InputError(f"constraint {name}={expr!r}: {text[0]!r} is not a real number")
+        called = {n.func.id for n in ast.walk(node) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+        unknown = sorted(called - {n for n, f in TIE_FUNCTIONS.items() if callable(f)})
+        if unknown:
+            raise InputError(f"constraint {name}={expr!r}: {', '.join(map(repr, unknown))} is not one of the "
+                             f"functions a tie may call ({_FUNCTION_NAMES})")
         used = tuple(sorted(n for n in set(get_ast_names(node)) if n not in interp.symtable))
         bad = [n for n in used if n not in allowed]
         if bad:
@@ -54,9 +104,7 @@ class Tie:
         return cls(name, expr, used)
 
     def __post_init__(self) -> None:
-        from asteval import Interpreter
-
-        interp = Interpreter()  # one per tie: parsed once, run at every evaluation
+        interp = tie_interpreter()  # one per tie: parsed once, run at every evaluation
         object.__setattr__(self, "_interp", interp)
         object.__setattr__(self, "_node", interp.parse(self.expr))
 
@@ -69,7 +117,10 @@ class Tie:
             out = interp.run(self._node, with_raise=False)  # type: ignore[attr-defined]
         if interp.error or out is None:
             return float("nan")
-        return float(out)
+        try:
+            return float(out)
+        except (TypeError, ValueError, OverflowError):  # e.g. a function of the wrong arity's result
+            return float("nan")
 
 
 def law_coefficient_specs(name: str, law: LawForm, spec: ParameterSpec,

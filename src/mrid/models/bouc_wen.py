@@ -94,7 +94,9 @@ class BetaGammaSearch(SearchTransform):
 
     def from_values(self, values, x_scale):  # noqa: ANN001, ANN201
         bsum = values[0] + values[1]
-        return math.log(max(bsum, 1e-300) * x_scale**2), min(max(values[1] / bsum, 0.0), RATIO_MAX)
+        # beta + gamma = 0 (a tie gamma = -beta) sits on the region's edge: the ends of both coordinates
+        ratio = values[1] / bsum if bsum > 0 else (RATIO_MAX if values[1] > 0 else 0.0)
+        return math.log(max(bsum, 1e-300) * x_scale**2), min(max(ratio, 0.0), RATIO_MAX)
 
     def valid_start(self, values):  # noqa: ANN001, ANN201
         return (1.0, values[1]) if values[0] + values[1] <= 0 else tuple(values)

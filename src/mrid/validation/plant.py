@@ -156,8 +156,11 @@ def gearbox_grid(
                         for k in PARAMETER_NAMES])
     if not np.all(np.isfinite(values)):
         raise InputError("the gearbox parameters hold non-finite values at the controller currents")
-    if np.any(values[2] <= 0.0) or np.any(values[3] + values[4] <= 0.0):
-        raise InputError("the Bouc-Wen parameters need A > 0 and beta + gamma > 0")
+    for k in range(grid.size):  # the model's own admissible region, as table and predict check it
+        try:
+            BoucWen(**{name: float(values[j, k]) for j, name in enumerate(PARAMETER_NAMES)}, n=2.0)
+        except InputError as exc:
+            raise InputError(f"the gearbox parameters at {float(grid[k]):g} A: {exc}") from None
     return GearboxGrid(
         current=np.ascontiguousarray(grid), values=np.ascontiguousarray(values), source=source
     )
