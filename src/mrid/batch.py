@@ -164,24 +164,56 @@ def local_client(n_workers: int | None = None, *, warm_up: bool = True, **cluste
         yield prepare_client(client, warm_up=warm_up)
 
 
+#: transports of ``--scheduler`` addresses mrid connects to (tls:// needs a security
+#: configuration, ucx:// a UCX installation, neither of which mrid takes)
+SCHEDULER_SCHEMES = ("tcp",)
+
+
 @contextlib.contextmanager
-def connect(address: str, *, timeout: float = 30.0, warm_up: bool = True) -> Iterator[Any]:
+def connect(address: str, *, timeout: float = 10.0, warm_up: bool = True) -> Iterator[Any]:
     """A prepared Client of the running scheduler at ``address`` (e.g. ``tcp://host:8786``).
 
     Raises
     ------
     InputError
-        No scheduler answers at ``address`` within ``timeout`` [s].
+        An address of another transport than tcp://, or no Dask scheduler answers at
+        ``address`` within ``timeout`` [s] (whatever else listens there: a web server
+        that never replies, a service whose bytes Dask reads as a 3 EiB frame).
     """
     _require_dask("--scheduler")
-    from distributed import Client
-
-    try:
-        client = Client(address, timeout=timeout)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"--scheduler {address}: no Dask scheduler answers ({exc})") from None
+    scheme = address.split("://", 1)[0].lower() if "://" in address else "tcp"
+    if scheme not in SCHEDULER_SCHEMES:
+        raise InputError(f"--scheduler {address}: mrid connects to {', '.join(SCHEDULER_SCHEMES)}:// schedulers, "
+                         f"not {scheme}://")
+    client = _client_within(address, timeout)
     with client:
         yield prepare_client(client, warm_up=warm_up)
+
+
+def _client_within(address: str, timeout: float) -> Any:
+    """``distributed.Client(address)`` given ``timeout`` [s] of wall time, not only Dask's own
+    connect timeout (a peer that accepts and never answers the handshake holds Dask longer)."""
+    import threading
+
+    from distributed import Client
+
+    box: dict[str, Any] = {}
+
+    def attempt() -> None:
+        try:
+            box["client"] = Client(address, timeout=timeout)
+        except Exception as exc:  # noqa: BLE001 - any failure to connect is "no scheduler there"
+            box["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="mrid-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 2.0)
+    if "client" in box:
+        return box["client"]
+    reason = box.get("error")
+    detail = f"({' '.join(str(reason).split())[:200] or type(reason).__name__})" if reason is not None \
+        else f"(no answer within {timeout:g} s)"
+    raise InputError(f"--scheduler {address}: no Dask scheduler answers {detail}")
 
 
 def n_workers(client: Any) -> int:

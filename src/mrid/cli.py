@@ -641,7 +641,7 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(list(loops), **loop_options)
     scored = None
-    with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
+    with _progress(ctx.obj.get("quiet", False) or as_json) as bar, _naming(loops):
         if holdout is not None:
             from .crossval import fit_holdout
 
@@ -790,6 +790,18 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
+
+
+@contextlib.contextmanager
+def _naming(loops: Sequence[str]) -> Any:
+    """Prefix an mrid error raised inside the block with the LOOPS it concerns, unless it names one."""
+    try:
+        yield
+    except (InputError, ComputationError) as exc:
+        text = str(exc)
+        if any(str(given) in text for given in loops):
+            raise
+        raise type(exc)(f"{_where(loops)}: {text}") from None
 
 
 def _load_unit(kind: str) -> str:

@@ -37,6 +37,8 @@ MAX_ABS_SI = 1e12
 MIN_PEAK_SI = 1e-12
 #: smallest time step between samples [s]
 MIN_TIME_STEP = 1e-9
+#: smallest step between two currents of a parameter table [A] (a fit rounds currents to 1 nA)
+MIN_CURRENT_STEP = 1e-9
 #: largest parameter-table file [bytes]
 MAX_TABLE_BYTES = 16 * 2**20
 #: largest HDF5 dataset, as declared by the file (before anything is read) [bytes]

@@ -37,6 +37,7 @@ from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_exc
 from .exceptions import ComputationError, InputError, TableError
 from .limits import (
     MAX_TABLE_BYTES,
+    MIN_CURRENT_STEP,
     attr_text,
     finite_number,
     hdf5_array,
@@ -133,6 +134,10 @@ class ParameterTable:
         samples_in_range("current", cur, "parameter table", TableError, unit="A")
         if cur.size > 1 and np.any(np.diff(cur) <= 0):
             raise TableError("parameter table: currents must be strictly increasing and unique")
+        if cur.size > 1 and float(np.diff(cur).min()) < MIN_CURRENT_STEP:
+            k = int(np.argmin(np.diff(cur)))
+            raise TableError(f"parameter table: currents {cur[k]:g} and {cur[k + 1]:g} A are closer than "
+                             f"{MIN_CURRENT_STEP:g} A (mrid's smallest current step; wrong units?)")
         self.currents = cur
         names = [p.name for p in cls.parameters]
         unknown = sorted(set(values) - set(names))
@@ -163,6 +168,8 @@ class ParameterTable:
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
+        if laws is not None and not isinstance(laws, Mapping):
+            raise TableError(f"parameter table: laws must be an object (name -> law), got {type(laws).__name__}")
         self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
         self.covariance = self._checked_covariance(covariance)
 
@@ -170,6 +177,9 @@ class ParameterTable:
         """A stored law, checked against the tabulated values of its parameter."""
         if name not in self.values:
             raise TableError(f"parameter table: law for {name!r}, which is not a parameter of {self.model_name!r}")
+        if not isinstance(d, Mapping) or not isinstance(d.get("coefficients"), Mapping):
+            raise TableError(f"parameter table: the law of {name!r} must be an object with 'form' and "
+                             "'coefficients' (an object)")
         try:
             form, coefs = d["form"], d["coefficients"]
             values = [coefs.get(k, coefs.get(f"{name}_{k}")) for k in _suffixes(form)]
