@@ -410,6 +410,8 @@ def check_devices(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """Absolute device paths; refuse a missing one and two devices of one name."""
     out, seen = [], {}
     for p in paths:
+        if not os.fspath(p).strip():  # Path("") is ".": never the current folder by accident
+            raise InputError(f"{os.fspath(p)!r}: an empty path names no device file or folder")
         path = Path(p)
         if not path.exists():
             raise InputError(f"{p}: no such file or directory")

@@ -7,6 +7,7 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import logging
@@ -99,6 +100,11 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
     click.echo(f"mrid: warning: {text}", err=True)
 
 
+#: errors of a path given on the command line (bad input, exit 2), not of the run
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ENOTDIR, errno.ELOOP, errno.EISDIR, errno.ENOENT,
+                          errno.EACCES, errno.EPERM})
+
+
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     """Turn mrid's exceptions into one-line messages and exit status 2 / 1."""
 
@@ -117,7 +123,12 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
         except BrokenPipeError:  # stdout closed early (``mrid ... | head``): click exits quietly
             raise
         except OSError as exc:  # e.g. a full disk while writing: the run failed, say so in one line
-            _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc), 1)
+            name = str(exc.filename) if exc.filename is not None else ""
+            if len(name) > 120:
+                name = name[:100] + f"... ({len(name)} characters)"
+            text = f"{name}: {exc.strerror}" if name else str(exc)
+            # a path that cannot name a file (too long, a file where a folder is, a link loop) is bad input
+            _fail(text, 2 if exc.errno in _PATH_ERRNOS else 1)
         except MemoryError:
             _fail("out of memory (an input larger than this machine can hold?)", 1)
 
@@ -156,6 +167,26 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except click.UsageError as exc:
             raise _one_line(exc) from None
+        except KeyboardInterrupt:  # before click turns it into "Aborted!" and exit status 1
+            _end_with_sigint()
+
+
+def _end_with_sigint() -> None:
+    """End the process by SIGINT, as it would have ended without Python (status 130 in a shell).
+
+    Outputs are already safe: an interrupted write removed its temporary file on the way
+    out (mrid._atomic).  Where the signal cannot end the process, exit with 130.
+    """
+    import os
+    import signal
+
+    click.echo("mrid: interrupted", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if hasattr(signal, "SIGINT") and hasattr(os, "kill"):
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    sys.exit(130)
 
 
 @click.group(cls=_Group, context_settings=CONTEXT_SETTINGS)

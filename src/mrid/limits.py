@@ -76,6 +76,8 @@ def regular_file(path: str | os.PathLike[str], error: type[InputError] = InputEr
     InputError (or ``error``)
         Missing path, a FIFO, device, socket or directory, an empty or oversized file.
     """
+    if not os.fspath(path).strip():  # Path("") is ".", the current folder
+        raise error(f"{os.fspath(path)!r}: an empty path names no file")
     p = Path(path)
     try:
         st = p.stat()
@@ -286,6 +288,22 @@ def random_seed(seed: Any, where: str = "seed", error: type[InputError] = InputE
     if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
         raise error(f"{where}: {_short(seed)} is not a whole number >= 0")
     return int(seed)
+
+
+def frequency_within(frequency: float, t: np.ndarray, where: str, error: type[InputError] = InputError) -> None:
+    """Refuse an excitation frequency [Hz] the record's samples cannot carry.
+
+    Above the Nyquist frequency (half the median sampling rate) the samples cannot
+    show one cycle.  Eq. 1 divides by the frequency, so 1e300 Hz made C_eq 1e-300.
+    (A low frequency is not refused here: a record shorter than a cycle is refused
+    where cycles are cut.)
+    """
+    if t.size < 2:
+        return
+    nyquist = 0.5 / float(np.median(np.diff(t)))
+    if frequency > nyquist:
+        raise error(f"{where}: frequency {frequency:g} Hz is above the record's Nyquist frequency "
+                    f"{nyquist:g} Hz (half its sampling rate; wrong units?)")
 
 
 def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -> list[tuple[str, Any]]:

@@ -720,9 +720,8 @@ def _suffixes(form: str) -> tuple[str, ...]:
 
 def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
-    path = Path(path)
+    path = Path(regular_file(path, TableError, MAX_TABLE_BYTES))  # before opening: a FIFO never blocks
     suffix = path.suffix.lower()
-    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
     if suffix not in (".json", ".csv", ".h5", ".hdf5"):
         raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
     try:

@@ -125,7 +125,7 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 d.attrs["units"] = "A"
 
 
-def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
+def _attr_str(value: Any, where: str) -> str:
     return attr_text(value, where, LoopFormatError)
 
 
@@ -135,7 +135,8 @@ def _attr_number(obj: Any, name: str, where: str, default: float | None = None) 
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise LoopFormatError(f"{where}: attribute {name!r} is not a number ({_attr_str(value)!r})") from None
+        raise LoopFormatError(f"{where}: attribute {name!r} is not a number "
+                              f"({_attr_str(value, f'{where}@{name}')[:40]!r})") from None
 
 
 def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> RecordSet:
@@ -159,24 +160,32 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
         Missing, empty or unreadable file, a group without time/displacement/load,
         datasets of different lengths, NaN/inf values, bad units.
     """
-    import h5py
-
     path = Path(path)
     where = str(path)
+    try:
+        records = _read_records(path, where, kind)
+    except (OSError, RuntimeError) as exc:  # h5py on a damaged file: a header or chunk that cannot be read
+        raise LoopFormatError(f"{where}: damaged HDF5 file ({' '.join(str(exc).split())[:200]})") from None
+    return RecordSet(records, metadata={"source": where, "format": "hdf5",
+                                        "units": dict(UNITS[records[0].kind])})
+
+
+def _read_records(path: Path, where: str, kind: str | None) -> list[LoopRecord]:
+    import h5py
+
     records = []
     with _open(path, where) as fh, decoded_text(where, LoopFormatError):
-        file_kind = _attr_str(fh.attrs.get("kind", "")) or None
+        file_kind = _attr_str(fh.attrs.get("kind", ""), f"{where}:/@kind") or None
         groups = [(name, obj) for name, obj in hdf5_members(fh, where, LoopFormatError)
                   if isinstance(obj, h5py.Group)]
         if not groups:
-            table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""))
+            table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""), f"{where}:/@header")
             raise LoopFormatError(f"{where}: " + ("is a parameter table, not loops" if table
                                                   else "holds no record groups"))
         groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
             records.append(_record(g, name, where, file_kind, kind))
-    return RecordSet(records, metadata={"source": where, "format": "hdf5",
-                                        "units": dict(UNITS[records[0].kind])})
+    return records
 
 
 def _open(path: Path, where: str) -> Any:
@@ -219,7 +228,7 @@ def _arrays_in_si(datasets: dict[str, Any], rkind: str, gwhere: str) -> dict[str
     for field, d in datasets.items():
         arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)  # declared size checked first
         unit = d.attrs.get("units")
-        factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
+        factor = si_factor(field, _attr_str(unit, f"{gwhere}/{field}@units") if unit is not None else None, rkind,
                            f"{gwhere}/{field}")
         arrays[field] = arr * factor if factor != 1.0 else arr
     return arrays
@@ -241,7 +250,7 @@ def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
 def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | None) -> LoopRecord:
     """One record group as a LoopRecord in SI."""
     gwhere = f"{where}:/{name}"
-    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")), gwhere)
+    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or ""), f"{gwhere}@kind"), gwhere)
     if not rkind:
         raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
                               "torque/force dataset)")

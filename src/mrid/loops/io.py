@@ -54,6 +54,8 @@ def expand_paths(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]
     out: list[Path] = []
     for item in items:
         text = os.fspath(item)
+        if not text.strip():  # Path("") is ".": an empty argument must not read the current folder
+            raise LoopFormatError(f"{text!r}: an empty path names no file or folder")
         if Path(text).exists() or not glob.has_magic(text):
             if not Path(text).exists():
                 raise LoopFormatError(f"{text}: no such file or directory")

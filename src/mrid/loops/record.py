@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..exceptions import LoopFormatError
-from ..limits import peak_at_least, samples_in_range, time_steps
+from ..limits import frequency_within, peak_at_least, samples_in_range, time_steps
 from ..units import KIND_UNITS, LOAD_NAME
 
 Kind = Literal["rotary", "linear"]
@@ -120,6 +120,10 @@ class LoopRecord:
                 value = float(value)
                 if not (np.isfinite(value) and value > 0):
                     raise LoopFormatError(f"{source}: {name} must be positive and finite, got {value!r}")
+                if name == "frequency":
+                    frequency_within(value, t, source, LoopFormatError)
+                else:
+                    samples_in_range(name, np.array([value]), source, LoopFormatError)
                 object.__setattr__(self, name, value)
         for arr in (self.time, self.displacement, self.load, self.velocity, self.current_trace):
             if arr is not None:
