@@ -737,11 +737,12 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
 def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
     """Write a result frame atomically; columns with a unit get it in brackets (``fit_time_s`` -> ``fit_time[s]``)."""
     from ._atomic import atomic_path
+    from .csvsafe import spreadsheet_safe
 
     frame = frame.rename(columns={c: f"{c.removesuffix('_' + u)}[{u}]" for c, u in units.items()
                                   if c in frame.columns})
     with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.10g")
+        spreadsheet_safe(frame).to_csv(tmp, index=False, float_format="%.10g")
 
 
 @main.command("cv", context_settings=CONTEXT_SETTINGS)

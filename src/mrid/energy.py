@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ._atomic import atomic_path, write_text_atomic
+from .csvsafe import spreadsheet_safe
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
 from .units import KIND_UNITS
@@ -344,7 +345,7 @@ class DampingTable:
         u = self.units
         df.columns = [f"{c}[{u[c]}]" if c in u else c for c in df.columns]
         with atomic_path(path) as tmp:
-            df.to_csv(tmp, index=False, lineterminator="\n")
+            spreadsheet_safe(df).to_csv(tmp, index=False, lineterminator="\n")
 
     def write_json(self, path: str | os.PathLike[str]) -> None:
         """JSON object: mrid version, kind, units, source, records."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from . import __version__
 from ._atomic import atomic_path, write_text_atomic
+from .csvsafe import spreadsheet_safe, spreadsheet_unsafe
 from .exceptions import InputError
 from .limits import max_line_bytes, regular_file
 
@@ -124,7 +125,7 @@ def write_summary(summary: Any, path: str | os.PathLike[str], *, k: float = DEFA
     head = (f"# mrid batch summary (mrid {__version__}); one row per device; SI units in brackets\n"
             f"# outlier: beyond median +- {k:g} x {MAD_TO_SIGMA} x MAD of the ok devices in an invariant "
             f"column (at least {MIN_FLEET} devices)\n")
-    write_text_atomic(path, head + summary.to_csv(index=False, lineterminator="\n"))
+    write_text_atomic(path, head + spreadsheet_safe(summary).to_csv(index=False, lineterminator="\n"))
     return path
 
 
@@ -150,7 +151,7 @@ def read_summary(path: str | os.PathLike[str]):
     for col in ("error", "outlier_in"):
         if col in summary:
             summary[col] = summary[col].fillna("")
-    return summary
+    return spreadsheet_unsafe(summary)
 
 
 def fleet_position(summary: Any, cells: dict[str, float], *, k: float = DEFAULT_K, device: str | None = None):

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..csvsafe import spreadsheet_safe
 from ..envelope import warn_outside
 from ..exceptions import ComputationError, ExtrapolationError, InputError
 from ..jsonsafe import json_safe
@@ -99,7 +100,7 @@ class Prediction:
                 for name, col in zip(("p05", "p50", "p95"), band, strict=True):
                     frame[f"predicted_{name}[{load_unit}]"] = col
         with atomic_path(path) as tmp:
-            pd.concat(frames, ignore_index=True).to_csv(tmp, index=False, float_format="%.10g")
+            spreadsheet_safe(pd.concat(frames, ignore_index=True)).to_csv(tmp, index=False, float_format="%.10g")
 
     def report(self) -> str:
         """Aligned text, one line per record."""
