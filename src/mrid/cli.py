@@ -7,6 +7,7 @@ exit status 2; :class:`mrid.exceptions.ComputationError` -> one line, exit statu
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import json
 import logging
@@ -20,7 +21,7 @@ from typing import Any
 import click
 
 from . import __version__
-from .exceptions import ComputationError, ExtrapolationError, InputError
+from .exceptions import ComputationError, ExtrapolationError, InputError, TableError
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 log = logging.getLogger("mrid")
@@ -99,6 +100,11 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
     click.echo(f"mrid: warning: {text}", err=True)
 
 
+#: errors of a path given on the command line (bad input, exit 2), not of the run
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ENOTDIR, errno.ELOOP, errno.EISDIR, errno.ENOENT,
+                          errno.EACCES, errno.EPERM})
+
+
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     """Turn mrid's exceptions into one-line messages and exit status 2 / 1."""
 
@@ -117,7 +123,12 @@ def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:
         except BrokenPipeError:  # stdout closed early (``mrid ... | head``): click exits quietly
             raise
         except OSError as exc:  # e.g. a full disk while writing: the run failed, say so in one line
-            _fail(f"{exc.filename}: {exc.strerror}" if exc.filename else str(exc), 1)
+            name = str(exc.filename) if exc.filename is not None else ""
+            if len(name) > 120:
+                name = name[:100] + f"... ({len(name)} characters)"
+            text = f"{name}: {exc.strerror}" if name else str(exc)
+            # a path that cannot name a file (too long, a file where a folder is, a link loop) is bad input
+            _fail(text, 2 if exc.errno in _PATH_ERRNOS else 1)
         except MemoryError:
             _fail("out of memory (an input larger than this machine can hold?)", 1)
 
@@ -156,6 +167,26 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except click.UsageError as exc:
             raise _one_line(exc) from None
+        except KeyboardInterrupt:  # before click turns it into "Aborted!" and exit status 1
+            _end_with_sigint()
+
+
+def _end_with_sigint() -> None:
+    """End the process by SIGINT, as it would have ended without Python (status 130 in a shell).
+
+    Outputs are already safe: an interrupted write removed its temporary file on the way
+    out (mrid._atomic).  Where the signal cannot end the process, exit with 130.
+    """
+    import os
+    import signal
+
+    click.echo("mrid: interrupted", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if hasattr(signal, "SIGINT") and hasattr(os, "kill"):
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGINT)
+    sys.exit(130)
 
 
 @click.group(cls=_Group, context_settings=CONTEXT_SETTINGS)
@@ -305,6 +336,16 @@ def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: st
         click.echo(table.report())
 
 
+def _samples_value(ctx: click.Context, param: click.Parameter, value: int) -> int:
+    """Check ``--samples`` against mrid.limits.MAX_SAMPLES before any work."""
+    from .limits import sample_count
+
+    try:
+        return sample_count(value, "--samples")
+    except InputError as exc:
+        raise click.BadParameter(str(exc).split(": ", 1)[1]) from None
+
+
 # --- mrid validate ---
 
 _VALIDATE_SCENARIOS = ("step", "pick-and-place", "stair", "disturbance", "all")
@@ -325,9 +366,10 @@ _VALIDATE_PRESETS = ("seed", "si")
               help="Print the seed's Table 2 beside mrid's numbers.")
 @click.option("--clamp", is_flag=True,
               help="Clamp controller currents outside the table's range instead of failing.")
-@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Parameter sets drawn from the fit's covariance: p05/p50/p95 of every metric.")
-@click.option("--seed", type=int, help="Seed of the --samples draws.")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True, callback=_samples_value,
+              help="Parameter sets drawn from the fit's covariance: p05/p50/p95 of every metric "
+                   "(at most 10000).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the --samples draws (a whole number >= 0).")
 @click.pass_context
 @handle_errors
 def validate_command(ctx: click.Context, params: str | None, scenario: str, preset: str, as_json: bool,
@@ -630,7 +672,7 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(list(loops), **loop_options)
     scored = None
-    with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
+    with _progress(ctx.obj.get("quiet", False) or as_json) as bar, _naming(loops):
         if holdout is not None:
             from .crossval import fit_holdout
 
@@ -695,11 +737,12 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
 def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
     """Write a result frame atomically; columns with a unit get it in brackets (``fit_time_s`` -> ``fit_time[s]``)."""
     from ._atomic import atomic_path
+    from .csvsafe import spreadsheet_safe
 
     frame = frame.rename(columns={c: f"{c.removesuffix('_' + u)}[{u}]" for c, u in units.items()
                                   if c in frame.columns})
     with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.10g")
+        spreadsheet_safe(frame).to_csv(tmp, index=False, float_format="%.10g")
 
 
 @main.command("cv", context_settings=CONTEXT_SETTINGS)
@@ -781,23 +824,40 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
 
 
+@contextlib.contextmanager
+def _naming(loops: Sequence[str]) -> Any:
+    """Prefix an mrid error raised inside the block with the LOOPS it concerns, unless it names one."""
+    try:
+        yield
+    except (InputError, ComputationError) as exc:
+        text = str(exc)
+        if any(str(given) in text for given in loops):
+            raise
+        raise type(exc)(f"{_where(loops)}: {text}") from None
+
+
 def _load_unit(kind: str) -> str:
     return "N*m" if kind == "rotary" else "N"
 
 
 @contextlib.contextmanager
 def _one_line_warnings(category: type[Warning]) -> Any:
-    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", category)
-        try:
+    """Show warnings of ``category`` as one stderr line each (``mrid: warning: ...``), not Python's two.
+
+    Other warnings are re-emitted after the recording context has closed, so a
+    re-emitted warning is never recorded (and re-emitted) again.
+    """
+    caught: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", category)
             yield
-        finally:
-            for w in caught:
-                if issubclass(w.category, category):
-                    click.echo(f"mrid: warning: {w.message}", err=True)
-                else:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    finally:
+        for w in caught:
+            if issubclass(w.category, category):
+                click.echo(f"mrid: warning: {w.message}", err=True)
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
@@ -831,9 +891,10 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
               help="Write measured and predicted load per sample (long CSV, SI with units).")
 @click.option("--json", "as_json", is_flag=True, help="Print per-record figures as JSON.")
 @click.option("--plot", metavar="FIG", help="Measured and predicted loops per current (.png, .pdf, .svg).")
-@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
-              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands.")
-@click.option("--seed", type=int, help="Seed of the --samples draws.")
+@click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True, callback=_samples_value,
+              help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands "
+                   "(at most 10000, and as many as hold 256 MiB of predictions).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the --samples draws (a whole number >= 0).")
 @handle_errors
 def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float, moving_average: str,
@@ -861,6 +922,8 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
                              burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
         raise type(exc)(f"{_where(loops)}: {exc}") from None
+    except TableError as exc:  # e.g. a covariance --samples cannot draw from: name the table
+        raise type(exc)(f"{params}: {exc}") from None
     summary = result.summary()
     _check_finite(summary, f"{_where(loops)}: prediction")
     if plot is not None:
@@ -952,6 +1015,7 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
     from . import batch
 
     _check_folder(out_dir, "the output folder")
+    _check_outside_inputs(out_dir, devices)
     if workers is not None and scheduler is not None:
         raise InputError("give --workers or --scheduler, not both")
     batch.check_fit_options(fit_options)
@@ -976,6 +1040,23 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
     failed = int((summary["status"] != "ok").sum())
     if failed:
         _fail(f"{failed} of {len(summary)} device(s) failed (see {Path(out_dir) / batch.SUMMARY_NAME})", 1)
+
+
+def _check_outside_inputs(out_dir: str, devices: Sequence[str]) -> None:
+    """Refuse an output folder that is a device folder or holds a device file (exit 2).
+
+    Tables and summary.csv written there would be read as loops by the next fit of
+    that folder.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        return
+    for given in devices:
+        device = Path(given)
+        folder = device if device.is_dir() else device.parent
+        if folder.exists() and folder.samefile(out):
+            what = "is the device folder" if device.is_dir() else "holds the device file"
+            raise InputError(f"{out_dir}: the output folder {what} {given}; write the tables elsewhere")
 
 
 def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:

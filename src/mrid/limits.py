@@ -22,6 +22,13 @@ from typing import Any
 
 import numpy as np
 
+try:  # the regex parser of the standard library (``re._parser`` since Python 3.11)
+    from re import _constants as _sre
+    from re import _parser as _sre_parser
+except ImportError:  # pragma: no cover - Python 3.10
+    import sre_constants as _sre  # type: ignore[no-redef]
+    import sre_parse as _sre_parser  # type: ignore[no-redef]
+
 from .exceptions import InputError
 
 #: largest magnitude of any sample or table value in SI units [SI]
@@ -30,16 +37,27 @@ MAX_ABS_SI = 1e12
 MIN_PEAK_SI = 1e-12
 #: smallest time step between samples [s]
 MIN_TIME_STEP = 1e-9
+#: smallest step between two currents of a parameter table [A] (a fit rounds currents to 1 nA)
+MIN_CURRENT_STEP = 1e-9
 #: largest parameter-table file [bytes]
 MAX_TABLE_BYTES = 16 * 2**20
 #: largest HDF5 dataset, as declared by the file (before anything is read) [bytes]
 MAX_DATASET_BYTES = 2**30
+#: most numbers one loop file may hold, as float64: the sum over every dataset an HDF5
+#: file declares (before anything is read), or every cell of a delimited file [bytes]
+MAX_FILE_VALUES_BYTES = 2**28
+#: longest text attribute of an HDF5 file mrid reads (metadata, units, header, test) [bytes]
+MAX_ATTRIBUTE_BYTES = 2**20
 #: largest CSV header line [bytes] (the csv module stops at 128 KiB)
 MAX_HEADER_BYTES = 64 * 2**10
 #: longest data line of a whitespace-separated rig file [bytes]
 MAX_LINE_BYTES = 2**20
 #: deepest nesting of JSON arrays/objects (tables, metadata)
 MAX_JSON_DEPTH = 64
+#: most parameter sets drawn from a fit's covariance (``predict``/``validate --samples``)
+MAX_SAMPLES = 10_000
+#: largest ensemble of predictions held at once (sets x samples of the records, float64) [bytes]
+MAX_ENSEMBLE_BYTES = 2**28
 
 _KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"),
@@ -58,6 +76,8 @@ def regular_file(path: str | os.PathLike[str], error: type[InputError] = InputEr
     InputError (or ``error``)
         Missing path, a FIFO, device, socket or directory, an empty or oversized file.
     """
+    if not os.fspath(path).strip():  # Path("") is ".", the current folder
+        raise error(f"{os.fspath(path)!r}: an empty path names no file")
     p = Path(path)
     try:
         st = p.stat()
@@ -154,16 +174,33 @@ def json_loads(text: str, source: str, error: type[InputError] = InputError,
         raise error(f"{source}: not usable JSON ({str(exc).splitlines()[0]})") from None
 
 
-_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.DOTALL)
-
-
 def json_depth(text: str) -> int:
-    """Deepest nesting of arrays/objects in JSON text (strings skipped), without parsing it."""
-    code = np.frombuffer(_JSON_STRING.sub('""', text).encode("utf-8", "replace"), dtype=np.uint8)
-    step = np.zeros(code.shape, dtype=np.int64)
+    """Deepest nesting of arrays/objects in JSON text (strings skipped), without parsing it.
+
+    One linear pass over the bytes (no regex: a backtracking string pattern needs
+    memory per character, 1.7 GB for one 15 MiB string).  A quote is escaped when an
+    odd run of backslashes precedes it; brackets between unescaped quotes are text.
+    """
+    code = np.frombuffer(text.encode("utf-8", "replace"), dtype=np.uint8)
+    if code.size == 0:
+        return 0
+    index = np.arange(code.size, dtype=np.int64 if code.size >= 2**31 else np.int32)
+    backslash = code == ord("\\")
+    last_plain = np.maximum.accumulate(np.where(backslash, -1, index))  # last non-backslash at or before i
+    del index
+    run_before = np.empty(code.size, dtype=last_plain.dtype)  # backslashes just before i
+    run_before[0] = 0
+    run_before[1:] = np.arange(code.size - 1, dtype=last_plain.dtype) - last_plain[:-1]
+    del last_plain, backslash
+    quote = (code == ord('"')) & (run_before % 2 == 0)
+    del run_before
+    outside = (np.cumsum(quote, dtype=np.int32 if code.size < 2**31 else np.int64) % 2) == 0
+    del quote
+    step = np.zeros(code.shape, dtype=np.int8)
     step[(code == ord("[")) | (code == ord("{"))] = 1
     step[(code == ord("]")) | (code == ord("}"))] = -1
-    return int(np.cumsum(step).max(initial=0))
+    step[~outside] = 0
+    return int(np.cumsum(step, dtype=np.int32 if code.size < 2**31 else np.int64).max(initial=0))
 
 
 def finite_number(value: Any, what: str, error: type[InputError] = InputError) -> float:
@@ -224,6 +261,51 @@ def time_steps(t: np.ndarray, where: str, error: type[InputError] = InputError) 
                     f"smallest time step {MIN_TIME_STEP:g} s (time in the wrong unit?)")
 
 
+def sample_count(samples: Any, where: str = "samples", values_per_set: int = 0,
+                 error: type[InputError] = InputError) -> int:
+    """``samples`` as an int in ``[0, MAX_SAMPLES]`` whose ensemble fits ``MAX_ENSEMBLE_BYTES``.
+
+    ``values_per_set`` is how many float64 values one drawn parameter set produces
+    (a prediction's samples over all records); 0 skips the memory check.
+    """
+    if not isinstance(samples, int | np.integer) or isinstance(samples, bool) or samples < 0:
+        raise error(f"{where}: {_short(samples)} is not a whole number >= 0")
+    if samples > MAX_SAMPLES:
+        raise error(f"{where}: {int(samples)} parameter sets is more than the {MAX_SAMPLES} mrid draws "
+                    "(see docs/limits.md)")
+    need = int(samples) * int(values_per_set) * 8
+    if need > MAX_ENSEMBLE_BYTES:
+        raise error(f"{where}: {int(samples)} parameter sets x {int(values_per_set)} samples would hold "
+                    f"{need / 2**20:.0f} MiB of predictions, more than the {MAX_ENSEMBLE_BYTES // 2**20} MiB "
+                    "mrid holds (fewer sets, or fewer or shorter records)")
+    return int(samples)
+
+
+def random_seed(seed: Any, where: str = "seed", error: type[InputError] = InputError) -> int | None:
+    """A random seed: None or a whole number >= 0 (numpy's ``default_rng`` refuses negatives)."""
+    if seed is None:
+        return None
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
+        raise error(f"{where}: {_short(seed)} is not a whole number >= 0")
+    return int(seed)
+
+
+def frequency_within(frequency: float, t: np.ndarray, where: str, error: type[InputError] = InputError) -> None:
+    """Refuse an excitation frequency [Hz] the record's samples cannot carry.
+
+    Above the Nyquist frequency (half the median sampling rate) the samples cannot
+    show one cycle.  Eq. 1 divides by the frequency, so 1e300 Hz made C_eq 1e-300.
+    (A low frequency is not refused here: a record shorter than a cycle is refused
+    where cycles are cut.)
+    """
+    if t.size < 2:
+        return
+    nyquist = 0.5 / float(np.median(np.diff(t)))
+    if frequency > nyquist:
+        raise error(f"{where}: frequency {frequency:g} Hz is above the record's Nyquist frequency "
+                    f"{nyquist:g} Hz (half its sampling rate; wrong units?)")
+
+
 def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -> list[tuple[str, Any]]:
     """The (name, object) members of an h5py group, following hard links only.
 
@@ -245,6 +327,32 @@ def hdf5_members(group: Any, where: str, error: type[InputError] = InputError) -
         except (KeyError, OSError) as exc:
             raise error(f"{where}/{name}: cannot be opened ({exc})") from None
     return out
+
+
+def hdf5_declared_within(fh: Any, where: str, error: type[InputError] = InputError,
+                         max_bytes: int = MAX_FILE_VALUES_BYTES) -> None:
+    """Refuse an HDF5 file whose datasets together declare more than ``max_bytes`` as float64.
+
+    Summed over every dataset reachable by hard links, from the declared shapes, before
+    any data is read: three never-written chunked datasets with a fill value cost a
+    61 KB file nothing, and their reader 5 GB.
+    """
+    import h5py
+
+    total = [0, 0]  # values, datasets
+
+    def add(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset) and obj.dtype.kind in "iufc":
+            total[0] += int(obj.size)
+            total[1] += 1
+
+    try:
+        fh.visititems(add)  # hard links only: soft and external links are not followed
+    except (KeyError, OSError, RuntimeError) as exc:
+        raise error(f"{where}: cannot be walked ({str(exc).splitlines()[0]})") from None
+    if total[0] * 8 > max_bytes:
+        raise error(f"{where}: its {total[1]} datasets declare {total[0]} values ({total[0] * 8} bytes as "
+                    f"float64), more than the {max_bytes} bytes mrid reads from one file (see docs/limits.md)")
 
 
 def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,
@@ -273,7 +381,12 @@ def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,
 
 
 def attr_text(value: Any, where: str, error: type[InputError] = InputError) -> str:
-    """An HDF5 attribute as text; bytes that are not UTF-8 are an error naming the attribute."""
+    """An HDF5 attribute as text; bytes that are not UTF-8, or longer than
+    ``MAX_ATTRIBUTE_BYTES``, are an error naming the attribute."""
+    size = len(value) if isinstance(value, bytes | str) else 0
+    if size > MAX_ATTRIBUTE_BYTES:
+        raise error(f"{where}: attribute holds {size} bytes of text, more than the {MAX_ATTRIBUTE_BYTES} "
+                    "mrid reads (see docs/limits.md)")
     if isinstance(value, bytes | np.bytes_):
         try:
             return bytes(value).decode("utf-8")
@@ -282,20 +395,115 @@ def attr_text(value: Any, where: str, error: type[InputError] = InputError) -> s
     return str(value)
 
 
-_NESTED_REPEAT = re.compile(r"\((?:[^()\\]|\\.)*(?:[*+]|\{\d*,\d*\})(?:[^()\\]|\\.)*\)(?:[*+]|\{\d*,)")
+#: most repeats (``*``, ``+``, ``{m,n}``) of a file-name pattern that can match one same character
+MAX_OVERLAPPING_REPEATS = 3
+#: most quantifiers of any kind in a file-name pattern
+MAX_PATTERN_QUANTIFIERS = 16
 
 
 def safe_pattern(pattern: str, where: str, error: type[InputError] = InputError) -> str:
-    """Refuse a regex with a repeated group that itself repeats (``(a+)+``, ``(\\w*x?)*``).
+    """Refuse a file-name regex whose backtracking can take more than polynomial time.
 
-    Such nested quantifiers backtrack exponentially on a near-miss file name (38 s for
-    one name was seen); Python's ``re`` has no time limit, so they are refused up front.
+    Checked on the parsed pattern, by construction, before it meets any name (Python's
+    ``re`` has no time limit):
+
+    * a repeated group (``*``, ``+``, ``{m,n}`` with n > 1) may hold no quantifier, no
+      alternation and no backreference: ``(a+)+``, ``((a+))+``, ``(a|a)+``, ``(a?)*``
+      can match one name in exponentially many ways;
+    * at most :data:`MAX_OVERLAPPING_REPEATS` repeats may match one same character
+      (``.*a.*a.*a.*b`` tries n^4 splits of a name of ``a``);
+    * at most :data:`MAX_PATTERN_QUANTIFIERS` quantifiers in all.
     """
-    if _NESTED_REPEAT.search(pattern):
-        raise error(f"{where}: pattern {pattern!r} repeats a group that itself repeats (e.g. "
-                    "'(a+)+'), which can take exponential time; write the group without the inner repeat")
+    try:
+        tree = _sre_parser.parse(pattern)
+    except (re.error, OverflowError, RecursionError):
+        return pattern  # not a regex: re.compile says why
+    problem = _backtracking_problem(tree)
+    if problem is not None:
+        raise error(f"{where}: pattern {pattern!r} {problem}, which can take exponential time (or a very "
+                    "long polynomial one) on a near-miss file name; write it without (see docs/limits.md)")
     return pattern
 
+
+_REPEATS = {_sre.MAX_REPEAT, _sre.MIN_REPEAT, getattr(_sre, "POSSESSIVE_REPEAT", _sre.MAX_REPEAT)}
+_CATEGORY_CLASSES = {_sre.CATEGORY_DIGIT: r"\d", _sre.CATEGORY_NOT_DIGIT: r"\D", _sre.CATEGORY_SPACE: r"\s",
+                     _sre.CATEGORY_NOT_SPACE: r"\S", _sre.CATEGORY_WORD: r"\w", _sre.CATEGORY_NOT_WORD: r"\W"}
+_UNIVERSE = [chr(c) for c in range(256)]
+
+
+def _backtracking_problem(tree: Any) -> str | None:
+    """What makes a parsed pattern backtrack badly (the phrase of the message), or None."""
+    repeats: list[set[str]] = []  # characters each repeat (max > 1) can match
+    quantifiers = 0
+    stack = [(tree, False)]  # (subpattern, inside a repeated group)
+    while stack:
+        node, repeated = stack.pop()
+        for op, arg in node:
+            if op in _REPEATS:
+                low, high, body = arg
+                quantifiers += 1
+                if repeated:
+                    return "repeats a group that holds a quantifier (e.g. '(a+)+' or '(a?)*')"
+                if high != 1:
+                    repeats.append(_characters(body))
+                stack.append((body, repeated or high != 1))
+            elif op == _sre.BRANCH:
+                if repeated:
+                    return "repeats an alternation (e.g. '(a|a)+')"
+                stack.extend((branch, repeated) for branch in arg[1])
+            elif op in (_sre.GROUPREF, _sre.GROUPREF_EXISTS) and repeated:
+                return "repeats a backreference"
+            elif op == _sre.SUBPATTERN:
+                stack.append((arg[-1], repeated))
+            elif op in (_sre.ASSERT, _sre.ASSERT_NOT):
+                stack.append((arg[1], repeated))
+            elif op == getattr(_sre, "ATOMIC_GROUP", None):
+                stack.append((arg, repeated))
+    if quantifiers > MAX_PATTERN_QUANTIFIERS:
+        return f"has {quantifiers} quantifiers (mrid takes at most {MAX_PATTERN_QUANTIFIERS})"
+    universe = set(_UNIVERSE).union(*repeats) if repeats else set()
+    for char in sorted(universe, key=lambda c: (not c.isalnum(), c)):  # name a letter if one
+        count = sum(char in chars for chars in repeats)
+        if count > MAX_OVERLAPPING_REPEATS:
+            return (f"has {count} repeats that can all match {char!r} (mrid takes at most "
+                    f"{MAX_OVERLAPPING_REPEATS})")
+    return None
+
+
+def _characters(body: Any) -> set[str]:
+    """The characters (of Latin-1, and any literal named) the atoms of ``body`` can match."""
+    out: set[str] = set()
+    stack = [body]
+    while stack:
+        for op, arg in stack.pop():
+            if op == _sre.LITERAL:
+                out.add(chr(arg))
+            elif op in (_sre.NOT_LITERAL, _sre.ANY):
+                out.update(c for c in _UNIVERSE if op == _sre.ANY or c != chr(arg))
+            elif op == _sre.IN:
+                out.update(_class_members(arg))
+            elif op in _REPEATS:
+                stack.append(arg[2])
+            elif op == _sre.SUBPATTERN:
+                stack.append(arg[-1])
+            elif op == _sre.BRANCH:
+                stack.extend(arg[1])
+    return out
+
+
+def _class_members(items: Any) -> set[str]:
+    """Members of a character class ``[...]`` among Latin-1 (and its literals)."""
+    negate = any(op == _sre.NEGATE for op, _ in items)
+    inside: set[str] = set()
+    for op, arg in items:
+        if op == _sre.LITERAL:
+            inside.add(chr(arg))
+        elif op == _sre.RANGE:
+            inside.update(chr(c) for c in range(arg[0], min(arg[1], 255) + 1))
+        elif op == _sre.CATEGORY and arg in _CATEGORY_CLASSES:
+            cls = re.compile(_CATEGORY_CLASSES[arg])
+            inside.update(c for c in _UNIVERSE if cls.fullmatch(c))
+    return set(_UNIVERSE) - inside if negate else inside
 
 
 @contextlib.contextmanager

@@ -36,7 +36,20 @@ from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
 from .frozen import FrozenAttributes, thaw
-from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
+from .limits import (
+    MAX_TABLE_BYTES,
+    MIN_CURRENT_STEP,
+    attr_text,
+    finite_number,
+    hdf5_array,
+    hdf5_declared_within,
+    hdf5_members,
+    json_loads,
+    random_seed,
+    regular_file,
+    sample_count,
+    samples_in_range,
+)
 from .units import KIND_UNITS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -134,6 +147,10 @@ class ParameterTable(FrozenAttributes):
         samples_in_range("current", cur, "parameter table", TableError, unit="A")
         if cur.size > 1 and np.any(np.diff(cur) <= 0):
             raise TableError("parameter table: currents must be strictly increasing and unique")
+        if cur.size > 1 and float(np.diff(cur).min()) < MIN_CURRENT_STEP:
+            k = int(np.argmin(np.diff(cur)))
+            raise TableError(f"parameter table: currents {cur[k]:g} and {cur[k + 1]:g} A are closer than "
+                             f"{MIN_CURRENT_STEP:g} A (mrid's smallest current step; wrong units?)")
         self.currents = cur
         names = [p.name for p in cls.parameters]
         unknown = sorted(set(values) - set(names))
@@ -165,6 +182,8 @@ class ParameterTable(FrozenAttributes):
         for k in range(cur.size):
             cls(**{n: float(self.values[n][k]) for n in names})
         self._laws: dict[tuple[str, str], CurrentLaw] = {}  # a cache: the values it reads are frozen
+        if laws is not None and not isinstance(laws, Mapping):
+            raise TableError(f"parameter table: laws must be an object (name -> law), got {type(laws).__name__}")
         self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
         self.covariance = self._checked_covariance(covariance)
         self._freeze("currents", "values", "stderr", "quality", "metadata", "envelope", "fitted_laws", "covariance")
@@ -211,6 +230,9 @@ class ParameterTable(FrozenAttributes):
         """A stored law, checked against the tabulated values of its parameter."""
         if name not in self.values:
             raise TableError(f"parameter table: law for {name!r}, which is not a parameter of {self.model_name!r}")
+        if not isinstance(d, Mapping) or not isinstance(d.get("coefficients"), Mapping):
+            raise TableError(f"parameter table: the law of {name!r} must be an object with 'form' and "
+                             "'coefficients' (an object)")
         try:
             form, coefs = d["form"], d["coefficients"]
             values = [coefs.get(k, coefs.get(f"{name}_{k}")) for k in _suffixes(form)]
@@ -304,18 +326,24 @@ class ParameterTable(FrozenAttributes):
         Raises
         ------
         TableError
-            The table has no covariance, or too few draws are admissible.
+            The table has no covariance, its covariance is not symmetric positive
+            semidefinite, or too few draws are admissible.
+        InputError
+            ``n`` is not a whole number in [0, :data:`mrid.limits.MAX_SAMPLES`], or
+            ``seed`` is negative.
         """
+        n = sample_count(n, "samples")
+        seed = random_seed(seed, "seed")
         if self.covariance is None or not self.covariance["parameters"]:
             raise TableError("this parameter table has no covariance (it was not written by a fit)")
-        labels, cov = self.covariance["parameters"], self.covariance["matrix"]
+        labels, cov = self.covariance["parameters"], _positive_semidefinite(self.covariance["matrix"])
         mean = np.array([self.values[nm][0 if r is None else r] for nm, r in map(_split_label, labels)])
         rng = np.random.default_rng(seed)
         out: list[ParameterTable] = []
         for _ in range(max_tries * max(n, 1)):
             if len(out) == n:
                 break
-            draw = rng.multivariate_normal(mean, np.nan_to_num(cov), method="eigh")
+            draw = rng.multivariate_normal(mean, cov, method="eigh")
             values = {k: v.copy() for k, v in self.values.items()}
             for label, value in zip(labels, draw, strict=True):
                 name, row = _split_label(label)
@@ -695,6 +723,24 @@ def _rebuild_table(arguments: dict[str, Any]) -> ParameterTable:
     return ParameterTable(**arguments)
 
 
+def _positive_semidefinite(matrix: Any) -> np.ndarray:
+    """A covariance (``null`` entries as 0) checked symmetric positive semidefinite.
+
+    numpy's sampler only warns on such a matrix and then draws from a different one;
+    a fit's covariance is semidefinite up to rounding (relative 1e-8 of its largest
+    eigenvalue is allowed).
+    """
+    cov = np.nan_to_num(np.asarray(matrix, dtype=float))
+    scale = float(np.max(np.abs(cov), initial=0.0))
+    if not np.allclose(cov, cov.T, rtol=1e-8, atol=1e-12 * scale):
+        raise TableError("covariance: the matrix is not symmetric")
+    eig = np.linalg.eigvalsh(cov) if cov.size else np.zeros(0)
+    if eig.size and eig[0] < -1e-8 * max(float(eig[-1]), 0.0):
+        raise TableError(f"covariance: the matrix is not positive semidefinite (eigenvalue {eig[0]:.3g}); "
+                         "it was not written by a fit")
+    return cov
+
+
 def _split_label(label: str) -> tuple[str, int | None]:
     """``"alpha[2]"`` -> ("alpha", 2); ``"beta"`` -> ("beta", None)."""
     name, _, rest = label.partition("[")
@@ -733,9 +779,8 @@ def _suffixes(form: str) -> tuple[str, ...]:
 
 def read_table(path: str | Path) -> ParameterTable:
     """Read a parameter table written by :meth:`ParameterTable.write` (JSON, CSV or HDF5)."""
-    path = Path(path)
+    path = Path(regular_file(path, TableError, MAX_TABLE_BYTES))  # before opening: a FIFO never blocks
     suffix = path.suffix.lower()
-    regular_file(path, TableError, MAX_TABLE_BYTES)  # before opening: a FIFO or /dev/zero never blocks
     if suffix not in (".json", ".csv", ".h5", ".hdf5"):
         raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
     try:
@@ -791,11 +836,13 @@ def _read_hdf5(path: Path) -> ParameterTable:
 
     try:
         with h5py.File(path, "r") as f:
+            hdf5_declared_within(f, str(path), TableError, max_bytes=MAX_TABLE_BYTES)
             if "header" not in f.attrs:
                 raise TableError(f"{path}: not an mrid parameter table (no header attribute)")
             text = f.attrs["header"]
             if not isinstance(text, str):
                 raise TableError(f"{path}: not an mrid parameter table (the header attribute is not text)")
+            text = attr_text(text, f"{path}: header", TableError)
             header = json_loads(text, f"{path}: not an mrid parameter table: header attribute", TableError)
             if not isinstance(header, dict):
                 raise TableError(f"{path}: not an mrid parameter table (the header is not a JSON object)")

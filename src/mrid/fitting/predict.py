@@ -9,9 +9,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..csvsafe import spreadsheet_safe
 from ..envelope import TestedInput, inputs_tested, tested_input, warn_outside
 from ..exceptions import ComputationError, ExtrapolationError, InputError
 from ..jsonsafe import json_safe
+from ..limits import sample_count
 from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
 from .problem import prepare_records
@@ -112,7 +114,7 @@ class Prediction:
                 for name, col in zip(("p05", "p50", "p95"), band, strict=True):
                     frame[f"predicted_{name}[{load_unit}]"] = col
         with atomic_path(path) as tmp:
-            pd.concat(frames, ignore_index=True).to_csv(tmp, index=False, float_format="%.10g")
+            spreadsheet_safe(pd.concat(frames, ignore_index=True)).to_csv(tmp, index=False, float_format="%.10g")
 
     def report(self) -> str:
         """Aligned text, one line per record."""
@@ -185,11 +187,12 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
         One line per record whose displacement range, peak velocity or frequency
         leaves the table's fitted operating envelope by more than 10 %.
     """
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
-        raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
-    draws = table.sample(int(samples), seed) if samples else []
+    sample_count(samples, "samples")
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
+    # the ensemble holds every drawn set's prediction of every record: bounded before drawing
+    samples = sample_count(samples, "samples", values_per_set=sum(r.time.size for r in prepared))
+    draws = table.sample(samples, seed) if samples else []
     out, ensembles, outside = [], [], []
     for r in prepared:
         try:

@@ -30,7 +30,16 @@ import numpy as np
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
 from ..jsonsafe import json_safe
-from ..limits import attr_text, decoded_text, hdf5_array, hdf5_members, is_special, json_loads, regular_file
+from ..limits import (
+    attr_text,
+    decoded_text,
+    hdf5_array,
+    hdf5_declared_within,
+    hdf5_members,
+    is_special,
+    json_loads,
+    regular_file,
+)
 from ._columns import canonical_field, si_factor
 from .record import UNITS, LoopRecord, RecordSet
 
@@ -116,7 +125,7 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 d.attrs["units"] = "A"
 
 
-def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
+def _attr_str(value: Any, where: str) -> str:
     return attr_text(value, where, LoopFormatError)
 
 
@@ -126,7 +135,8 @@ def _attr_number(obj: Any, name: str, where: str, default: float | None = None) 
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise LoopFormatError(f"{where}: attribute {name!r} is not a number ({_attr_str(value)!r})") from None
+        raise LoopFormatError(f"{where}: attribute {name!r} is not a number "
+                              f"({_attr_str(value, f'{where}@{name}')[:40]!r})") from None
 
 
 def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> RecordSet:
@@ -150,24 +160,32 @@ def read_hdf5(path: str | os.PathLike[str], *, kind: str | None = None) -> Recor
         Missing, empty or unreadable file, a group without time/displacement/load,
         datasets of different lengths, NaN/inf values, bad units.
     """
-    import h5py
-
     path = Path(path)
     where = str(path)
+    try:
+        records = _read_records(path, where, kind)
+    except (OSError, RuntimeError) as exc:  # h5py on a damaged file: a header or chunk that cannot be read
+        raise LoopFormatError(f"{where}: damaged HDF5 file ({' '.join(str(exc).split())[:200]})") from None
+    return RecordSet(records, metadata={"source": where, "format": "hdf5",
+                                        "units": dict(UNITS[records[0].kind])})
+
+
+def _read_records(path: Path, where: str, kind: str | None) -> list[LoopRecord]:
+    import h5py
+
     records = []
     with _open(path, where) as fh, decoded_text(where, LoopFormatError):
-        file_kind = _attr_str(fh.attrs.get("kind", "")) or None
+        file_kind = _attr_str(fh.attrs.get("kind", ""), f"{where}:/@kind") or None
         groups = [(name, obj) for name, obj in hdf5_members(fh, where, LoopFormatError)
                   if isinstance(obj, h5py.Group)]
         if not groups:
-            table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""))
+            table = "mrid-parameter-table" in _attr_str(fh.attrs.get("header", ""), f"{where}:/@header")
             raise LoopFormatError(f"{where}: " + ("is a parameter table, not loops" if table
                                                   else "holds no record groups"))
         groups.sort(key=lambda item: _attr_number(item[1], "order", f"{where}:/{item[0]}", 0.0))
         for name, g in groups:
             records.append(_record(g, name, where, file_kind, kind))
-    return RecordSet(records, metadata={"source": where, "format": "hdf5",
-                                        "units": dict(UNITS[records[0].kind])})
+    return records
 
 
 def _open(path: Path, where: str) -> Any:
@@ -176,10 +194,16 @@ def _open(path: Path, where: str) -> Any:
 
     regular_file(path, LoopFormatError)  # before h5py opens it: a FIFO or device never blocks
     try:
-        return h5py.File(path, "r")
+        fh = h5py.File(path, "r")
     except OSError as exc:
         reason = str(exc).split("(", 1)[-1].rstrip(")") if "(" in str(exc) else str(exc)
         raise LoopFormatError(f"{where}: not a readable HDF5 file ({reason})") from None
+    try:  # the whole file's declared numbers, before any dataset is read
+        hdf5_declared_within(fh, where, LoopFormatError)
+    except BaseException:
+        fh.close()
+        raise
+    return fh
 
 
 def _group_datasets(g: Any, rkind: str, gwhere: str) -> tuple[dict[str, Any], str]:
@@ -204,7 +228,7 @@ def _arrays_in_si(datasets: dict[str, Any], rkind: str, gwhere: str) -> dict[str
     for field, d in datasets.items():
         arr = hdf5_array(d, f"{gwhere}/{field}", LoopFormatError)  # declared size checked first
         unit = d.attrs.get("units")
-        factor = si_factor(field, _attr_str(unit) if unit is not None else None, rkind,
+        factor = si_factor(field, _attr_str(unit, f"{gwhere}/{field}@units") if unit is not None else None, rkind,
                            f"{gwhere}/{field}")
         arrays[field] = arr * factor if factor != 1.0 else arr
     return arrays
@@ -226,7 +250,7 @@ def _conditions(g: Any, rkind: str, gwhere: str) -> dict[str, float]:
 def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | None) -> LoopRecord:
     """One record group as a LoopRecord in SI."""
     gwhere = f"{where}:/{name}"
-    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or "")), gwhere)
+    datasets, rkind = _group_datasets(g, _attr_str(g.attrs.get("kind", file_kind or ""), f"{gwhere}@kind"), gwhere)
     if not rkind:
         raise LoopFormatError(f"{gwhere}: kind unknown (no 'kind' attribute and no "
                               "torque/force dataset)")
