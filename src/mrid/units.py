@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 from .exceptions import UnitError
 
@@ -38,6 +39,7 @@ LOAD_NAME: dict[str, str] = {"rotary": "torque", "linear": "force"}
 UNITS: dict[str, dict[str, float]] = {
     "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0},
     "current": {"a": 1.0, "ma": 1e-3},
+    "voltage": {"v": 1.0, "mv": 1e-3},
     "length": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "um": 1e-6, "in": 0.0254},
     "angle": {"rad": 1.0, "mrad": 1e-3, "deg": RAD_PER_DEG, "°": RAD_PER_DEG, "rev": 2 * math.pi},
     "linear_velocity": {"m/s": 1.0, "mm/s": 1e-3, "cm/s": 1e-2, "in/s": 0.0254},
@@ -53,6 +55,47 @@ UNITS: dict[str, dict[str, float]] = {
 }
 
 
+#: normalised unit -> as printed (``ma`` -> ``mA``); units not listed print as they are
+_DISPLAY: dict[str, str] = {
+    "a": "A", "ma": "mA", "v": "V", "mv": "mV", "n": "N", "kn": "kN", "mn": "mN",
+    "n*m": "N*m", "n*mm": "N*mm", "kn*m": "kN*m", "n*cm": "N*cm", "mn*m": "mN*m",
+    "hz": "Hz", "khz": "kHz",
+}
+
+#: a record's command: a coil current [A] or a command voltage [V]
+COMMAND_UNITS = ("A", "V")
+
+
+def display_unit(unit: str) -> str:
+    """A normalised unit as people write it (``ma`` -> ``mA``, ``n*m`` -> ``N*m``)."""
+    return _DISPLAY.get(unit, unit)
+
+
+def command_unit_of(unit: str | None) -> str:
+    """``"V"`` for a voltage unit (``V``, ``mV``), ``"A"`` for a current unit or None."""
+    if unit is None:
+        return "A"
+    return "V" if normalise_unit(unit) in UNITS["voltage"] else "A"
+
+
+def command_name(command_unit: str) -> str:
+    """``"current"`` for a coil current [A], ``"command"`` for a command voltage [V]."""
+    return "command" if command_unit == "V" else "current"
+
+
+def command_label(command_unit: str) -> str:
+    """``"current [A]"`` or ``"command [V]"``: the axis and column label of a record's command."""
+    return f"{command_name(command_unit)} [{command_unit}]"
+
+
+def check_command_unit(unit: Any, where: str) -> str:
+    """``unit`` when it is ``"A"`` or ``"V"``; a :class:`UnitError` naming ``where`` otherwise."""
+    if unit not in COMMAND_UNITS:
+        raise UnitError(f"{where}: command unit must be 'A' (coil current) or 'V' (command voltage), "
+                        f"got {unit!r}")
+    return str(unit)
+
+
 _HEADER = re.compile(r"^\s*([^\[\]]*?)\s*(?:\[\s*([^\[\]]*?)\s*\])?\s*$")
 
 
@@ -63,6 +106,7 @@ def normalise_unit(unit: str) -> str:
     u = re.sub(r"(?<=[a-z])\.(?=[a-z])", "*", u)
     aliases = {"nm": "n*m", "nmm": "n*mm", "knm": "kn*m", "degree": "deg", "degrees": "deg",
                "radian": "rad", "radians": "rad", "sec": "s", "amp": "a", "amps": "a",
+               "volt": "v", "volts": "v",
                "n*m/rad": "n*m", "hertz": "hz"}
     return aliases.get(u, u)
 
@@ -126,5 +170,5 @@ def to_si(unit: str, dimensions: tuple[str, ...] | str) -> float:
     for dim in dimensions:
         if u in UNITS[dim]:
             return UNITS[dim][u]
-    allowed = sorted({k for d in dimensions for k in UNITS[d]})
+    allowed = sorted({display_unit(k) for d in dimensions for k in UNITS[d]})
     raise UnitError(f"unit {unit!r} does not fit a {'/'.join(dimensions)} (expected one of {', '.join(allowed)})")

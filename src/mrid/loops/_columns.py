@@ -12,7 +12,7 @@ from collections.abc import Mapping
 
 from ..exceptions import LoopFormatError, UnitError
 from ..units import UNITS as UNIT_TABLE
-from ..units import normalise_unit, refuse_mega, to_si
+from ..units import display_unit, normalise_unit, refuse_mega, to_si
 
 #: canonical fields of a loop file
 FIELDS = ("time", "current", "displacement", "torque", "force", "velocity",
@@ -25,8 +25,11 @@ ALIASES: dict[str, str] = {
     # coil current [A]
     "current": "current", "i": "current", "coil_current": "current", "curr": "current",
     "amps": "current", "i_coil": "current", "coil": "current",
+    # a command voltage [V] sits in the current field (its unit says which; see VOLTAGE_NAMES)
+    "voltage": "current", "volt": "current", "volts": "current", "command": "current",
+    "command_voltage": "current", "coil_voltage": "current",
     # displacement [rad] or [m]
-    "displacement": "displacement", "disp": "displacement", "angle": "displacement",
+    "displacement": "displacement", "disp": "displacement", "d": "displacement", "angle": "displacement",
     "position": "displacement", "pos": "displacement", "x": "displacement",
     "theta": "displacement", "phi": "displacement", "rotation": "displacement",
     "stroke": "displacement", "angular_position": "displacement", "deflection": "displacement",
@@ -49,7 +52,10 @@ LOAD_FIELD_KIND = {"torque": "rotary", "force": "linear"}
 
 
 #: single-letter symbols read case-sensitively, before :data:`ALIASES` (``t`` is time, ``T`` torque)
-SYMBOLS: dict[str, str] = {"T": "torque", "M": "torque", "F": "force"}
+SYMBOLS: dict[str, str] = {"T": "torque", "M": "torque", "F": "force", "Y": "current"}
+
+#: names of the current field that say it is a command voltage: in [V] when no unit is given
+VOLTAGE_NAMES = frozenset({"voltage", "volt", "volts", "command_voltage", "coil_voltage", "y"})
 
 
 def normalise_name(raw: str) -> str:
@@ -69,7 +75,7 @@ def dimensions(field: str, kind: str) -> tuple[str, ...]:
     rotary = kind == "rotary"
     return {
         "time": ("time",),
-        "current": ("current",),
+        "current": ("current", "voltage"),
         "displacement": ("angle",) if rotary else ("length",),
         "amplitude": ("angle",) if rotary else ("length",),
         "velocity": ("angular_velocity",) if rotary else ("linear_velocity",),
@@ -118,7 +124,7 @@ def si_factor(field: str, unit: str | None, kind: str, where: str) -> float:
             raise LoopFormatError(
                 f"{where}: mixed units: {field} in {unit!r} is a {other} unit but the load is "
                 f"{load} (a {kind} record)") from None
-        accepted = ", ".join(sorted({u for d in dimensions(field, kind) for u in UNIT_TABLE[d]}))
+        accepted = ", ".join(sorted({display_unit(u) for d in dimensions(field, kind) for u in UNIT_TABLE[d]}))
         raise LoopFormatError(
             f"{where}: unit {unit!r} does not fit {field} of a {kind} record "
             f"(accepted: {accepted})") from None

@@ -34,7 +34,7 @@ def _check_agree(sets: Sequence[RecordSet]) -> None:
             raise LoopFormatError(
                 f"{osource}: mixed kinds across files: {source} is {first.kind} "
                 f"({LOAD_NAME[first.kind]}), {osource} is {other.kind} ({LOAD_NAME[other.kind]})")
-        if {first.metadata.get("format"), other.metadata.get("format")} - {"csv", "directory"}:
+        if {first.metadata.get("format"), other.metadata.get("format")} - {"csv", "directory", "mat"}:
             continue  # HDF5 stores SI: its units say nothing about how a rig exported
         units_a = first.metadata.get("units") or {}
         units_b = other.metadata.get("units") or {}

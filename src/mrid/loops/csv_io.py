@@ -33,10 +33,11 @@ import numpy as np
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
 from ..limits import MAX_HEADER_BYTES, header_line_within, max_line_bytes, regular_file
-from ._columns import parse_units_option, si_factor
+from ..units import command_unit_of
+from ._columns import VOLTAGE_NAMES, normalise_name, parse_units_option, si_factor
 from .dialect import WHITESPACE, Dialect, detect_dialect, read_sample
 from .filenames import compile_pattern, name_conditions
-from .headers import Column
+from .headers import Column, split_unit
 from .layout import file_layout, kind_of, parse_rename, require_fields, used_columns
 from .record import UNITS, LoopRecord, RecordSet
 from .setpoints import default_tolerance, group_setpoints
@@ -209,10 +210,20 @@ def _unit_factors(used: list[Column], units: str | Mapping[str, str] | None, kin
             raise LoopFormatError(f"{where}: column {c.raw!r} gives its unit, and the units option "
                                   f"says {c.field}={defaults[c.field]}; give one")
         unit = c.unit if c.unit is not None else defaults.get(c.field)
+        if unit is None and c.field == "current" and \
+                normalise_name(split_unit(c.raw)[0].rsplit(".", 1)[-1]) in VOLTAGE_NAMES:
+            unit = "V"  # a column named voltage without a unit holds volts
         factors[c.field] = si_factor(c.field, unit, kind, f"{where}: column {c.raw!r}")
         found[c.field] = unit if unit is not None else UNITS[kind].get(
             "load" if c.field == load_field else c.field)
+    if "current" not in found and "current" in defaults:  # --current or a file name's current
+        found["current"] = defaults["current"]
     return factors, found
+
+
+def file_command_unit(units_found: Mapping[str, str]) -> str:
+    """``"V"`` when the file's current field is in a voltage unit, else ``"A"``."""
+    return command_unit_of(units_found.get("current"))
 
 
 def _conditions_in_si(conditions: Mapping[str, Any], units: str | Mapping[str, str] | None,
@@ -279,14 +290,14 @@ def _sub(rows: np.ndarray | slice, a: int, b: int) -> np.ndarray | slice:
     return rows[a:b]
 
 
-def _current_name(current: float, tolerance: float) -> str:
+def _current_name(current: float, tolerance: float, unit: str = "A") -> str:
     digits = max(0, int(-np.floor(np.log10(tolerance))))  # 20 mA tolerance: 0.501 A -> '0.5A'
-    return f"{round(current, digits):g}A"
+    return f"{round(current, digits):g}{unit}"
 
 
 def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float | None,
-                where: str, line0: int) -> list[tuple[np.ndarray | slice, str, float, str | None]]:
-    """(rows, test id, current [A], nominal test) of every record: test groups cut at setpoints."""
+                where: str, line0: int, unit: str = "A") -> list[tuple[np.ndarray | slice, str, float, str | None]]:
+    """(rows, test id, current [A or V], nominal test) of every record: test groups cut at setpoints."""
     tol = default_tolerance(current) if tolerance is None else float(tolerance)
     found = []
     for rows, test in _test_selections(tests, current.shape[0]):
@@ -299,7 +310,7 @@ def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float 
     for rows, test, cur in found:
         several = test is not None and sum(1 for f in found if f[1] == test) > 1
         name = test if test is not None and not several else (
-            f"{test}@{cur:g}A" if test is not None else _current_name(cur, tol))
+            f"{test}@{cur:g}{unit}" if test is not None else _current_name(cur, tol, unit))
         counts[name] = counts.get(name, 0) + 1
         # a test id run at several currents names a nominal test; a one-record id does not
         out.append((rows, name if counts[name] == 1 else f"{name}#{counts[name]}", cur,
@@ -418,7 +429,8 @@ def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace:
     if tests is None and "test" in conditions:
         tests = np.full(trace.shape[0], conditions["test"], dtype=object)
     records = []
-    for rows, name, cur, nominal in record_rows(trace, tests, tolerance, where, line0):
+    command_unit = file_command_unit(units_found)
+    for rows, name, cur, nominal in record_rows(trace, tests, tolerance, where, line0, command_unit):
         rwhere = f"{where} (record {name!r})"
         t = data["time"][rows]
         check_time(t, rows, rwhere, line0)
@@ -434,7 +446,8 @@ def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace:
             time=t, displacement=data["displacement"][rows], load=data[load_field][rows],
             current=cur, kind=kind,  # type: ignore[arg-type]
             velocity=data["velocity"][rows] if "velocity" in data else None,
-            test=name, metadata=meta, current_trace=trace[rows] if measured else None, **fields))
+            test=name, metadata=meta, current_trace=trace[rows] if measured else None,
+            command_unit=command_unit, **fields))
     return records
 
 
@@ -444,7 +457,8 @@ def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike
     Floats are written with Python's shortest round-trip representation, so reading
     the file back with :func:`read_csv` gives the same numbers bit for bit.  A
     record's measured ``current_trace`` is written as its current column when it has
-    one (its median is the record's current), else the constant current.
+    one (its median is the record's current), else the constant current; a command
+    voltage is written as ``voltage[V]``.
     ``velocity``, ``frequency`` and ``amplitude`` columns are written when every
     record has them.
 
@@ -461,6 +475,7 @@ def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike
     kind = records.kind
     u = UNITS[kind]
     load = "torque" if kind == "rotary" else "force"
+    command = "voltage[V]" if records.command_unit == "V" else "current[A]"
     has_v = all(r.velocity is not None for r in records)
     has_f = all(r.frequency is not None for r in records)
     has_a = all(r.amplitude is not None for r in records)
@@ -468,7 +483,7 @@ def write_csv(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLike
     for r in records:
         cols: dict[str, Any] = {
             "test": np.full(r.n_samples, r.test, dtype=object),
-            "current[A]": r.current_trace if r.current_trace is not None
+            command: r.current_trace if r.current_trace is not None
             else np.full(r.n_samples, r.current),
             "time[s]": r.time,
             f"displacement[{u['displacement']}]": r.displacement,

@@ -1,7 +1,7 @@
 """Folders of loop files: one file per test, per current or per run, headed or not.
 
 Every file of the folder whose name matches ``pattern`` is read by
-:func:`mrid.loops.csv_io.read_csv` (separator, decimal mark and header detected)
+:func:`mrid.loops.csv_io.read_csv` (a ``.mat`` file by :func:`mrid.loops.mat_io.read_mat`; separator, decimal mark and header detected)
 and the record sets are joined (:func:`mrid.loops.combine.combine_sets`).  Real
 rigs often write headerless, whitespace-separated files and encode the conditions
 in the name, e.g. ``25mm0x25Hz0x75A.txt`` (25 mm, 0.25 Hz, 0.75 A, with ``x`` for
@@ -47,6 +47,7 @@ from .combine import combine_sets
 from .csv_io import read_csv
 from .filenames import DEFAULT_PATTERN, compile_pattern
 from .layout import parse_columns
+from .mat_io import is_mat, read_mat
 from .record import RecordSet
 
 #: files a default folder scan leaves out (documentation next to the data)
@@ -138,7 +139,11 @@ def read_directory(path: str | os.PathLike[str], *, pattern: str | None = None,
     sets = []
     for file in files:
         test = None if "test" in regex.groupindex else file.stem
-        sets.append(read_csv(file, test=test, **options))
+        if is_mat(file):  # a folder of MATLAB files: the same options but the text ones
+            sets.append(read_mat(file, test=test, **{k: v for k, v in options.items()
+                                                     if k not in ("sep", "decimal")}))
+        else:
+            sets.append(read_csv(file, test=test, **options))
     records = sets[0] if len(sets) == 1 else combine_sets(sets)
     return RecordSet(list(records), metadata={
         **records.metadata, "source": where, "format": "directory",

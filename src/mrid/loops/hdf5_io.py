@@ -4,13 +4,14 @@ Layout (documented in ``docs/formats.md``)::
 
     /                       attrs: format="mrid-loops", format_version=1, mrid_version, kind
     /<test>/                one group per record (name = test id, '/' replaced by '_')
-        attrs: test, current [A], kind, order, units (JSON: field -> unit),
+        attrs: test, current [A or V], command_unit ("A" or "V"; absent: "A"), kind,
+               order, units (JSON: field -> unit),
                frequency [Hz] and amplitude [rad|m] when known, metadata (JSON)
         time          float64 [s]                     attr units
         displacement  float64 [rad] or [m]            attr units
         load          float64 [N*m] or [N]            attr units
         velocity      float64 [rad/s] or [m/s]        attr units (only when measured)
-        current_trace float64 [A]                     attr units (the measured current, if any)
+        current_trace float64 [A or V]                attr units (the measured current, if any)
 
 Readers accept ``torque``/``force`` (or any alias of the CSV reader) for ``load``
 and convert a dataset's ``units`` attribute to SI, so files written by other tools
@@ -96,13 +97,14 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
             g = fh.create_group(name, track_order=True)
             g.attrs["test"] = r.test
             g.attrs["current"] = r.current
+            g.attrs["command_unit"] = r.command_unit
             g.attrs["kind"] = r.kind
             g.attrs["order"] = order
             if r.frequency is not None:
                 g.attrs["frequency"] = r.frequency
             if r.amplitude is not None:
                 g.attrs["amplitude"] = r.amplitude
-            g.attrs["units"] = json.dumps(units)
+            g.attrs["units"] = json.dumps({**units, "current": r.command_unit})
             meta = {k: v for k, v in r.metadata.items() if k not in ("source", "file")}
             g.attrs["metadata"] = json.dumps(json_safe(meta))
             for field in ("time", "displacement", "load", "velocity"):
@@ -113,7 +115,7 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
                 d.attrs["units"] = units[field]
             if r.current_trace is not None:  # the measured current, when the record has it
                 d = g.create_dataset("current_trace", data=np.asarray(r.current_trace, "<f8"), **dkw)
-                d.attrs["units"] = "A"
+                d.attrs["units"] = r.command_unit
 
 
 def _attr_str(value: Any, where: str = "HDF5 attribute") -> str:
@@ -247,7 +249,11 @@ def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | No
     meta.update(source=gwhere, file=where)
     if "current" not in g.attrs:
         raise LoopFormatError(f"{gwhere}: missing attribute 'current'")
+    command_unit = _attr_str(g.attrs.get("command_unit", "A"), f"{gwhere}@command_unit")
+    if command_unit not in ("A", "V"):
+        raise LoopFormatError(f"{gwhere}: attribute 'command_unit' must be 'A' or 'V', got {command_unit!r}")
     return LoopRecord(
+        command_unit=command_unit,
         time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
         velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
         current_trace=arrays.get("current"),

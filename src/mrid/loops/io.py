@@ -1,4 +1,4 @@
-"""One entry point for loop files: :func:`read_loops` reads CSV, HDF5 or folders, one or many."""
+"""One entry point for loop files: :func:`read_loops` reads CSV, HDF5, MATLAB or folders, one or many."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from .combine import combine_sets
 from .csv_io import read_csv
 from .directory import read_directory
 from .hdf5_io import is_hdf5, read_hdf5
+from .mat_io import is_mat, read_mat
 from .record import RecordSet
 
 #: options of a delimited text file (also passed on by a folder of headed files)
@@ -23,18 +24,22 @@ TEXT_OPTIONS = {"kind", "units", "sep", "decimal", "columns", "rename", "current
 _OPTIONS = {
     "csv": TEXT_OPTIONS,
     "hdf5": {"kind"},
+    "mat": TEXT_OPTIONS - {"sep", "decimal"},
     "directory": TEXT_OPTIONS - {"current"},
 }
 _ALL = set().union(*_OPTIONS.values())
 _HDF5_SUFFIXES = {".h5", ".hdf5", ".hdf", ".he5"}
-_WHAT = {"csv": "a CSV file", "hdf5": "an HDF5 file", "directory": "a directory"}
+_WHAT = {"csv": "a CSV file", "hdf5": "an HDF5 file", "mat": "a MATLAB file", "directory": "a directory"}
 
 
 def loop_format(path: str | os.PathLike[str]) -> str:
-    """``"directory"``, ``"hdf5"`` (by suffix or signature) or ``"csv"``."""
+    """``"directory"``, ``"mat"`` (``.mat`` or a MATLAB header), ``"hdf5"`` (by suffix or
+    signature) or ``"csv"``."""
     p = Path(path)
     if p.is_dir():
         return "directory"
+    if is_mat(p):
+        return "mat"
     if p.suffix.lower() in _HDF5_SUFFIXES or is_hdf5(p):
         return "hdf5"
     return "csv"
@@ -78,6 +83,8 @@ def _read_one(p: Path, options: dict[str, Any]) -> RecordSet:
         return read_directory(p, **options)
     if fmt == "hdf5":
         return read_hdf5(p, **options)
+    if fmt == "mat":
+        return read_mat(p, **options)
     return read_csv(p, **options)
 
 
@@ -90,7 +97,7 @@ def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     path : path-like or sequence of path-like
         Delimited text files (:func:`mrid.loops.csv_io.read_csv`), HDF5 files in
         mrid's layout (:func:`mrid.loops.hdf5_io.read_hdf5`, recognised by suffix or
-        signature), folders (:func:`mrid.loops.directory.read_directory`), or glob
+        signature), MATLAB files (:func:`mrid.loops.mat_io.read_mat`), folders (:func:`mrid.loops.directory.read_directory`), or glob
         patterns (``"run_*.csv"``).  Several inputs become one record set.
     **options
         ``kind`` (all formats); for text files and folders ``units``, ``sep``,

@@ -16,7 +16,8 @@ import numpy as np
 
 from ..exceptions import LoopFormatError
 from ..limits import peak_at_least, samples_in_range, time_steps
-from ..units import KIND_UNITS, LOAD_NAME
+from ..exceptions import UnitError
+from ..units import KIND_UNITS, LOAD_NAME, check_command_unit, command_label
 
 Kind = Literal["rotary", "linear"]
 
@@ -54,7 +55,7 @@ class LoopRecord:
     load : array_like
         Measured torque [N*m] (rotary) or force [N] (linear).
     current : float
-        Coil current [A].
+        The command: coil current [A], or command voltage [V] when ``command_unit`` is "V".
     kind : {"rotary", "linear"}
         Rotary (torque-angle) or linear (force-displacement) device.
     velocity : array_like, optional
@@ -71,6 +72,9 @@ class LoopRecord:
     current_trace : array_like, optional
         The coil current as measured, one value per sample [A], when the file logs
         it; ``current`` is its median (the setpoint).
+    command_unit : {"A", "V"}
+        What ``current`` and ``current_trace`` hold: a coil current [A] (default) or a
+        command voltage [V] (header ``voltage[V]``, ``--units current=V``).
     """
 
     time: np.ndarray
@@ -84,9 +88,14 @@ class LoopRecord:
     amplitude: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
     current_trace: np.ndarray | None = None
+    command_unit: str = "A"
 
     def __post_init__(self) -> None:
         source = self.metadata.get("source", self.test or "record")
+        try:
+            check_command_unit(self.command_unit, source)
+        except UnitError as exc:
+            raise LoopFormatError(str(exc)) from None
         if self.kind not in UNITS:
             raise LoopFormatError(f"{source}: kind must be 'rotary' or 'linear', got {self.kind!r}")
         t = _as_1d("time", self.time, None, source)
@@ -112,7 +121,7 @@ class LoopRecord:
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
-        samples_in_range("current", np.array([cur]), source, LoopFormatError, unit="A")
+        samples_in_range("current", np.array([cur]), source, LoopFormatError, unit=self.command_unit)
         object.__setattr__(self, "current", cur)
         for name in ("frequency", "amplitude"):
             value = getattr(self, name)
@@ -132,8 +141,8 @@ class LoopRecord:
 
     @property
     def units(self) -> dict[str, str]:
-        """SI units of every field of this record's kind."""
-        return UNITS[self.kind]
+        """SI units of every field of this record's kind (``current``: its command unit)."""
+        return {**UNITS[self.kind], "current": self.command_unit}
 
     @property
     def load_name(self) -> str:
@@ -150,7 +159,7 @@ class LoopRecord:
         return replace(self, **changes)
 
     def __repr__(self) -> str:
-        return (f"LoopRecord(test={self.test!r}, current={self.current:g} A, kind={self.kind!r}, "
+        return (f"LoopRecord(test={self.test!r}, current={self.current:g} {self.command_unit}, kind={self.kind!r}, "
                 f"n_samples={self.n_samples})")
 
 
@@ -174,6 +183,13 @@ class RecordSet(Sequence[LoopRecord]):
         kinds = {r.kind for r in records}
         if len(kinds) > 1:
             raise LoopFormatError(f"{source}: mixes rotary (torque) and linear (force) records")
+        commands = {r.command_unit for r in records}
+        if len(commands) > 1:
+            first = {u: next(r for r in records if r.command_unit == u) for u in sorted(commands)}
+            raise LoopFormatError(
+                f"{source}: mixes command units: {first['A'].source} gives a coil current [A], "
+                f"{first['V'].source} a command voltage [V]; fit, compare or combine records of one "
+                "command unit (a header voltage[V] or --units current=V for voltages)")
         seen: set[str] = set()
         for i, r in enumerate(records):
             if not r.test:
@@ -200,8 +216,18 @@ class RecordSet(Sequence[LoopRecord]):
         return self._records[0].kind
 
     @property
+    def command_unit(self) -> str:
+        """``"A"`` (coil currents) or ``"V"`` (command voltages): the unit of every record's current."""
+        return self._records[0].command_unit
+
+    @property
+    def command_label(self) -> str:
+        """``"current [A]"`` or ``"command [V]"``, for tables, reports and figures."""
+        return command_label(self.command_unit)
+
+    @property
     def currents(self) -> np.ndarray:
-        """Sorted unique coil currents [A]."""
+        """Sorted unique commands: coil currents [A] or command voltages [V]."""
         return np.unique([r.current for r in self._records])
 
     def by_test(self, test: str) -> LoopRecord:
@@ -219,4 +245,5 @@ class RecordSet(Sequence[LoopRecord]):
         return RecordSet(out, self.metadata)
 
     def __repr__(self) -> str:
-        return f"RecordSet({len(self)} records, kind={self.kind!r}, currents={self.currents.tolist()} A)"
+        return (f"RecordSet({len(self)} records, kind={self.kind!r}, "
+                f"currents={self.currents.tolist()} {self.command_unit})")
