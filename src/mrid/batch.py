@@ -301,6 +301,19 @@ def _one_line(exc: BaseException) -> str:
     return text if isinstance(exc, MridError | OSError) else f"{type(exc).__name__}: {text}"
 
 
+def device_input(path: str, loop_options: Mapping[str, Any] | None) -> tuple[Any, dict[str, Any]]:
+    """(paths, options) of :func:`mrid.loops.read_loops` for one device: with a ``manifest``
+    option, the manifest of that name inside the device's folder lists its files."""
+    options = dict(loop_options or {})
+    manifest = options.pop("manifest", None)
+    if manifest is None:
+        return path, options
+    if not Path(path).is_dir():
+        raise InputError(f"{path}: --manifest {manifest} names a file inside each DEVICE folder; "
+                         f"{path} is not a folder")
+    return [], {**options, "manifest": str(Path(path) / manifest)}
+
+
 def fit_device(path: str, *, loop_options: Mapping[str, Any] | None = None, method: str = "pchip",
                checksum: str | None = None, **fit_options: Any) -> dict[str, Any]:
     """Fit one device as ``mrid fit`` does; never raises for the device's own failure.
@@ -322,7 +335,7 @@ def fit_device(path: str, *, loop_options: Mapping[str, Any] | None = None, meth
     table = None
     try:
         row["source_checksum"] = checksum or source_checksum(path)
-        records = read_loops(path, **dict(loop_options or {}))
+        records = read_loops(*device_input(path, loop_options))
         result = fit_global(records, **fit_options)
         table = result.table(method=method)
         row.update(kind=result.kind, n_records=len(result.records), **{"nrmse[-]": result.nrmse},

@@ -52,6 +52,9 @@ def _first_non_finite(obj: Any, path: str = "") -> str | None:
 
 def _where(loops: str | tuple[str, ...] | list[str]) -> str:
     """The LOOPS argument as named in messages: ``a.csv`` or ``a.csv, b.csv``."""
+    if not loops:  # read from a --manifest only
+        manifest = (click.get_current_context(silent=True) or click.Context(main)).params.get("manifest")
+        return str(manifest or "LOOPS")
     return loops if isinstance(loops, str) else ", ".join(map(str, loops))
 
 
@@ -181,12 +184,17 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 # ``ceq`` command: the damping table of seed Eq. 1.
 
 _LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark", "sep", "decimal",
-                      "rename", "current", "current_tolerance")
+                      "rename", "current", "current_tolerance", "manifest", "flip")
 
 
 def loops_argument(func: Callable[..., Any]) -> Callable[..., Any]:
-    """The LOOPS argument: one or more files, folders or glob patterns (a tuple of str)."""
-    return click.argument("loops", nargs=-1, required=True, type=click.Path(path_type=str))(func)
+    """The LOOPS argument: files, folders or glob patterns (a tuple of str); none with --manifest."""
+    return click.argument("loops", nargs=-1, required=False, type=click.Path(path_type=str))(func)
+
+
+def without_manifest(loop_options: dict[str, Any]) -> dict[str, Any]:
+    """The loop options for a second set of LOOPS (--test, --tested): the manifest is the first set's."""
+    return {k: v for k, v in loop_options.items() if k != "manifest"}
 
 
 def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -202,6 +210,8 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
                                   if kwargs.get(name) not in (None, ())}
         for name in _LOOP_OPTION_NAMES:
             kwargs.pop(name, None)
+        if "loops" in kwargs and not kwargs["loops"] and "manifest" not in kwargs["loop_options"]:
+            raise click.UsageError("Missing argument 'LOOPS...' (loop files, folders, or --manifest FILE)")
         return func(*args, **kwargs)
 
     options = [
@@ -231,6 +241,14 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
                           "amplitude, frequency, test (folders, files without a current column)."),
         click.option("--decimal-mark", "decimal_mark", metavar="CHARS",
                      help="Stands for '.' in numbers of file names (e.g. 'x' for 0x25 = 0.25)."),
+        click.option("--manifest", metavar="FILE", type=click.Path(dir_okay=False, path_type=str),
+                     help="CSV or spreadsheet (.xlsx, .ods) with one row per loop file: file (relative to "
+                          "it), current[A] or voltage[V], optional test, frequency, amplitude and per-file "
+                          "loop options (docs/formats.md); LOOPS may then be left out. In mrid batch: the "
+                          "manifest's name inside each DEVICE folder."),
+        click.option("--flip", metavar="CHANNEL",
+                     help="Negate a channel whose sensor is mounted the other way round: force (torque) "
+                          "or displacement; 'force,displacement' for both."),
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
@@ -771,7 +789,7 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     if fit_options["shared"] is not None or fit_options["fixed"] is not None:
         raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
     records = read_loops(list(loops), **loop_options)
-    test_records = read_loops(list(test_loops), **loop_options) if test_loops else None
+    test_records = read_loops(list(test_loops), **without_manifest(loop_options)) if test_loops else None
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
         result = compare_models(records, names, by=by, test_records=test_records, **fit_options)
@@ -1069,7 +1087,7 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
     with _progress((ctx.obj or {}).get("quiet", False), "report", total=len(STAGES) + 2) as bar:
         bar("reading loops")
         records = read_loops(list(loops), **loop_options)
-        tested = read_loops(list(tested_paths), **loop_options) if tested_paths else None
+        tested = read_loops(list(tested_paths), **without_manifest(loop_options)) if tested_paths else None
         bar.advance(message="loops read")
         comparison = None
         if candidates:

@@ -20,14 +20,18 @@ from .record import RecordSet
 #: options of a delimited text file (also passed on by a folder of headed files)
 TEXT_OPTIONS = {"kind", "units", "sep", "decimal", "columns", "rename", "current",
                 "current_tolerance", "pattern", "decimal_mark"}
-#: options each format accepts
+#: options of every format, applied after reading (``flip``: negate force/torque or displacement)
+COMMON_OPTIONS = {"flip"}
+#: options each format accepts (``test``: the record's test id, a manifest's)
 _OPTIONS = {
-    "csv": TEXT_OPTIONS,
+    "csv": TEXT_OPTIONS | {"test"},
     "hdf5": {"kind"},
-    "mat": TEXT_OPTIONS - {"sep", "decimal"},
+    "mat": (TEXT_OPTIONS - {"sep", "decimal"}) | {"test"},
     "directory": TEXT_OPTIONS - {"current"},
 }
-_ALL = set().union(*_OPTIONS.values())
+_ALL = set().union(*_OPTIONS.values()) | COMMON_OPTIONS | {"manifest"}
+#: what ``flip`` may name
+FLIP_CHANNELS = ("force", "torque", "load", "displacement")
 _HDF5_SUFFIXES = {".h5", ".hdf5", ".hdf", ".he5"}
 _WHAT = {"csv": "a CSV file", "hdf5": "an HDF5 file", "mat": "a MATLAB file", "directory": "a directory"}
 
@@ -71,7 +75,50 @@ def expand_paths(paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]
     return out
 
 
+def parse_flip(flip: str | Sequence[str] | None, where: str) -> tuple[str, ...]:
+    """``"force"``, ``"displacement"``, ``"force,displacement"`` -> the channels to negate."""
+    if flip is None:
+        return ()
+    items = flip.split(",") if isinstance(flip, str) else [i for f in flip for i in str(f).split(",")]
+    out = []
+    for item in (i.strip().lower() for i in items):
+        if not item or item == "none":
+            continue
+        if item not in FLIP_CHANNELS:
+            raise LoopFormatError(f"{where}: --flip {item!r}: expected force (torque, load) or displacement")
+        out.append("load" if item in ("force", "torque") else item)
+    return tuple(dict.fromkeys(out))
+
+
+def flip_channels(records: RecordSet, flip: str | Sequence[str] | None) -> RecordSet:
+    """Records with the load and/or the displacement (and its velocity) negated.
+
+    A load cell or a displacement sensor mounted the other way round gives loops traversed
+    clockwise (negative energy per cycle); flipping one channel restores the convention.
+    """
+    channels = parse_flip(flip, str(records.metadata.get("source", "loops")))
+    if not channels:
+        return records
+    out = []
+    for r in records:
+        changes: dict[str, Any] = {}
+        if "load" in channels:
+            changes["load"] = -r.load
+        if "displacement" in channels:
+            changes["displacement"] = -r.displacement
+            if r.velocity is not None:
+                changes["velocity"] = -r.velocity
+        out.append(r.with_(metadata={**r.metadata, "flipped": list(channels)}, **changes))
+    return RecordSet(out, {**records.metadata, "flipped": list(channels)})
+
+
 def _read_one(p: Path, options: dict[str, Any]) -> RecordSet:
+    options = dict(options)
+    flip = options.pop("flip", None)
+    return flip_channels(_read_format(p, options), flip)
+
+
+def _read_format(p: Path, options: dict[str, Any]) -> RecordSet:
     if not p.is_dir():
         regular_file(p, LoopFormatError)  # before sniffing: a FIFO or device would block or stream forever
     fmt = loop_format(p)
@@ -102,8 +149,11 @@ def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     **options
         ``kind`` (all formats); for text files and folders ``units``, ``sep``,
         ``decimal``, ``columns``, ``rename``, ``current_tolerance``, ``pattern``,
-        ``decimal_mark``; ``current`` [A] (one text file without a current column).
-        Options set to None are ignored.
+        ``decimal_mark``; ``current`` [A] (one text file without a current column);
+        ``flip`` (``"force"``, ``"displacement"``: negate that channel, every format);
+        ``manifest`` (a CSV or spreadsheet listing files and their conditions,
+        :mod:`mrid.loops.manifest`; ``path`` may then be empty).  Options set to None
+        are ignored.
 
     Returns
     -------
@@ -122,6 +172,15 @@ def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     if unknown:
         raise TypeError(f"read_loops() got unexpected option(s) {', '.join(sorted(unknown))}")
     options = {k: v for k, v in options.items() if v is not None}
+    manifest = options.pop("manifest", None)
+    given = [path] if isinstance(path, (str, os.PathLike)) else list(path)
+    if manifest is not None:
+        from .manifest import read_manifest_loops
+
+        if "current" in options:
+            raise LoopFormatError(f"{manifest}: give the current in the manifest, not as --current")
+        listed = read_manifest_loops(manifest, _read_one, combine_sets, **options)
+        return listed if not given else combine_sets([listed, read_loops(given, **options)])
     paths = expand_paths(path)
     if len(paths) > 1 and "current" in options:
         raise LoopFormatError(f"{paths[0]}: the current option applies to one file, "
