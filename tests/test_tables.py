@@ -163,7 +163,7 @@ def test_malformed_table_files_name_the_file(tmp_path):
 
 def test_a_loop_file_is_not_a_table(tmp_path):
     (tmp_path / "loops.csv").write_text("time,current,displacement,torque\n0,0,0,0\n")
-    with pytest.raises(TableError, match=r"loops.csv: not an mrid parameter table \(no '# format"):
+    with pytest.raises(TableError, match=r"loops.csv: not an mrid parameter table \(no header loops.csv.json"):
         read_table(tmp_path / "loops.csv")
     (tmp_path / "empty.csv").write_text("")
     with pytest.raises(TableError, match="empty.csv: empty file"):

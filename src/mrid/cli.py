@@ -255,6 +255,15 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+def _warn_loop_sense(records: Any) -> None:
+    """One ``mrid: warning:`` line when loops run the wrong way (negative EDC), with the fix."""
+    from .energy import loop_sense_message
+
+    message = loop_sense_message(records)
+    if message is not None:
+        click.echo(f"mrid: warning: {message}", err=True)
+
+
 def _check_output(path: str | None, suffixes: tuple[str, ...], what: str, inputs: tuple[str, ...] = ()) -> None:
     """Fail early (exit 2) on an output path with a bad suffix, a missing folder or one of the inputs."""
     if path is None:
@@ -311,6 +320,7 @@ def ceq_command(loops: tuple[str, ...], loop_options: dict[str, Any], output: st
     table = damping_table(records, frequency_from=frequency_from)
     for seg in table.segmentations:
         log.info(seg.report())
+    _warn_loop_sense(table)
     if plot is not None:
         from .plotting import plot_damping
 
@@ -647,6 +657,7 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
     records = read_loops(list(loops), **loop_options)
+    _warn_loop_sense(records)
     scored = None
     with _progress(ctx.obj.get("quiet", False) or as_json) as bar:
         if holdout is not None:
@@ -1088,6 +1099,7 @@ def report_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dic
         bar("reading loops")
         records = read_loops(list(loops), **loop_options)
         tested = read_loops(list(tested_paths), **without_manifest(loop_options)) if tested_paths else None
+        _warn_loop_sense(records)
         bar.advance(message="loops read")
         comparison = None
         if candidates:

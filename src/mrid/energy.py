@@ -35,11 +35,11 @@ import numpy as np
 from ._atomic import atomic_path, write_text_atomic
 from .loops.cycles import Segmentation, segment_cycles
 from .loops.record import LoopRecord, RecordSet
-from .units import KIND_UNITS
+from .units import KIND_UNITS, command_name
 
 log = logging.getLogger("mrid")
 
-__all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table",
+__all__ = ["TABLE_UNITS", "DampingRow", "DampingTable", "damping_table", "loop_sense_message",
            "energy_dissipated_per_cycle", "equivalent_damping", "loop_energy", "nominal_test", "record_damping",
            "shoelace_area"]
 
@@ -91,6 +91,28 @@ def loop_energy(displacement: Any, load: Any) -> float:
     Positive for a clockwise loop in the (displacement, load) plane (dissipation).
     """
     return -shoelace_area(displacement, load, signed=True)
+
+
+def loop_sense_message(records: RecordSet | Sequence[LoopRecord] | DampingTable) -> str | None:
+    """One line when loops are traversed the wrong way (negative energy per cycle), else None.
+
+    A passive damper's loop runs clockwise in the (displacement, load) plane; a
+    counter-clockwise loop means the load cell or the displacement sensor reads the
+    other way round, and a fit of such records ends far off.  The line names the
+    records and the fix (``--flip force`` or ``--flip displacement``).
+    """
+    if isinstance(records, DampingTable):
+        bad = [r.test for r in records.rows if r.edc < 0]
+        total = len(records.rows)
+    else:
+        bad = [r.test for r in records if loop_energy(r.displacement, r.load) < 0]
+        total = len(records)
+    if not bad:
+        return None
+    shown = ", ".join(bad[:4]) + (f" and {len(bad) - 4} more" if len(bad) > 4 else "")
+    return (f"{len(bad)} of {total} record(s) ({shown}) dissipate negative energy per cycle: the loops run "
+            "counter-clockwise, so the force (torque) or the displacement sign is reversed; read them "
+            "with --flip force (or --flip displacement)")
 
 
 def energy_dissipated_per_cycle(segmentation: Segmentation | LoopRecord, *,
@@ -248,16 +270,17 @@ class DampingTable:
 
     def __init__(self, rows: Sequence[DampingRow], kind: str,
                  segmentations: Sequence[Segmentation] = (),
-                 metadata: dict[str, Any] | None = None):
+                 metadata: dict[str, Any] | None = None, command_unit: str = "A"):
         self.rows = tuple(rows)
         self.kind = kind
+        self.command_unit = command_unit
         self.segmentations = tuple(segmentations)
         self.metadata = dict(metadata or {})
 
     @property
     def units(self) -> dict[str, str]:
-        """Unit of each numeric column."""
-        return dict(TABLE_UNITS[self.kind])
+        """Unit of each numeric column (``current``: A for a coil current, V for a command voltage)."""
+        return {**TABLE_UNITS[self.kind], "current": self.command_unit}
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -297,14 +320,15 @@ class DampingTable:
         """JSON-safe summary: mrid version, kind, units, source and rows."""
         from . import __version__
 
-        return {"mrid_version": __version__, "kind": self.kind, "units": self.units,
+        return {"mrid_version": __version__, "kind": self.kind, "command_unit": self.command_unit,
+                "units": self.units,
                 "equation": "ceq = edc / (2 pi^2 frequency amplitude^2) (seed Eq. 1)",
                 "source": self.metadata.get("source"), "records": self.to_records()}
 
     def report(self) -> str:
         """Aligned text table with units in the header."""
         u = self.units
-        heads = ["test", "current[A]", "f[Hz]", f"A[{u['amplitude']}]", "cycles",
+        heads = ["test", f"{command_name(self.command_unit)}[{self.command_unit}]", "f[Hz]", f"A[{u['amplitude']}]", "cycles",
                  "EDC[J]", "EDC std[J]", f"C_eq[{u['ceq']}]", f"C_eq std[{u['ceq']}]"]
         body = [[r.test, f"{r.current:.4g}", f"{r.frequency:.5g}", f"{r.amplitude:.5g}",
                  f"{r.cycles_used}", f"{r.edc:.5g}", f"{r.edc_std:.3g}", f"{r.ceq:.5g}",
@@ -342,7 +366,8 @@ class DampingTable:
         """CSV with units in brackets in the header."""
         df = self.to_pandas()
         u = self.units
-        df.columns = [f"{c}[{u[c]}]" if c in u else c for c in df.columns]
+        df.columns = [f"{command_name(self.command_unit) if c == 'current' else c}[{u[c]}]" if c in u else c
+                      for c in df.columns]
         with atomic_path(path) as tmp:
             df.to_csv(tmp, index=False, lineterminator="\n")
 
@@ -361,6 +386,7 @@ class DampingTable:
             fh.attrs["format_version"] = 1
             fh.attrs["mrid_version"] = __version__
             fh.attrs["kind"] = self.kind
+            fh.attrs["command_unit"] = self.command_unit
             g = fh.create_group("damping")
             g.attrs["equation"] = "ceq = edc / (2 pi^2 frequency amplitude^2) (seed Eq. 1)"
             for name in self.columns:
@@ -403,4 +429,4 @@ def damping_table(records: RecordSet | Sequence[LoopRecord], *, frequency_from: 
                    key=lambda p: (p[0].record.current, p[0].frequency, p[1]))
     segs = [s for s, _ in pairs]
     rows = [record_damping(s, frequency_from=frequency_from) for s in segs]
-    return DampingTable(rows, records.kind, segs, records.metadata)
+    return DampingTable(rows, records.kind, segs, records.metadata, command_unit=records.command_unit)

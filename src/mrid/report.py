@@ -32,6 +32,7 @@ from . import __version__
 from ._atomic import write_text_atomic
 from .envelope import EnvelopeWarning
 from .exceptions import MridError
+from .loops.velocity_source import velocity_label
 from .plotting import figure_png
 from .units import KIND_UNITS, LOAD_NAME
 
@@ -276,11 +277,12 @@ def _summary_section(records: Any, damping: Any, damping_error: str | None,
         amp = seg.amplitude if seg is not None else r.amplitude
         rows.append([r.test, r.current, r.n_samples, float(r.time[-1] - r.time[0]), 1.0 / dt,
                      _num(freq, ".4g"), _num(amp, ".4g"), n_cyc,
-                     "measured" if r.velocity is not None else "derived"])
+                     velocity_label(r)])
     currents = ", ".join(f"{c:g}" for c in np.unique(records.currents))
     out = [f"<p>{len(records)} records of a <b>{_e(records.kind)}</b> device at {np.unique(records.currents).size} "
-           f"currents ({_e(currents)} A); {_e(u['load'])} in {_e(u['F'])}, displacement in {_e(u['x'])}.</p>"]
-    out.append(html_table(["test", "current [A]", "samples", "duration [s]", "sampling [Hz]",
+           f"{'command voltages' if records.command_unit == 'V' else 'currents'} ({_e(currents)} "
+           f"{records.command_unit}); {_e(u['load'])} in {_e(u['F'])}, displacement in {_e(u['x'])}.</p>"]
+    out.append(html_table(["test", records.command_label, "samples", "duration [s]", "sampling [Hz]",
                            "frequency [Hz]", f"amplitude [{u['x']}]", "steady cycles used", "velocity"], rows))
     if damping_error:
         out.append(f'<div class="warn">Cycle segmentation failed: {_e(damping_error)}</div>')
@@ -604,7 +606,7 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     FitError
         The fit did not converge.
     """
-    from .energy import damping_table
+    from .energy import damping_table, loop_sense_message
     from .fitting import fit_global
     from .loops import RecordSet
 
@@ -620,6 +622,9 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
         except MridError as exc:  # a record without usable cycles: report it, still fit
             damping_error = str(exc)
             log.warning("damping table: %s", exc)
+        sense = loop_sense_message(damping if damping is not None else records)
+        if sense is not None:
+            log.warning(sense)
     step(STAGES[0])
     step(STAGES[1])
     say(f"fitting {model}")

@@ -36,7 +36,7 @@ from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
 from .exceptions import ComputationError, InputError, TableError
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
-from .units import KIND_UNITS
+from .units import COMMAND_UNITS, KIND_UNITS, command_name
 
 FORMAT = "mrid-parameter-table"
 FORMAT_VERSION = 1
@@ -100,11 +100,15 @@ class ParameterTable:
                  metadata: Mapping[str, Any] | None = None,
                  covariance: Mapping[str, Any] | None = None,
                  envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None,
-                 laws: Mapping[str, Any] | None = None):
+                 laws: Mapping[str, Any] | None = None, command_unit: str = "A"):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
         self.kind = kind
+        if command_unit not in COMMAND_UNITS:
+            raise TableError(f"parameter table: command unit must be 'A' (coil current) or 'V' (command "
+                             f"voltage), got {command_unit!r}")
+        self.command_unit = command_unit
         if kind not in ("rotary", "linear"):
             raise TableError(f"table kind must be 'rotary' or 'linear', got {kind!r}")
         if method not in METHODS:
@@ -270,7 +274,7 @@ class ParameterTable:
             try:
                 out.append(ParameterTable(self.model_name, self.currents, values, kind=self.kind,
                                           method=self.method, out_of_range=self.out_of_range,
-                                          metadata=self.metadata))
+                                          metadata=self.metadata, command_unit=self.command_unit))
             except InputError:  # an inadmissible draw (outside bounds): rejected
                 continue
         if len(out) < n:
@@ -443,7 +447,7 @@ class ParameterTable:
             laws[n] = {"form": law.form.form, "coefficients": scaled}
         return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
                               kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
-                              envelope=self.envelope, laws=laws)
+                              envelope=self.envelope, laws=laws, command_unit=self.command_unit)
 
     def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
@@ -461,6 +465,7 @@ class ParameterTable:
             "model": self.model_name,
             "model_equations": self.model_class.equations,
             "kind": self.kind,
+            "command_unit": self.command_unit,
             "units": self._column_units(),
             "shared": self.shared,
             "interpolation": self.method,
@@ -477,7 +482,11 @@ class ParameterTable:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
         load = KIND_UNITS[self.kind]["load"]
         envelope = {n: u[self.kind] for n, u in ENVELOPE_COLUMNS.items()}
-        return {"current": "A", **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
+        return {"current": self.command_unit, **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
+
+    def _column_name(self, name: str) -> str:
+        """A column as files and reports name it: ``current``, or ``command`` for voltages [V]."""
+        return command_name(self.command_unit) if name == "current" else name
 
     def _columns(self) -> list[tuple[str, np.ndarray]]:
         cols = [("current", self.currents)]
@@ -552,7 +561,8 @@ class ParameterTable:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
                        out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
-                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {})
+                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {},
+                       command_unit=d.get("command_unit", "A"))  # files before the command unit: currents
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -568,8 +578,11 @@ class ParameterTable:
         suffix = path.suffix.lower()
         if suffix == ".json":
             write_text_atomic(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
-        elif suffix == ".csv":
-            write_text_atomic(path, self._to_csv())
+        elif suffix == ".csv":  # a plain table and its header beside it, both or neither replaced
+            with atomic_path(sidecar_path(path)) as side, atomic_path(path) as tmp:
+                Path(side).write_text(json.dumps(self._header(), indent=2, allow_nan=False) + "\n",
+                                      encoding="utf-8")
+                Path(tmp).write_text(self._to_csv(), encoding="utf-8")
         elif suffix in (".h5", ".hdf5"):
             self._to_hdf5(path)
         else:
@@ -577,14 +590,13 @@ class ParameterTable:
         return path
 
     def _to_csv(self) -> str:
+        """The rows as a plain CSV (``pandas.read_csv`` reads it): units in the header, no preamble."""
         buf = io.StringIO()
-        for key, value in self._header().items():
-            buf.write(f"# {key}: {json.dumps(value)}\n")
         units = self._column_units()
         cols = self._columns()
         head = []
         for n, _ in cols:
-            head.append(f"{n}[{units.get(n.removesuffix('_stderr'), '1')}]")
+            head.append(f"{self._column_name(n)}[{units.get(n.removesuffix('_stderr'), '1')}]")
         buf.write(",".join(head) + "\n")
         for k in range(self.currents.size):
             buf.write(",".join(repr(float(v[k])) if math.isfinite(v[k]) else "nan" for _, v in cols) + "\n")
@@ -607,11 +619,12 @@ class ParameterTable:
         units = self._column_units()
         cols = [(n, v) for n, v in self._columns()
                 if not n.endswith("_stderr") and not n.startswith("envelope_")]
-        head = [f"{n}[{units.get(n, '1')}]" for n, _ in cols]
+        head = [f"{self._column_name(n)}[{units.get(n, '1')}]" for n, _ in cols]
         cells = [[f"{v[k]:.6g}" for _, v in cols] for k in range(self.currents.size)]
         widths = [max(len(h), *(len(r[j]) for r in cells)) for j, h in enumerate(head)]
         lines = [f"model: {self.model_name} ({self.kind}); interpolation: {self.method}; "
-                 f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
+                 f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] {self.command_unit}: "
+                 f"{self.out_of_range}" + ("; commands are voltages [V]" if self.command_unit == "V" else "")]
         for n, law in self.fitted_laws.items():
             coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
             lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
@@ -621,10 +634,11 @@ class ParameterTable:
 
     def __repr__(self) -> str:
         return (f"ParameterTable(model={self.model_name!r}, kind={self.kind!r}, "
-                f"currents={self.currents.tolist()} A, method={self.method!r})")
+                f"currents={self.currents.tolist()} {self.command_unit}, method={self.method!r})")
 
 
-_HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping}
+_HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping,
+                 "command_unit": str}
 
 
 def _check_header_types(d: Mapping[str, Any], source: str) -> None:
@@ -692,9 +706,16 @@ def read_table(path: str | Path) -> ParameterTable:
     raise TableError(f"{path}: unknown table format {suffix!r} (use .json, .csv or .h5)")
 
 
-def _read_csv(path: Path) -> ParameterTable:
+def sidecar_path(path: str | Path) -> Path:
+    """The header file beside a parameter-table CSV: ``p.csv`` -> ``p.csv.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def _csv_header(path: Path, lines: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """The table's header and its CSV lines: from the sidecar ``<name>.csv.json`` (mrid 0.x
+    writes it), or from ``# key: value`` lines above the header (files of earlier releases)."""
     header: dict[str, Any] = {}
-    lines = path.read_text(encoding="utf-8").splitlines()
     body = []
     for line in lines:
         if line.startswith("# "):
@@ -702,11 +723,25 @@ def _read_csv(path: Path) -> ParameterTable:
             header[key] = json_loads(value, f"{path}: metadata line {key!r}", TableError)
         elif line.strip():
             body.append(line)
+    side = sidecar_path(path)
+    if not header and side.exists():
+        regular_file(side, TableError, MAX_TABLE_BYTES)
+        header = json_loads(side.read_text(encoding="utf-8"), str(side), TableError)
+        if not isinstance(header, dict):
+            raise TableError(f"{side}: not an mrid parameter-table header (a JSON {type(header).__name__})")
     if header.get("format") != FORMAT:  # before reading rows: a loop CSV fails here, not on a cell
-        raise TableError(f"{path}: not an mrid parameter table (no '# format: \"{FORMAT}\"' line)")
+        raise TableError(f"{path}: not an mrid parameter table (no header {side.name} beside it, "
+                         f"and no '# format: \"{FORMAT}\"' line)")
+    return header, body
+
+
+def _read_csv(path: Path) -> ParameterTable:
+    header, body = _csv_header(path, path.read_text(encoding="utf-8").splitlines())
     if not body:
         raise TableError(f"{path}: no column header")
     names = [h.split("[", 1)[0].strip() for h in body[0].split(",")]  # names are case-sensitive
+    if header.get("command_unit") == "V":
+        names = ["current" if n == "command" else n for n in names]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise TableError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than once in the header")

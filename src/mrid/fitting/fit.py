@@ -412,7 +412,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
                  "shared": sorted(layout.shared), "fixed": layout.fixed,
                  "constraints": {n: t.expr for n, t in layout.ties.items()},
                  "laws": {n: law.form for n, law in layout.laws.items()}},
-        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"),
+        command_unit=records.command_unit)
 
 
 def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, laws: Mapping[str, str] | None,

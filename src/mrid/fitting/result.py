@@ -142,6 +142,8 @@ class FitResult:
         SI unit of every law coefficient (rotary spelling).
     warnings : tuple of str
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
+    command_unit : {"A", "V"}
+        What ``currents`` hold: coil currents [A] or command voltages [V].
     """
 
     model: str
@@ -172,6 +174,7 @@ class FitResult:
     constraints: dict[str, str] | None = None
     coefficient_units: dict[str, str] | None = None
     warnings: tuple[str, ...] = ()
+    command_unit: str = "A"
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -179,7 +182,7 @@ class FitResult:
               theta: Mapping[Slot, float], lam: np.ndarray, records: list[RecordFit], kind: str,
               lmfit_result: Any, attempts: list[dict[str, Any]], elapsed: float,
               solver: dict[str, Any], options: dict[str, Any], checksum: str, coords: Any,
-              source: str | None) -> FitResult:
+              source: str | None, command_unit: str = "A") -> FitResult:
         """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
@@ -222,7 +225,7 @@ class FitResult:
         warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
         load_unit = concrete_unit("N*m", kind)
         warnings += residual_warnings(records, layout.model_class, layout.fixed, sorted(layout.shared), load_unit)
-        return cls(**fields, warnings=tuple(warnings))
+        return cls(**fields, warnings=tuple(warnings), command_unit=command_unit)
 
     # ---- derived quantities ----------------------------------------------------------------
     def covariance_table(self) -> dict[str, Any] | None:
@@ -285,7 +288,8 @@ class FitResult:
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
                                   kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
-                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws)
+                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws,
+                                  command_unit=self.command_unit)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
@@ -300,7 +304,7 @@ class FitResult:
         inv = self.invariants()
         return json_safe({
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
-            "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
+            "command_unit": self.command_unit, "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
             "invariants": inv, "nrmse": self.nrmse, "records": [r.to_dict() for r in self.records],
             "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
@@ -338,7 +342,8 @@ class FitResult:
                  + (", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none")]
         lines += ["[[Fit Statistics]]",
                   f"    # records          = {len(self.records)}",
-                  f"    # currents         = {cur.size}",
+                  f"    # {'commands' if self.command_unit == 'V' else 'currents'}         = {cur.size}"
+                  + (" (command voltages [V])" if self.command_unit == "V" else ""),
                   f"    # samples used     = {n_samples}",
                   f"    # function evals   = {self.n_evaluations}",
                   f"    sum of NRMSE^2     = {sum(r.nrmse ** 2 for r in self.records):.6g}",
@@ -362,7 +367,7 @@ class FitResult:
                 lines.append(f"    {n} [{self.units[n]}]{how}:")
                 for g, i in enumerate(cur):
                     v, se = self.values[n][g], self.stderr[n][g]
-                    lines.append(f"      {i:8.4g} A: {_fmt(v)}{_pm(v, se)}")
+                    lines.append(f"      {i:8.4g} {self.command_unit}: {_fmt(v)}{_pm(v, se)}")
         for n, law in (self.laws or {}).items():
             lines.append(f"[[Current law]] {n} = {_law_text(law['form'], n)} [{self.units[n]}]")
             for c, v in law["coefficients"].items():
@@ -375,7 +380,8 @@ class FitResult:
                 vals = ", ".join(f"{_fmt(v)}" for v in np.atleast_1d(d["value"]))
                 lines.append(f"    {name}: {vals}")
         lines.append("[[Records]]")
-        lines.append(f"    {'test':<24s} {'current[A]':>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
+        command = "command[V]" if self.command_unit == "V" else "current[A]"
+        lines.append(f"    {'test':<24s} {command:>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
         for r in self.records:
             lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}")
         pairs = []

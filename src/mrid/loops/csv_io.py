@@ -60,7 +60,8 @@ def open_sample(path: Path, where: str) -> list[str]:
     header_line_within(path, where, MAX_HEADER_BYTES, LoopFormatError)  # csv stops at 128 KiB
     lines = read_sample(path, where)
     first = next((ln for ln in lines if ln.strip()), "")
-    if first.startswith("# format:") and "mrid-parameter-table" in first:
+    if (first.startswith("# format:") and "mrid-parameter-table" in first) or \
+            path.with_name(path.name + ".json").is_file():  # a table's header sits beside it (p.csv.json)
         raise LoopFormatError(f"{where}: is a parameter table, not loops")
     if first.lstrip().startswith(("{", "[")):
         raise LoopFormatError(f"{where}: looks like JSON; loops are read from CSV, HDF5 or a folder")
