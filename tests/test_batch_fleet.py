@@ -49,8 +49,9 @@ def test_error_rows_and_small_fleets_are_never_flagged():
 def test_summary_round_trip_with_units_in_the_header(tmp_path):
     s = flag_outliers(_summary([10.0, 10.1, 9.9, 10.0, 50.0]).assign(error=["", "", "", "", "a, b"]))
     path = write_summary(s, tmp_path / "summary.csv", k=3.5)
-    text = path.read_text()
-    assert text.startswith("# mrid batch summary") and "median +- 3.5 x 1.4826 x MAD" in text
+    assert path.read_text().startswith("device,")  # a plain table: pandas.read_csv and spreadsheets open it
+    assert "median +- 3.5 x 1.4826 x MAD" in (tmp_path / "summary.csv.json").read_text()
+    assert pd.read_csv(path).shape == s.shape
     back = read_summary(path)
     assert list(back.columns) == list(s.columns) and back[COL].tolist() == s[COL].tolist()
     assert back["error"].tolist() == ["", "", "", "", "a, b"] and back["outlier"].tolist() == s["outlier"].tolist()

@@ -335,7 +335,8 @@ def fit_device(path: str, *, loop_options: Mapping[str, Any] | None = None, meth
     table = None
     try:
         row["source_checksum"] = checksum or source_checksum(path)
-        records = read_loops(*device_input(path, loop_options))
+        paths, options = device_input(path, loop_options)
+        records = read_loops(paths, **options)
         result = fit_global(records, **fit_options)
         table = result.table(method=method)
         row.update(kind=result.kind, n_records=len(result.records), **{"nrmse[-]": result.nrmse},

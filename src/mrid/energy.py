@@ -328,7 +328,8 @@ class DampingTable:
     def report(self) -> str:
         """Aligned text table with units in the header."""
         u = self.units
-        heads = ["test", f"{command_name(self.command_unit)}[{self.command_unit}]", "f[Hz]", f"A[{u['amplitude']}]", "cycles",
+        heads = ["test", f"{command_name(self.command_unit)}[{self.command_unit}]", "f[Hz]",
+                 f"A[{u['amplitude']}]", "cycles",
                  "EDC[J]", "EDC std[J]", f"C_eq[{u['ceq']}]", f"C_eq std[{u['ceq']}]"]
         body = [[r.test, f"{r.current:.4g}", f"{r.frequency:.5g}", f"{r.amplitude:.5g}",
                  f"{r.cycles_used}", f"{r.edc:.5g}", f"{r.edc_std:.3g}", f"{r.ceq:.5g}",

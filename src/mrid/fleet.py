@@ -12,6 +12,7 @@ bad unit barely moves the band that should catch it (a standard deviation would)
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from ._atomic import atomic_path, write_text_atomic
+from ._atomic import atomic_path
 from .exceptions import InputError
 from .limits import max_line_bytes, regular_file
 
@@ -32,13 +33,15 @@ DEFAULT_K = 3.5
 #: fewest ok devices for which a band means anything
 MIN_FLEET = 3
 #: a summary column holding an invariant at one current: ``name@<current>A[unit]``
-INVARIANT_COLUMN = re.compile(r"^(?P<name>\w+)@(?P<current>[-+0-9.eE]+)A\[(?P<unit>[^\]]*)\]$")
+INVARIANT_COLUMN = re.compile(
+    r"^(?P<name>\w+)@(?P<current>[-+0-9.eE]+)(?P<command_unit>[AV])\[(?P<unit>[^\]]*)\]$")
 _FIRST = ["device", "status", "error", "model", "kind", "n_records", "nrmse[-]"]
 _LAST = ["fit_time[s]", "source_checksum", "reused", "outlier", "outlier_in"]
 
 
 def invariant_cells(result: Any) -> dict[str, float]:
-    """Summary cells of a fit: ``yield_torque@0.5A[N*m]`` -> value, every invariant at every current.
+    """Summary cells of a fit: ``yield_torque@0.5A[N*m]`` -> value, every invariant at every current
+    (``yield_force@1.5V[N]`` for a linear device driven by a command voltage).
 
     Empty for a model without gauge invariants (see ``FitResult.invariants``).
     """
@@ -46,12 +49,14 @@ def invariant_cells(result: Any) -> dict[str, float]:
     if not inv:
         return {}
     from .models import get_model
-    from .tables import concrete_unit
+    from .tables import concrete_name, concrete_unit
 
     # the model declares its invariants' units (rotary SI); "-" for a dimensionless one
     declared = get_model(result.model).invariant_units
-    units = {n: "-" if u == "1" else concrete_unit(u, result.kind) for n, u in declared.items()}
-    return {f"{name}@{i:g}A[{units.get(name, '-')}]": float(v)
+    units = {concrete_name(n, result.kind): "-" if u == "1" else concrete_unit(u, result.kind)
+             for n, u in declared.items()}
+    command = getattr(result, "command_unit", "A")
+    return {f"{name}@{i:g}{command}[{units.get(name, '-')}]": float(v)
             for name, d in inv.items() for i, v in zip(result.currents, d["value"], strict=True)}
 
 
@@ -114,17 +119,21 @@ def _ordered(summary: Any):
 def write_summary(summary: Any, path: str | os.PathLike[str], *, k: float = DEFAULT_K) -> Path:
     """Write a batch summary as CSV atomically; units are in the column names (SI).
 
-    The file opens with ``#`` comment lines (writer, outlier rule) and then one row per
-    device: ``device``, ``status`` (ok/error), ``error`` (one line), ``model``, ``kind``,
+    A plain table (``pandas.read_csv`` and spreadsheets open it), one row per device:
+    ``device``, ``status`` (ok/error), ``error`` (one line), ``model``, ``kind``,
     ``n_records``, ``nrmse[-]``, the invariants ``<name>@<current>A[<unit>]``,
     ``fit_time[s]``, ``source_checksum`` (sha256 of the device's bytes), ``reused``
-    (not refitted), ``outlier`` and ``outlier_in``.
+    (not refitted), ``outlier`` and ``outlier_in``.  The writer and the outlier rule go
+    to the JSON file beside it, ``summary.csv.json``.
     """
     path = Path(path)
-    head = (f"# mrid batch summary (mrid {__version__}); one row per device; SI units in brackets\n"
-            f"# outlier: beyond median +- {k:g} x {MAD_TO_SIGMA} x MAD of the ok devices in an invariant "
-            f"column (at least {MIN_FLEET} devices)\n")
-    write_text_atomic(path, head + summary.to_csv(index=False, lineterminator="\n"))
+    about = {"format": "mrid-batch-summary", "mrid_version": __version__, "rows": "one per device",
+             "units": "SI, in brackets in the column names",
+             "outlier": f"beyond median +- {k:g} x {MAD_TO_SIGMA} x MAD of the ok devices in an invariant "
+                        f"column (at least {MIN_FLEET} devices)", "outlier_k": k}
+    with atomic_path(path.with_name(path.name + ".json")) as side, atomic_path(path) as tmp:
+        Path(side).write_text(json.dumps(about, indent=2) + "\n", encoding="utf-8")
+        summary.to_csv(tmp, index=False, lineterminator="\n")
     return path
 
 
@@ -206,10 +215,10 @@ def plot_fleet(summary: Any, path: str | os.PathLike[str] | None = None, *, k: f
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    groups: dict[str, list[tuple[float, str, str]]] = {}
+    groups: dict[str, list[tuple[float, str, str, str]]] = {}
     for col in invariant_columns(summary):
         m = INVARIANT_COLUMN.match(col)
-        groups.setdefault(m["name"], []).append((float(m["current"]), m["unit"], col))
+        groups.setdefault(m["name"], []).append((float(m["current"]), m["unit"], col, m["command_unit"]))
     if not groups:
         raise InputError("the batch has no gauge invariants to draw (no ok device, or a model without them)")
     ok = summary[summary["status"] == "ok"].reset_index(drop=True)
@@ -218,7 +227,7 @@ def plot_fleet(summary: Any, path: str | os.PathLike[str] | None = None, *, k: f
                              sharex=True, squeeze=False)
     colours = plt.get_cmap("viridis")
     for ax, (name, cols) in zip(axes[:, 0], groups.items(), strict=True):
-        for j, (current, _unit, col) in enumerate(sorted(cols)):
+        for j, (current, _unit, col, command_unit) in enumerate(sorted(cols)):
             colour = colours(j / max(len(cols) - 1, 1))
             values = ok[col].to_numpy(dtype=float)
             med, low, high = robust_band(values, k)
@@ -227,7 +236,7 @@ def plot_fleet(summary: Any, path: str | os.PathLike[str] | None = None, *, k: f
                 ax.axhline(med, color=colour, lw=0.6, ls="--")
                 bad = (values < low) | (values > high)
                 ax.plot(x[bad], values[bad], "o", ms=9, mfc="none", mec="C3", mew=1.2)
-            ax.plot(x, values, "o", ms=4, color=colour, label=f"{current:g} A")
+            ax.plot(x, values, "o", ms=4, color=colour, label=f"{current:g} {command_unit}")
         ax.set_ylabel(f"{name} [{cols[0][1]}]")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, ncol=min(len(groups[next(iter(groups))]), 6), frameon=False)

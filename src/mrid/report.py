@@ -393,7 +393,9 @@ def _fit_section(fit: Any) -> str:
     inv = fit.invariants()
     if inv is not None:
         stiff = f"{u['F']}/{u['x']}"
-        units = {"yield_torque": u["F"], "pre_yield_stiffness": stiff, "shape_ratio": "1"}
+        from .tables import concrete_name
+
+        units = {concrete_name("yield_torque", fit.kind): u["F"], "pre_yield_stiffness": stiff, "shape_ratio": "1"}
         rows = [[f"{i:g}"] + [f"{inv[k]['value'][g]:.6g} +/- {inv[k]['stderr'][g]:.2g}" for k in units]
                 for g, i in enumerate(fit.currents)]
         out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "

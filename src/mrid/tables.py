@@ -49,6 +49,11 @@ def _model_class(name: str):
     return get_model(name)
 
 
+def concrete_name(name: str, kind: str) -> str:
+    """A quantity's name for a device kind: ``yield_torque`` is ``yield_force`` for a linear device."""
+    return name.replace("torque", "force") if kind == "linear" else name
+
+
 def concrete_unit(unit: str, kind: str) -> str:
     """A parameter unit for a device kind: rotary units (N*m, rad) become N, m for linear."""
     if kind == "linear":
@@ -482,7 +487,8 @@ class ParameterTable:
         """SI unit of every column: current, the parameters (their ``_stderr`` alike), fit quality."""
         load = KIND_UNITS[self.kind]["load"]
         envelope = {n: u[self.kind] for n, u in ENVELOPE_COLUMNS.items()}
-        return {"current": self.command_unit, **self.units, "nrmse": "1", "r2": "1", "rmse": load, "n_records": "1", **envelope}
+        return {"current": self.command_unit, **self.units, "nrmse": "1", "r2": "1", "rmse": load,
+                "n_records": "1", **envelope}
 
     def _column_name(self, name: str) -> str:
         """A column as files and reports name it: ``current``, or ``command`` for voltages [V]."""

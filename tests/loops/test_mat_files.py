@@ -143,7 +143,8 @@ def test_columns_count_must_match(tmp_path):
     t, data = rig()
     path = tmp_path / "run.mat"
     sio.savemat(path, {"t": t, "data": data})
-    with pytest.raises(LoopFormatError, match=r"has 4 columns \(t, data_1, data_2, data_3\), the columns option gives 3"):
+    with pytest.raises(LoopFormatError,
+                       match=r"has 4 columns \(t, data_1, data_2, data_3\), the columns option gives 3"):
         read_loops(path, columns="time,displacement,force", current=0.5)
 
 

@@ -216,7 +216,7 @@ class FitResult:
             solver=solver, options=options, checksum=checksum, attempts=attempts,
             at_bounds=_at_bounds(coords, lmfit_result),
             units={p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters},
-            invariant_values=_invariants(layout.model_class, values_at, slots, cov), source=source,
+            invariant_values=_invariants(layout.model_class, values_at, slots, cov, kind), source=source,
             laws=laws, constraints={n: t.expr for n, t in layout.ties.items()},
             coefficient_units={c: layout.specs[c].unit for cs in layout.law_coefficients.values() for c in cs})
         warnings = _diagnose(**fields, relative_error=np.abs(sd) / np.maximum(np.abs(slot_values), 1e-300))
@@ -243,7 +243,7 @@ class FitResult:
         """The model's gauge-invariant quantities per current, with standard errors.
 
         For Bouc-Wen-type models (:func:`mrid.models.bouc_wen.bouc_wen_invariants`):
-        ``yield_torque`` = alpha*(A/(beta+gamma))**(1/n) [N*m or N],
+        ``yield_torque`` (``yield_force`` for a linear device) = alpha*(A/(beta+gamma))**(1/n) [N*m or N],
         ``pre_yield_stiffness`` = alpha*A [N*m/rad or N/m], ``shape_ratio`` =
         gamma/beta [1] (Ma et al., J. Appl. Mech. 71 (2004) 342,
         doi:10.1115/1.1668082).  Standard errors by the delta method with the full
@@ -304,7 +304,8 @@ class FitResult:
         inv = self.invariants()
         return json_safe({
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
-            "command_unit": self.command_unit, "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
+            "command_unit": self.command_unit, "currents": self.currents, "units": self.units,
+            "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
             "invariants": inv, "nrmse": self.nrmse, "records": [r.to_dict() for r in self.records],
             "n_evaluations": self.n_evaluations, "elapsed_s": self.elapsed, "warnings": list(self.warnings),
@@ -517,9 +518,13 @@ def _delta_method(values_at: Any, slots: list[Slot], cov: np.ndarray, fn: Any) -
 
 
 def _invariants(model_class: type, values_at: Any, slots: list[Slot],
-                cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
-    """The model's invariants per current; standard errors by the delta method, full covariance."""
-    return _delta_method(values_at, slots, cov, model_class.invariants_of) or None
+                cov: np.ndarray, kind: str = "rotary") -> dict[str, dict[str, np.ndarray]] | None:
+    """The model's invariants per current, named by the device's kind (``yield_force`` for a
+    linear device); standard errors by the delta method, full covariance."""
+    from ..tables import concrete_name
+
+    found = _delta_method(values_at, slots, cov, model_class.invariants_of)
+    return {concrete_name(n, kind): v for n, v in found.items()} or None
 
 
 def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:

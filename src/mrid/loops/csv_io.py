@@ -60,12 +60,20 @@ def open_sample(path: Path, where: str) -> list[str]:
     header_line_within(path, where, MAX_HEADER_BYTES, LoopFormatError)  # csv stops at 128 KiB
     lines = read_sample(path, where)
     first = next((ln for ln in lines if ln.strip()), "")
-    if (first.startswith("# format:") and "mrid-parameter-table" in first) or \
-            path.with_name(path.name + ".json").is_file():  # a table's header sits beside it (p.csv.json)
+    if (first.startswith("# format:") and "mrid-parameter-table" in first) or _table_sidecar(path):
         raise LoopFormatError(f"{where}: is a parameter table, not loops")
     if first.lstrip().startswith(("{", "[")):
         raise LoopFormatError(f"{where}: looks like JSON; loops are read from CSV, HDF5 or a folder")
     return lines
+
+
+def _table_sidecar(path: Path) -> bool:
+    """True when a parameter table's header (``p.csv.json``) sits beside the file."""
+    side = path.with_name(path.name + ".json")
+    if not side.is_file():
+        return False
+    with open(side, "rb") as fh:
+        return b'"mrid-parameter-table"' in fh.read(4096)
 
 
 def numeric_column(values: pd.Series | np.ndarray, where: str, column: str, line_offset: int,

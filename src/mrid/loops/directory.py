@@ -1,7 +1,8 @@
 """Folders of loop files: one file per test, per current or per run, headed or not.
 
 Every file of the folder whose name matches ``pattern`` is read by
-:func:`mrid.loops.csv_io.read_csv` (a ``.mat`` file by :func:`mrid.loops.mat_io.read_mat`; separator, decimal mark and header detected)
+:func:`mrid.loops.csv_io.read_csv` (a ``.mat`` file by :func:`mrid.loops.mat_io.read_mat`;
+separator, decimal mark and header detected)
 and the record sets are joined (:func:`mrid.loops.combine.combine_sets`).  Real
 rigs often write headerless, whitespace-separated files and encode the conditions
 in the name, e.g. ``25mm0x25Hz0x75A.txt`` (25 mm, 0.25 Hz, 0.75 A, with ``x`` for

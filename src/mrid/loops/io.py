@@ -144,7 +144,8 @@ def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     path : path-like or sequence of path-like
         Delimited text files (:func:`mrid.loops.csv_io.read_csv`), HDF5 files in
         mrid's layout (:func:`mrid.loops.hdf5_io.read_hdf5`, recognised by suffix or
-        signature), MATLAB files (:func:`mrid.loops.mat_io.read_mat`), folders (:func:`mrid.loops.directory.read_directory`), or glob
+        signature), MATLAB files (:func:`mrid.loops.mat_io.read_mat`), folders
+        (:func:`mrid.loops.directory.read_directory`), or glob
         patterns (``"run_*.csv"``).  Several inputs become one record set.
     **options
         ``kind`` (all formats); for text files and folders ``units``, ``sep``,

@@ -141,8 +141,9 @@ def _walk_v5(name: str, value: Any, depth: int, where: str, out: list[tuple[str,
     elif isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
         out.append((name, value))
     else:
-        what = getattr(value, "dtype", None)
-        left.append(f"{name} ({'text' if what is not None and what.kind in 'US' else type(value).__name__ if what is None else what})")
+        dtype = getattr(value, "dtype", None)
+        what = type(value).__name__ if dtype is None else "text" if dtype.kind in "US" else str(dtype)
+        left.append(f"{name} ({what})")
 
 
 def _variables_v5(path: Path, where: str) -> tuple[list[tuple[str, np.ndarray]], list[str]]:

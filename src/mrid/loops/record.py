@@ -14,9 +14,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..exceptions import LoopFormatError
+from ..exceptions import LoopFormatError, UnitError
 from ..limits import peak_at_least, samples_in_range, time_steps
-from ..exceptions import UnitError
 from ..units import KIND_UNITS, LOAD_NAME, check_command_unit, command_label
 
 Kind = Literal["rotary", "linear"]
