@@ -109,7 +109,7 @@ def test_help_and_version():
     (["validate", "--scenario", "zigzag"], "Invalid value for '--scenario': 'zigzag' is not one of"),
     (["predict", "p.json", "l.csv", "--clamp", "--extrapolate"], "give --clamp or --extrapolate, not both"),
     (["table", "p.json"], "Missing option '--current' (see 'mrid table -h')"),
-    (["ceq"], "Missing argument 'LOOPS...' (see 'mrid ceq -h')"),
+    (["ceq"], "Missing argument 'LOOPS...' (loop files, folders, or --manifest FILE) (see 'mrid ceq -h')"),
     (["fit", "l.csv", "--starts", "0"], "Invalid value for '--starts'"),
     (["--bogus"], "No such option '--bogus'"),
     (["bogus"], "No such command 'bogus'"),

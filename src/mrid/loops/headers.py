@@ -92,7 +92,7 @@ def parse_header(header: str, position: int) -> Column:
 
 def map_header(headers: Sequence[str], where: str) -> list[Column]:
     """Columns of a header line; two columns giving one field is an error naming both."""
-    columns = [parse_header(h, i) for i, h in enumerate(headers)]
+    columns = _voltage_beside_current([parse_header(h, i) for i, h in enumerate(headers)])
     seen: dict[str, Column] = {}
     for c in columns:
         if c.field is None:
@@ -103,6 +103,26 @@ def map_header(headers: Sequence[str], where: str) -> list[Column]:
                 f"{c.field}; skip one with --columns (e.g. 'skip') or rename one with --rename")
         seen[c.field] = c
     return columns
+
+
+def is_voltage(column: Column) -> bool:
+    """A column of the current field that holds a voltage: a V unit, or named voltage without a unit."""
+    from ..units import command_unit_of
+    from ._columns import VOLTAGE_NAMES, normalise_name
+
+    if column.unit is not None:
+        return _is_unit(column.unit) and command_unit_of(column.unit) == "V"
+    return normalise_name(split_unit(column.raw)[0]) in VOLTAGE_NAMES
+
+
+def _voltage_beside_current(columns: list[Column]) -> list[Column]:
+    """A coil voltage logged beside the coil current is an extra channel: the current is the command."""
+    command = [c for c in columns if c.field == "current"]
+    currents = [c for c in command if not is_voltage(c)]
+    if len(command) < 2 or len(currents) != 1:
+        return columns
+    return [Column(c.position, c.raw, None, c.unit) if c.field == "current" and is_voltage(c) else c
+            for c in columns]
 
 
 def missing_fields_error(where: str, line: int, columns: Sequence[Column],
