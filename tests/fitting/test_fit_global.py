@@ -12,7 +12,9 @@ from mrid.loops import LoopRecord, RecordSet
 def _check_recovery(res, truth, tol=0.02):
     ty, k, shape = invariants(truth["alpha"], truth["A"], truth["beta"], truth["gamma"])
     inv = res.invariants()
-    np.testing.assert_allclose(inv["yield_torque"]["value"], ty, rtol=tol)
+    yield_load = "yield_force" if res.kind == "linear" else "yield_torque"  # named by the device's kind
+    assert set(inv) == {yield_load, "pre_yield_stiffness", "shape_ratio"}
+    np.testing.assert_allclose(inv[yield_load]["value"], ty, rtol=tol)
     np.testing.assert_allclose(inv["pre_yield_stiffness"]["value"], k, rtol=tol)
     np.testing.assert_allclose(inv["shape_ratio"]["value"], shape, rtol=tol)
     np.testing.assert_allclose(res.values["c"], truth["c"], rtol=5 * tol)

@@ -35,6 +35,8 @@ class Prediction:
     outside: list[list[str]] = field(default_factory=list)
     #: per record: its current lies outside the table's current range (clamped or extrapolated)
     outside_range: list[bool] = field(default_factory=list)
+    #: what the records' currents hold: coil currents "A" or command voltages "V"
+    command_unit: str = "A"
 
     @property
     def in_envelope(self) -> list[bool]:
@@ -89,7 +91,8 @@ class Prediction:
         from .._atomic import atomic_path
 
         x_unit, load_unit = KIND_UNITS[kind]["displacement"], KIND_UNITS[kind]["load"]
-        frames = [pd.DataFrame({"test": r.test, "current[A]": r.current, "time[s]": r.time,
+        command = "command[V]" if self.command_unit == "V" else "current[A]"
+        frames = [pd.DataFrame({"test": r.test, command: r.current, "time[s]": r.time,
                                 f"displacement[{x_unit}]": r.displacement,
                                 f"measured[{load_unit}]": r.measured,
                                 f"predicted[{load_unit}]": r.predicted}) for r in self.records]
@@ -103,7 +106,8 @@ class Prediction:
     def report(self) -> str:
         """Aligned text, one line per record."""
         rmse = f"RMSE[{KIND_UNITS[self.kind]['load']}]"
-        lines = [f"{'test':<24s} {'current[A]':>10s} {rmse:>11s} {'NRMSE':>9s} {'RMSE/max':>9s} {'R^2':>9s}"]
+        command = "command[V]" if self.command_unit == "V" else "current[A]"
+        lines = [f"{'test':<24s} {command:>10s} {rmse:>11s} {'NRMSE':>9s} {'RMSE/max':>9s} {'R^2':>9s}"]
         for r in self.records:
             lines.append(f"{r.test:<24s} {r.current:10.4g} {r.rmse:11.5g} {r.nrmse:9.4%} "
                          f"{r.rmse_over_max:9.4%} {r.r2:9.6f}")
@@ -165,6 +169,12 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     """
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
         raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
+    unit = getattr(records, "command_unit", None) or next(iter(records)).command_unit
+    if unit != table.command_unit:
+        what = {"A": "coil currents [A]", "V": "command voltages [V]"}
+        raise InputError(f"the table is fitted to {what[table.command_unit]}, the records give {what[unit]}: "
+                         "predict records of the table's command unit (a header voltage[V] or "
+                         "--units current=V for voltages)")
     draws = table.sample(int(samples), seed) if samples else []
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
@@ -187,11 +197,11 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             _check_finite(ensemble, f"record {r.test!r}: a prediction of the ensemble")
             ensembles.append(ensemble)
         excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
-        warn_outside(f"record {r.test!r} at {r.current:g} A", excess)
+        warn_outside(f"record {r.test!r} at {r.current:g} {table.command_unit}", excess)
         outside.append(excess)
     outside_range = [bool(table.outside(r.current)[0]) for r in prepared]
     return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside,
-                      outside_range)
+                      outside_range, command_unit=table.command_unit)
 
 
 def _check_finite(values: np.ndarray, what: str) -> None:

@@ -70,9 +70,9 @@ def _fmt(v: float) -> str:
     return f"{v:.6g}" if math.isfinite(v) else "nan"
 
 
-def _slot_label(slot: Slot, currents: np.ndarray) -> str:
+def _slot_label(slot: Slot, currents: np.ndarray, command_unit: str = "A") -> str:
     name, g = slot
-    return name if g is None else f"{name}@{currents[g]:g}A"
+    return name if g is None else f"{name}@{currents[g]:g}{command_unit}"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -209,7 +209,7 @@ class FitResult:
         slot_values = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
         fields = dict(
             model=model, kind=kind, currents=currents, values=values, stderr=stderr, slots=slots,
-            labels=[_slot_label(s, currents) for s in slots], covariance=cov, correlation=corr,
+            labels=[_slot_label(s, currents, command_unit) for s in slots], covariance=cov, correlation=corr,
             records=records, fixed=dict(layout.fixed), shared=sorted(layout.shared),
             n_evaluations=problem.n_evaluations, elapsed=elapsed, success=success,
             message=str(lmfit_result.message) if lmfit_result is not None else "linear least squares",
