@@ -85,6 +85,21 @@ def _units(kind: str) -> tuple[str, str, str, str]:
     return u["displacement"], u["velocity"], LOAD_NAME[kind], u["load"]
 
 
+def _command_unit(obj: Any) -> str:
+    """``"A"`` or ``"V"``: what the currents of a table, result or record set hold."""
+    unit = getattr(obj, "command_unit", None)
+    if unit is None and isinstance(obj, (list, tuple)) and obj:
+        unit = getattr(obj[0], "command_unit", None)
+    return unit or "A"
+
+
+def _command_label(obj: Any) -> str:
+    """``"current [A]"`` or ``"command [V]"`` for axes."""
+    from .units import command_label
+
+    return command_label(_command_unit(obj))
+
+
 def _current_colours(plt: Any, currents: Sequence[float]) -> Any:
     """A function current [A] -> colour on the viridis scale of ``currents``."""
     cmap = plt.get_cmap("viridis")
@@ -163,7 +178,7 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
         ax_loop.set_title("steady loops")
         if len(currents) > 1:
             sm = plt.cm.ScalarMappable(cmap=plt.get_cmap("viridis"), norm=plt.Normalize(currents[0], currents[-1]))
-            fig.colorbar(sm, ax=ax_loop, label="current [A]")
+            fig.colorbar(sm, ax=ax_loop, label=_command_label(table))
         groups = table.groups()  # by nominal test: 1.99984 Hz and 2.00023 Hz are one series
         for label, rows in groups.items():
             cur = [r.current for r in rows]
@@ -171,10 +186,10 @@ def plot_damping(table: Any, path: str | os.PathLike[str] | None = None, *,
                             capsize=3, label=label)
             ax_ceq.errorbar(cur, [r.ceq for r in rows], yerr=[r.ceq_std for r in rows], marker="o", ms=4,
                             capsize=3, label=label)
-        ax_edc.set_xlabel("current [A]")
+        ax_edc.set_xlabel(_command_label(table))
         ax_edc.set_ylabel(f"EDC [{units.get('edc', 'J')}]")
         ax_edc.set_title("energy dissipated per cycle")
-        ax_ceq.set_xlabel("current [A]")
+        ax_ceq.set_xlabel(_command_label(table))
         ax_ceq.set_ylabel(f"C_eq [{units['ceq']}]")
         ax_ceq.set_title("equivalent damping (seed Eq. 1)")
         if len(groups) <= 12:
@@ -263,7 +278,7 @@ def _record_panels(result: Any, path: Any, *, max_columns: int, x: str, kind: st
                 if with_model:
                     ax.plot(xs, r.predicted[f:], color=MODEL_COLOUR, lw=1.0,
                             label=f"model (NRMSE {r.nrmse:.2%})" if k == 0 else None)
-            ax.set_title(f"{cur:g} A")
+            ax.set_title(f"{cur:g} {_command_unit(result)}")
             ax.set_xlabel(f"displacement [{disp_unit}]" if x == "displacement" else f"velocity [{vel_unit}]")
             ax.set_ylabel(f"{load_name} [{load_unit}]")
             # a hysteresis loop encloses empty space: the legend goes there
@@ -324,7 +339,7 @@ def plot_parameters(table_or_result: Any, path: str | os.PathLike[str] | None = 
                         color=LAW_COLOUR, lw=1.0, label=f"law: {law_name}")
             ax.errorbar(table.currents, v, yerr=yerr, fmt="o", ms=4.5, capsize=3, color=MODEL_COLOUR,
                         label="fit +/- 1 s.e." if yerr is not None else "table")
-            ax.set_xlabel("current [A]")
+            ax.set_xlabel(_command_label(table))
             ax.set_ylabel(f"{name} [{units[name]}]")
             ax.set_title(f"{name}(I)")
             ax.legend(loc="best")
@@ -377,7 +392,7 @@ def plot_residuals(result: Any, path: str | os.PathLike[str] | None = None, *,
                     ax.axvspan(t[0], t[f], color="0.9", lw=0, zorder=0)
             ax.axhline(0.0, color="0.3", lw=0.6)
             rmse = math.sqrt(float(np.mean([r.rmse ** 2 for r in group])))
-            ax.set_title(f"{cur:g} A (RMSE {rmse:.3g} {load_unit}; shaded: burn-in)", loc="left")
+            ax.set_title(f"{cur:g} {_command_unit(result)} (RMSE {rmse:.3g} {load_unit}; shaded: burn-in)", loc="left")
             ax.set_ylabel(f"residual [{load_unit}]")
             if 1 < len(group) <= 8:
                 ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=7)

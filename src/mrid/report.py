@@ -232,6 +232,16 @@ class Report:
 
 
 # ---- building -----------------------------------------------------------------------------
+def _unit(obj: Any) -> str:
+    """``"A"`` or ``"V"``: what the currents of a record set, damping table, fit or table hold."""
+    return getattr(obj, "command_unit", "A")
+
+
+def _command_label(obj: Any) -> str:
+    """``"current [A]"`` or ``"command [V]"``, for table headers."""
+    return "command [V]" if _unit(obj) == "V" else "current [A]"
+
+
 def _units(kind: str) -> dict[str, str]:
     u = KIND_UNITS[kind]
     return {"x": u["displacement"], "v": u["velocity"], "load": LOAD_NAME[kind], "F": u["load"]}
@@ -309,8 +319,8 @@ def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
     lo_f, hi_f = np.mean(peaks[lo_i]), np.mean(peaks[hi_i])
     conditions = len({(f"{r.frequency or 0.0:.2g}", f"{r.amplitude or 0.0:.2g}") for r in records})
     over = f" (mean over {conditions} test conditions)" if conditions > 1 else ""
-    lines.append(f"Peak {u['load']}{over} rises from <b>{_sig(lo_f)} {u['F']}</b> at {lo_i:g} A to "
-                 f"<b>{_sig(hi_f)} {u['F']}</b> at {hi_i:g} A (&times;{hi_f / lo_f:.3g}).")
+    lines.append(f"Peak {u['load']}{over} rises from <b>{_sig(lo_f)} {u['F']}</b> at {lo_i:g} {_unit(records)} to "
+                 f"<b>{_sig(hi_f)} {u['F']}</b> at {hi_i:g} {_unit(records)} (&times;{hi_f / lo_f:.3g}).")
     if damping is not None:
         groups: dict[tuple[float, float], dict[float, float]] = {}
         for row in damping.rows:
@@ -333,7 +343,7 @@ def _overview_section(records: Any, damping: Any, fit: Any, table: Any) -> str:
                  f"<b>{fit.nrmse:.2%}</b> NRMSE (RMSE / peak-to-peak, rms over records) with "
                  f"{len(fit.warnings)} warning(s).")
     lo, hi = table.current_range
-    lines.append(f"Its parameter table covers {lo:g}-{hi:g} A ({cur.size} currents) with a {table.method} "
+    lines.append(f"Its parameter table covers {lo:g}-{hi:g} {_unit(table)} ({cur.size} currents) with a {table.method} "
                  "current law.")
     return _fit_warnings_html(fit) + "<p>" + " ".join(lines) + "</p>"
 
@@ -352,7 +362,7 @@ def _damping_section(damping: Any, damping_error: str | None) -> str:
     u = damping.units
     rows = [[r.test, r.current, r.frequency, r.amplitude, r.cycles_used, r.edc, r.edc_std, r.ceq, r.ceq_std]
             for r in damping.rows]
-    head = ["test", "current [A]", "f [Hz]", f"amplitude [{u['amplitude']}]", "cycles", "EDC [J]",
+    head = ["test", _command_label(damping), "f [Hz]", f"amplitude [{u['amplitude']}]", "cycles", "EDC [J]",
             "EDC std [J]", f"C_eq [{u['ceq']}]", f"C_eq std [{u['ceq']}]"]
     return ("<p>Energy dissipated per cycle (EDC, shoelace area of each steady loop) and the "
             "equivalent viscous damping C_eq = EDC / (2 &pi;<sup>2</sup> f A<sup>2</sup>) (seed Eq. 1); "
@@ -388,7 +398,7 @@ def _fit_section(fit: Any) -> str:
                 rows.append([n, unit, "per current", f"{i:g}", float(v[g]), _num(se[g], ".3g"),
                              _num(abs(se[g] / v[g]) * 100 if v[g] and math.isfinite(se[g]) else None, ".3g")])
     out.append("<h3>Parameters</h3>")
-    out.append(html_table(["parameter", "unit", "role", "current [A]", "value", "std error", "rel. error [%]"],
+    out.append(html_table(["parameter", "unit", "role", _command_label(fit), "value", "std error", "rel. error [%]"],
                           rows))
     inv = fit.invariants()
     if inv is not None:
@@ -400,12 +410,12 @@ def _fit_section(fit: Any) -> str:
                 for g, i in enumerate(fit.currents)]
         out.append("<h3>Gauge invariants</h3><p>Bouc-Wen parameters are defined only up to a scaling of z "
                    "(Ma et al., J. Appl. Mech. 2004, doi:10.1115/1.1668082); these combinations are not.</p>")
-        out.append(html_table(["current [A]", f"yield {u['load']} [{u['F']}]",
+        out.append(html_table([_command_label(fit), f"yield {u['load']} [{u['F']}]",
                                f"pre-yield stiffness [{stiff}]", "shape ratio gamma/beta [1]"], rows))
     rows = [[r.test, r.current, int(r.mask.sum()), r.rmse, r.nrmse * 100, r.rmse_over_max * 100, r.r2]
             for r in fit.records]
     out.append("<h3>Per-record quality</h3>")
-    out.append(html_table(["test", "current [A]", "samples used", f"RMSE [{u['F']}]", "NRMSE [%]",
+    out.append(html_table(["test", _command_label(fit), "samples used", f"RMSE [{u['F']}]", "NRMSE [%]",
                            f"RMSE/max|{u['load'][0].upper()}| [%]", "R^2 [1]"], rows))
     out.append(f"<details><summary>Full fit report (text)</summary><pre>{_e(fit.report())}</pre></details>")
     return "\n".join(out)
@@ -415,12 +425,12 @@ def _parameter_table_section(table: Any) -> str:
     units = table.units
     names = table.parameter_names
     quality = [q for q in ("nrmse", "r2") if q in table.quality]
-    head = ["current [A]"] + [f"{n} [{units[n]}]" for n in names] + [f"{q} [1]" for q in quality]
+    head = [_command_label(table)] + [f"{n} [{units[n]}]" for n in names] + [f"{q} [1]" for q in quality]
     rows = [[float(i)] + [float(table.values[n][k]) for n in names] + [float(table.quality[q][k]) for q in quality]
             for k, i in enumerate(table.currents)]
     lo, hi = table.current_range
     return (f"<p>The table control studies load (<code>mrid.read_table(path).model(current)</code>): "
-            f"{_e(table.model_name)}, current law <b>{_e(table.method)}</b> between {lo:g} and {hi:g} A, "
+            f"{_e(table.model_name)}, current law <b>{_e(table.method)}</b> between {lo:g} and {hi:g} {_unit(table)}, "
             f"outside: {_e(table.out_of_range)}. Write it with <code>mrid fit LOOPS -o params.json</code>.</p>\n"
             + html_table(head, rows))
 
@@ -436,10 +446,10 @@ def envelope_section(table: Any, inputs: Sequence[Any] = ()) -> str:
 
     units = table.to_dict()["units"]
     names = list(env)
-    head = ["current [A]"] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
+    head = [_command_label(table)] + [f"{n.removeprefix('envelope_').replace('_', ' ')} [{units[n]}]" for n in names]
     rows = [[float(i)] + [float(env[n][k]) for n in names] for k, i in enumerate(table.currents)]
     outside = [p for p in inputs if not p.inside]
-    listed = "".join(f"<li>{_e(p.source)} {_e(p.label)} at {p.current:g} A</li>" for p in outside)
+    listed = "".join(f"<li>{_e(p.source)} {_e(p.label)} at {p.current:g} {_unit(table)}</li>" for p in outside)
     figure = _img(figure_png(P.plot_envelope(table, inputs)), "operating envelope",
                   "Per current, the fitted envelope (squares; the line is what the check reads, between "
                   "tabulated currents the larger neighbour) and its 10 % margin (shaded), with the inputs "
@@ -480,6 +490,8 @@ def _validation_skip_reason(table: Any) -> str | None:
     if table.model_name != "bouc-wen":
         return (f"the closed-loop validator models the seed's gearbox with Bouc-Wen (Eq. 2-3); "
                 f"this table is a {table.model_name} table")
+    if getattr(table, "command_unit", "A") != "A":
+        return "the seed's controllers switch coil currents [A]; this table's commands are voltages [V]"
     if table.kind != "rotary":
         return "the seed's arm needs a rotary device (torque in N*m); these loops are linear (force in N)"
     if "n" in table.values and not np.allclose(table.values["n"], 2.0):
