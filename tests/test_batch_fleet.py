@@ -50,8 +50,7 @@ def test_summary_round_trip_with_units_in_the_header(tmp_path):
     s = flag_outliers(_summary([10.0, 10.1, 9.9, 10.0, 50.0]).assign(error=["", "", "", "", "a, b"]))
     path = write_summary(s, tmp_path / "summary.csv", k=3.5)
     assert path.read_text().startswith("device,")  # a plain table: pandas.read_csv and spreadsheets open it
-    assert "median +- 3.5 x 1.4826 x MAD" in (tmp_path / "summary.csv.json").read_text()
-    assert pd.read_csv(path).shape == s.shape
+    assert pd.read_csv(path)["outlier_k[-]"].tolist() == [3.5] * 5  # the rule, in a column
     back = read_summary(path)
     assert list(back.columns) == list(s.columns) and back[COL].tolist() == s[COL].tolist()
     assert back["error"].tolist() == ["", "", "", "", "a, b"] and back["outlier"].tolist() == s["outlier"].tolist()

@@ -12,7 +12,6 @@ bad unit barely moves the band that should catch it (a standard deviation would)
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -21,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
 from ._atomic import atomic_path
 from .exceptions import InputError
 from .limits import max_line_bytes, regular_file
@@ -36,7 +34,7 @@ MIN_FLEET = 3
 INVARIANT_COLUMN = re.compile(
     r"^(?P<name>\w+)@(?P<current>[-+0-9.eE]+)(?P<command_unit>[AV])\[(?P<unit>[^\]]*)\]$")
 _FIRST = ["device", "status", "error", "model", "kind", "n_records", "nrmse[-]"]
-_LAST = ["fit_time[s]", "source_checksum", "reused", "outlier", "outlier_in"]
+_LAST = ["fit_time[s]", "source_checksum", "reused", "outlier", "outlier_in", "outlier_k[-]"]
 
 
 def invariant_cells(result: Any) -> dict[str, float]:
@@ -77,7 +75,8 @@ def robust_band(values: Any, k: float = DEFAULT_K) -> tuple[float, float, float]
 
 
 def flag_outliers(summary: Any, k: float = DEFAULT_K):
-    """Add ``outlier`` (bool) and ``outlier_in`` (the columns, ``;``-separated) to a batch summary.
+    """Add ``outlier`` (bool), ``outlier_in`` (the columns, ``;``-separated) and the rule's
+    ``outlier_k[-]`` to a batch summary.
 
     Parameters
     ----------
@@ -106,6 +105,7 @@ def flag_outliers(summary: Any, k: float = DEFAULT_K):
             flags[i].append(col)
     out["outlier"] = [bool(f) for f in flags]
     out["outlier_in"] = [";".join(f) for f in flags]
+    out["outlier_k[-]"] = float(k)  # the rule travels with the flags: the file has no preamble
     return _ordered(out)
 
 
@@ -123,16 +123,14 @@ def write_summary(summary: Any, path: str | os.PathLike[str], *, k: float = DEFA
     ``device``, ``status`` (ok/error), ``error`` (one line), ``model``, ``kind``,
     ``n_records``, ``nrmse[-]``, the invariants ``<name>@<current>A[<unit>]``,
     ``fit_time[s]``, ``source_checksum`` (sha256 of the device's bytes), ``reused``
-    (not refitted), ``outlier`` and ``outlier_in``.  The writer and the outlier rule go
-    to the JSON file beside it, ``summary.csv.json``.
+    (not refitted), ``outlier``, ``outlier_in`` and ``outlier_k[-]`` (the band: beyond
+    median +- k x 1.4826 x MAD of the ok devices, at least :data:`MIN_FLEET` of them).  The
+    writer's version is in every device's table.
     """
     path = Path(path)
-    about = {"format": "mrid-batch-summary", "mrid_version": __version__, "rows": "one per device",
-             "units": "SI, in brackets in the column names",
-             "outlier": f"beyond median +- {k:g} x {MAD_TO_SIGMA} x MAD of the ok devices in an invariant "
-                        f"column (at least {MIN_FLEET} devices)", "outlier_k": k}
-    with atomic_path(path.with_name(path.name + ".json")) as side, atomic_path(path) as tmp:
-        Path(side).write_text(json.dumps(about, indent=2) + "\n", encoding="utf-8")
+    if "outlier_k[-]" not in summary:
+        summary = summary.assign(**{"outlier_k[-]": float(k)})
+    with atomic_path(path) as tmp:
         summary.to_csv(tmp, index=False, lineterminator="\n")
     return path
 
