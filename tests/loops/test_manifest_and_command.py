@@ -10,6 +10,7 @@ f_c back at every voltage, and every output must say "command [V]", not "current
 from __future__ import annotations
 
 import json
+import logging
 
 import numpy as np
 import pandas as pd
@@ -201,3 +202,17 @@ def test_a_velocity_that_is_a_difference_of_displacement_is_derived():
     assert velocity_derivation(t, x, np.round(np.gradient(x, t), 7)) == "central difference"
     measured = data[:, 1] * 1e-3 * (1 + 0.01 * rng.standard_normal(t.size))  # a tachometer, 1 % noise
     assert velocity_derivation(t, x, measured) is None
+
+
+def test_plain_fit_of_rig_files_and_a_voltage_manifest(lab, tmp_path, caplog):
+    """As the lab stored them: unnamed N x 3 matrices beside ``t``, a manifest ``file,voltage[V]``."""
+    pd.DataFrame({"file": [str(lab / f"run{k}.mat") for k in range(3)], "voltage[V]": VOLTS}).to_csv(
+        tmp_path / "manifest.csv", index=False)
+    out = tmp_path / "p.json"
+    with caplog.at_level(logging.WARNING, logger="mrid"):
+        res = CliRunner().invoke(main, ["fit", "--manifest", str(tmp_path / "manifest.csv"), "--model", "bingham",
+                                        "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "read data_1, data_2, data_3 as displacement, velocity" in caplog.text
+    rows = json.loads(out.read_text())["rows"]
+    np.testing.assert_allclose([row["f_c"] for row in rows], [f_c(v) for v in VOLTS], rtol=1e-3)

@@ -183,3 +183,40 @@ def test_not_a_mat_file(tmp_path):
     path.write_bytes(b"\x00\x01garbage" * 20)
     with pytest.raises(LoopFormatError, match="junk.mat: "):
         read_loops(path, current=0.5)
+
+
+def test_unnamed_matrix_roles_inferred_from_the_derivative(tmp_path, caplog):
+    t, data = rig()  # a viscous force is c times the velocity: never taken for the velocity
+    rng = np.random.default_rng(5)
+    measured_v = data[:, 1] * (1 + 0.01 * rng.standard_normal(t.size))  # a tachometer's noise
+    path = tmp_path / "run.mat"
+    sio.savemat(path, {"t": t[:, None], "data": np.column_stack([data[:, 2], data[:, 0], measured_v])})
+    with caplog.at_level(logging.WARNING, logger="mrid"):
+        records = read_loops(path, current=0.5, units="displacement=mm,velocity=mm/s")
+    assert "read data_2, data_3, data_1 as displacement, velocity" in caplog.messages[0]
+    np.testing.assert_array_equal(records[0].load, data[:, 2])
+    assert c_eq(records) == pytest.approx(C, rel=0.01)
+
+
+def test_no_inference_when_no_column_is_a_derivative(tmp_path):
+    t, data = rig()
+    rng = np.random.default_rng(6)
+    path = tmp_path / "run.mat"
+    noise = rng.standard_normal((t.size, 2))
+    sio.savemat(path, {"t": t, "data": np.column_stack([data[:, 0], noise])})
+    with pytest.raises(LoopFormatError, match=r"cannot map the variables to loop columns: missing displacement, "
+                                              r"torque or force; found t -> time, data_1 -> ignored"):
+        read_loops(path, current=0.5)
+
+
+def test_simulink_to_workspace_forms(tmp_path):
+    """[t, u] arrays and structures with time, each with its own (equal) time base."""
+    t, data = rig()
+    path = tmp_path / "sim.mat"
+    sio.savemat(path, {"dist": np.column_stack([t, data[:, 0]]), "forc": np.column_stack([t, data[:, 2]]),
+                       "vel": {"time": t[:, None], "signals": {"values": data[:, 1:2], "label": "v"},
+                               "blockName": "model/vel"}})
+    r = read_loops(path, current=0.5, units="displacement=mm,velocity=mm/s")[0]
+    np.testing.assert_array_equal(r.time, t)
+    np.testing.assert_array_equal(r.load, data[:, 2])
+    np.testing.assert_allclose(r.velocity, data[:, 1] * 1e-3, rtol=1e-15)

@@ -29,13 +29,14 @@ ALIASES: dict[str, str] = {
     "voltage": "current", "volt": "current", "volts": "current", "command": "current",
     "command_voltage": "current", "coil_voltage": "current",
     # displacement [rad] or [m]
-    "displacement": "displacement", "disp": "displacement", "d": "displacement", "angle": "displacement",
+    "displacement": "displacement", "disp": "displacement", "d": "displacement", "dist": "displacement",
+    "distance": "displacement", "angle": "displacement",
     "position": "displacement", "pos": "displacement", "x": "displacement",
     "theta": "displacement", "phi": "displacement", "rotation": "displacement",
     "stroke": "displacement", "angular_position": "displacement", "deflection": "displacement",
     # load
     "torque": "torque", "moment": "torque", "tq": "torque",
-    "force": "force", "load_force": "force", "damper_force": "force",
+    "force": "force", "forc": "force", "load_force": "force", "damper_force": "force",
     # velocity [rad/s] or [m/s]
     "velocity": "velocity", "vel": "velocity", "v": "velocity", "speed": "velocity",
     "angular_velocity": "velocity", "omega": "velocity",

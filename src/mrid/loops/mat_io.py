@@ -214,6 +214,44 @@ def _variables_v73(path: Path, where: str) -> tuple[list[tuple[str, np.ndarray]]
     return out, left
 
 
+def _is_time(values: np.ndarray) -> bool:
+    """Strictly increasing at a steady step (within 1 %): a time base, not a signal."""
+    d = np.diff(values)
+    return d.size > 2 and bool(d.min() > 0) and float(d.max() - d.min()) <= 0.01 * float(np.median(d))
+
+
+def _signals(variables: list[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndarray]]:
+    """Simulink's To Workspace forms as plain columns: a structure with time ``S.time`` and
+    ``S.signals.values`` becomes ``S.time`` and ``S``; an N x 2 array ``[t, u]`` whose first
+    column is a time base becomes ``S.time`` and ``S``."""
+    out = []
+    for name, a in variables:
+        if name.endswith(".signals.values"):
+            out.append((name.removesuffix(".signals.values"), a))
+            continue
+        if a.ndim == 2 and min(a.shape) == 2 and a.size > 4:
+            cols = a if a.shape[1] == 2 else a.T
+            if _is_time(cols[:, 0]) and not _is_time(cols[:, 1]):
+                out += [(f"{name}.time", cols[:, 0]), (name, cols[:, 1])]
+                continue
+        out.append((name, a))
+    return out
+
+
+def _one_time(names: list[str], arrays: list[np.ndarray], where: str) -> tuple[list[str], list[np.ndarray]]:
+    """Time bases that agree (each Simulink signal logs its own) kept once: the first."""
+    from ._columns import canonical_field
+
+    times = [i for i, n in enumerate(names) if canonical_field(n.rsplit(".", 1)[-1]) == "time"]
+    if len(times) < 2 or not all(np.allclose(arrays[i], arrays[times[0]], rtol=1e-9, atol=0.0) for i in times):
+        return names, arrays
+    drop = set(times[1:])
+    log.info("%s: %s give the same time as %s: read once", where, ", ".join(names[i] for i in drop),
+             names[times[0]])
+    keep = [i for i in range(len(names)) if i not in drop]
+    return [names[i] for i in keep], [arrays[i] for i in keep]
+
+
 def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarray], list[str]]:
     """The per-sample columns of a MAT file: names, arrays (all of N samples), and what was left out.
 
@@ -227,6 +265,7 @@ def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarra
     regular_file(path, LoopFormatError)  # before any open: a FIFO or device never blocks
     reader = _variables_v73 if mat_version(path) == "7.3" else _variables_v5
     variables, left = reader(path, where)
+    variables = _signals(variables)
     sides = [max(a.shape) for _, a in variables if a.ndim <= 2 and a.size > 1]
     if not sides:
         raise LoopFormatError(f"{where}: holds no numeric vector (found: {', '.join(left) or 'nothing'})")
@@ -253,6 +292,7 @@ def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarra
                 arrays.append(np.ascontiguousarray(cols[:, j]))
         else:
             left.append(f"{name} ({' x '.join(map(str, a.shape))}, not {n} samples)")
+    names, arrays = _one_time(names, arrays, where)
     log.info("%s: MATLAB v%s, %d samples; columns %s", where, mat_version(path), n, ", ".join(names))
     if left:
         log.info("%s: left out %s", where, ", ".join(left))
@@ -288,6 +328,77 @@ def _layout(names: Sequence[str], where: str, columns: str | Sequence[str] | Non
             seen[c.field] = c
         out.append(c)
     return out
+
+
+#: a velocity column within this relative RMS of a multiple of d(displacement)/dt is its velocity
+INFER_TOLERANCE = 0.25
+
+
+def infer_roles(time: np.ndarray, columns: Sequence[np.ndarray]) -> tuple[int, int, int] | None:
+    """(displacement, velocity, force) positions among three unnamed columns, or None.
+
+    The velocity is the column that best matches a multiple of the time derivative of
+    another (relative RMS mismatch below :data:`INFER_TOLERANCE`), the multiple being a
+    power of ten (the ratio of their units: 1 for mm and mm/s, 1000 for m and mm/s), so
+    a viscous force (c times the velocity) is not taken for a velocity; that other column
+    is the displacement, the third the force.  None when no pair matches, or when two
+    pairs match about as well.
+    """
+    if len(columns) != 3:
+        return None
+    fits = []
+    for i in range(3):
+        slope = np.gradient(columns[i], time)
+        gg = float(slope @ slope)
+        for j in range(3):
+            v = columns[j]
+            if i == j or gg == 0.0 or not np.any(v):
+                continue
+            k = float(slope @ v) / gg
+            if k <= 0 or abs(np.log10(k) - round(np.log10(k))) > 0.02:
+                continue  # units of a length and its rate differ by a power of ten (mm and mm/s: 1)
+            fits.append((float(np.sqrt(np.mean((v - k * slope) ** 2) / np.mean(v * v))), i, j))
+    fits.sort()
+    if not fits or fits[0][0] > INFER_TOLERANCE or (len(fits) > 1 and fits[1][0] < 2 * fits[0][0]
+                                                      and fits[1][1:] != fits[0][1:]):
+        return None
+    _, i, j = fits[0]
+    return i, j, 3 - i - j
+
+
+def _inferred_layout(layout: list[Column], arrays: Sequence[np.ndarray], where: str) -> list[Column]:
+    """Name three unnamed columns displacement, velocity, force by how they relate (a rig's N x 3
+    matrix beside its time vector), when nothing in the file names a displacement or a load."""
+    fields = {c.field for c in layout}
+    unnamed = [c for c in layout if c.field is None]
+    if "time" not in fields or fields & {"displacement", "torque", "force"} or len(unnamed) != 3:
+        return layout
+    time = arrays[next(c.position for c in layout if c.field == "time")]
+    roles = infer_roles(time, [arrays[c.position] for c in unnamed])
+    if roles is None:
+        return layout
+    named = dict(zip((unnamed[k].position for k in roles), ("displacement", "velocity", "force"), strict=True))
+    log.warning("%s: read %s as displacement, velocity (its time derivative) and force by how they relate, "
+                "in SI units unless --units says otherwise; name them with --rename (e.g. %s=displacement[mm]) "
+                "or --columns to be sure", where, ", ".join(unnamed[k].raw for k in roles),
+                unnamed[roles[0]].raw)
+    return [Column(c.position, c.raw, named[c.position], c.unit) if c.position in named else c for c in layout]
+
+
+def _require_variables(layout: list[Column], needs: Sequence[str], where: str) -> None:
+    """The missing-fields error in a MAT file's terms (variables, not header lines)."""
+    fields = {c.field for c in layout}
+    missing = [f for f in needs if f not in fields]
+    if not fields & {"torque", "force"}:
+        missing.append("torque or force")
+    if missing == ["current"]:
+        require_fields(layout, needs, where, 1)  # the one message about a missing current
+    if missing:
+        found = ", ".join(f"{c.raw} -> {c.field or 'ignored'}" for c in layout)
+        raise LoopFormatError(
+            f"{where}: cannot map the variables to loop columns: missing {', '.join(missing)}; found {found}; "
+            "name them with --rename NAME=field[unit] (e.g. data_1=displacement[mm]) or give their fields in "
+            "this order with --columns (e.g. time,displacement,velocity,force)")
 
 
 def read_mat(path: str | os.PathLike[str], *, kind: str | None = None,
@@ -335,6 +446,8 @@ def read_mat(path: str | os.PathLike[str], *, kind: str | None = None,
     where = str(path)
     names, arrays, _ = mat_columns(path)
     layout = _layout(names, where, columns, parse_rename(rename, where))
+    if columns is None:
+        layout = _inferred_layout(layout, arrays, where)
     conditions: dict[str, Any] = {}
     if pattern is not None:
         conditions = name_conditions(compile_pattern(pattern, where), path.name, decimal_mark, where, {})
@@ -342,7 +455,7 @@ def read_mat(path: str | os.PathLike[str], *, kind: str | None = None,
         conditions.setdefault("test", test)
     needs = ("time", "displacement") if current is not None or "current" in conditions else \
         ("time", "current", "displacement")
-    require_fields(layout, needs, where, 1)
+    _require_variables(layout, needs, where)
     used = [c for c in used_columns(layout) if c.field != "test"]
     kind = kind_of([c.field for c in used], kind, where)
     factors, units_found = _unit_factors(used, units, kind, where)
