@@ -761,8 +761,9 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
                    "folds": [{"train_nrmse": f.fit.nrmse, "held_out": f.prediction.summary()} for f in result.folds]},
                   f"{_where(loops)}: cross-validation")
     if output is not None:  # last, after every check
-        _write_frame_csv(result.to_pandas(), output, {"current": "A", "rmse": _load_unit(records.kind),
-                                                      "fit_time_s": "s"})
+        command = "command" if records.command_unit == "V" else "current"
+        _write_frame_csv(result.to_pandas().rename(columns={"current": command}), output,
+                         {command: records.command_unit, "rmse": _load_unit(records.kind), "fit_time_s": "s"})
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
 
 
@@ -935,7 +936,7 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
         return
     units = table.units
     names = list(values)
-    head = ["current[A]"] + [f"{n}[{units[n]}]" for n in names]
+    head = ["command[V]" if table.command_unit == "V" else "current[A]"] + [f"{n}[{units[n]}]" for n in names]
     cells = [[f"{r['current']:g}"] + [f"{r[n]:.8g}" for n in names] for r in rows]
     widths = [max(len(h), *(len(c[j]) for c in cells)) for j, h in enumerate(head)]
     click.echo(f"{table.model_name} ({table.kind}), law: {method or table.method}")

@@ -76,7 +76,7 @@ def group_records(records: RecordSet, by: str) -> dict[str, list[str]]:
     groups: dict[str, list[str]] = {}
     for r in records:
         key = {"test": excitation_label, "record": lambda rec: rec.test,
-               "current": lambda rec: f"{rec.current:g}A"}[by](r)
+               "current": lambda rec: f"{rec.current:g}{rec.command_unit}"}[by](r)
         groups.setdefault(key, []).append(r.test)
     return groups
 
