@@ -223,6 +223,7 @@ def _duplicate_column_table(d: Path) -> Path:
     lines = (d / "ok.csv").read_text().splitlines()
     k = next(i for i, line in enumerate(lines) if line.startswith("current"))
     lines[k] = lines[k].replace("c[N*m*s/rad]", "alpha[N*m/rad]")
+    (d / "dup.csv.json").write_text((d / "ok.csv.json").read_text())  # the table's header, beside it
     return _write(d / "dup.csv", "\n".join(lines) + "\n")
 
 

@@ -220,3 +220,12 @@ def test_simulink_to_workspace_forms(tmp_path):
     np.testing.assert_array_equal(r.time, t)
     np.testing.assert_array_equal(r.load, data[:, 2])
     np.testing.assert_allclose(r.velocity, data[:, 1] * 1e-3, rtol=1e-15)
+
+
+def test_time_from_the_sampling_step(tmp_path):
+    t, data = rig()
+    path = tmp_path / "run.mat"
+    sio.savemat(path, {"Ts": 1.0 / FS, "dist": data[:, 0], "forc": data[:, 2]})
+    r = read_loops(path, current=0.5, units="displacement=mm")[0]
+    np.testing.assert_allclose(r.time, t, rtol=0, atol=1e-12)
+    assert c_eq(read_loops(path, current=0.5, units="displacement=mm")) == pytest.approx(C, rel=0.01)

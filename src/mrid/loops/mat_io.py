@@ -53,6 +53,9 @@ log = logging.getLogger("mrid")
 MAX_STRUCT_DEPTH = 8
 #: the conditions a scalar variable may give (applies to every sample)
 _SCALAR_FIELDS = ("current", "frequency", "amplitude")
+#: scalars that give the sampling step [s] or rate [Hz] of a file without a time vector
+_SAMPLE_STEP = ("ts", "dt", "sample_time", "sampling_time", "t_s")
+_SAMPLE_RATE = ("fs", "sample_rate", "sampling_rate", "sampling_frequency", "f_s")
 _MI_COMPRESSED = 15
 _CHUNK = 2**20
 
@@ -272,10 +275,15 @@ def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarra
     n = max(sides)
     names: list[str] = []
     arrays: list[np.ndarray] = []
+    from ._columns import canonical_field, normalise_name
+
+    step = None
     for name, a in variables:
         if a.size == 1:
-            from ._columns import canonical_field
-
+            leaf = normalise_name(name.rsplit(".", 1)[-1])
+            if leaf in _SAMPLE_STEP + _SAMPLE_RATE and float(a.reshape(-1)[0]) > 0:
+                value = float(a.reshape(-1)[0])
+                step = (name, value if leaf in _SAMPLE_STEP else 1.0 / value)
             if canonical_field(name.rsplit(".", 1)[-1]) in _SCALAR_FIELDS:
                 names.append(name)
                 arrays.append(np.full(n, float(a.reshape(-1)[0])))
@@ -293,6 +301,10 @@ def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarra
         else:
             left.append(f"{name} ({' x '.join(map(str, a.shape))}, not {n} samples)")
     names, arrays = _one_time(names, arrays, where)
+    if step is not None and not any(canonical_field(n.rsplit(".", 1)[-1]) == "time" for n in names):
+        names.insert(0, "time")  # no time vector: the samples are step apart, from 0
+        arrays.insert(0, np.arange(n) * step[1])
+        log.info("%s: no time vector: time from %s (a step of %g s)", where, step[0], step[1])
     log.info("%s: MATLAB v%s, %d samples; columns %s", where, mat_version(path), n, ", ".join(names))
     if left:
         log.info("%s: left out %s", where, ", ".join(left))
