@@ -81,9 +81,9 @@ def _fmt(v: float) -> str:
     return f"{v:.6g}" if math.isfinite(v) else "nan"
 
 
-def _slot_label(slot: Slot, currents: np.ndarray) -> str:
+def _slot_label(slot: Slot, currents: np.ndarray, command_unit: str = "A") -> str:
     name, g = slot
-    return name if g is None else f"{name}@{currents[g]:g}A"
+    return name if g is None else f"{name}@{currents[g]:g}{command_unit}"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -159,6 +159,8 @@ class FitResult(FrozenData):
         SI unit of every law coefficient (rotary spelling).
     warnings : tuple of str
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
+    command_unit : {"A", "V"}
+        What ``currents`` hold: coil currents [A] or command voltages [V].
     """
 
     model: str
@@ -189,6 +191,7 @@ class FitResult(FrozenData):
     constraints: Mapping[str, str] | None = None
     coefficient_units: Mapping[str, str] | None = None
     warnings: Sequence[str] = ()
+    command_unit: str = "A"
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -196,7 +199,7 @@ class FitResult(FrozenData):
               theta: Mapping[Slot, float], lam: np.ndarray, records: list[RecordFit], kind: str,
               lmfit_result: Any, attempts: list[dict[str, Any]], elapsed: float,
               solver: dict[str, Any], options: dict[str, Any], checksum: str, coords: Any,
-              source: str | None) -> FitResult:
+              source: str | None, command_unit: str = "A") -> FitResult:
         """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
@@ -223,14 +226,14 @@ class FitResult(FrozenData):
         slot_values = np.array([theta[s] for s in problem.theta_slots] + [float(v) for v in lam])
         fields: dict[str, Any] = dict(
             model=model, kind=kind, currents=currents, values=values, stderr=stderr, slots=slots,
-            labels=[_slot_label(s, currents) for s in slots], covariance=cov, correlation=corr,
+            labels=[_slot_label(s, currents, command_unit) for s in slots], covariance=cov, correlation=corr,
             records=records, fixed=dict(layout.fixed), shared=sorted(layout.shared),
             n_evaluations=problem.n_evaluations, elapsed=elapsed, success=success,
             message=str(lmfit_result.message) if lmfit_result is not None else "linear least squares",
             solver=solver, options=options, checksum=checksum, attempts=attempts,
             at_bounds=_at_bounds(coords, lmfit_result),
             units={p.name: concrete_unit(p.unit, kind) for p in layout.model_class.parameters},
-            invariant_values=_invariants(layout.model_class, values_at, slots, cov), source=source,
+            invariant_values=_invariants(layout.model_class, values_at, slots, cov, kind), source=source,
             laws=laws, constraints={n: t.expr for n, t in layout.ties.items()},
             coefficient_units={c: layout.specs[c].unit for cs in layout.law_coefficients.values() for c in cs})
         warnings = _diagnose(**fields, relative_error=np.abs(sd) / np.maximum(np.abs(slot_values), 1e-300))
@@ -239,7 +242,7 @@ class FitResult(FrozenData):
         warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
         load_unit = concrete_unit("N*m", kind)
         warnings += residual_warnings(records, layout.model_class, layout.fixed, sorted(layout.shared), load_unit)
-        return cls(**fields, warnings=tuple(warnings))
+        return cls(**fields, warnings=tuple(warnings), command_unit=command_unit)
 
     # ---- derived quantities ----------------------------------------------------------------
     def covariance_table(self) -> dict[str, Any] | None:
@@ -257,7 +260,7 @@ class FitResult(FrozenData):
         """The model's gauge-invariant quantities per current, with standard errors.
 
         For Bouc-Wen-type models (:func:`mrid.models.bouc_wen.bouc_wen_invariants`):
-        ``yield_torque`` = alpha*(A/(beta+gamma))**(1/n) [N*m or N],
+        ``yield_torque`` (``yield_force`` for a linear device) = alpha*(A/(beta+gamma))**(1/n) [N*m or N],
         ``pre_yield_stiffness`` = alpha*A [N*m/rad or N/m], ``shape_ratio`` =
         gamma/beta [1] (Ma et al., J. Appl. Mech. 71 (2004) 342,
         doi:10.1115/1.1668082).  Standard errors by the delta method with the full
@@ -343,7 +346,8 @@ class FitResult(FrozenData):
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
                                   kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
-                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws)
+                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws,
+                                  command_unit=self.command_unit)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None
@@ -358,7 +362,8 @@ class FitResult(FrozenData):
         inv = self.invariants()
         return json_safe({
             "model": self.model, "kind": self.kind, "success": self.success, "message": self.message,
-            "currents": self.currents, "units": self.units, "fixed": self.fixed, "shared": self.shared,
+            "command_unit": self.command_unit, "currents": self.currents, "units": self.units,
+            "fixed": self.fixed, "shared": self.shared,
             "parameters": {n: {"value": v, "stderr": self.stderr[n]} for n, v in self.values.items()},
             "invariants": inv, "nrmse": self.nrmse, **self.statistics.to_dict(),
             "records": [r.to_dict() for r in self.records],
@@ -399,7 +404,8 @@ class FitResult(FrozenData):
                  + (", ".join(f"{k} = {v:g}" for k, v in self.fixed.items()) or "none")]
         lines += ["[[Fit Statistics]]",
                   f"    # records          = {len(self.records)}",
-                  f"    # currents         = {cur.size}",
+                  f"    # {'commands' if self.command_unit == 'V' else 'currents'}         = {cur.size}"
+                  + (" (command voltages [V])" if self.command_unit == "V" else ""),
                   f"    # samples used     = {n_samples}",
                   f"    # function evals   = {self.n_evaluations}",
                   f"    # data points      = {stats.ndata}",
@@ -429,7 +435,7 @@ class FitResult(FrozenData):
                 lines.append(f"    {n} [{self.units[n]}]{how}:")
                 for g, i in enumerate(cur):
                     v, se = self.values[n][g], self.stderr[n][g]
-                    lines.append(f"      {i:8.4g} A: {_fmt(v)}{_pm(v, se)}")
+                    lines.append(f"      {i:8.4g} {self.command_unit}: {_fmt(v)}{_pm(v, se)}")
         for n, law in laws.items():
             lines.append(f"[[Current law]] {n} = {_law_text(law['form'], n)} [{self.units[n]}]")
             for c, v in law["coefficients"].items():
@@ -442,7 +448,8 @@ class FitResult(FrozenData):
                 vals = ", ".join(f"{_fmt(v)}" for v in np.atleast_1d(d["value"]))
                 lines.append(f"    {name}: {vals}")
         lines.append("[[Records]]")
-        lines.append(f"    {'test':<24s} {'current[A]':>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
+        command = "command[V]" if self.command_unit == "V" else "current[A]"
+        lines.append(f"    {'test':<24s} {command:>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
         for r in self.records:
             lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}")
         pairs = []
@@ -578,9 +585,13 @@ def _delta_method(values_at: Any, slots: list[Slot], cov: np.ndarray, fn: Any) -
 
 
 def _invariants(model_class: type[HysteresisModel], values_at: Any, slots: list[Slot],
-                cov: np.ndarray) -> dict[str, dict[str, np.ndarray]] | None:
-    """The model's invariants per current; standard errors by the delta method, full covariance."""
-    return _delta_method(values_at, slots, cov, model_class.invariants_of) or None
+                cov: np.ndarray, kind: str = "rotary") -> dict[str, dict[str, np.ndarray]] | None:
+    """The model's invariants per current, named by the device's kind (``yield_force`` for a
+    linear device); standard errors by the delta method, full covariance."""
+    from ..tables import concrete_name
+
+    found = _delta_method(values_at, slots, cov, model_class.invariants_of)
+    return {concrete_name(n, kind): v for n, v in found.items()} or None
 
 
 def _covariance(problem: VarProProblem, coords: Any, theta: Mapping[Slot, float], lam: np.ndarray) -> np.ndarray:
