@@ -492,6 +492,7 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
         law = kwargs.pop("law")
         kwargs["model_options"] = {
             "fixed": _fixed_values(kwargs.pop("fix")), "per_current": _name_list(kwargs.pop("per_current")),
+            "per_record": kwargs.pop("per_record"),
             "constraints": _assignments(kwargs.pop("constrain"), "--constrain"),
             "laws": _assignments(law.split(",") if law else (), "--law")}
         return func(*args, **kwargs)
@@ -502,6 +503,10 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
                           "NAME=free frees a default; f0=0 is the seed's Eq. 2 (no load offset)."),
         click.option("--per-current", "per_current", metavar="NAMES",
                      help="Parameters fitted per current although the model shares them (e.g. f0)."),
+        click.option("--per-record", "per_record", metavar="ZEROS", default="auto", show_default=True,
+                     help="Zeros fitted per record: f0 (the load zero of each file), x0 (its displacement "
+                          "zero: a constant load where the model has a stiffness, nothing where it has "
+                          "none), f0,x0, or none; auto: the default (docs/fitting.md, 'Zeros per record')."),
         click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
                      help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. "
                           "gamma=beta; repeatable; 'none' drops the model's default ties."),
@@ -834,11 +839,15 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
 @click.option("--samples", type=click.IntRange(min=0), default=0, show_default=True,
               help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands.")
 @click.option("--seed", type=int, help="Seed of the --samples draws.")
+@click.option("--zeros", type=click.Choice(["auto", "estimate", "table"]), default="auto", show_default=True,
+              help="Load zero of each record: estimate it from the record's own samples (a sensor zero "
+                   "calibrated per test), or table (none); auto estimates when the table was fitted "
+                   "with a zero per record.")
 @handle_errors
 def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float, moving_average: str,
                     output: str | None, as_json: bool, plot: str | None = None, samples: int = 0,
-                    seed: int | None = None) -> None:
+                    seed: int | None = None, zeros: str = "auto") -> None:
     """Run a parameter table's model on each record's displacement and score the match.
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
@@ -858,7 +867,8 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
     try:
         with _one_line_warnings(EnvelopeWarning):
             result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
-                             burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed)
+                             burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed,
+                             zeros=zeros)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
         raise type(exc)(f"{_where(loops)}: {exc}") from None
     summary = result.summary()

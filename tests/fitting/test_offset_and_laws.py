@@ -130,7 +130,7 @@ def test_per_current_offset(tmp_path):
     shifted = RecordSet([LoopRecord(r.time, r.displacement, r.load + f, r.current, test=r.test,
                                     frequency=r.frequency) for r, f in zip(recs, offsets, strict=True)])
     shared = fit_global(shifted)
-    assert any("the offset differs between records (f0 is shared; --per-current f0 frees it)" in w
+    assert any("the offset differs between records (f0 is shared; --per-record f0 fits a zero per record" in w
                for w in shared.warnings)
     free = fit_global(shifted, per_current=["f0"])
     np.testing.assert_allclose(free.values["f0"], offsets, atol=1e-6)

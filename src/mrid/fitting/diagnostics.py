@@ -52,7 +52,8 @@ def _offset_hint(model_class: type, fixed: Mapping[str, float], shared: Sequence
     if name in fixed:
         return f"the model misses an offset ({name} is fixed at {fixed[name]:g}; free it)"
     if name in shared:
-        return f"the offset differs between records ({name} is shared; --per-current {name} frees it)"
+        return (f"the offset differs between records ({name} is shared; --per-record f0 fits a zero per record, "
+                f"e.g. per file, --per-current {name} one per current)")
     return "the model misses an offset"
 
 

@@ -18,6 +18,7 @@ from .measurement_filter import parse_moving_average
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts, project_start
+from .zeros import resolve as resolve_zeros
 
 log = logging.getLogger("mrid.fit")
 
@@ -70,7 +71,7 @@ def _search_problems(problem: VarProProblem, prepared, layout: Layout,
 
 
 def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,
-                 solver: Mapping[str, Any]) -> list[dict[str, Any]]:
+                 solver: Mapping[str, Any], zero_tests: Sequence[str] = ()) -> list[dict[str, Any]]:
     """Start sets from a quick fit of the model's warm-start model to the same loops.
 
     The warm-start model (``model_class.warm_start_model``) is fitted on the decimated
@@ -79,7 +80,7 @@ def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarr
     """
     from ..models import get_model
 
-    layout = Layout.build(get_model(seed_name), currents.size, None, None)
+    layout = Layout.build(get_model(seed_name), currents.size, None, None, record_zeros=zero_tests)
     _, sketch = _search_problems(VarProProblem(layout, prepared), prepared, layout)
     coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
@@ -244,7 +245,7 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
 def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = None, *,
                shared: Sequence[str] | None = None, fixed: Mapping[str, float | None] | None = None,
                per_current: Sequence[str] | None = None, constraints: Mapping[str, str] | None = None,
-               laws: Mapping[str, str] | None = None,
+               laws: Mapping[str, str] | None = None, per_record: str | Sequence[str] | None = "auto",
                velocity: str = "auto", burn_in: float = 0.75, smooth: str = "auto",
                moving_average: object = "auto", samples_per_cycle: int | None = None, n_starts: int = 3,
                starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
@@ -278,6 +279,13 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         the unconstrained fit, projected in the model's search coordinates.  None
         applies the model's ``default_constraints`` / ``default_laws``, ``{}`` none
         (docs/fitting.md).
+    per_record : str or sequence of str, optional
+        Zeros fitted per record (:mod:`mrid.fitting.zeros`): ``"f0"``, a load zero per
+        record (one linear column each, inside the variable projection; the model's load
+        offset is then held at 0), and ``"x0"``, a displacement zero (a constant load for
+        a model with a stiffness, nothing for one without: see docs/fitting.md, "Zeros
+        per record"); ``"f0,x0"`` or a list for both; None or ``"none"`` for none;
+        ``"auto"``: the default of :func:`mrid.fitting.zeros.default_per_record`.
     velocity : {"auto", "measured", "savgol"}
         Velocity used by the model: measured when present (``auto``), else a
         Savitzky-Golay derivative of the displacement.
@@ -326,14 +334,15 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
         return _fit_global(records, model, shared=shared, fixed=fixed, per_current=per_current,
-                           constraints=constraints, laws=laws, velocity=velocity, burn_in=burn_in,
+                           constraints=constraints, laws=laws, per_record=per_record,
+                           velocity=velocity, burn_in=burn_in,
                            smooth=smooth, moving_average=moving_average,
                            samples_per_cycle=samples_per_cycle, n_starts=n_starts,
                            starts=starts, solver=solver, progress=progress)
 
 
-def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth,
-                moving_average, samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
+def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, per_record, velocity, burn_in,
+                smooth, moving_average, samples_per_cycle, n_starts, starts, solver, progress) -> FitResult:
     from ..models import DEFAULT_MODEL, get_model
 
     t0 = _time.perf_counter()
@@ -347,22 +356,26 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           moving_average=moving_average, samples_per_cycle=samples_per_cycle)
     constraints, laws = _apply_defaults(model_class, constraints, laws, fixed, currents.size)
+    load_zeros, zero_notes = resolve_zeros(model_class, per_record, records)
+    zero_tests = [r.test for r in prepared] if load_zeros else []
     layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
-                          constraints=constraints, laws=laws, currents=currents)
+                          constraints=constraints, laws=laws, currents=currents, record_zeros=zero_tests)
     problem = VarProProblem(layout, prepared)
     coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
     if (layout.ties or layout.laws) and starts is None:
         say("start from the unconstrained fit")
         direct, reference = _unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
-                                                  per_current=per_current, velocity=velocity, burn_in=burn_in,
+                                                  per_current=per_current, per_record=zero_tests and ["f0"],
+                                                  velocity=velocity, burn_in=burn_in,
                                                   smooth=smooth, moving_average=moving_average,
                                                   samples_per_cycle=samples_per_cycle,
                                                   n_starts=n_starts, solver=solver)
         untied_laws = None
         if layout.laws:  # the same ties with the lawed parameters per current: the laws' first start
             plain = Layout.build(model_class, currents.size, shared, fixed, constraints=constraints, laws={},
-                                 per_current=sorted(set(per_current or ()) | set(layout.laws)), currents=currents)
+                                 per_current=sorted(set(per_current or ()) | set(layout.laws)), currents=currents,
+                                 record_zeros=zero_tests)
             untied_laws = Coordinates(plain, plain.theta_slots(), prepared, currents)
         starts = [_projected_start(coords, prepared, direct, reference, untied_laws), {}]
 
@@ -370,7 +383,7 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     seed_name = model_class.warm_start_model(set(layout.nonlinear)) if starts is None else None
     if seed_name is not None:
         say(f"warm start from a {seed_name} fit")
-        starts = _warm_starts(seed_name, model_class, prepared, currents, solver_opts)
+        starts = _warm_starts(seed_name, model_class, prepared, currents, solver_opts, zero_tests)
     grid = candidate_starts(coords, prepared, starts)
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only
@@ -409,10 +422,11 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
                  "moving_average": moving_average if isinstance(moving_average, str) or moving_average is None
                  else str(parse_moving_average(moving_average)),
                  "samples_per_cycle": samples_per_cycle, "n_starts": n_starts,
+                 "per_record": ["f0"] if zero_tests else [],
                  "shared": sorted(layout.shared), "fixed": layout.fixed,
                  "constraints": {n: t.expr for n, t in layout.ties.items()},
                  "laws": {n: law.form for n, law in layout.laws.items()}},
-        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"))
+        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"), notes=zero_notes)
 
 
 def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, laws: Mapping[str, str] | None,

@@ -116,7 +116,11 @@ class ProjectedJacobian:
             if n in layout.fixed:
                 offset += basis[:, j] * layout.fixed[n]
                 d_off = d_off + d_bas[:, j, :] * layout.fixed[n]
-        return offset, basis[:, self.keep], d_off, d_bas[:, self.keep, :], slots
+        basis, d_bas = basis[:, self.keep], d_bas[:, self.keep, :]
+        if layout.record_zeros:  # the record's load zero: a column of ones, which no parameter moves
+            basis = self.problem.with_zero(basis)
+            d_bas = np.concatenate([d_bas, np.zeros((d_bas.shape[0], 1, d_bas.shape[2]))], axis=1)
+        return offset, basis, d_off, d_bas, slots
 
     def _central(self, r, nl, wrt):
         """Design derivatives by central differences (models without sensitivities)."""

@@ -15,6 +15,7 @@ from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
 from .problem import prepare_records
 from .result import RecordFit
+from .zeros import estimate_load_zero, fitted_load_zeros
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,12 @@ class Prediction:
     outside: list[list[str]] = field(default_factory=list)
     #: per record: its current lies outside the table's current range (clamped or extrapolated)
     outside_range: list[bool] = field(default_factory=list)
+    #: per record, the load zero estimated from its own samples and added to the model's
+    #: output (``zeros="estimate"``, the default for a table fitted with zeros per record)
+    #: [N*m or N]; empty when none was estimated
+    zeros: list[float] = field(default_factory=list)
+    #: why the zeros were estimated (said in the report)
+    zeros_reason: str = ""
 
     @property
     def in_envelope(self) -> list[bool]:
@@ -50,7 +57,8 @@ class Prediction:
     def summary(self) -> list[dict[str, Any]]:
         """The ``"records"`` list of :meth:`to_dict`: test, current [A], rmse [N*m or N], nrmse,
         r2, rmse_over_max, in_envelope, outside_range (the current is outside the table's
-        range) and out_of_range (the policy used there, else None).
+        range) and out_of_range (the policy used there, else None); ``load_zero`` [N*m or N]
+        when each record's zero was estimated from its own samples.
 
         With an ensemble also ``band_width_rms`` (RMS of the p95 - p05 width [N*m or N])
         and ``measured_in_band`` (fraction of measured samples inside the band [1]).
@@ -59,6 +67,8 @@ class Prediction:
         out = [{**r.to_dict(), "in_envelope": inside, "outside_range": bool(off),
                 "out_of_range": self.out_of_range if off else None}
                for r, inside, off in zip(self.records, self.in_envelope, flags, strict=True)]
+        for row, zero in zip(out, self.zeros, strict=False):
+            row["load_zero"] = zero
         if self.ensembles is not None:
             for row, r, (lo, _, hi) in zip(out, self.records, self.bands(), strict=True):
                 row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
@@ -110,6 +120,11 @@ class Prediction:
         n = np.sqrt(np.mean([r.nrmse**2 for r in self.records]))
         m = np.mean([r.rmse_over_max for r in self.records])
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
+        if self.zeros:
+            unit = KIND_UNITS[self.kind]["load"]
+            lines.append(f"load zero of each record estimated from its own samples (the mean residual past the "
+                         f"burn-in; {self.zeros_reason}): "
+                         + ", ".join(f"{r.test} {z:+.4g} {unit}" for r, z in zip(self.records, self.zeros, strict=True)))
         off = [r.test for r, o in zip(self.records, self.outside_range, strict=False) if o]
         if off:
             lines.append(f"outside the table's current range ({self.out_of_range}): {', '.join(off)}")
@@ -126,7 +141,7 @@ class Prediction:
 def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
             out_of_range: str | None = None, velocity: str = "auto", burn_in: float = 0.75,
             smooth: str = "auto", moving_average: object = "auto", samples: int = 0,
-            seed: int | None = None) -> Prediction:
+            seed: int | None = None, zeros: str = "auto") -> Prediction:
     """Model output at each record's current on its own displacement history.
 
     Parameters
@@ -146,6 +161,12 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
         (:meth:`ParameterTable.sample`) for prediction bands; 0 for none.
     seed : int, optional
         Seed of those draws.
+    zeros : {"auto", "estimate", "table"}
+        The records' load zeros: ``"estimate"`` each from its own samples (the mean of
+        measured minus modelled load past the burn-in, added to the prediction: a sensor
+        zero calibrated per test), ``"table"`` none (the table's offset only), ``"auto"``
+        estimates when the table was fitted with a zero per record
+        (:mod:`mrid.fitting.zeros`).
 
     Raises
     ------
@@ -165,10 +186,13 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     """
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
         raise InputError(f"samples must be a whole number >= 0, got {samples!r}")
+    if zeros not in ("auto", "estimate", "table"):
+        raise InputError(f"zeros must be 'auto', 'estimate' or 'table', got {zeros!r}")
+    estimate = zeros == "estimate" or (zeros == "auto" and fitted_load_zeros(table))
     draws = table.sample(int(samples), seed) if samples else []
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
-    out, ensembles, outside = [], [], []
+    out, ensembles, outside, found = [], [], [], []
     for r in prepared:
         try:
             # the record is checked below, with its frequency: the model need not warn too
@@ -177,6 +201,9 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             raise type(exc)(f"record {r.test!r}: {exc}") from None
         predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         _check_finite(predicted, f"record {r.test!r}: the model's prediction")
+        if estimate:
+            found.append(estimate_load_zero(r.load, predicted, r.used))
+            predicted = predicted + found[-1]
         out.append(RecordFit.from_arrays(r, predicted))
         if draws:
             try:
@@ -185,13 +212,16 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
             except ComputationError as exc:
                 raise ComputationError(f"record {r.test!r}: a parameter set drawn from the covariance: {exc}") from None
             _check_finite(ensemble, f"record {r.test!r}: a prediction of the ensemble")
+            if estimate:  # each drawn device meets the record's zero as the fitted one did
+                ensemble += np.mean(r.load[r.used] - ensemble[:, r.used], axis=1)[:, None]
             ensembles.append(ensemble)
         excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
         warn_outside(f"record {r.test!r} at {r.current:g} A", excess)
         outside.append(excess)
     outside_range = [bool(table.outside(r.current)[0]) for r in prepared]
     return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside,
-                      outside_range)
+                      outside_range, found, "the table was fitted with a zero per record" if zeros == "auto"
+                      else "zeros='estimate'")
 
 
 def _check_finite(values: np.ndarray, what: str) -> None:

@@ -25,6 +25,7 @@ from ..current_laws import LawForm
 from ..exceptions import InputError, ModelError, SegmentationError
 from ..loops import LoopRecord, RecordSet
 from ..loops.cycles import estimate_frequency
+from ..models.base import ParameterSpec
 from .derived import Tie, law_coefficient_specs
 from .jacobian import map_records
 from .measurement_filter import METADATA_KEY, centred_moving_average, half_width, parse_moving_average
@@ -234,15 +235,23 @@ class Layout:
     laws: dict[str, LawForm] = field(default_factory=dict)
     #: parameter -> its law's coefficient names, in coefficient order
     law_coefficients: dict[str, list[str]] = field(default_factory=dict)
+    #: the names of the records' load zeros (``f0[<test>]``, one linear column per record,
+    #: in record order; :mod:`mrid.fitting.zeros`); empty when the load zero is not per record
+    record_zeros: list[str] = field(default_factory=list)
 
     @classmethod
     def build(cls, model_class: type, n_groups: int, shared: Sequence[str] | None,
               fixed: Mapping[str, float] | None, *, per_current: Sequence[str] | None = None,
               constraints: Mapping[str, str] | None = None, laws: Mapping[str, str] | None = None,
-              currents: np.ndarray | None = None) -> Layout:
+              currents: np.ndarray | None = None, record_zeros: Sequence[str] = ()) -> Layout:
+        """``record_zeros``: the records' test ids when each record gets its own load zero
+        (the model's load offset is then held at 0: the zeros carry it)."""
         specs = {p.name: p for p in model_class.parameters}
         names = list(specs)
         fixed_d = _fixed(model_class, specs, fixed)
+        zero_names = _record_zero_names(model_class, record_zeros, fixed, per_current, constraints, laws)
+        if zero_names and model_class.load_offset is not None:
+            fixed_d[model_class.load_offset] = 0.0
         shared_s = _shared(model_class, specs, shared, per_current)
         if n_groups == 1:
             shared_s = set(names)
@@ -276,8 +285,11 @@ class Layout:
                 law_coefs.setdefault(n, []).append(spec.name)
         shared_s -= set(law_d)
         shared_s -= {n for n, t in ties.items() if not set(t.names) <= shared_s}
+        for n in zero_names:
+            specs[n] = ParameterSpec(n, "N*m", 0.0, -np.inf, np.inf, 1.0, False, "load zero of one record")
         return cls(model_class, n_groups, fixed_d, shared_s, linear, nonlinear, specs,
-                   None if currents is None else np.asarray(currents, dtype=float), ties, law_d, law_coefs)
+                   None if currents is None else np.asarray(currents, dtype=float), ties, law_d, law_coefs,
+                   zero_names)
 
     @property
     def coefficient_names(self) -> set[str]:
@@ -297,8 +309,9 @@ class Layout:
         return self._slots(self.nonlinear)
 
     def lambda_slots(self) -> list[tuple[str, int | None]]:
-        """Slots of the linear coefficients (solved exactly inside the residual)."""
-        return self._slots(self.linear)
+        """Slots of the linear coefficients (solved exactly inside the residual); the
+        records' load zeros, when fitted, last."""
+        return self._slots(self.linear) + [(n, None) for n in self.record_zeros]
 
     def law_value(self, name: str, group: int, coefficient_values: Mapping[str, float]) -> float:
         """A lawed parameter's value at one current group, from its coefficients' values."""
@@ -340,6 +353,24 @@ class Layout:
         for n, tie in self.ties.items():
             out[n] = tie.evaluate(out)
         return out
+
+
+def _record_zero_names(model_class: type, tests: Sequence[str], fixed, per_current, constraints,
+                       laws) -> list[str]:
+    """``f0[<test>]`` per record (``#k`` added to a repeated test id); the model's load
+    offset may then be neither fixed, per current, tied nor lawed (the zeros replace it)."""
+    offset = model_class.load_offset
+    if tests and offset is not None:
+        for what, given in (("fixed", fixed), ("per_current", per_current), ("constraint", constraints),
+                            ("law", laws)):
+            if offset in (given or ()):
+                raise InputError(f"per_record: a load zero per record replaces {model_class.name}'s offset "
+                                 f"{offset!r}, which is also given as {what}; give one or the other")
+    names: list[str] = []
+    for k, test in enumerate(tests):
+        name = f"f0[{test}]"
+        names.append(name if name not in names else f"f0[{test}#{k}]")
+    return names
 
 
 def _check_name(model_class: type, specs: Mapping, name: str, what: str) -> None:
@@ -407,6 +438,8 @@ class VarProProblem:
                         cols.append(col)
                     entry.append((cols.index(col), n if n in layout.laws else None, k))
                 feeds.append(entry)
+            if layout.record_zeros:  # the record's own load zero: a column of ones, last
+                cols.append(self._lam_index[(layout.record_zeros[len(self.columns)], None)])
             self.columns.append(np.array(cols, dtype=int))
             self._feeds.append(feeds)
         self._static_mix = None
@@ -428,7 +461,7 @@ class VarProProblem:
         if not self.layout.laws and self._static_mix is not None:
             return self._static_mix[k]  # no law: a fixed selection of the design's columns
         layout = self.layout
-        mix = np.zeros((len(self._feeds[k]), self.columns[k].size))
+        mix = np.zeros((len(self._feeds[k]), self.columns[k].size - bool(layout.record_zeros)))
         for j, entry in enumerate(self._feeds[k]):
             for col, law, kk in entry:
                 if law is None:
@@ -458,7 +491,13 @@ class VarProProblem:
         for j, name in enumerate(linear_names):
             if name in self.layout.fixed:
                 offset = offset + basis[:, j] * self.layout.fixed[name]
-        return r, offset, basis if self._identity_mix[k] else basis @ self._mix(k, theta)
+        return r, offset, self.with_zero(basis if self._identity_mix[k] else basis @ self._mix(k, theta))
+
+    def with_zero(self, basis: np.ndarray) -> np.ndarray:
+        """A record's basis with its load zero's column of ones appended, when zeros are per record."""
+        if not self.layout.record_zeros:
+            return basis
+        return np.column_stack([basis, np.ones(basis.shape[0])])
 
     def _designs(self, theta: Mapping[tuple[str, int | None], float]):
         model = self.layout.model_class

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -142,6 +142,9 @@ class FitResult:
         SI unit of every law coefficient (rotary spelling).
     warnings : tuple of str
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
+    zeros : dict of str to float
+        The records' load zeros when fitted per record (``per_record="f0"``): test ->
+        zero [N*m or N]; empty otherwise.
     """
 
     model: str
@@ -172,6 +175,7 @@ class FitResult:
     constraints: dict[str, str] | None = None
     coefficient_units: dict[str, str] | None = None
     warnings: tuple[str, ...] = ()
+    zeros: dict[str, float] = field(default_factory=dict)
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -179,7 +183,7 @@ class FitResult:
               theta: Mapping[Slot, float], lam: np.ndarray, records: list[RecordFit], kind: str,
               lmfit_result: Any, attempts: list[dict[str, Any]], elapsed: float,
               solver: dict[str, Any], options: dict[str, Any], checksum: str, coords: Any,
-              source: str | None) -> FitResult:
+              source: str | None, notes: tuple[str, ...] | list[str] = ()) -> FitResult:
         """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
@@ -222,7 +226,8 @@ class FitResult:
         warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
         load_unit = concrete_unit("N*m", kind)
         warnings += residual_warnings(records, layout.model_class, layout.fixed, sorted(layout.shared), load_unit)
-        return cls(**fields, warnings=tuple(warnings))
+        zeros = {r.test: free_values[(n, None)] for r, n in zip(records, layout.record_zeros, strict=False)}
+        return cls(**fields, warnings=(*notes, *warnings), zeros=zeros)
 
     # ---- derived quantities ----------------------------------------------------------------
     def covariance_table(self) -> dict[str, Any] | None:
@@ -233,8 +238,10 @@ class FitResult:
         """
         if self.laws or self.constraints:
             return None
-        return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in self.slots],
-                "matrix": np.asarray(self.covariance, dtype=float)}
+        # the records' load zeros are not table entries: the marginal covariance of the rest
+        keep = [k for k, (n, _) in enumerate(self.slots) if n in self.values]
+        return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in (self.slots[k] for k in keep)],
+                "matrix": np.asarray(self.covariance, dtype=float)[np.ix_(keep, keep)]}
 
     def invariants(self) -> dict[str, dict[str, np.ndarray]] | None:
         """The model's gauge-invariant quantities per current, with standard errors.
@@ -307,6 +314,7 @@ class FitResult:
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
             "attempts": self.attempts, "laws": self.laws or {}, "constraints": self.constraints or {},
             "coefficient_units": {c: _concrete(u, self.kind) for c, u in (self.coefficient_units or {}).items()},
+            "record_zeros": self.zeros,
         })
 
     def summary(self) -> dict[str, Any]:
@@ -375,9 +383,13 @@ class FitResult:
                 vals = ", ".join(f"{_fmt(v)}" for v in np.atleast_1d(d["value"]))
                 lines.append(f"    {name}: {vals}")
         lines.append("[[Records]]")
-        lines.append(f"    {'test':<24s} {'current[A]':>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
+        zero_head = f" {'zero[' + _concrete('N*m', self.kind) + ']':>10s}" if self.zeros else ""
+        lines.append(f"    {'test':<24s} {'current[A]':>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}{zero_head}")
         for r in self.records:
-            lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}")
+            zero = f" {self.zeros[r.test]:10.4g}" if r.test in self.zeros else ""
+            lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}{zero}")
+        if self.zeros:
+            lines.append("    (zero: each record's load zero, fitted per record)")
         pairs = []
         k = len(self.labels)
         for i in range(k):

@@ -260,6 +260,13 @@ class HysteresisModel:
     #: (Spencer: ``"x0"`` of ``k1*(x - x0)``) so that none is added twice.  Diagnostics
     #: read it: an offset consistent with 0 is an answer, not a poorly identified value.
     load_offset: ClassVar[str | None] = None
+    #: what a displacement zero (a sensor zero that differs from record to record) does to
+    #: the output: ``"none"``, nothing (the displacement enters only through its changes:
+    #: Bouc-Wen, Bingham); ``"load"``, it adds a constant load (it enters only through a
+    #: stiffness, ``k*(x - x0)``: Dahl, Spencer), which a load zero per record absorbs;
+    #: ``"shape"``, it changes the loop (the displacement enters nonlinearly: tanh's
+    #: ``sgn(x)``).  Read by per-record zeros (docs/fitting.md, "Zeros per record").
+    displacement_zero: ClassVar[str] = "shape"
     #: ties a fit applies unless the user gives others (name -> lmfit ``expr``); none by
     #: default, so a plain fit is the model as published (docs/fitting.md, "Defaults")
     default_constraints: ClassVar[Mapping[str, str]] = {}

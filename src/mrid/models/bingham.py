@@ -57,6 +57,7 @@ class Bingham(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("f_c", "c0", "f0")
     load_offset: ClassVar[str | None] = "f0"
+    displacement_zero: ClassVar[str] = "none"
 
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:

@@ -287,6 +287,7 @@ class BoucWen(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "alpha", "f0")
     load_offset: ClassVar[str | None] = "f0"
+    displacement_zero: ClassVar[str] = "none"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
     #: the gauge A = 1 (Ma et al. 2004) and the seed's exponent n = 2, unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}

@@ -56,6 +56,7 @@ class Dahl(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0")
     load_offset: ClassVar[str | None] = "f0"
+    displacement_zero: ClassVar[str] = "load"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
 
     @classmethod

@@ -190,6 +190,7 @@ class Spencer(HysteresisModel):
     linear: ClassVar[tuple[str, ...]] = ("k1",)
     #: k1*(x - x0) already holds the offset -k1*x0: no f0 is added on top of it
     load_offset: ClassVar[str | None] = "x0"
+    displacement_zero: ClassVar[str] = "load"
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
     #: the Bouc-Wen gauge of z: A = 1 and n = 2 unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}

@@ -57,6 +57,7 @@ class HyperbolicTangent(HysteresisModel):
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "k", "alpha", "f0")
     load_offset: ClassVar[str | None] = "f0"
+    displacement_zero: ClassVar[str] = "shape"
 
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:
