@@ -122,9 +122,9 @@ class Prediction:
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
         if self.zeros:
             unit = KIND_UNITS[self.kind]["load"]
+            found = ", ".join(f"{r.test} {z:+.4g} {unit}" for r, z in zip(self.records, self.zeros, strict=True))
             lines.append(f"load zero of each record estimated from its own samples (the mean residual past the "
-                         f"burn-in; {self.zeros_reason}): "
-                         + ", ".join(f"{r.test} {z:+.4g} {unit}" for r, z in zip(self.records, self.zeros, strict=True)))
+                         f"burn-in; {self.zeros_reason}): {found}")
         off = [r.test for r, o in zip(self.records, self.outside_range, strict=False) if o]
         if off:
             lines.append(f"outside the table's current range ({self.out_of_range}): {', '.join(off)}")
