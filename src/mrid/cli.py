@@ -689,6 +689,9 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--samples-per-cycle", type=click.IntRange(min=20),
                      help="Decimate records to about this many samples per cycle (slow models)."),
         click.option("--max-nfev", type=click.IntRange(min=1), help="Residual evaluations per local search."),
+        click.option("--workers", type=click.IntRange(min=1),
+                     help="Local worker processes for the folds (default: one per core, on a Dask local "
+                          "cluster when dask is installed; 1: one after another in this process)."),
         click.option("-o", "--output", metavar="OUT.csv", help="Write the results as CSV."),
         click.option("--json", "as_json", is_flag=True, help="Print the results as JSON."),
     ]
@@ -716,7 +719,7 @@ def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
 @click.pass_context
 @handle_errors
 def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str, by: str,
-               output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+               workers: int | None, output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
     """Leave-one-group-out cross-validation: fit without each group, score it.
 
     Prints per fold the training NRMSE and the held-out NRMSE and RMSE/max|F| (mean
@@ -732,7 +735,7 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
     records = read_loops(list(loops), **loop_options)
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
         bar(f"cross-validating {model} by {by}")
-        result = cross_validate(records, model, by=by, **fit_options)
+        result = cross_validate(records, model, by=by, workers=workers, **fit_options)
     _check_finite({"held_out_nrmse": result.nrmse, "held_out_rmse_over_max": result.rmse_over_max,
                    "folds": [{"train_nrmse": f.fit.nrmse, "held_out": f.prediction.summary()} for f in result.folds]},
                   f"{_where(loops)}: cross-validation")
@@ -754,7 +757,7 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
 @click.pass_context
 @handle_errors
 def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], models: str, by: str,
-                    test_loops: tuple[str, ...], output: str | None, as_json: bool,
+                    test_loops: tuple[str, ...], workers: int | None, output: str | None, as_json: bool,
                     fit_options: dict[str, Any]) -> None:
     """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
 
@@ -779,7 +782,7 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     test_records = read_loops(list(test_loops), **loop_options) if test_loops else None
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
-        result = compare_models(records, names, by=by, test_records=test_records, **fit_options)
+        result = compare_models(records, names, by=by, workers=workers, test_records=test_records, **fit_options)
     _check_finite(result.plain_rows(), f"{_where(loops)}: model comparison")
     if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})

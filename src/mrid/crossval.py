@@ -3,8 +3,16 @@
 Every fold is one call of the public fit (:func:`mrid.fitting.fit_global`) on the
 training records only, followed by :func:`mrid.fitting.predict` of the fitted table
 on the held-out records.  The folds run through one ``map_function(fit_fold, tasks)``
-call (the builtin :func:`map` by default), so any map-shaped scheduler (a Dask
-client's ``map`` + ``gather``, a process pool) can run them in parallel.
+call.  By default (``workers=None``) that is a Dask local cluster of one worker
+process per core (:func:`mrid.batch.local_client`, folds mapped by
+:func:`mrid.batch.dask_map`) when dask is installed and there is more than one fold
+and core, else the builtin :func:`map` in this process; every fold's result is the
+same either way (each fit is deterministic and runs single-threaded BLAS).  Any
+map-shaped scheduler can be given instead (``map_function``).
+
+A grouping that degenerates says so: ``by="test"`` on records whose excitations are
+all different (or unknown) holds out one record per fold, which is leave-one-record-out
+whatever the option says; the report's header and the JSON's ``grouping`` name that.
 
 Groups (``by``):
 
@@ -30,11 +38,14 @@ score the extrapolated law instead.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import math
+import os
 import time as _time
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +62,20 @@ _PREDICT_OPTIONS = ("velocity", "burn_in", "smooth", "moving_average")
 
 
 # ---- grouping -------------------------------------------------------------------------------
+def grouping_note(by: str, folds: Mapping[str, Sequence[str]], n_records: int) -> str:
+    """What a grouping really holds out, when it is not what ``by`` says ('' when it is).
+
+    ``by="test"`` or ``"current"`` with every group a single record is leave-one-record-out.
+    """
+    sizes = [len(tests) for tests in folds.values()]
+    if by in ("test", "current") and sizes and max(sizes) == 1 and len(sizes) == n_records:
+        what = ("every excitation has a single record (all different, or unknown)" if by == "test"
+                else "every current has a single record")
+        return f"leave one record out: {what}, so each of the {len(sizes)} folds holds out one record"
+    return ""
+
+
+
 def excitation_label(record: LoopRecord) -> str:
     """The nominal excitation of a record, e.g. ``"0.005m@3Hz"``; the test id when unknown."""
     nominal = record.metadata.get("nominal") or {}
@@ -267,6 +292,10 @@ class CrossValidation:
     elapsed: float
     label: str = ""
     options: dict[str, Any] = field(default_factory=dict)
+    #: what the grouping really holds out when it degenerates (:func:`grouping_note`), else ''
+    note: str = ""
+    #: where the folds ran: ``"serial"``, ``"dask local cluster (N workers)"`` or ``"given map"``
+    ran_on: str = "serial"
 
     @property
     def held_out_records(self) -> list[Any]:
@@ -294,8 +323,9 @@ class CrossValidation:
         """Aligned text: one line per fold, then the means."""
         head = (f"{'held out':<22s} {'records':>7s} {'train NRMSE':>11s} {'NRMSE':>8s} "
                 f"{'RMSE/max':>8s} {'worst':>8s} {'fit[s]':>7s}")
-        lines = [f"cross-validation of {self.label or self.model} (leave one {_BY_TEXT.get(self.by, self.by)} out; "
-                 f"{len(self.folds)} folds, {self.elapsed:.1f} s)", head]
+        how = f"leave one {_BY_TEXT.get(self.by, self.by)} out" + (f", which here is {self.note}" if self.note else "")
+        lines = [f"cross-validation of {self.label or self.model} ({how}; "
+                 f"{len(self.folds)} folds, {self.elapsed:.1f} s, {self.ran_on})", head]
         for f in self.folds:
             worst = max(r.rmse_over_max for r in f.prediction.records)
             lines.append(f"{f.label:<22s} {len(f.held_out_tests):7d} {f.fit.nrmse:11.4%} {f.nrmse:8.4%} "
@@ -306,7 +336,10 @@ class CrossValidation:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe summary: settings, means and every fold."""
+        grouping = {"by": self.by, "folds": len(self.folds), "degenerate": bool(self.note),
+                    "holds_out": "record" if self.note else self.by, "note": self.note or None}
         return _json_safe({"model": self.model, "label": self.label or self.model, "by": self.by,
+                           "grouping": grouping, "ran_on": self.ran_on,
                            "options": self.options, "elapsed_s": self.elapsed,
                            "held_out_nrmse": self.nrmse, "held_out_rmse_over_max": self.rmse_over_max,
                            "folds": [f.to_dict() for f in self.folds]})
@@ -323,10 +356,31 @@ class CrossValidation:
         return pd.DataFrame(rows)
 
 
+@contextlib.contextmanager
+def fold_map(workers: int | None, n_folds: int) -> Iterator[tuple[Callable[[Callable, Iterable], Iterable], str]]:
+    """(map function, where it runs) for ``n_folds`` folds on ``workers`` local processes.
+
+    ``workers`` None: one per core.  More than one worker (and fold) with dask installed:
+    a Dask local cluster (:func:`mrid.batch.local_client`), one fold per task
+    (:func:`mrid.batch.dask_map`); otherwise the builtin :func:`map` in this process.
+    """
+    from .batch import dask_available, dask_map, local_client
+
+    n = (os.cpu_count() or 1) if workers is None else workers
+    if n < 1:
+        raise InputError(f"workers must be at least 1, got {n}")
+    n = min(n, max(n_folds, 1))
+    if n > 1 and dask_available():
+        with local_client(n, warm_up=False) as client:
+            yield dask_map(client, chunk=1), f"dask local cluster, {n} workers"
+    else:
+        yield map, "serial" if n == 1 or workers is None else "serial (dask is not installed)"
+
+
 def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *, by: str = "test",
                    groups: Mapping[str, Sequence[str]] | None = None,
-                   map_function: Callable[[Callable, Iterable], Iterable] = map, label: str = "",
-                   out_of_range: str = "clamp", **options: Any) -> CrossValidation:
+                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = None,
+                   label: str = "", out_of_range: str = "clamp", **options: Any) -> CrossValidation:
     """Leave-one-group-out cross-validation through the public fit.
 
     Parameters
@@ -340,9 +394,12 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
     groups : mapping of str to list of str, optional
         Explicit folds (label -> held-out test ids) instead of ``by``; they need not
         cover every record (e.g. only the hardest test held out).
-    map_function : callable
-        ``map_function(fit_fold, tasks)`` runs the folds; the builtin ``map`` by
-        default (any map-shaped parallel scheduler fits).
+    map_function : callable, optional
+        ``map_function(fit_fold, tasks)`` runs the folds (any map-shaped scheduler,
+        e.g. ``mrid.batch.dask_map(client)``); None: :func:`fold_map` with ``workers``.
+    workers : int, optional
+        Local worker processes for the folds when no ``map_function`` is given (None: one
+        per core; 1: serially in this process).  The results are the same either way.
     label : str
         Name of this setting in reports (default: the model name).
     out_of_range : {"clamp", "extrapolate", "refuse"}
@@ -356,6 +413,16 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
         Fewer than two groups, or a group naming an unknown test.
     """
     records = records if isinstance(records, RecordSet) else RecordSet(list(records))
+    tasks, note = _fold_tasks(records, model, by, groups, out_of_range, options)
+    if map_function is not None:
+        return _run_folds(tasks, map_function, "given map", model, by, groups, label, note, options)
+    with fold_map(workers, len(tasks)) as (mapper, where):
+        return _run_folds(tasks, mapper, where, model, by, groups, label, note, options)
+
+
+def _fold_tasks(records: RecordSet, model: str, by: str, groups: Mapping[str, Sequence[str]] | None,
+                out_of_range: str, options: Mapping[str, Any]) -> tuple[list[FoldTask], str]:
+    """The folds' tasks, checked, and the grouping's note (:func:`grouping_note`)."""
     folds = dict(groups) if groups is not None else group_records(records, by)
     if groups is None and len(folds) < 2:
         raise InputError(f"cross-validation by {by}: the loops hold only one group ({next(iter(folds))})")
@@ -367,10 +434,16 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
         if len(set(tests)) == len(records):
             raise InputError(f"fold {name!r} holds out every record")
     tasks = [_split(records, tests, name, model, options, out_of_range) for name, tests in folds.items()]
+    return tasks, grouping_note(by, folds, len(records)) if groups is None else ""
+
+
+def _run_folds(tasks: list[FoldTask], map_function: Callable, where: str, model: str, by: str,
+               groups: Mapping[str, Sequence[str]] | None, label: str, note: str,
+               options: Mapping[str, Any]) -> CrossValidation:
     t0 = _time.perf_counter()
     results = list(map_function(fit_fold, tasks))
     return CrossValidation(model, by if groups is None else "group", results, _time.perf_counter() - t0,
-                           label or model, _json_safe(options))
+                           label or model, _json_safe(options), note, where)
 
 
 # ---- model comparison -----------------------------------------------------------------------
@@ -470,7 +543,9 @@ class Comparison:
         test_head = f" {'test NRMSE':>10s} {'test RMSE/max':>13s}" if self.has_test else ""
         head = (f"{'model':<28s} {'params':>6s} {'train NRMSE':>11s} {'CV NRMSE':>9s} {'CV RMSE/max':>11s}"
                 f"{test_head} {'AIC':>12s} {'BIC':>12s} {'fit[s]':>7s} {'CV[s]':>7s}")
-        lines = [f"model comparison (cross-validated: leave one {_BY_TEXT.get(self.by, self.by)} out)", head]
+        note = self.cross_validations[0].note if self.cross_validations else ""
+        how = f"leave one {_BY_TEXT.get(self.by, self.by)} out" + (f", which here is {note}" if note else "")
+        lines = [f"model comparison (cross-validated: {how})", head]
         for r in self.rows:
             test = f" {r['test_nrmse']:10.4%} {r['test_rmse_over_max']:13.4%}" if self.has_test else ""
             lines.append(f"{r['label']:<28s} {r['n_parameters']:6d} {r['train_nrmse']:11.4%} {r['cv_nrmse']:9.4%} "
@@ -493,7 +568,8 @@ class Comparison:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: the leaderboard rows and every cross-validation."""
-        return _json_safe({"by": self.by, "leaderboard": self.plain_rows(),
+        grouping = self.cross_validations[0].to_dict()["grouping"] if self.cross_validations else None
+        return _json_safe({"by": self.by, "grouping": grouping, "leaderboard": self.plain_rows(),
                            "cross_validations": [cv.to_dict() for cv in self.cross_validations]})
 
     def to_pandas(self):
@@ -515,7 +591,7 @@ def _candidate(item: str | Candidate | tuple) -> Candidate:
 def compare_models(records: RecordSet | Sequence[LoopRecord],
                    models: Sequence[str | Candidate | tuple[str, str, Mapping[str, Any]]], *,
                    by: str = "test", groups: Mapping[str, Sequence[str]] | None = None,
-                   map_function: Callable[[Callable, Iterable], Iterable] = map,
+                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = None,
                    test_records: RecordSet | Sequence[LoopRecord] | None = None, **options: Any) -> Comparison:
     """Fit and cross-validate several models (or settings) on the same folds.
 
@@ -526,8 +602,8 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
     models : sequence
         Model names, or :class:`Candidate` / ``(label, model, options)`` entries for
         settings of one model (e.g. per-current shape: ``shared=["A", "n"]``).
-    by, groups, map_function
-        As :func:`cross_validate`.
+    by, groups, map_function, workers
+        As :func:`cross_validate` (one local cluster serves every candidate's folds).
     test_records : RecordSet or sequence of LoopRecord, optional
         A separate test set no fit sees (e.g. tests faster than any fitted one): each
         model's fit on all ``records`` is also scored on it (``test_nrmse``,
@@ -545,11 +621,17 @@ def compare_models(records: RecordSet | Sequence[LoopRecord],
         if test_records.kind != records.kind:
             raise InputError(f"compare: the test loops are {test_records.kind}, the fitted loops {records.kind}")
     rows, cvs = [], []
-    for c in candidates:
-        cv = cross_validate(records, c.model, by=by, groups=groups, map_function=map_function,
-                            label=c.label, **{**options, **c.options})
-        rows.append(leaderboard_row(records, c, cv, test_records=test_records, **options))
-        cvs.append(cv)
+    n_folds = len(groups) if groups is not None else len(group_records(records, by))
+    where = "given map"
+    with contextlib.ExitStack() as stack:
+        if map_function is None:
+            map_function, where = stack.enter_context(fold_map(workers, n_folds))
+        for c in candidates:
+            cv = cross_validate(records, c.model, by=by, groups=groups, map_function=map_function,
+                                label=c.label, **{**options, **c.options})
+            cv = dataclasses.replace(cv, ran_on=where)
+            rows.append(leaderboard_row(records, c, cv, test_records=test_records, **options))
+            cvs.append(cv)
     order = np.argsort([r["cv_rmse_over_max"] for r in rows], kind="stable")
     return Comparison(cvs[0].by, [rows[k] for k in order], [cvs[k] for k in order])
 

@@ -216,3 +216,42 @@ def test_compare_scores_a_separate_test_set_it_never_fits(device, tmp_path):
     linear = RecordSet([r.with_(kind="linear") for r in fast])
     with pytest.raises(InputError, match="test loops are linear"):
         compare_models(device, ["bingham"], by="current", test_records=linear)
+
+
+def test_a_grouping_that_degenerates_says_so(device):
+    # every excitation different: "by test" holds out one record per fold, and says so
+    unique = RecordSet([r.with_(amplitude=r.amplitude * (1 + 0.01 * k)) for k, r in enumerate(device)])
+    assert all(len(v) == 1 for v in group_records(unique, "test").values())
+    folds = {"two": [device[0].test], "three": [device[1].test]}
+    calls = []
+
+    def serial(func, tasks):
+        calls.append(1)
+        return [func(t) for t in tasks]
+
+    result = cross_validate(unique, "bouc-wen", by="test", map_function=serial, groups=None)
+    assert calls == [1]
+    assert "leave one excitation (all its currents) out, which here is leave one record out" in result.report()
+    assert "each of the 6 folds holds out one record" in result.report()
+    grouping = result.to_dict()["grouping"]
+    assert grouping["degenerate"] and grouping["holds_out"] == "record" and grouping["by"] == "test"
+    # a grouping that holds what it says carries no note; given folds never do
+    honest = cross_validate(device, "bouc-wen", by="test", workers=1)
+    assert honest.note == "" and not honest.to_dict()["grouping"]["degenerate"]
+    assert honest.ran_on == "serial" and "serial" in honest.report()
+    assert cross_validate(device, "bouc-wen", groups=folds, workers=1).note == ""
+
+
+def test_folds_on_a_local_cluster_equal_the_serial_folds(device):
+    pytest.importorskip("distributed")
+    serial = cross_validate(device, "bouc-wen", by="current", workers=1)
+    parallel = cross_validate(device, "bouc-wen", by="current", workers=2)
+    assert parallel.ran_on == "dask local cluster, 2 workers" and serial.ran_on == "serial"
+    assert [f.label for f in parallel.folds] == [f.label for f in serial.folds]
+    for a, b in zip(serial.folds, parallel.folds, strict=True):
+        for name in a.fit.values:
+            np.testing.assert_array_equal(a.fit.values[name], b.fit.values[name])
+        assert [r.nrmse for r in a.prediction.records] == [r.nrmse for r in b.prediction.records]
+    assert parallel.nrmse == serial.nrmse and parallel.rmse_over_max == serial.rmse_over_max
+    with pytest.raises(InputError, match="workers must be at least 1"):
+        cross_validate(device, "bouc-wen", by="current", workers=0)
