@@ -170,7 +170,7 @@ def test_cross_validation_folds_through_a_client_equal_the_serial_folds(client):
     import mrid
 
     records = mrid.load_seed_gearbox()  # 7 currents: 7 folds, one per task
-    serial = mrid.cross_validate(records, "bouc-wen", by="current")
+    serial = mrid.cross_validate(records, "bouc-wen", by="current", workers=1)
     on_dask = mrid.cross_validate(records, "bouc-wen", by="current", map_function=batch.dask_map(client))
     assert [f.label for f in on_dask.folds] == [f.label for f in serial.folds]
     assert on_dask.rmse_over_max == pytest.approx(serial.rmse_over_max, rel=1e-12)

@@ -170,7 +170,7 @@ def test_report_sections_render_the_envelope_and_a_comparison(fitted):
     assert html.count("<tr>") == 1 + table.currents.size
     assert "velocity peak [m/s]" in html and "frequency min [Hz]" in html
     assert "no operating envelope" in envelope_section(read_table_without_envelope(table))
-    comparison = compare_models(records, ["bouc-wen", "bingham"], by="current")
+    comparison = compare_models(records, ["bouc-wen", "bingham"], by="current", workers=1)
     html = comparison_section(comparison)
     first, second = (r["label"] for r in comparison.rows)
     assert html.count("<tr>") == 3 and html.index(f">{first}</td>") < html.index(f">{second}</td>")

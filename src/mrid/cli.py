@@ -466,6 +466,21 @@ def _fixed_values(value: str | None) -> dict[str, float | None] | None:
     return out
 
 
+def _start_values(items: Sequence[str]) -> dict[str, float] | None:
+    """``["sigma=2e4", "beta=1e6,gamma=1e6"]`` -> {"sigma": 20000.0, ...}; None when none given."""
+    out: dict[str, float] = {}
+    for item in (part for given in items for part in given.split(",") if part.strip()):
+        name, sep, number = item.partition("=")
+        try:
+            value = float(number) if sep and name.strip() else math.nan
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise click.BadParameter(f"{item!r} is not NAME=VALUE with a finite number", param_hint="--start")
+        out[name.strip()] = value
+    return out or None
+
+
 def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
     """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty (the model's
     defaults), {} for ``none``."""
@@ -492,7 +507,7 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
         law = kwargs.pop("law")
         kwargs["model_options"] = {
             "fixed": _fixed_values(kwargs.pop("fix")), "per_current": _name_list(kwargs.pop("per_current")),
-            "per_record": kwargs.pop("per_record"),
+            "per_record": kwargs.pop("per_record"), "starts": _start_values(kwargs.pop("start")),
             "constraints": _assignments(kwargs.pop("constrain"), "--constrain"),
             "laws": _assignments(law.split(",") if law else (), "--law")}
         return func(*args, **kwargs)
@@ -503,6 +518,9 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
                           "NAME=free frees a default; f0=0 is the seed's Eq. 2 (no load offset)."),
         click.option("--per-current", "per_current", metavar="NAMES",
                      help="Parameters fitted per current although the model shares them (e.g. f0)."),
+        click.option("--start", "start", metavar="NAME=VALUE", multiple=True,
+                     help="A start of the search [SI], e.g. sigma=2e4 (the value at every current); "
+                          "repeatable or comma-separated; the other parameters start from the model's grid."),
         click.option("--per-record", "per_record", metavar="ZEROS", default="auto", show_default=True,
                      help="Zeros fitted per record: f0 (the load zero of each file), x0 (its displacement "
                           "zero: a constant load where the model has a stiffness, nothing where it has "
@@ -776,8 +794,8 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
         raise click.BadParameter("no model given", param_hint="--models")
     for name in names:
         get_model(name)  # an unknown model fails before any work
-    if fit_options["shared"] is not None or fit_options["fixed"] is not None:
-        raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
+    if fit_options["shared"] is not None or fit_options["fixed"] is not None or fit_options["starts"] is not None:
+        raise click.BadParameter("--shared, --fix and --start name one model's parameters; use mrid cv per model")
     records = read_loops(list(loops), **loop_options)
     test_records = read_loops(list(test_loops), **loop_options) if test_loops else None
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:

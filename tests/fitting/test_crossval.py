@@ -98,7 +98,7 @@ def test_folds_never_see_their_held_out_records(device, monkeypatch):
         return task
 
     monkeypatch.setattr(cv_module, "_split", spy)
-    result = cross_validate(device, "bouc-wen", by="test")
+    result = cross_validate(device, "bouc-wen", by="test", workers=1)
     for task, fold in zip(seen, result.folds, strict=True):
         train_ids, held_ids = {r.test for r in task.train}, {r.test for r in task.held_out}
         assert not train_ids & held_ids and train_ids | held_ids == {r.test for r in device}
@@ -108,7 +108,7 @@ def test_folds_never_see_their_held_out_records(device, monkeypatch):
     for fold in result.folds:
         held = set(fold.held_out_tests)
         poisoned = RecordSet([r.with_(load=r.load * 50 + 1e3) if r.test in held else r for r in device])
-        refit = cross_validate(poisoned, "bouc-wen", groups={fold.label: fold.held_out_tests})
+        refit = cross_validate(poisoned, "bouc-wen", groups={fold.label: fold.held_out_tests}, workers=1)
         np.testing.assert_array_equal(refit.folds[0].fit.values["alpha"], fold.fit.values["alpha"])
         np.testing.assert_array_equal(refit.folds[0].fit.values["beta"], fold.fit.values["beta"])
         assert refit.folds[0].rmse_over_max > 10 * fold.rmse_over_max  # ... while the score sees the poison
@@ -138,11 +138,11 @@ def test_cross_validation_means_and_outputs(device):
     text = result.report()
     assert "leave one excitation" in text and "0.175rad@1Hz" in text
     with pytest.raises(InputError, match="only one group"):
-        cross_validate(device.select(current=0.5), "bouc-wen", by="current")
+        cross_validate(device.select(current=0.5), "bouc-wen", by="current", workers=1)
 
 
 def test_information_criteria_and_leaderboard(device):
-    comparison = compare_models(device, ["bingham", "bouc-wen"], by="current")
+    comparison = compare_models(device, ["bingham", "bouc-wen"], by="current", workers=1)
     labels = [r["label"] for r in comparison.rows]
     assert labels == ["bouc-wen", "bingham"]  # Bouc-Wen data: the Bouc-Wen model predicts best
     bw = fit_global(device, "bouc-wen")
@@ -155,7 +155,7 @@ def test_information_criteria_and_leaderboard(device):
     row = next(r for r in comparison.rows if r["label"] == "bouc-wen")
     assert row["n_samples"] == n and row["aic"] == pytest.approx(aic, rel=1e-9)
     # ... and with a decimated fit, still on every sample (criteria comparable across settings)
-    decimated = compare_models(device, [("bw/50", "bouc-wen", {"samples_per_cycle": 50})], by="current")
+    decimated = compare_models(device, [("bw/50", "bouc-wen", {"samples_per_cycle": 50})], by="current", workers=1)
     assert decimated.rows[0]["n_samples"] == n
     assert set(comparison.to_pandas().columns) >= {"n_parameters", "train_nrmse", "cv_rmse_over_max", "aic",
                                                     "bic", "fit_time_s"}
@@ -166,7 +166,8 @@ def test_cli_cv_compare_and_holdout(device, tmp_path):
     loops = tmp_path / "loops.h5"
     write_loops(device, loops)
     runner = CliRunner()
-    res = runner.invoke(main, ["-q", "cv", str(loops), "--by", "current", "-o", str(tmp_path / "cv.csv")])
+    res = runner.invoke(main, ["-q", "cv", str(loops), "--by", "current", "--workers", "1",
+                               "-o", str(tmp_path / "cv.csv")])
     assert res.exit_code == 0, res.output
     assert "held-out NRMSE" in res.output
     head = (tmp_path / "cv.csv").read_text().splitlines()[0]
@@ -180,7 +181,7 @@ def test_cli_cv_compare_and_holdout(device, tmp_path):
     res = runner.invoke(main, ["-q", "fit", str(loops), "--holdout", "nope"])
     assert res.exit_code == 2 and "mrid: error: holdout: no test 'nope'" in res.output
     res = runner.invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen,bingham", "--by", "current",
-                               "--json"])
+                               "--workers", "1", "--json"])
     assert res.exit_code == 0, res.output
     assert [r["label"] for r in json.loads(res.output)["leaderboard"]] == ["bouc-wen", "bingham"]
     res = runner.invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen,nosuch"])
@@ -190,8 +191,8 @@ def test_cli_cv_compare_and_holdout(device, tmp_path):
 def test_compare_scores_a_separate_test_set_it_never_fits(device, tmp_path):
     # a faster excitation (2 Hz, so twice the peak velocity) of the same device: never fitted
     fast = _device(seed=11, amplitudes=(0.15,), frequency=2.0)
-    with_test = compare_models(device, ["bouc-wen", "bingham"], by="current", test_records=fast)
-    without = compare_models(device, ["bouc-wen", "bingham"], by="current")
+    with_test = compare_models(device, ["bouc-wen", "bingham"], by="current", test_records=fast, workers=1)
+    without = compare_models(device, ["bouc-wen", "bingham"], by="current", workers=1)
     for a, b in zip(with_test.rows, without.rows, strict=True):
         # the test set changes no fit: same train error, same folds
         assert a["train_nrmse"] == b["train_nrmse"] and a["cv_rmse_over_max"] == b["cv_rmse_over_max"]
@@ -209,13 +210,13 @@ def test_compare_scores_a_separate_test_set_it_never_fits(device, tmp_path):
     write_loops(device, loops)
     write_loops(fast, test)
     res = CliRunner().invoke(main, ["-q", "compare", str(loops), "--models", "bouc-wen", "--by", "current",
-                                    "--test", str(test), "--json"])
+                                    "--workers", "1", "--test", str(test), "--json"])
     assert res.exit_code == 0, res.output
     row = json.loads(res.output)["leaderboard"][0]
     assert row["test_rmse_over_max"] == pytest.approx(bw["test_rmse_over_max"], rel=1e-9)
     linear = RecordSet([r.with_(kind="linear") for r in fast])
     with pytest.raises(InputError, match="test loops are linear"):
-        compare_models(device, ["bingham"], by="current", test_records=linear)
+        compare_models(device, ["bingham"], by="current", test_records=linear, workers=1)
 
 
 def test_a_grouping_that_degenerates_says_so(device):

@@ -108,8 +108,8 @@ def test_the_table_drops_the_zeros_and_predict_estimates_a_held_out_files_zero(r
 def test_cross_validation_prefers_a_zero_per_file_when_the_files_carry_zeros(records):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvelopeWarning)
-        shared = cross_validate(records, "dahl", by="test", per_record="none")
-        per_file = cross_validate(records, "dahl", by="test", per_record="f0")
+        shared = cross_validate(records, "dahl", by="test", per_record="none", workers=1)
+        per_file = cross_validate(records, "dahl", by="test", per_record="f0", workers=1)
     assert per_file.nrmse < 0.012 < 0.05 < shared.nrmse
 
 

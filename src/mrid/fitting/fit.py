@@ -15,6 +15,7 @@ from ..exceptions import FitError, InputError
 from ..loops import LoopRecord, RecordSet
 from .jacobian import ProjectedJacobian, projected_jacobian
 from .measurement_filter import parse_moving_average
+from .nesting import ABOVE_RTOL, above_note, freed_parameters, simpler_options, start_from
 from .problem import Layout, VarProProblem, prepare_records
 from .result import FitResult, RecordFit
 from .starts import Coordinates, candidate_starts, project_start
@@ -208,8 +209,11 @@ BASIN_RTOL = 1e-4
 
 def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarray], n_starts: int,
                  solver: Mapping[str, Any], currents: np.ndarray, model: str, say: Callable[[str], None],
-                 rtol: float = CONFIRM_RTOL):
+                 rtol: float = CONFIRM_RTOL, also: Sequence[np.ndarray] = ()):
     """Local searches from the best ``n_starts`` grid points; (cost, u, lmfit result, attempts) of the best.
+
+    ``also``: starts searched after the grid's in any case (a nested fit's special case),
+    each until it reaches the best optimum so far or a lower one.
 
     Stops when two starts agree on the optimum (further starts add nothing); a later
     start ends as soon as its cost comes within ``rtol`` of the best one's (it has
@@ -218,7 +222,7 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
     costs = sketch.costs([coords.to_values(u) for u in grid])
     order = np.argsort(costs)
     chosen = [grid[k] for k in order[: max(1, n_starts)] if np.isfinite(costs[k])]
-    if not chosen:
+    if not chosen and not also:
         raise FitError(f"model {model!r}: the model output is not finite at any start")
     best = None
     attempts = []
@@ -236,6 +240,13 @@ def _multi_start(sketch: VarProProblem, coords: Coordinates, grid: list[np.ndarr
             best = (cost, u, res)
         if confirmed:
             break
+    for u0 in also:
+        say("local search from the fit with fewer values")
+        res, u = _local_fit(sketch, coords, u0, solver, stop_at=None if best is None else best[0], stop_rtol=rtol)
+        cost = sketch.cost(coords.to_values(u))
+        attempts.append(_attempt(_slots_json(coords.to_values(u0), currents), cost, sketch.n_residuals, res))
+        if np.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, u, res)
     if best is None:
         msgs = "; ".join(a["message"] for a in attempts)
         raise FitError(f"model {model!r}: the fit did not converge ({msgs})")
@@ -356,13 +367,24 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     prepared, currents = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                           moving_average=moving_average, samples_per_cycle=samples_per_cycle)
     constraints, laws = _apply_defaults(model_class, constraints, laws, fixed, currents.size)
-    load_zeros, zero_notes = resolve_zeros(model_class, per_record, records)
+    load_zeros, notes = resolve_zeros(model_class, per_record, records)
     zero_tests = [r.test for r in prepared] if load_zeros else []
     layout = Layout.build(model_class, currents.size, shared, fixed, per_current=per_current,
                           constraints=constraints, laws=laws, currents=currents, record_zeros=zero_tests)
+    _check_starts(starts, layout)
     problem = VarProProblem(layout, prepared)
     coords = Coordinates(layout, problem.theta_slots, prepared, currents)
     say = progress or (lambda msg: None)
+    freed = freed_parameters(layout)
+    if freed:  # the special case with those shared: this fit starts from it and never ends above it
+        say(f"start from the fit with {', '.join(freed)} shared")
+        parent = fit_global(records, model, fixed=fixed, constraints=constraints, per_record=per_record,
+                            velocity=velocity, burn_in=burn_in, smooth=smooth, moving_average=moving_average,
+                            samples_per_cycle=samples_per_cycle, n_starts=n_starts, solver=solver,
+                            **simpler_options(layout, freed, shared, per_current, laws))
+        nested = [candidate_starts(coords, prepared, start_from(parent, layout))[0]]
+    else:
+        nested = []
     if (layout.ties or layout.laws) and starts is None:
         say("start from the unconstrained fit")
         direct, reference = _unconstrained_starts(records, model, layout, shared=shared, fixed=fixed,
@@ -394,13 +416,15 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     # last digits anyway (to the full data's optimum)
     rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
     cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say,
-                                          CONFIRM_RTOL if sketch is full else BASIN_RTOL)
+                                          CONFIRM_RTOL if sketch is full else BASIN_RTOL, nested)
     if sketch is not full:
         say("polishing on the full data")
         res, u = _local_fit(full, coords, u, solver_opts)
         attempts.append(_attempt("best of the above", full.cost(coords.to_values(u)), full.n_residuals, res))
     for searched in {id(p): p for p in (full, sketch) if p is not problem}.values():
         problem.n_evaluations += searched.n_evaluations
+    if nested:
+        u, res = _not_above(problem, coords, u, res, nested[0], freed, notes)
     if res is not None and not res.success:
         raise FitError(f"model {model!r}: the fit did not converge: {res.message} "
                        f"(after {problem.n_evaluations} evaluations; raise the budget: solver={{'max_nfev': N}}, "
@@ -426,7 +450,33 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
                  "shared": sorted(layout.shared), "fixed": layout.fixed,
                  "constraints": {n: t.expr for n, t in layout.ties.items()},
                  "laws": {n: law.form for n, law in layout.laws.items()}},
-        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"), notes=zero_notes)
+        checksum=_checksum(records), coords=coords, source=records.metadata.get("source"), notes=notes)
+
+
+def _check_starts(starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None, layout: Layout) -> None:
+    """Every name of a given start is a searched value of this fit (a typo is not ignored)."""
+    searched = {n for n, _ in layout.theta_slots()}
+    for given in [starts] if starts is None or isinstance(starts, Mapping) else starts:
+        for name in given or {}:
+            if name in searched:
+                continue
+            why = ("is solved by linear least squares and needs no start" if name in layout.model_class.linear else
+                   "is fixed" if name in layout.fixed else "is tied to others" if name in layout.ties else
+                   "has a law in current (start its coefficients)" if name in layout.laws else
+                   f"is not a parameter of model {layout.model_class.name!r}")
+            raise InputError(f"start: {name!r} {why} (searched: {', '.join(sorted(searched)) or 'none'})")
+
+
+def _not_above(problem: VarProProblem, coords: Coordinates, u: np.ndarray, res: Any, special: np.ndarray,
+               freed: Sequence[str], notes: list[str]) -> tuple[np.ndarray, Any]:
+    """(u, search outcome), or the special case's point ``special`` with a note in ``notes``
+    when the search ended above it (a nested fit never ends above its special case)."""
+    cost, special_cost = problem.cost(coords.to_values(u)), problem.cost(coords.to_values(special))
+    if not cost > special_cost * (1.0 + ABOVE_RTOL):
+        return u, res
+    notes.append(above_note(freed, cost, special_cost))
+    params = {n: _Value(float(x)) for n, x in zip(coords.names, special, strict=True)}
+    return special, SearchOutcome(True, "kept the optimum of the fit with fewer values (it was lower)", params, 0)
 
 
 def _apply_defaults(model_class: type, constraints: Mapping[str, str] | None, laws: Mapping[str, str] | None,

@@ -160,26 +160,28 @@ MAX_GRID = 125
 
 
 def _decade_grid(coords: Coordinates, u_base: np.ndarray, ov: Mapping[str, object]) -> list[np.ndarray]:
-    """Starts over decades of each positive, shared nonlinear parameter not given a start.
+    """Starts over decades of each positive nonlinear parameter not given a start (the same
+    decade at every current for one fitted per current).
 
     Scales such as Dahl's sigma [1/m] or the tanh model's beta [s/m] depend on the
     data's units and amplitude; trying their default times 10^-2 ... 10^2 finds the
     right decade without hand tuning (the linear parameters are solved exactly anyway).
     """
-    axes = []
-    for k, (name, g) in enumerate(coords.slots):
+    axes: dict[str, tuple[list[int], float]] = {}  # a per-current parameter: the same decade at every current
+    for k, (name, _) in enumerate(coords.slots):
         spec = coords.layout.specs[name]
         centre = spec.default if spec.default > 0 else spec.scale  # a zero default: decades of the scale
-        if g is None and name not in ov and centre > 0 and spec.lower >= 0:
-            axes.append((k, centre))
+        if name not in ov and centre > 0 and spec.lower >= 0:
+            axes.setdefault(name, ([], centre))[0].append(k)
     starts = [u_base]
-    for k, centre in axes:
+    for idx, centre in axes.values():
         grown = []
-        lo, hi = coords.bounds[k]
         for u in starts:
             for f in DECADES:
                 v = u.copy()
-                v[k] = min(max(centre * f, lo), hi)
+                for k in idx:
+                    lo, hi = coords.bounds[k]
+                    v[k] = min(max(centre * f, lo), hi)
                 grown.append(v)
         if len(grown) > MAX_GRID:
             break
