@@ -3,12 +3,15 @@
 Every fold is one call of the public fit (:func:`mrid.fitting.fit_global`) on the
 training records only, followed by :func:`mrid.fitting.predict` of the fitted table
 on the held-out records.  The folds run through one ``map_function(fit_fold, tasks)``
-call.  By default (``workers=None``) that is a Dask local cluster of one worker
-process per core (:func:`mrid.batch.local_client`, folds mapped by
-:func:`mrid.batch.dask_map`) when dask is installed and there is more than one fold
-and core, else the builtin :func:`map` in this process; every fold's result is the
-same either way (each fit is deterministic and runs single-threaded BLAS).  Any
-map-shaped scheduler can be given instead (``map_function``).
+call.  ``workers=N`` (``None``: one per core; the default of ``mrid cv`` and
+``mrid compare``) runs them on a Dask local cluster of N worker processes
+(:func:`mrid.batch.local_client`, folds mapped by :func:`mrid.batch.dask_map`) when
+dask is installed and there is more than one fold, else with the builtin :func:`map`
+in this process; every fold's result is the same either way (each fit is
+deterministic and runs single-threaded BLAS).  The API's default is ``workers=1``,
+in this process: worker processes start by importing the calling script again, so a
+script that asks for them must call under ``if __name__ == "__main__":``, as for any
+process pool.  Any map-shaped scheduler can be given instead (``map_function``).
 
 A grouping that degenerates says so: ``by="test"`` on records whose excitations are
 all different (or unknown) holds out one record per fold, which is leave-one-record-out
@@ -379,7 +382,7 @@ def fold_map(workers: int | None, n_folds: int) -> Iterator[tuple[Callable[[Call
 
 def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc-wen", *, by: str = "test",
                    groups: Mapping[str, Sequence[str]] | None = None,
-                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = None,
+                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = 1,
                    label: str = "", out_of_range: str = "clamp", **options: Any) -> CrossValidation:
     """Leave-one-group-out cross-validation through the public fit.
 
@@ -397,9 +400,10 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
     map_function : callable, optional
         ``map_function(fit_fold, tasks)`` runs the folds (any map-shaped scheduler,
         e.g. ``mrid.batch.dask_map(client)``); None: :func:`fold_map` with ``workers``.
-    workers : int, optional
-        Local worker processes for the folds when no ``map_function`` is given (None: one
-        per core; 1: serially in this process).  The results are the same either way.
+    workers : int or None
+        Local worker processes for the folds when no ``map_function`` is given: 1 (the
+        default) serially in this process, None one per core (from a script: under
+        ``if __name__ == "__main__":``).  The results are the same either way.
     label : str
         Name of this setting in reports (default: the model name).
     out_of_range : {"clamp", "extrapolate", "refuse"}
@@ -591,7 +595,7 @@ def _candidate(item: str | Candidate | tuple) -> Candidate:
 def compare_models(records: RecordSet | Sequence[LoopRecord],
                    models: Sequence[str | Candidate | tuple[str, str, Mapping[str, Any]]], *,
                    by: str = "test", groups: Mapping[str, Sequence[str]] | None = None,
-                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = None,
+                   map_function: Callable[[Callable, Iterable], Iterable] | None = None, workers: int | None = 1,
                    test_records: RecordSet | Sequence[LoopRecord] | None = None, **options: Any) -> Comparison:
     """Fit and cross-validate several models (or settings) on the same folds.
 

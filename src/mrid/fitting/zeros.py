@@ -64,13 +64,14 @@ def from_separate_files(records: Sequence[Any]) -> bool:
 
 
 def default_per_record(records: Sequence[Any]) -> list[str]:
-    """The zeros a fit gives each record by default (``per_record="auto"``): none.
+    """The zeros a fit gives each record by default (``per_record="auto"``): a load zero
+    per record (``["f0"]``) when the records come from separate files, else none.
 
-    Records from separate files were the candidate for a load zero each; the
-    cross-validation in docs/fitting.md ("Zeros per record") decided against making it
-    the default (see there for the figures), so the default is the same for every input.
+    Chosen by cross-validation (docs/fitting.md, "Zeros per record"): on files that
+    carry zeros of their own it brings the held-out error to the noise, and on files
+    centred by their author it changes the held-out error by less than 0.001 points.
     """
-    return []
+    return ["f0"] if from_separate_files(records) else []
 
 
 def resolve(model_class: type, per_record: str | Sequence[str] | None,
