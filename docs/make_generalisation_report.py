@@ -136,6 +136,59 @@ def leaderboard_section(comparison) -> list[str]:
                    "5mm3Hz fold worst", "unseen 10mm2Hz", "unseen 5mm4Hz", "AIC", "BIC", "fit [s]", "CV [s]"], rows)
 
 
+#: the section on scoring a published model like for like (static: the thesis' values are not public text)
+PUBLISHED = [
+    "## A published model, scored like for like",
+    "",
+    "The thesis' 0.072 and 0.081 in the table above are its own figures on its own scoring: its "
+    "Simulink model re-simulated at 5 kHz, the error taken over one cycle between two force zero "
+    "crossings in the middle of each record and divided by max F (not max|F|) "
+    "(`MR_BoucWenAll.m` in the thesis' repository, DanielMaurelE/vRTHS_AMBC_MRdamper, folder "
+    "`Cap7_ModeloMR/BoucWen Ajuste 2/`).  Every mrid figure on this page is RMSE/max|F| past the "
+    "burn-in with the records' moving average applied to the model's output.  So the two columns "
+    "do not compare like for like.  The way to compare is to write the paper's parameters as a "
+    "parameter table by hand and let `mrid predict` score it: predict uses exactly the windows "
+    "(burn-in, the filter's ends) and processing (the moving average each record declares) that "
+    "every fit on this page is scored on (`tests/fitting/test_published_table.py` checks that a "
+    "typed table of a fit's values gives that fit's per-record scores to 1e-9).",
+    "",
+    "A table by hand is a JSON file with the model, the kind, one row per current in SI, and "
+    "optionally laws in current that the table then evaluates exactly "
+    "(`docs/formats.md`, \"Parameter tables\"):",
+    "",
+    "```json",
+    "{\"format\": \"mrid-parameter-table\", \"format_version\": 1, \"model\": \"spencer\", \"kind\": \"linear\",",
+    " \"interpolation\": \"linear\",",
+    " \"rows\": [",
+    "  {\"current\": 0.0, \"alpha\": ..., \"c0\": ..., \"c1\": ..., \"k0\": ..., \"k1\": ..., \"x0\": ...,",
+    "   \"A\": 300, \"beta\": ..., \"gamma\": ..., \"n\": 2},",
+    "  {\"current\": 1.0, ...}],",
+    " \"laws\": {\"alpha\": {\"form\": \"poly2\", \"coefficients\": {\"I0\": ..., \"I1\": ..., \"I2\": ...}},",
+    "          \"gamma\": {\"form\": \"exp\", \"coefficients\": {\"p0\": ..., \"p1\": ..., \"Is\": ...}},",
+    "          \"beta\": {\"form\": \"exp\", \"coefficients\": {\"p0\": ..., \"p1\": ..., \"Is\": ...}},",
+    "          \"c0\": {\"form\": \"linear\", \"coefficients\": {\"I0\": ..., \"I1\": ...}},",
+    "          \"c1\": {\"form\": \"linear\", \"coefficients\": {\"I0\": ..., \"I1\": ...}}}}",
+    "```",
+    "",
+    "The thesis' model as its fitting script writes it (`MR_BoucWenAll.m`; mm, N, s): twelve fitted "
+    "values p1 ... p12 with k0 = p1, k1 = p2, x0 = p3 shared; alpha = p4 I^2 + p5 I + p6; "
+    "gamma = p7 exp(p8 I) and beta = gamma; c0 = p9 I + p10; c1 = p11 I + p12; A = 300, n = 2 "
+    "(the dataset's README).  In SI and mrid's law forms: k0, k1, alpha's and the c's coefficients "
+    "times 1000 (N/mm -> N/m, N*s/mm -> N*s/m); x0 / 1000 (mm -> m); gamma's law as `exp` with "
+    "p0 = 1e6 p7, p1 = -1e6 p7, Is = -1/p8 [A] (p7 exp(p8 I) = p7 - p7 (1 - exp(p8 I)); mm^-2 -> "
+    "m^-2), and the same law for beta.  The rows hold the laws' values at 0 and 1 A.  Then "
+    "`mrid predict thesis.json src/mrid/data/mr_damper_utfsm_fast.h5` scores it on the unseen "
+    "tests beside the fits above.  Two things are not available in this session, so no such "
+    "figure is printed here: the twelve values, which the script saves in `parametros.mat` "
+    "(a binary MATLAB file; the starting values in `Ajuste2.m` are not the fitted ones), and the "
+    "Simulink model itself (`AMR_ID_BoucWen.slx`), whose equations the template assumes to be "
+    "Spencer et al.'s (the parameter names are theirs; check them against the thesis before "
+    "relying on the figure).  Issue 23 reports the thesis' model scored that way at about 0.065 "
+    "(10 mm @ 2 Hz) and 0.077 (5 mm @ 4 Hz) on these filtered tests; this page could not "
+    "reproduce those figures.",
+]
+
+
 def fast_section(comparison) -> list[str]:
     """Every setting's all-data fit on the ten unseen 126 mm/s records, per record, against the thesis."""
     rows_in = comparison.rows
@@ -146,7 +199,8 @@ def fast_section(comparison) -> list[str]:
         rows.append([test, f"{rec0.current:g}"] + [_pct(r["test_prediction"].records[k].rmse_over_max)
                                                    for r in rows_in])
     for t in FAST_TESTS:
-        rows.append([f"**mean {t}**", f"thesis {THESIS[t]:.3f}"] + [_pct(_fast_means(r)[t]) for r in rows_in])
+        rows.append([f"**mean {t}**", f"thesis {THESIS[t]:.3f} (its own scoring)"]
+                    + [_pct(_fast_means(r)[t]) for r in rows_in])
     return _table(["unseen test", "current [A]"] + [r["label"] for r in rows_in], rows)
 
 
@@ -402,6 +456,8 @@ def write_page(comparison, skipped: list[str], cli_seconds: tuple[float, float] 
         "operating envelope in velocity and frequency).",
         "",
         *fast_section(comparison),
+        "",
+        *PUBLISHED,
         "",
         *reading_section(comparison, cli_seconds),
         "",
