@@ -751,6 +751,8 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
     _check_output(output, (".csv",), "the results", loops)
     get_model(model)  # an unknown model name fails before any work
     records = read_loops(list(loops), **loop_options)
+    if workers != 1:
+        _quiet_dask()
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
         bar(f"cross-validating {model} by {by}")
         result = cross_validate(records, model, by=by, workers=workers, **fit_options)
@@ -798,6 +800,8 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
         raise click.BadParameter("--shared, --fix and --start name one model's parameters; use mrid cv per model")
     records = read_loops(list(loops), **loop_options)
     test_records = read_loops(list(test_loops), **loop_options) if test_loops else None
+    if workers != 1:
+        _quiet_dask()
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
         result = compare_models(records, names, by=by, workers=workers, test_records=test_records, **fit_options)
@@ -1009,6 +1013,16 @@ def batch_command(ctx: click.Context, devices: tuple[str, ...], loop_options: di
         _fail(f"{failed} of {len(summary)} device(s) failed (see {Path(out_dir) / batch.SUMMARY_NAME})", 1)
 
 
+def _quiet_dask() -> None:
+    """A local cluster's own INFO chatter on stderr only with -vv (set after distributed's
+    import, which configures its loggers)."""
+    from .batch import dask_available
+
+    if dask_available():
+        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
+        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+
+
 def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:
     """The Dask client of ``mrid batch`` for ``n_devices`` to fit (a context manager); a null
     context for in-process runs (dask missing, one worker or at most one device to fit)."""
@@ -1016,9 +1030,7 @@ def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) ->
 
     from . import batch
 
-    if batch.dask_available():  # the cluster's own INFO chatter only with -vv
-        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
-        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+    _quiet_dask()
     if scheduler is not None:
         return batch.connect(scheduler)
     if not batch.dask_available():

@@ -1,6 +1,7 @@
 """Held-out scoring, cross-validation folds and the model comparison (mrid.crossval)."""
 
 import json
+import logging
 
 import numpy as np
 import pytest
@@ -243,7 +244,7 @@ def test_a_grouping_that_degenerates_says_so(device):
     assert cross_validate(device, "bouc-wen", groups=folds, workers=1).note == ""
 
 
-def test_folds_on_a_local_cluster_equal_the_serial_folds(device):
+def test_folds_on_a_local_cluster_equal_the_serial_folds(device, tmp_path):
     pytest.importorskip("distributed")
     serial = cross_validate(device, "bouc-wen", by="current", workers=1)
     parallel = cross_validate(device, "bouc-wen", by="current", workers=2)
@@ -254,5 +255,13 @@ def test_folds_on_a_local_cluster_equal_the_serial_folds(device):
             np.testing.assert_array_equal(a.fit.values[name], b.fit.values[name])
         assert [r.nrmse for r in a.prediction.records] == [r.nrmse for r in b.prediction.records]
     assert parallel.nrmse == serial.nrmse and parallel.rmse_over_max == serial.rmse_over_max
+    # the command line's default: a worker per core, the cluster's own log lines kept off stderr
+    loops = tmp_path / "loops.h5"
+    write_loops(device, loops)
+    res = CliRunner().invoke(main, ["-q", "cv", str(loops), "--by", "current", "--json"])
+    assert res.exit_code == 0, res.output
+    assert "Scheduler at" not in res.stderr and "Nanny" not in res.stderr
+    assert logging.getLogger("distributed").level == logging.WARNING  # distributed's import sets INFO
+    assert json.loads(res.stdout)["held_out_nrmse"] == pytest.approx(serial.nrmse, rel=1e-12)
     with pytest.raises(InputError, match="workers must be at least 1"):
         cross_validate(device, "bouc-wen", by="current", workers=0)
