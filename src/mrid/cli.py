@@ -536,6 +536,21 @@ def _fixed_values(value: str | None) -> dict[str, float | None] | None:
     return out
 
 
+def _start_values(items: Sequence[str]) -> dict[str, float] | None:
+    """``["sigma=2e4", "beta=1e6,gamma=1e6"]`` -> {"sigma": 20000.0, ...}; None when none given."""
+    out: dict[str, float] = {}
+    for item in (part for given in items for part in given.split(",") if part.strip()):
+        name, sep, number = item.partition("=")
+        try:
+            value = float(number) if sep and name.strip() else math.nan
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise click.BadParameter(f"{item!r} is not NAME=VALUE with a finite number", param_hint="--start")
+        out[name.strip()] = value
+    return out or None
+
+
 def _assignments(items: Sequence[str], hint: str) -> dict[str, str] | None:
     """``["gamma=beta", "c=2*alpha"]`` -> {"gamma": "beta", ...}; None when empty (the model's
     defaults), {} for ``none``."""
@@ -562,6 +577,7 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
         law = kwargs.pop("law")
         kwargs["model_options"] = {
             "fixed": _fixed_values(kwargs.pop("fix")), "per_current": _name_list(kwargs.pop("per_current")),
+            "per_record": kwargs.pop("per_record"), "starts": _start_values(kwargs.pop("start")),
             "constraints": _assignments(kwargs.pop("constrain"), "--constrain"),
             "laws": _assignments(law.split(",") if law else (), "--law")}
         return func(*args, **kwargs)
@@ -572,6 +588,13 @@ def fit_shape_options(func: Callable[..., Any]) -> Callable[..., Any]:
                           "NAME=free frees a default; f0=0 is the seed's Eq. 2 (no load offset)."),
         click.option("--per-current", "per_current", metavar="NAMES",
                      help="Parameters fitted per current although the model shares them (e.g. f0)."),
+        click.option("--start", "start", metavar="NAME=VALUE", multiple=True,
+                     help="A start of the search [SI], e.g. sigma=2e4 (the value at every current); "
+                          "repeatable or comma-separated; the other parameters start from the model's grid."),
+        click.option("--per-record", "per_record", metavar="ZEROS", default="auto", show_default=True,
+                     help="Zeros fitted per record: f0 (the load zero of each file), x0 (its displacement "
+                          "zero: a constant load where the model has a stiffness, nothing where it has "
+                          "none), f0,x0, or none; auto: the default (docs/fitting.md, 'Zeros per record')."),
         click.option("--constrain", "constrain", metavar="NAME=EXPR", multiple=True,
                      help="Tie a nonlinear parameter to an expression of others (lmfit expr), e.g. "
                           "gamma=beta; repeatable; 'none' drops the model's default ties."),
@@ -755,6 +778,9 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--samples-per-cycle", type=click.IntRange(min=20),
                      help="Decimate records to about this many samples per cycle (slow models)."),
         click.option("--max-nfev", type=click.IntRange(min=1), help="Residual evaluations per local search."),
+        click.option("--workers", type=click.IntRange(min=1),
+                     help="Local worker processes for the folds (default: one per core, on a Dask local "
+                          "cluster when dask is installed; 1: one after another in this process)."),
         click.option("-o", "--output", metavar="OUT.csv", help="Write the results as CSV."),
         click.option("--json", "as_json", is_flag=True, help="Print the results as JSON."),
     ]
@@ -783,7 +809,7 @@ def _write_frame_csv(frame: Any, path: str, units: dict[str, str]) -> None:
 @click.pass_context
 @handle_errors
 def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], model: str, by: str,
-               output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
+               workers: int | None, output: str | None, as_json: bool, fit_options: dict[str, Any]) -> None:
     """Leave-one-group-out cross-validation: fit without each group, score it.
 
     Prints per fold the training NRMSE and the held-out NRMSE and RMSE/max|F| (mean
@@ -797,9 +823,11 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
     _check_output(output, (".csv",), "the results", loops)
     get_model(model)  # an unknown model name fails before any work
     records = read_loops(list(loops), **loop_options)
+    if workers != 1:
+        _quiet_dask()
     with _progress(ctx.obj.get("quiet", False) or as_json, "cv") as bar:
         bar(f"cross-validating {model} by {by}")
-        result = cross_validate(records, model, by=by, **fit_options)
+        result = cross_validate(records, model, by=by, workers=workers, **fit_options)
     _check_finite({"held_out_nrmse": result.nrmse, "held_out_rmse_over_max": result.rmse_over_max,
                    "folds": [{"train_nrmse": f.fit.nrmse, "held_out": f.prediction.summary()} for f in result.folds]},
                   f"{_where(loops)}: cross-validation")
@@ -822,7 +850,7 @@ def cv_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[st
 @click.pass_context
 @handle_errors
 def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[str, Any], models: str, by: str,
-                    test_loops: tuple[str, ...], output: str | None, as_json: bool,
+                    test_loops: tuple[str, ...], workers: int | None, output: str | None, as_json: bool,
                     fit_options: dict[str, Any]) -> None:
     """Leaderboard of models: parameters, train NRMSE, cross-validated error, AIC/BIC, fit time.
 
@@ -841,13 +869,15 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
         raise click.BadParameter("no model given", param_hint="--models")
     for name in names:
         get_model(name)  # an unknown model fails before any work
-    if fit_options["shared"] is not None or fit_options["fixed"] is not None:
-        raise click.BadParameter("--shared and --fix name one model's parameters; use mrid cv per model")
+    if fit_options["shared"] is not None or fit_options["fixed"] is not None or fit_options["starts"] is not None:
+        raise click.BadParameter("--shared, --fix and --start name one model's parameters; use mrid cv per model")
     records = read_loops(list(loops), **loop_options)
     test_records = read_loops(list(test_loops), **without_manifest(loop_options)) if test_loops else None
+    if workers != 1:
+        _quiet_dask()
     with _progress(ctx.obj.get("quiet", False) or as_json, "compare") as bar:
         bar(f"comparing {', '.join(names)} by {by}")
-        result = compare_models(records, names, by=by, test_records=test_records, **fit_options)
+        result = compare_models(records, names, by=by, workers=workers, test_records=test_records, **fit_options)
     _check_finite(result.plain_rows(), f"{_where(loops)}: model comparison")
     if output is not None:  # last, after every check
         _write_frame_csv(result.to_pandas(), output, {"fit_time_s": "s", "cv_time_s": "s"})
@@ -925,11 +955,15 @@ def _fit_figures(result: Any, table: Any, directory: str) -> list[Any]:
               help="Parameter sets drawn from the fit's covariance for p05/p50/p95 prediction bands "
                    "(at most 10000, and as many as hold 256 MiB of predictions).")
 @click.option("--seed", type=click.IntRange(min=0), help="Seed of the --samples draws (a whole number >= 0).")
+@click.option("--zeros", type=click.Choice(["auto", "estimate", "table"]), default="auto", show_default=True,
+              help="Load zero of each record: estimate it from the record's own samples (a sensor zero "
+                   "calibrated per test), or table (none); auto estimates when the table was fitted "
+                   "with a zero per record.")
 @handle_errors
 def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], method: str | None,
                     clamp: bool, extrapolate: bool, velocity: str, burn_in: float, moving_average: str,
                     output: str | None, as_json: bool, plot: str | None = None, samples: int = 0,
-                    seed: int | None = None) -> None:
+                    seed: int | None = None, zeros: str = "auto") -> None:
     """Run a parameter table's model on each record's displacement and score the match.
 
     Reports RMSE [N*m or N], NRMSE (RMSE / peak-to-peak) and RMSE / max|measured| per record.
@@ -949,7 +983,8 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
     try:
         with _one_line_warnings(EnvelopeWarning):
             result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
-                             burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed)
+                             burn_in=burn_in, moving_average=moving_average, samples=samples, seed=seed,
+                             zeros=zeros)
     except (ExtrapolationError, ComputationError) as exc:  # name the loop file the record comes from
         raise type(exc)(f"{_where(loops)}: {exc}") from None
     except TableError as exc:  # e.g. a covariance --samples cannot draw from: name the table
@@ -1089,6 +1124,16 @@ def _check_outside_inputs(out_dir: str, devices: Sequence[str]) -> None:
             raise InputError(f"{out_dir}: the output folder {what} {given}; write the tables elsewhere")
 
 
+def _quiet_dask() -> None:
+    """A local cluster's own INFO chatter on stderr only with -vv (set after distributed's
+    import, which configures its loggers)."""
+    from .batch import dask_available
+
+    if dask_available():
+        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
+        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+
+
 def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) -> Any:
     """The Dask client of ``mrid batch`` for ``n_devices`` to fit (a context manager); a null
     context for in-process runs (dask missing, one worker or at most one device to fit)."""
@@ -1096,9 +1141,7 @@ def _batch_client(workers: int | None, scheduler: str | None, n_devices: int) ->
 
     from . import batch
 
-    if batch.dask_available():  # the cluster's own INFO chatter only with -vv
-        verbose = (click.get_current_context().obj or {}).get("verbose", 0)
-        logging.getLogger("distributed").setLevel(logging.INFO if verbose >= 2 else logging.WARNING)
+    _quiet_dask()
     if scheduler is not None:
         return batch.connect(scheduler)
     if not batch.dask_available():

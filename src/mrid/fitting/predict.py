@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
     from ..tables import ParameterTable
+from .zeros import estimate_load_zero, fitted_load_zeros
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,12 @@ class Prediction:
     outside_range: list[bool] = field(default_factory=list)
     #: what the records' currents hold: coil currents "A" or command voltages "V"
     command_unit: str = "A"
+    #: per record, the load zero estimated from its own samples and added to the model's
+    #: output (``zeros="estimate"``, the default for a table fitted with zeros per record)
+    #: [N*m or N]; empty when none was estimated
+    zeros: list[float] = field(default_factory=list)
+    #: why the zeros were estimated (said in the report)
+    zeros_reason: str = ""
 
     @property
     def in_envelope(self) -> list[bool]:
@@ -62,7 +69,8 @@ class Prediction:
     def summary(self) -> list[dict[str, Any]]:
         """The ``"records"`` list of :meth:`to_dict`: test, current [A], rmse [N*m or N], nrmse,
         r2, rmse_over_max, in_envelope, outside_range (the current is outside the table's
-        range) and out_of_range (the policy used there, else None).
+        range) and out_of_range (the policy used there, else None); ``load_zero`` [N*m or N]
+        when each record's zero was estimated from its own samples.
 
         With an ensemble also ``band_width_rms`` (RMS of the p95 - p05 width [N*m or N])
         and ``measured_in_band`` (fraction of measured samples inside the band [1]).
@@ -71,6 +79,8 @@ class Prediction:
         out = [{**r.to_dict(), "in_envelope": inside, "outside_range": bool(off),
                 "out_of_range": self.out_of_range if off else None}
                for r, inside, off in zip(self.records, self.in_envelope, flags, strict=True)]
+        for row, zero in zip(out, self.zeros, strict=False):
+            row["load_zero"] = zero
         if self.ensembles is not None:
             for row, r, (lo, _, hi) in zip(out, self.records, self.bands(), strict=True):
                 row["band_width_rms"] = float(np.sqrt(np.mean((hi - lo) ** 2)))
@@ -130,6 +140,11 @@ class Prediction:
         n = np.sqrt(np.mean([r.nrmse**2 for r in self.records]))
         m = np.mean([r.rmse_over_max for r in self.records])
         lines.append(f"NRMSE (rms over records) = {n:.4%}; mean RMSE/max|measured| = {m:.4%}")
+        if self.zeros:
+            unit = KIND_UNITS[self.kind]["load"]
+            found = ", ".join(f"{r.test} {z:+.4g} {unit}" for r, z in zip(self.records, self.zeros, strict=True))
+            lines.append(f"load zero of each record estimated from its own samples (the mean residual past the "
+                         f"burn-in; {self.zeros_reason}): {found}")
         off = [r.test for r, o in zip(self.records, self.outside_range, strict=False) if o]
         if off:
             lines.append(f"outside the table's current range ({self.out_of_range}): {', '.join(off)}")
@@ -154,7 +169,7 @@ def _prediction_inputs(source: Prediction, table: Any, kind: str) -> list[Tested
 def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *, method: str | None = None,
             out_of_range: str | None = None, velocity: str = "auto", burn_in: float = 0.75,
             smooth: str = "auto", moving_average: object = "auto", samples: int = 0,
-            seed: int | None = None) -> Prediction:
+            seed: int | None = None, zeros: str = "auto") -> Prediction:
     """Model output at each record's current on its own displacement history.
 
     Parameters
@@ -174,6 +189,12 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
         (:meth:`ParameterTable.sample`) for prediction bands; 0 for none.
     seed : int, optional
         Seed of those draws.
+    zeros : {"auto", "estimate", "table"}
+        The records' load zeros: ``"estimate"`` each from its own samples (the mean of
+        measured minus modelled load past the burn-in, added to the prediction: a sensor
+        zero calibrated per test), ``"table"`` none (the table's offset only), ``"auto"``
+        estimates when the table was fitted with a zero per record
+        (:mod:`mrid.fitting.zeros`).
 
     Raises
     ------
@@ -192,19 +213,21 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
         leaves the table's fitted operating envelope by more than 10 %.
     """
     sample_count(samples, "samples")
+    if zeros not in ("auto", "estimate", "table"):
+        raise InputError(f"zeros must be 'auto', 'estimate' or 'table', got {zeros!r}")
+    estimate = zeros == "estimate" or (zeros == "auto" and fitted_load_zeros(table))
     unit = getattr(records, "command_unit", None) or next(iter(records)).command_unit
     if unit != table.command_unit:
         what = {"A": "coil currents [A]", "V": "command voltages [V]"}
         raise InputError(f"the table is fitted to {what[table.command_unit]}, the records give {what[unit]}: "
                          "predict records of the table's command unit (a header voltage[V] or "
                          "--units current=V for voltages)")
-    draws = table.sample(int(samples), seed) if samples else []
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
     # the ensemble holds every drawn set's prediction of every record: bounded before drawing
     samples = sample_count(samples, "samples", values_per_set=sum(r.time.size for r in prepared))
     draws = table.sample(samples, seed) if samples else []
-    out, ensembles, outside = [], [], []
+    out, ensembles, outside, found = [], [], [], []
     for r in prepared:
         try:
             # the record is checked below, with its frequency: the model need not warn too
@@ -213,6 +236,9 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
             raise type(exc)(f"record {r.test!r}: {exc}") from None
         predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         _check_finite(predicted, f"record {r.test!r}: the model's prediction")
+        if estimate:
+            found.append(estimate_load_zero(r.load, predicted, r.used))
+            predicted = predicted + found[-1]
         out.append(RecordFit.from_arrays(r, predicted))
         if draws:
             try:
@@ -221,13 +247,17 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
             except ComputationError as exc:
                 raise ComputationError(f"record {r.test!r}: a parameter set drawn from the covariance: {exc}") from None
             _check_finite(ensemble, f"record {r.test!r}: a prediction of the ensemble")
+            if estimate:  # each drawn device meets the record's zero as the fitted one did
+                ensemble += np.mean(r.load[r.used] - ensemble[:, r.used], axis=1)[:, None]
             ensembles.append(ensemble)
         excess = table.envelope_excess(r.current, r.displacement, r.velocity, r.frequency)
         warn_outside(f"record {r.test!r} at {r.current:g} {table.command_unit}", excess)
         outside.append(excess)
     outside_range = [bool(table.outside(r.current)[0]) for r in prepared]
     return Prediction(out, out_of_range or table.out_of_range, table.kind, ensembles if draws else None, outside,
-                      outside_range, command_unit=table.command_unit)
+                      outside_range, zeros=found,
+                      zeros_reason="the table was fitted with a zero per record" if zeros == "auto"
+                      else "zeros='estimate'", command_unit=table.command_unit)
 
 
 def _check_finite(values: np.ndarray, what: str) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -161,6 +161,9 @@ class FitResult(FrozenData):
         Diagnostics (correlations, bounds, poorly identified parameters, solver).
     command_unit : {"A", "V"}
         What ``currents`` hold: coil currents [A] or command voltages [V].
+    zeros : dict of str to float
+        The records' load zeros when fitted per record (``per_record="f0"``): test ->
+        zero [N*m or N]; empty otherwise.
     """
 
     model: str
@@ -192,6 +195,7 @@ class FitResult(FrozenData):
     coefficient_units: Mapping[str, str] | None = None
     warnings: Sequence[str] = ()
     command_unit: str = "A"
+    zeros: Mapping[str, float] = field(default_factory=dict)
 
     # ---- construction -------------------------------------------------------------------
     @classmethod
@@ -199,7 +203,8 @@ class FitResult(FrozenData):
               theta: Mapping[Slot, float], lam: np.ndarray, records: list[RecordFit], kind: str,
               lmfit_result: Any, attempts: list[dict[str, Any]], elapsed: float,
               solver: dict[str, Any], options: dict[str, Any], checksum: str, coords: Any,
-              source: str | None, command_unit: str = "A") -> FitResult:
+              source: str | None, command_unit: str = "A",
+              notes: tuple[str, ...] | list[str] = ()) -> FitResult:
         """Assemble the result of :func:`mrid.fitting.fit_global` (values, covariance, warnings)."""
         from ..tables import concrete_unit
 
@@ -242,7 +247,8 @@ class FitResult(FrozenData):
         warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
         load_unit = concrete_unit("N*m", kind)
         warnings += residual_warnings(records, layout.model_class, layout.fixed, sorted(layout.shared), load_unit)
-        return cls(**fields, warnings=tuple(warnings), command_unit=command_unit)
+        zeros = {r.test: free_values[(n, None)] for r, n in zip(records, layout.record_zeros, strict=False)}
+        return cls(**fields, warnings=(*notes, *warnings), command_unit=command_unit, zeros=zeros)
 
     # ---- derived quantities ----------------------------------------------------------------
     def covariance_table(self) -> dict[str, Any] | None:
@@ -253,8 +259,10 @@ class FitResult(FrozenData):
         """
         if self.laws or self.constraints:
             return None
-        return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in self.slots],
-                "matrix": np.asarray(self.covariance, dtype=float)}
+        # the records' load zeros are not table entries: the marginal covariance of the rest
+        keep = [k for k, (n, _) in enumerate(self.slots) if n in self.values]
+        return {"parameters": [n if g is None else f"{n}[{g}]" for n, g in (self.slots[k] for k in keep)],
+                "matrix": np.asarray(self.covariance, dtype=float)[np.ix_(keep, keep)]}
 
     def invariants(self) -> Mapping[str, Mapping[str, np.ndarray]] | None:
         """The model's gauge-invariant quantities per current, with standard errors.
@@ -371,6 +379,7 @@ class FitResult(FrozenData):
             "solver": self.solver, "options": self.options, "source_checksum": self.checksum,
             "attempts": self.attempts, "laws": self.laws or {}, "constraints": self.constraints or {},
             "coefficient_units": {c: _concrete(u, self.kind) for c, u in (self.coefficient_units or {}).items()},
+            "record_zeros": self.zeros,
         })
 
     def summary(self) -> dict[str, Any]:
@@ -449,9 +458,13 @@ class FitResult(FrozenData):
                 lines.append(f"    {name}: {vals}")
         lines.append("[[Records]]")
         command = "command[V]" if self.command_unit == "V" else "current[A]"
-        lines.append(f"    {'test':<24s} {command:>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}")
+        zero_head = f" {'zero[' + _concrete('N*m', self.kind) + ']':>10s}" if self.zeros else ""
+        lines.append(f"    {'test':<24s} {command:>10s} {'NRMSE':>9s} {'R^2':>9s} {'RMSE/max':>9s}{zero_head}")
         for r in self.records:
-            lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}")
+            zero = f" {self.zeros[r.test]:10.4g}" if r.test in self.zeros else ""
+            lines.append(f"    {r.test:<24s} {r.current:10.4g} {r.nrmse:9.4%} {r.r2:9.6f} {r.rmse_over_max:9.4%}{zero}")
+        if self.zeros:
+            lines.append("    (zero: each record's load zero, fitted per record)")
         pairs = []
         k = len(self.labels)
         for i in range(k):
