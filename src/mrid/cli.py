@@ -12,6 +12,7 @@ import functools
 import json
 import logging
 import math
+import re
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -721,6 +722,10 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
     _check_output(output, (".json", ".csv", ".h5", ".hdf5"), "the parameter table", loops)
     _check_output(plot, (".png", ".pdf", ".svg"), "the figure")
     _check_folder(figures_dir, "the figure folder")
+    if fit_options.get("model") is not None:  # an argument, checked before any file is read
+        from .models import get_model
+
+        get_model(fit_options["model"])
     records = read_loops(list(loops), **loop_options)
     _warn_loop_sense(records)
     scored = None
@@ -884,6 +889,9 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
     click.echo(json.dumps(result.to_dict(), indent=2, allow_nan=False) if as_json else result.report())
 
 
+_ARGUMENT_ERROR = re.compile(r"^(?:[a-z_]+: |unknown (?:model|form|law) |form |[A-Za-z]+: parameter )")
+
+
 @contextlib.contextmanager
 def _naming(loops: Sequence[str]) -> Any:
     """Prefix an mrid error raised inside the block with the LOOPS it concerns, unless it names one."""
@@ -891,7 +899,8 @@ def _naming(loops: Sequence[str]) -> Any:
         yield
     except (InputError, ComputationError) as exc:
         text = str(exc)
-        if any(str(given) in text for given in loops):
+        # an argument's error names its argument ("fixed: ...", "law: ...", "unknown model ..."), not a file
+        if any(str(given) in text for given in loops) or _ARGUMENT_ERROR.match(text):
             raise
         raise type(exc)(f"{_where(loops)}: {text}") from None
 
