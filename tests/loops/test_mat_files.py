@@ -229,3 +229,16 @@ def test_time_from_the_sampling_step(tmp_path):
     r = read_loops(path, current=0.5, units="displacement=mm")[0]
     np.testing.assert_allclose(r.time, t, rtol=0, atol=1e-12)
     assert c_eq(read_loops(path, current=0.5, units="displacement=mm")) == pytest.approx(C, rel=0.01)
+
+
+def test_a_fifo_named_mat_is_never_opened(tmp_path):
+    import os
+
+    from mrid.loops import loop_format
+
+    fifo = tmp_path / "run.mat"
+    os.mkfifo(fifo)
+    assert mat_io.mat_version(fifo) is None  # an open() would block until a writer comes
+    assert loop_format(fifo) == "mat"  # by its suffix
+    with pytest.raises(LoopFormatError, match="FIFO"):
+        read_loops(fifo, current=0.5)

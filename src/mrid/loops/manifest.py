@@ -109,7 +109,8 @@ def _column_roles(headers: list[str], where: str) -> dict[str, tuple[str, str | 
                 left.append(str(head))
                 continue
         if role in seen:
-            raise LoopFormatError(f"{where}: columns {seen[role]!r} and {head!r} both give {role}")
+            what = "the command (a current or a voltage): give one" if role == "current" else role
+            raise LoopFormatError(f"{where}: columns {seen[role]!r} and {head!r} both give {what}")
         seen[role] = str(head)
         roles[str(head)] = (role, unit)
     if "file" not in seen:

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import LoopFormatError
-from ..limits import MAX_DATASET_BYTES, decoded_text, hdf5_array, hdf5_members, regular_file
+from ..limits import MAX_DATASET_BYTES, decoded_text, hdf5_array, hdf5_members, is_special, regular_file
 from .csv_io import _build_records, _conditions_in_si, _file_current, _unit_factors, check_time
 from .filenames import compile_pattern, name_conditions
 from .headers import Column, parse_header
@@ -61,7 +61,10 @@ _CHUNK = 2**20
 
 
 def mat_version(path: str | os.PathLike[str]) -> str | None:
-    """``"7.3"``, ``"5"`` (v5-v7), ``"4"`` or None (not a MAT file), from the file's first bytes."""
+    """``"7.3"``, ``"5"`` (v5-v7), ``"4"`` or None (not a MAT file), from the file's first bytes
+    (None for FIFOs and devices: never opened, an open would block)."""
+    if is_special(path) or not Path(path).is_file():
+        return None
     try:
         with open(path, "rb") as fh:
             head = fh.read(128)
