@@ -29,6 +29,7 @@ displacement [mm], velocity [mm/s] and force [N]::
 from __future__ import annotations
 
 import logging
+import math
 import os
 import struct
 import warnings
@@ -41,6 +42,7 @@ import numpy as np
 
 from ..exceptions import LoopFormatError
 from ..limits import MAX_DATASET_BYTES, decoded_text, hdf5_array, hdf5_members, is_special, regular_file
+from ._columns import canonical_field, normalise_name
 from .csv_io import _build_records, _conditions_in_si, _file_current, _unit_factors, check_time
 from .filenames import compile_pattern, name_conditions
 from .headers import Column, parse_header
@@ -246,8 +248,6 @@ def _signals(variables: list[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndar
 
 def _one_time(names: list[str], arrays: list[np.ndarray], where: str) -> tuple[list[str], list[np.ndarray]]:
     """Time bases that agree (each Simulink signal logs its own) kept once: the first."""
-    from ._columns import canonical_field
-
     times = [i for i, n in enumerate(names) if canonical_field(n.rsplit(".", 1)[-1]) == "time"]
     if len(times) < 2 or not all(np.allclose(arrays[i], arrays[times[0]], rtol=1e-9, atol=0.0) for i in times):
         return names, arrays
@@ -278,18 +278,15 @@ def mat_columns(path: str | os.PathLike[str]) -> tuple[list[str], list[np.ndarra
     n = max(sides)
     names: list[str] = []
     arrays: list[np.ndarray] = []
-    from ._columns import canonical_field, normalise_name
-
     step = None
     for name, a in variables:
         if a.size == 1:
-            leaf = normalise_name(name.rsplit(".", 1)[-1])
-            if leaf in _SAMPLE_STEP + _SAMPLE_RATE and float(a.reshape(-1)[0]) > 0:
-                value = float(a.reshape(-1)[0])
+            leaf, value = normalise_name(name.rsplit(".", 1)[-1]), float(a.reshape(-1)[0])
+            if leaf in _SAMPLE_STEP + _SAMPLE_RATE and math.isfinite(value) and value > 0:
                 step = (name, value if leaf in _SAMPLE_STEP else 1.0 / value)
-            if canonical_field(name.rsplit(".", 1)[-1]) in _SCALAR_FIELDS:
+            elif canonical_field(name.rsplit(".", 1)[-1]) in _SCALAR_FIELDS:
                 names.append(name)
-                arrays.append(np.full(n, float(a.reshape(-1)[0])))
+                arrays.append(np.full(n, value))
             else:
                 left.append(f"{name} (a scalar)")
         elif a.ndim <= 2 and (a.size == n or (a.ndim == 2 and n in a.shape)):
