@@ -184,6 +184,9 @@ def test_flipped_force_is_reported_with_the_fix(lab):
     assert loop_sense_message(read_loops(lab / "run1.mat", rename=RENAME, current=1.0)) is None
     res = CliRunner().invoke(main, ["ceq", str(lab / "run1.mat"), "--current", "1", *RENAME_ARGS, "--flip", "force"])
     assert res.exit_code == 0 and "mrid: warning: 1 of 1 record(s) (1A) dissipate negative" in res.output
+    res = CliRunner().invoke(main, ["fit", str(lab / "run1.mat"), "--current", "1", *RENAME_ARGS, "--flip", "force",
+                                    "--model", "bingham", "--fix", "v_smooth=0.01"])
+    assert "mrid: warning: 1 of 1 record(s) (1A) dissipate negative" in res.output  # fit says it too
     twice = read_loops(lab / "run1.mat", rename=RENAME, current=1.0, flip="force,displacement")
     assert all(r.edc > 0 for r in damping_table(twice).rows)  # both flipped: the loop turns the right way
 
