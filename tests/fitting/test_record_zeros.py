@@ -88,7 +88,7 @@ def test_the_table_drops_the_zeros_and_predict_estimates_a_held_out_files_zero(r
     path = tmp_path / "p.json"
     fit.table().write(path)
     table = read_table(path)
-    assert table.metadata["fit"]["per_record"] == ["f0"]
+    assert list(table.metadata["fit"]["per_record"]) == ["f0"]  # frozen: a tuple
     assert all("f0[" not in n for n in table.covariance["parameters"])
     with pytest.warns(EnvelopeWarning, match="frequency"):  # 4 Hz at 0.5 A only in the held-out file
         estimated = predict(table, held)
