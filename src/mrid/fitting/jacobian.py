@@ -195,6 +195,38 @@ def design_derivatives(problem, coords, theta, lam: np.ndarray) -> list[np.ndarr
     return out
 
 
+def free_value_jacobians(problem, theta, lam: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per record, the model's output and the weighted Jacobian of the residual with respect to
+    every free value, the linear coefficients held at ``lam`` (the unprojected Jacobian the
+    covariance is made of).
+
+    Returns ``(outputs, blocks)``: ``outputs[k]`` is record k's model output over all its
+    samples [N*m or N], as the rig's filter leaves it; ``blocks[k]`` is
+    ``d residual / d (theta, lambda)`` over its residual samples, shape
+    ``(n_used, n_theta + n_lambda)``, columns in ``problem.theta_slots`` then
+    ``problem.lambda_slots`` order [1/unit of each value].  The nonlinear columns come from
+    the model's exact sensitivities (central differences of the design for a model without
+    them); the linear columns are exact.  Not for fits with ties or laws in current (the
+    tangents know model parameters, not law coefficients).
+    """
+    if problem.layout.ties or problem.layout.laws:
+        raise InputError("the free-value Jacobian is not available for fits with ties or laws in current")
+    parts = ProjectedJacobian(problem, None)._records(theta)
+    p_theta = len(problem.theta_slots)
+    width = p_theta + len(problem.lambda_slots)
+    outputs, blocks = [], []
+    for k, (r, (offset, basis, d_off, d_bas, slots)) in enumerate(zip(problem.records, parts, strict=True)):
+        cols = problem.columns[k]
+        lam_k = lam[cols]
+        outputs.append(offset + basis @ lam_k if lam_k.size else np.array(offset, dtype=float))
+        block = np.zeros((r.n_used, width))
+        f = r.used
+        block[:, slots] = -r.weight * (d_off[f] + np.einsum("nmk,m->nk", d_bas[f], lam_k))
+        block[:, p_theta + cols] = -r.weight * basis[f]
+        blocks.append(block)
+    return outputs, blocks
+
+
 def _at_bounds(lam: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Linear coefficients the bounded solve left on a bound (held constant)."""
     tol = 1e-12 * np.maximum(np.abs(lam), 1e-300)
