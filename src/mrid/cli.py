@@ -919,6 +919,64 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
         click.echo(f"* outside the table's range [{lo:g}, {hi:g}] A: {done} (out_of_range = {policy})")
 
 
+# --- mrid plan ---
+
+@main.command("plan", context_settings=CONTEXT_SETTINGS)
+@click.argument("params", type=click.Path(path_type=str))
+@loops_argument
+@loop_input_options
+@click.option("--candidates", "grid", metavar="GRID",
+              help="Candidate sines, SI: 'amplitude=0.005,0.01;frequency=1,2,4;current=0,0.5' (keys left out: "
+                   "the default grid, the fitted amplitudes x frequencies up to 1.5 x x the table's currents).")
+@click.option("--budget", type=click.IntRange(min=1), default=3, show_default=True, help="Tests to choose.")
+@click.option("--for", "objective", metavar="envelope|params|NAMES",
+              help="What the tests are for: params (D-optimal on every free value), envelope (reach --range "
+                   "first) or parameter names, e.g. beta,gamma (A-optimal on them); default envelope with "
+                   "--range, else params.")
+@click.option("--range", "target", metavar="SPEC",
+              help="Operating range to reach, SI: velocity [m/s], amplitude [m], stroke [m], frequency [Hz], "
+                   "current [A], each a top value or low:high, e.g. 'velocity=0.15,amplitude=0.01'.")
+@click.option("--extrapolate", is_flag=True,
+              help="Allow candidates at currents outside the table (parameters from its current law continued).")
+@click.option("--json", "as_json", is_flag=True, help="Print the plan as JSON (one row per test, SI).")
+@click.option("-o", "--output", metavar="PLAN.csv",
+              help="Write one row per proposed test (CSV, SI, units in the header).")
+@handle_errors
+def plan_command(params: str, loops: tuple[str, ...], loop_options: dict[str, Any], grid: str | None, budget: int,
+                 objective: str | None, target: str | None, extrapolate: bool, as_json: bool,
+                 output: str | None) -> None:
+    """Which tests to run next: rank candidate sines by what they add to the table's fit.
+
+    PARAMS is a fitted table and LOOPS the loops it was fitted on.  Each candidate is
+    simulated with the fitted model and differentiated exactly; the plan is the greedy
+    choice of --budget tests with the predicted effect of each (a linearised
+    prediction; the notes say where it will be wrong).  Text in the rig's units (mm or
+    deg, Hz, A); --json and -o in SI.
+    """
+    from .loops import read_loops
+    from .planning import make_plan, parse_candidates, parse_range
+    from .tables import read_table
+
+    _check_output(output, (".csv",), "the plan", (params, *loops))
+    candidates = parse_candidates(grid) if grid else None
+    target_range = parse_range(target)
+    table = read_table(params)
+    records = read_loops(list(loops), **loop_options)
+    try:
+        plan = make_plan(table, records, candidates=candidates, budget=budget, objective=objective,
+                         target=target_range, extrapolate=extrapolate)
+    except InputError as exc:
+        raise type(exc)(f"{params}: {exc}") from None
+    summary = plan.to_dict()
+    _check_finite(summary["rows"], f"{params}: plan")
+    if output is not None:
+        plan.write_csv(output)
+    if as_json:
+        echo_json(summary, params)
+    else:
+        click.echo(plan.report())
+
+
 # --- mrid batch ---
 
 @main.command("batch", context_settings=CONTEXT_SETTINGS)

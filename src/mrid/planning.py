@@ -740,7 +740,9 @@ class TestPlan:
     @staticmethod
     def _effects_text(row: Mapping[str, Any], percent: bool = True) -> str:
         def fmt(x: float) -> str:
-            return f"{x:.3g}" if not percent else (f"{x:.0%}" if x < 10 else f"{x:.3g}x")
+            if not percent:
+                return f"{x:.3g}"
+            return f"{100 * x:.2g}%" if x < 0.1 else f"{100 * x:.0f}%" if x < 10 else f"{x:.3g}x"
 
         return "; ".join(f"{k} {fmt(d['relative_se_before'])} -> {fmt(d['relative_se_after'])}"
                          for k, d in row["effects"].items())
@@ -922,6 +924,6 @@ def planned_inputs(table, plan: TestPlan, limit: int = 3) -> list:
         mid = float(np.interp(c.current, table.currents, centre))
         x = np.array([mid - c.amplitude, mid + c.amplitude])
         inside = not table.envelope_excess(c.current, x, np.array([c.peak_velocity]), c.frequency)
-        out.append(TestedInput(f"plan {r['rank']}: {_describe(c, table.kind)}", c.current, float(x[0]), float(x[1]),
+        out.append(TestedInput(f"plan {r['rank']}", c.current, float(x[0]), float(x[1]),
                                c.peak_velocity, c.frequency, inside, "planned"))
     return out

@@ -559,7 +559,7 @@ def plot_ensemble(ensemble: Any, path: str | os.PathLike[str] | None = None, *, 
 
 # ---- operating envelope -------------------------------------------------------------------
 #: marker of each kind of tested input (mrid.envelope.TestedInput.source)
-_INPUT_MARKERS = {"fitted": "o", "test": "D", "closed loop": "^"}
+_INPUT_MARKERS = {"fitted": "o", "test": "D", "closed loop": "^", "planned": "*"}
 INSIDE_COLOUR = "C0"
 
 
@@ -600,7 +600,8 @@ def plot_envelope(table: Any, inputs: Sequence[Any] = (), path: str | os.PathLik
     inputs : sequence of TestedInput
         Inputs to draw over it (:func:`mrid.envelope.tested_inputs`): blue inside,
         red outside; marker by kind (circle: fitted records, diamond: tests, triangle:
-        closed-loop runs).
+        closed-loop runs, star: planned tests, :func:`mrid.planning.planned_inputs`,
+        always named).
     path : path-like, optional
         Save there (atomically) and close; else return the figure.
     annotate : int
@@ -721,7 +722,7 @@ def _inputs_over(ax: Any, inputs: Sequence[Any], values: Any, annotate: int, lim
         for p in members:
             if len(values(p)) == 2:
                 ax.plot([p.current] * 2, values(p), color=colour, lw=0.8, alpha=0.7)
-    named = [p for p in inputs if not p.inside and beyond(p, limits_at(p.current))]
+    named = [p for p in inputs if (not p.inside and beyond(p, limits_at(p.current))) or p.source == "planned"]
     for p in named[:annotate]:
         ax.annotate(p.label, (p.current, max(values(p))), xytext=(4, 2), textcoords="offset points",
                     fontsize=7, color=MODEL_COLOUR)

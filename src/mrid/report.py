@@ -194,7 +194,8 @@ class Report:
             ``comparison`` (a model comparison, :func:`mrid.compare_models`),
             ``tested`` (test records or a :func:`mrid.fitting.predict` result, drawn over
             the operating envelope with the fitted records and the closed-loop runs),
-            ``progress`` (receives stage messages).
+            ``plan`` (a :class:`mrid.planning.TestPlan`, or the text of why there is none:
+            the section "Tests to run next"), ``progress`` (receives stage messages).
         """
         return _from_results(cls, records, fit, table, **kwargs)
 
@@ -223,7 +224,7 @@ class Report:
 
     def section(self, key: str) -> Section:
         """The section with this key (``overview``, ``summary``, ``damping``, ``fit``,
-        ``parameters``, ``figures``, ``validation``)."""
+        ``parameters``, ``envelope``, ``plan``, ``figures``, ``validation``)."""
         for s in self.sections:
             if s.key == key:
                 return s
@@ -449,6 +450,32 @@ def envelope_section(table: Any, inputs: Sequence[Any] = ()) -> str:
                f"(the model extrapolates there):<ul>{listed}</ul></div>" if outside else ""))
 
 
+def plan_section(table: Any, plan: Any, fit: Any = None) -> str:
+    """The three tests that would add most (:func:`mrid.planning.make_plan`), in the rig's units,
+    with the envelope figure they extend; ``plan`` may be the text of why there is none."""
+    if plan is None or isinstance(plan, str):
+        return f"<p>{_e(plan or 'No test plan was made.')}</p>"
+    from . import plotting as P
+    from .planning import planned_inputs
+
+    x = "deg" if plan.kind == "rotary" else "mm"
+    factor = 180.0 / math.pi if plan.kind == "rotary" else 1e3
+    head = ["rank", f"amplitude [{x}]", "frequency [Hz]", "current [A]", f"peak velocity [{x}/s]",
+            "gain [nats]", "SE ratio", "fixes most (relative SE before -> after)"]
+    rows = [[r["rank"], _sig(r["amplitude"] * factor), _sig(r["frequency"]), _sig(r["current"]),
+             _sig(r["peak_velocity"] * factor), _sig(r["information_gain"], 3), _sig(r["se_ratio"], 3),
+             plan._effects_text(r)] for r in plan.rows[:3]]
+    body = (f"<p>Of {plan.n_candidates} candidate sines, the three that would add most to this fit "
+            f"(objective: {_e(plan.objective)}), each given the ones before it; "
+            "<code>mrid plan PARAMS LOOPS</code> gives more.</p>\n" + html_table(head, rows))
+    if table.envelope is not None:
+        inputs = (planned_inputs(table, plan) if fit is None else
+                  [*_envelope_inputs(table, fit, None, None), *planned_inputs(table, plan)])
+        body += "\n" + _img(figure_png(P.plot_envelope(table, inputs)), "planned tests over the envelope",
+                            "The fitted envelope with the fitted records (circles) and the planned tests (stars).")
+    return body + "".join(f'<div class="note">{_e(n)}</div>' for n in plan.notes)
+
+
 def _envelope_inputs(table: Any, fit: Any, tested: Any, validation: Any) -> list[Any]:
     """What the report has run the table on: the fitted records, tests given, the closed-loop runs."""
     if table.envelope is None:
@@ -626,6 +653,8 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
     fit = fit_global(records, model, samples_per_cycle=samples_per_cycle, progress=say, **dict(fit_options or {}))
     table = fit.table(method=method)
     step(STAGES[2])
+    say("planning the next tests")
+    plan = _plan(table, records)
     say("closed-loop validation")
     results, reference, paper, note, beyond = _closed_loop(table, preset)
     report = Report.from_results(records, fit, table, damping=damping, damping_error=damping_error,
@@ -633,12 +662,22 @@ def build_report(records: Any, model: str = "bouc-wen", *, title: str | None = N
                                  validation_reference=reference, validation_paper=paper,
                                  validation_note=note, validation_warnings=beyond, comparison=comparison,
                                  tested=tested, title=title,
-                                 method=method, progress=say)
+                                 method=method, progress=say, plan=plan)
     step(STAGES[3])
     step(STAGES[4])
     if energy_warnings:  # said once the report exists (a failed fit writes no report to point to)
         log.warning("%d warning(s) about the loops, listed in the report's data summary", len(energy_warnings))
     return report
+
+
+def _plan(table: Any, records: Any) -> Any:
+    """The report's test plan (:func:`mrid.planning.make_plan`), or the text of why there is none."""
+    from .planning import make_plan
+
+    try:
+        return make_plan(table, records, budget=3)
+    except MridError as exc:
+        return f"No test plan: {exc}"
 
 
 def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, Any, str, list[str]]:
@@ -706,7 +745,7 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
                   validation: Any = None, validation_reference: Any = None, validation_paper: Any = None,
                   validation_note: str = "", validation_warnings: Sequence[str] = (), comparison: Any = None,
                   tested: Any = None, title: str | None = None, method: str = "pchip",
-                  progress: Callable[[str], None] | None = None) -> Report:
+                  progress: Callable[[str], None] | None = None, plan: Any = None) -> Report:
     say = progress or (lambda msg: None)
     u = _units(records.kind)
     source = records.metadata.get("source")
@@ -721,6 +760,7 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("parameters", "Parameter table", _parameter_table_section(table)),
         Section("envelope", "Operating envelope",
                 envelope_section(table, _envelope_inputs(table, fit, tested, validation))),
+        *([Section("plan", "Tests to run next", plan_section(table, plan, fit))] if plan is not None else []),
         *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
         Section("figures", "Figures", _figures_section(damping, fit, method, u)),
         Section("validation", "Closed-loop validation",
