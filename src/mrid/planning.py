@@ -219,14 +219,14 @@ def candidate_grid(table, records, grid: Mapping[str, Sequence[float]] | None = 
     grid = {**base, **dict(grid or {})}
     if max_velocity is None and base:
         v_fit = max(float(np.max(np.abs(np.gradient(r.displacement, r.time)))) for r in records)
-        max_velocity = max(1.5 * v_fit, dict(target or {}).get("velocity", (0.0, 0.0))[1])
+        # a target velocity's own candidates are rounded up: 5 % room for that
+        max_velocity = max(1.5 * v_fit, 1.05 * dict(target or {}).get("velocity", (0.0, 0.0))[1])
     freqs = {float(a): list(grid["frequency"]) for a in grid["amplitude"]}
     v_target = dict(target or {}).get("velocity", (0.0, 0.0))[1]
     if v_target > 0 and base:  # each amplitude also at the frequency that just reaches the target velocity
-        f_top = max(grid["frequency"])
         for a in freqs:
             f = _round_up(v_target / (2.0 * math.pi * a))
-            if f <= f_top and f not in freqs[a]:
+            if f not in freqs[a]:
                 freqs[a].append(f)
     out = [Candidate(a, float(f), float(i)) for i in grid["current"] for a in freqs for f in sorted(freqs[a])]
     if max_velocity is not None:
@@ -656,7 +656,7 @@ def _row(rank: int, c: _CandidateInformation, before: _State, after: _State, bas
     p = info.p
     total = 0.5 * (after.logdet - base.logdet)
     ratio = se1 / np.where(se0 > 0, se0, 1.0)
-    order = np.argsort(ratio)[:3]
+    order = [slots[j] for j in np.argsort(ratio[slots])[:3]]  # among the objective's values
     effects = {info.labels[j]: {"relative_se_before": float(se0[j]), "relative_se_after": float(se1[j])}
                for j in order if ratio[j] < 0.999}
     row = {"rank": rank, "amplitude": c.candidate.amplitude, "frequency": c.candidate.frequency,
@@ -690,8 +690,8 @@ class TestPlan:
         0.5 delta log det [nats]), ``cumulative_gain`` [nats], ``se_ratio`` (geometric
         mean of the standard errors after all tests so far over today's [1]),
         ``mean_relative_se`` (over the objective's values [1]), ``load_ptp`` [N*m or N],
-        ``effects`` (the values it fixes most: relative standard error before and after
-        [1]), ``relative_se`` (every free value after it [1]) and, with a target range,
+        ``effects`` (the objective's values it fixes most: relative standard error before
+        and after [1]), ``relative_se`` (every free value after it [1]) and, with a target range,
         ``coverage_gain`` and ``range_shortfall`` [1].
     baseline : list of dict
         Every free value today: ``label``, ``value`` [SI], ``stderr`` (as the linearised
@@ -812,7 +812,7 @@ def _notes(info: _Information, kind: str) -> list[str]:
            + f"; a weak prior (relative standard deviation {PRIOR_RELATIVE_SD:g}) keeps unfixed values finite",
            "samples are treated as independent (as the fit's covariance does): filtered or correlated data "
            "make every standard error, today's and the predicted, optimistic alike"]
-    wrong = [d for d in info.diagnostics if "bound" in d or "degenerate" in d]
+    wrong = list(info.diagnostics)  # values at bounds, degenerate or unsaturated shapes
     if wrong:
         out.append("the linearisation will be wrong here: " + "; ".join(wrong)
                    + " (a refit may move these values far from where they were differentiated)")

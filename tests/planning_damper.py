@@ -1,0 +1,76 @@
+"""A synthetic Bouc-Wen damper (test and benchmark helper): its shape changes with current,
+and a deliberately poor training set (one amplitude, two frequencies) leaves it loosely fixed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mrid.loops import LoopRecord, RecordSet
+from mrid.models import BoucWen
+
+CURRENTS = (0.0, 0.25, 0.5, 0.75, 1.0)  # [A]
+#: per current: alpha [N/m], c [N*s/m], beta [m^-2], gamma [m^-2] (A = 1, n = 2, f0 = 0):
+#: yield displacements 1/sqrt(beta + gamma) from 7.1 to 3.5 mm, yield forces 100-800 N,
+#: the shape ratio gamma/beta from 1 to 2
+TRUTH = {"alpha": (1.4e4, 4.0e4, 8.0e4, 1.5e5, 2.3e5), "c": (500.0, 1000.0, 1500.0, 2000.0, 2500.0),
+         "beta": (1.0e4, 1.3e4, 1.6e4, 2.1e4, 2.7e4), "gamma": (1.0e4, 1.6e4, 2.4e4, 3.6e4, 5.4e4)}
+#: the poor training set: 2 mm at 1 and 2 Hz (peak 25 mm/s), below the yield displacement at every current
+TRAINING = ((0.002, 1.0), (0.002, 2.0))
+#: the candidate grid: amplitudes [m] x frequencies [Hz] x CURRENTS
+GRID = {"amplitude": [0.001, 0.002, 0.003, 0.005, 0.008, 0.012], "frequency": [0.5, 1.0, 2.0, 3.0],
+        "current": list(CURRENTS)}
+#: held out: 1.5 x the training peak velocity (8 mm at 0.75 Hz: 38 mm/s), at every current
+HELD_OUT = (0.008, 0.75)
+#: noise [1]: standard deviation over the clean force's peak-to-peak, per current (2 mm training test)
+NOISE = 0.01
+FIT = {"per_current": ["beta", "gamma"]}
+
+
+def device(g: int) -> BoucWen:
+    """The true damper at CURRENTS[g]."""
+    return BoucWen(alpha=TRUTH["alpha"][g], c=TRUTH["c"][g], A=1.0, beta=TRUTH["beta"][g],
+                   gamma=TRUTH["gamma"][g], n=2.0, f0=0.0)
+
+
+def sine(amplitude: float, frequency: float, g: int, *, cycles: float = 4.0, fs: float = 400.0):
+    """(time [s], displacement [m], velocity [m/s], clean force [N]) of one sine test at CURRENTS[g]."""
+    t = np.arange(0.0, cycles / frequency, 1.0 / (fs * max(frequency, 1.0)))
+    w = 2.0 * np.pi * frequency
+    x, v = amplitude * np.sin(w * t), amplitude * w * np.cos(w * t)
+    return t, x, v, device(g).force(t, x, velocity=v)
+
+
+def noise_level(g: int) -> float:
+    """Force noise at CURRENTS[g] [N]: NOISE x the peak-to-peak of the first training test there."""
+    return NOISE * float(np.ptp(sine(*TRAINING[0], g)[3]))
+
+
+def records(tests=TRAINING, *, currents=None, seed: int = 0) -> RecordSet:
+    """Noisy records of ``tests`` ((amplitude, frequency) pairs) at every current, or of
+    (amplitude, frequency, current) triples when ``currents`` is False."""
+    rng = np.random.default_rng(seed)
+    triples = [(a, f, i) for i in CURRENTS for a, f in tests] if currents is None else list(tests)
+    out = []
+    for k, (a, f, i) in enumerate(triples):
+        g = CURRENTS.index(i)
+        t, x, v, y = sine(a, f, g)
+        out.append(LoopRecord(t, x, y + rng.normal(0.0, noise_level(g), y.size), float(i), kind="linear",
+                              velocity=v, test=f"{a * 1e3:g}mm{f:g}Hz{i:g}A#{k}", frequency=f, amplitude=a))
+    return RecordSet(out)
+
+
+def held_out_error(table) -> float:
+    """RMS over currents of the NRMSE of ``table``'s prediction of the held-out test against the clean force [1]."""
+    errs = []
+    for g, i in enumerate(CURRENTS):
+        t, x, v, y = sine(*HELD_OUT, g)
+        p = table.model(i, envelope=False).force(t, x, velocity=v)
+        used = t >= 1.0 / HELD_OUT[1]  # after the first cycle (the state's start)
+        errs.append(np.sqrt(np.mean((p[used] - y[used]) ** 2)) / np.ptp(y[used]))
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def per_current_relative_se(fit) -> float:
+    """Mean relative standard error of the per-current values (alpha, c, beta, gamma) [1]."""
+    rel = [fit.stderr[n] / np.abs(fit.values[n]) for n in ("alpha", "c", "beta", "gamma")]
+    return float(np.mean(np.concatenate(rel)))
