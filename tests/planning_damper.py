@@ -74,3 +74,51 @@ def per_current_relative_se(fit) -> float:
     """Mean relative standard error of the per-current values (alpha, c, beta, gamma) [1]."""
     rel = [fit.stderr[n] / np.abs(fit.values[n]) for n in ("alpha", "c", "beta", "gamma")]
     return float(np.mean(np.concatenate(rel)))
+
+
+def grid_triples() -> list[tuple[float, float, float]]:
+    """Every (amplitude [m], frequency [Hz], current [A]) of GRID."""
+    return [(a, f, i) for i in GRID["current"] for a in GRID["amplitude"] for f in GRID["frequency"]]
+
+
+def refit_with(training, extra, seed: int):
+    """The fit of the training records plus ``extra`` tests ((amplitude, frequency, current) triples),
+    simulated with noise: (mean relative standard error of the per-current values [1], held-out error [1])."""
+    import mrid
+
+    new = mrid.RecordSet(list(training) + list(records(extra, currents=False, seed=seed)))
+    fit = mrid.fit_global(new, **FIT)
+    return per_current_relative_se(fit), held_out_error(fit.table())
+
+
+def compare_with_random(n_random: int = 20, seed: int = 1, objective=None) -> dict:
+    """The plan's top 3 against ``n_random`` random 3-test picks from GRID, each simulated with noise and refitted.
+
+    Returns the training fit's figures (``se0``, ``held0``), the plan's picks and figures (``plan``,
+    ``plan_se``, ``plan_held``) and the random picks' (``random_se``, ``random_held``: lists) [1].
+    """
+    import warnings
+
+    import mrid
+    from mrid.envelope import EnvelopeWarning
+    from mrid.planning import make_plan
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)  # the extra tests leave the training envelope, by design
+        training = records()
+        fit = mrid.fit_global(training, **FIT)
+        table = fit.table()
+        plan = make_plan(table, training, candidates=GRID, budget=3, objective=objective)
+        top = [(r["amplitude"], r["frequency"], r["current"]) for r in plan.rows]
+        plan_se, plan_held = refit_with(training, top, seed=100)
+        rng = np.random.default_rng(seed)
+        grid = grid_triples()
+        random_se, random_held, picks = [], [], []
+        for k in range(n_random):
+            pick = [grid[j] for j in rng.choice(len(grid), 3, replace=False)]
+            se, held = refit_with(training, pick, seed=200 + k)
+            random_se.append(se)
+            random_held.append(held)
+            picks.append(pick)
+    return {"se0": per_current_relative_se(fit), "held0": held_out_error(table), "plan": top, "plan_se": plan_se,
+            "plan_held": plan_held, "random": picks, "random_se": random_se, "random_held": random_held}
