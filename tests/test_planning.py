@@ -178,7 +178,7 @@ def test_a_optimal_on_named_parameters(poor_damper):
 
 def test_a_target_range_is_reached_first(poor_damper):
     _, table, records = poor_damper
-    plan = make_plan(table, records, target="velocity=0.06", budget=3)  # the default grid; fitted 25 mm/s
+    plan = make_plan(table, records, candidates=damper.GRID, target="velocity=0.06", budget=3)  # fitted: 25 mm/s
     assert plan.objective.startswith("envelope")
     assert all(r["peak_velocity"] >= 0.06 for r in plan.rows)
     assert all(r["coverage_gain"] > 0 for r in plan.rows)

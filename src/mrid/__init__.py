@@ -62,6 +62,10 @@ _EXPORTS: dict[str, str] = {
     "cross_validate": "mrid.crossval",
     "compare_models": "mrid.crossval",
     "EnvelopeWarning": "mrid.envelope",
+    # which test to run next
+    "plan_tests": "mrid.planning",
+    "make_plan": "mrid.planning",
+    "TestPlan": "mrid.planning",
     # closed loop
     "simulate": "mrid.validation",
     "run_scenarios": "mrid.validation",

@@ -967,8 +967,9 @@ def plan_command(params: str, loops: tuple[str, ...], loop_options: dict[str, An
                          target=target_range, extrapolate=extrapolate)
     except InputError as exc:
         raise type(exc)(f"{params}: {exc}") from None
+    _check_finite([{k: r[k] for k in ("information_gain", "se_ratio", "peak_velocity")} for r in plan.rows],
+                  f"{params}: plan")
     summary = plan.to_dict()
-    _check_finite(summary["rows"], f"{params}: plan")
     if output is not None:
         plan.write_csv(output)
     if as_json:

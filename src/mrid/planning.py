@@ -212,8 +212,9 @@ def candidate_grid(table, records, grid: Mapping[str, Sequence[float]] | None = 
     Sines whose peak velocity exceeds ``max_velocity`` [m/s or rad/s] are dropped; by
     default the larger of 1.5 x the fitted records' peak velocity and the target's
     velocity (a rig runs what it has run, and a little more).  With a target velocity,
-    each amplitude also gets the frequency (2 digits, rounded up) that reaches it.  An
-    explicit grid is kept as given when ``max_velocity`` is None.
+    each amplitude also gets the frequency (2 digits, rounded up) that reaches it, if the
+    grid's frequencies go that high.  An explicit grid is kept as given when
+    ``max_velocity`` is None.
     """
     base = default_grid(table, records, target=target) if not grid or len(grid) < 3 else {}
     grid = {**base, **dict(grid or {})}
@@ -224,9 +225,10 @@ def candidate_grid(table, records, grid: Mapping[str, Sequence[float]] | None = 
     freqs = {float(a): list(grid["frequency"]) for a in grid["amplitude"]}
     v_target = dict(target or {}).get("velocity", (0.0, 0.0))[1]
     if v_target > 0 and base:  # each amplitude also at the frequency that just reaches the target velocity
+        f_top = max(grid["frequency"])  # within the frequencies the grid allows
         for a in freqs:
             f = _round_up(v_target / (2.0 * math.pi * a))
-            if f not in freqs[a]:
+            if f <= f_top and f not in freqs[a]:
                 freqs[a].append(f)
     out = [Candidate(a, float(f), float(i)) for i in grid["current"] for a in freqs for f in sorted(freqs[a])]
     if max_velocity is not None:
@@ -649,22 +651,30 @@ def _select(info: _Information, cands: list[_CandidateInformation], budget: int,
     return chosen
 
 
+def _by_value(info: _Information, scaled: np.ndarray) -> np.ndarray:
+    """Standard errors in reference units as standard error / |value| [1]; NaN for a value at 0."""
+    scale = np.array([abs(float(info.layout.specs[n].scale)) or 1.0 for n, _ in info.slots])
+    nonzero = np.abs(info.values) > 1e-9 * scale
+    return np.where(nonzero, scaled * info.reference / np.where(nonzero, np.abs(info.values), 1.0), np.nan)
+
+
 def _row(rank: int, c: _CandidateInformation, before: _State, after: _State, base: _State, gain: float, kind: str,
          slots: list[int], coverage: float | None, shortfall: float | None) -> dict[str, Any]:
     info = before.info
-    se0, se1 = before.relative_se(), after.relative_se()
+    se0, se1 = _by_value(info, before.relative_se()), _by_value(info, after.relative_se())
     p = info.p
     total = 0.5 * (after.logdet - base.logdet)
-    ratio = se1 / np.where(se0 > 0, se0, 1.0)
+    ratio = np.nan_to_num(se1 / np.where(se0 > 0, se0, 1.0), nan=1.0)
     order = [slots[j] for j in np.argsort(ratio[slots])[:3]]  # among the objective's values
     effects = {info.labels[j]: {"relative_se_before": float(se0[j]), "relative_se_after": float(se1[j])}
                for j in order if ratio[j] < 0.999}
+    mean = se1[slots][np.isfinite(se1[slots])]
     row = {"rank": rank, "amplitude": c.candidate.amplitude, "frequency": c.candidate.frequency,
            "current": c.candidate.current, "peak_velocity": c.candidate.peak_velocity,
            "information_gain": float(gain), "cumulative_gain": float(total),
            "se_ratio": float(math.exp(-total / p)),
-           "mean_relative_se": float(np.mean(se1[slots])), "load_ptp": c.ptp, "effects": effects,
-           "relative_se": {info.labels[j]: float(se1[j]) for j in range(p)}}
+           "mean_relative_se": float(np.mean(mean)) if mean.size else float("nan"), "load_ptp": c.ptp,
+           "effects": effects, "relative_se": {info.labels[j]: float(se1[j]) for j in range(p)}}
     if coverage is not None:
         row["coverage_gain"] = float(coverage)
         row["range_shortfall"] = float(shortfall)
@@ -689,14 +699,16 @@ class TestPlan:
         ``current`` [A], ``peak_velocity`` [m/s or rad/s], ``information_gain`` (this test's,
         0.5 delta log det [nats]), ``cumulative_gain`` [nats], ``se_ratio`` (geometric
         mean of the standard errors after all tests so far over today's [1]),
-        ``mean_relative_se`` (over the objective's values [1]), ``load_ptp`` [N*m or N],
-        ``effects`` (the objective's values it fixes most: relative standard error before
-        and after [1]), ``relative_se`` (every free value after it [1]) and, with a target range,
-        ``coverage_gain`` and ``range_shortfall`` [1].
+        ``mean_relative_se`` (standard error / |value|, mean over the objective's values,
+        those at 0 left out [1]), ``load_ptp`` [N*m or N], ``effects`` (the objective's
+        values it fixes most: standard error / |value| before and after [1]),
+        ``relative_se`` (every free value after it, standard error / |value|; NaN for a
+        value at 0 [1]) and, with a target range, ``coverage_gain`` (the part of the
+        target's shortfall it removes) and ``range_shortfall`` (what is left) [1].
     baseline : list of dict
         Every free value today: ``label``, ``value`` [SI], ``stderr`` (as the linearised
         prediction computes it) and ``table_stderr`` (as the fit reported it) [SI],
-        ``relative_se`` [1].
+        ``relative_se`` (standard error / |value|; NaN for a value at 0) [1].
     target : dict
         The target range, name -> (low, high) [SI].
     n_candidates : int
@@ -817,7 +829,7 @@ def _notes(info: _Information, kind: str) -> list[str]:
         out.append("the linearisation will be wrong here: " + "; ".join(wrong)
                    + " (a refit may move these values far from where they were differentiated)")
     poor = [b["label"] for b in _baseline(info, _State(info, info.matrix, info.ssr, info.n))
-            if b["relative_se"] >= 1.0]
+            if not b["relative_se"] < 1.0]
     if poor:
         out.append(f"relative standard error at or above 100 % today ({', '.join(poor)}): far from linear, "
                    "the predicted reductions there are indications, not figures")
@@ -826,12 +838,14 @@ def _notes(info: _Information, kind: str) -> list[str]:
 
 def _baseline(info: _Information, state: _State) -> list[dict[str, Any]]:
     rel = state.relative_se()
+    by_value = _by_value(info, rel)
     table = info.table
     out = []
-    for (n, g), label, v, ref, r in zip(info.slots, info.labels, info.values, info.reference, rel, strict=True):
+    for (n, g), label, v, ref, r, rv in zip(info.slots, info.labels, info.values, info.reference, rel, by_value,
+                                             strict=True):
         se_table = float(table.stderr[n][0 if g is None else g])
         out.append({"label": label, "value": float(v), "stderr": float(r * ref), "table_stderr": se_table,
-                    "relative_se": float(r * ref / abs(v)) if v else float(r)})
+                    "relative_se": float(rv)})
     return out
 
 
