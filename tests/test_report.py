@@ -15,7 +15,7 @@ from mrid.cli import main
 from mrid.datasets import seed_gearbox_path
 from mrid.report import build_report
 
-SECTIONS = ("overview", "summary", "damping", "fit", "parameters", "figures", "validation")
+SECTIONS = ("overview", "summary", "damping", "fit", "parameters", "envelope", "plan", "figures", "validation")
 
 
 class _Collect(HTMLParser):
@@ -115,7 +115,8 @@ def test_self_contained(seed_report):
     assert not re.search(r"https?://", text)
     assert "<link" not in text and "<script" not in text and "@import" not in text
     p = _parse(text)
-    assert len(p.imgs) == 7  # envelope, damping, loops, velocity loops, parameters, residuals, closed loop
+    # envelope, planned tests over it, damping, loops, velocity loops, parameters, residuals, closed loop
+    assert len(p.imgs) == 8
     for src in p.imgs:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
@@ -129,7 +130,7 @@ def test_tables_carry_units(seed_report):
     unitless = [h for h in headers if not re.search(r"\[[^\]]+\]", h)]
     assert set(unitless) <= {"test", "samples", "steady cycles used", "velocity", "cycles", "parameter",
                              "unit", "role", "value", "std error", "scenario", "mode", "samples used",
-                             "oscillation"}
+                             "oscillation", "rank"}
 
 
 def test_fit_warnings_and_uncertainties_shown(seed_report):

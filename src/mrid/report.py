@@ -461,7 +461,7 @@ def plan_section(table: Any, plan: Any, fit: Any = None) -> str:
     x = "deg" if plan.kind == "rotary" else "mm"
     factor = 180.0 / math.pi if plan.kind == "rotary" else 1e3
     head = ["rank", f"amplitude [{x}]", "frequency [Hz]", "current [A]", f"peak velocity [{x}/s]",
-            "gain [nats]", "SE ratio", "fixes most (relative SE before -> after)"]
+            "gain [nats]", "SE ratio [1]", "fixes most: standard error / value, before -> after [%]"]
     rows = [[r["rank"], _sig(r["amplitude"] * factor), _sig(r["frequency"]), _sig(r["current"]),
              _sig(r["peak_velocity"] * factor), _sig(r["information_gain"], 3), _sig(r["se_ratio"], 3),
              plan._effects_text(r)] for r in plan.rows[:3]]
