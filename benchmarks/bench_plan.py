@@ -5,11 +5,12 @@ Run: ``python benchmarks/bench_plan.py [--random N] [--skip-design]`` (about a m
 1. Speed, the seed gearbox (7 currents, Bouc-Wen): ranking 210 candidate sines (5 amplitudes
    x 6 frequencies x 7 currents, budget 3) with :func:`mrid.planning.make_plan` (exact
    Jacobians), in this process after a warm-up, against the straightforward baseline run
-   in the same process: each candidate's information from central differences of
-   ``BoucWen.torque`` in every free value (2 p simulations per candidate), the same
-   greedy D-optimal choice; the ratio baseline / mrid.  Then ``mrid -q plan`` as a whole
+   in the same process: each candidate's information from central differences of the
+   model's ``torque`` in every free value (2 p simulations per candidate, the reference
+   ``tests/planning_reference.brute_force_plan``), the same greedy D-optimal choice; the
+   ratio baseline / mrid.  Then ``mrid -q plan`` as a whole
    process (imports and reading included) against the 10 s target.
-2. Worth, the synthetic damper of ``tests/planning_damper.py`` fitted from a poor training
+2. Worth, the synthetic damper of ``tests/planning_reference.py`` fitted from a poor training
    set (2 mm at 1 and 2 Hz, 5 currents): the plan's top 3 tests against ``--random`` random
    3-test picks from the same 120-test grid, every set simulated with noise and refitted:
    the shrinkage of the mean relative standard error of the per-current values and the
@@ -19,8 +20,8 @@ Run: ``python benchmarks/bench_plan.py [--random N] [--skip-design]`` (about a m
 from __future__ import annotations
 
 import argparse
-import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -35,74 +36,11 @@ SEED_H5 = ROOT / "src" / "mrid" / "data" / "seed_gearbox.h5"
 GRID = {"amplitude": [0.05, 0.075, 0.1, 0.13, 0.17], "frequency": [0.3, 0.5, 0.8, 1.2, 2.0, 3.0]}
 
 
-def baseline_rank(table, records, candidates, budget: int = 3) -> list[int]:
-    """The straightforward ranking: central differences of the model's torque per free value."""
-    from mrid.fitting.problem import prepare_records
-    from mrid.loops import LoopRecord
-    from mrid.planning import PRIOR_RELATIVE_SD, SIM_CYCLES, SIM_SAMPLES_PER_CYCLE
-
-    model = table.model_class
-    fit = table.metadata["fit"]
-    prepared, currents = prepare_records(records)
-    shared = [n for n in fit["shared"] if n not in fit["fixed"]]
-    per = [n for n in table.parameter_names if n not in fit["shared"] and n not in fit["fixed"]]
-    slots = [(n, None) for n in shared] + [(n, g) for n in per for g in range(currents.size)]
-    value = np.array([table.values[n][0 if g is None else g] for n, g in slots])
-    ref = np.fmax(np.abs(value), [table.stderr[n][0 if g is None else g] for n, g in slots])
-
-    def jac(r, g):
-        def out(x):
-            p = {n: float(table.values[n][g]) for n in table.parameter_names}
-            p.update({n: v for (n, h), v in zip(slots, x, strict=True) if h is None or h == g})
-            return model(**p).torque(r.time, r.displacement, velocity=r.velocity)[r.used]
-        cols = []
-        for k in range(len(slots)):
-            if slots[k][1] not in (None, g):
-                cols.append(np.zeros(r.n_used))
-                continue
-            up, down = value.copy(), value.copy()
-            up[k] += 1e-6 * ref[k]
-            down[k] -= 1e-6 * ref[k]
-            cols.append((out(up) - out(down)) / 2e-6)
-        return np.array(cols).T, out(value)
-
-    m, ssr, n = np.zeros((len(slots),) * 2), 0.0, 0
-    for r in prepared:
-        j, y = jac(r, r.group)
-        w = 1.0 / (np.ptp(r.load[r.used]) * math.sqrt(r.n_used))
-        m += (w * j).T @ (w * j)
-        ssr += float(np.sum((w * (r.load[r.used] - y)) ** 2))
-        n += r.n_used
-    length = float(np.median([r.n_used for r in prepared]))
-    blocks = []
-    for c in candidates:
-        k = int(math.ceil((0.75 + SIM_CYCLES + 0.25) * SIM_SAMPLES_PER_CYCLE)) + 1
-        t = np.arange(k) / (c.frequency * SIM_SAMPLES_PER_CYCLE)
-        w0 = 2 * math.pi * c.frequency
-        (r,), _ = prepare_records([LoopRecord(t, c.amplitude * np.sin(w0 * t), np.sin(w0 * t), c.current,
-                                              table.kind, c.amplitude * w0 * np.cos(w0 * t),
-                                              frequency=c.frequency)])
-        g = int(np.flatnonzero(np.isclose(currents, c.current))[0])
-        j, y = jac(r, g)
-        ptp = float(np.ptp(y))
-        j = j / (ptp * math.sqrt(r.n_used))
-        blocks.append((j.T @ j, (table.quality["rmse"][g] / ptp) ** 2))
-
-    def logdet(mm, s, k):
-        return np.linalg.slogdet(mm / (s / (k - len(slots))) + np.eye(len(slots)) / PRIOR_RELATIVE_SD**2)[1]
-
-    picked, left = [], list(range(len(candidates)))
-    for _ in range(budget):
-        best = max(left, key=lambda k: logdet(m + blocks[k][0], ssr + blocks[k][1], n + length))
-        picked.append(best)
-        m, ssr, n = m + blocks[best][0], ssr + blocks[best][1], n + length
-        left.remove(best)
-    return picked
-
-
 def speed() -> dict[str, float]:
+    sys.path.insert(0, str(ROOT / "tests"))
     import mrid
     from mrid.planning import Candidate, make_plan
+    from planning_reference import brute_force_plan
 
     records = mrid.load_seed_gearbox()
     table = mrid.fit_global(records).table()
@@ -113,7 +51,7 @@ def speed() -> dict[str, float]:
     plan = make_plan(table, records, candidates=candidates, budget=3)
     t_mrid = time.perf_counter() - t0
     t0 = time.perf_counter()
-    picked = baseline_rank(table, records, candidates)
+    picked = [k for k, _ in brute_force_plan(table, records, candidates)]
     t_base = time.perf_counter() - t0
     same = [(candidates[k].amplitude, candidates[k].frequency, candidates[k].current) for k in picked] == \
         [(r["amplitude"], r["frequency"], r["current"]) for r in plan.rows]
@@ -126,18 +64,21 @@ def speed() -> dict[str, float]:
         table.write(params)
         spec = ";".join(f"{k}={','.join(map(str, v))}" for k, v in GRID.items())
         env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+        cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "from mrid.cli import main; main()", "-q", "plan", str(params),
                         str(SEED_H5), "--candidates", spec], check=True, capture_output=True, env=env)
         t_cli = time.perf_counter() - t0
-    print(f"  mrid -q plan (whole process)                 {t_cli:8.2f} s   target {TARGET_S:g} s: "
+        cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    print(f"  mrid -q plan (whole process)                 {t_cli:8.2f} s   ({cpu:.2f} s CPU) target {TARGET_S:g} s: "
           f"{'met' if t_cli <= TARGET_S else 'MISSED'}")
     return {"mrid_s": t_mrid, "baseline_s": t_base, "cli_s": t_cli}
 
 
 def design(n_random: int) -> dict[str, float]:
     sys.path.insert(0, str(ROOT / "tests"))
-    import planning_damper as damper
+    import planning_reference as damper
 
     t0 = time.perf_counter()
     out = damper.compare_with_random(n_random=n_random)

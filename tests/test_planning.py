@@ -10,16 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 import mrid
-import planning_damper as damper
+import planning_reference as damper
 from mrid.cli import main
 from mrid.exceptions import ExtrapolationError, InputError
-from mrid.fitting.problem import prepare_records
-from mrid.loops import LoopRecord
-from mrid.models import BoucWen
 from mrid.planning import (
-    PRIOR_RELATIVE_SD,
-    SIM_CYCLES,
-    SIM_SAMPLES_PER_CYCLE,
     Candidate,
     make_plan,
     parse_candidates,
@@ -48,78 +42,12 @@ def poor_damper():
 
 # ---- the prediction against an independent computation ----------------------------------------
 
-def _brute_force(table, records, candidates, budget):
-    """The greedy D-optimal choice recomputed from scratch: every record and candidate simulated by
-    BoucWen.torque, differentiated by central differences in every free value, the fit's weights
-    and s^2 assembled by hand.  Returns [(candidate index, gain [nats])]."""
-    fit = table.metadata["fit"]
-    prepared, currents = prepare_records(records)
-    shared = [n for n in fit["shared"] if n not in fit["fixed"]]
-    per = [n for n in table.parameter_names if n not in fit["shared"] and n not in fit["fixed"]]
-    slots = [(n, None) for n in shared] + [(n, g) for n in per for g in range(currents.size)]
-    value = np.array([table.values[n][0 if g is None else g] for n, g in slots])
-    se = np.array([table.stderr[n][0 if g is None else g] for n, g in slots])
-    ref = np.fmax(np.abs(value), se)
-
-    def output(r, g, x):
-        params = {n: float(table.values[n][g]) for n in table.parameter_names}
-        for (n, h), v in zip(slots, x, strict=True):
-            if h is None or h == g:
-                params[n] = v
-        return BoucWen(**params).torque(r.time, r.displacement, velocity=r.velocity)[r.used]
-
-    def jacobian(r, g):
-        cols = []
-        for k in range(len(slots)):
-            h = 1e-6 * ref[k]
-            up, down = value.copy(), value.copy()
-            up[k] += h
-            down[k] -= h
-            cols.append((output(r, g, up) - output(r, g, down)) / (2 * h) * ref[k])
-        return np.array(cols).T
-
-    matrix, ssr, n = np.zeros((len(slots), len(slots))), 0.0, 0
-    for r in prepared:
-        w = 1.0 / (np.ptp(r.load[r.used]) * math.sqrt(r.n_used))
-        j = w * jacobian(r, r.group)
-        matrix += j.T @ j
-        ssr += float(np.sum((w * (r.load[r.used] - output(r, r.group, value))) ** 2))
-        n += r.n_used
-    length = float(np.median([r.n_used for r in prepared]))
-    blocks = []
-    for c in candidates:
-        n_sim = int(math.ceil((0.75 + SIM_CYCLES + 0.25) * SIM_SAMPLES_PER_CYCLE)) + 1
-        t = np.arange(n_sim) / (c.frequency * SIM_SAMPLES_PER_CYCLE)
-        w0 = 2 * math.pi * c.frequency
-        rec = LoopRecord(t, c.amplitude * np.sin(w0 * t), np.sin(w0 * t), c.current, "rotary",
-                         c.amplitude * w0 * np.cos(w0 * t), frequency=c.frequency)
-        (r,), _ = prepare_records([rec])
-        g = int(np.flatnonzero(np.isclose(currents, c.current))[0])
-        ptp = float(np.ptp(output(r, g, value)))
-        j = jacobian(r, g) / (ptp * math.sqrt(r.n_used))
-        blocks.append((j.T @ j, (table.quality["rmse"][g] / ptp) ** 2))
-
-    def logdet(m, s, k):
-        info = m / (s / (k - len(slots))) + np.eye(len(slots)) / PRIOR_RELATIVE_SD**2
-        return np.linalg.slogdet(info)[1]
-
-    picked, left = [], list(range(len(candidates)))
-    for _ in range(budget):
-        now = logdet(matrix, ssr, n)
-        gains = {k: 0.5 * (logdet(matrix + blocks[k][0], ssr + blocks[k][1], n + length) - now) for k in left}
-        best = max(gains, key=gains.get)
-        picked.append((best, gains[best]))
-        matrix, ssr, n = matrix + blocks[best][0], ssr + blocks[best][1], n + length
-        left.remove(best)
-    return picked
-
-
 def test_ranking_matches_a_brute_force_information_gain(seed):
     table, records = seed
     candidates = [Candidate(a, f, i) for i in SMALL_GRID["current"] for a in SMALL_GRID["amplitude"]
                   for f in SMALL_GRID["frequency"]]
     plan = make_plan(table, records, candidates=candidates, budget=3)
-    expected = _brute_force(table, records, candidates, 3)
+    expected = damper.brute_force_plan(table, records, candidates, 3)
     got = [(r["amplitude"], r["frequency"], r["current"]) for r in plan.rows]
     assert got == [(candidates[k].amplitude, candidates[k].frequency, candidates[k].current) for k, _ in expected]
     assert [r["information_gain"] for r in plan.rows] == pytest.approx([g for _, g in expected], rel=1e-4)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import planning_damper as damper
+import planning_reference as damper
 
 
 @pytest.mark.slow

@@ -1,7 +1,14 @@
-"""A synthetic Bouc-Wen damper (test and benchmark helper): its shape changes with current,
-and a deliberately poor training set (one amplitude, two frequencies) leaves it loosely fixed."""
+"""References for the planning tests and ``benchmarks/bench_plan.py``.
+
+* A synthetic Bouc-Wen damper whose shape changes with current, and a deliberately poor
+  training set (one amplitude, two frequencies) that leaves it loosely fixed.
+* :func:`brute_force_plan`: the greedy D-optimal choice recomputed from scratch, with
+  central differences of the model's own output.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -122,3 +129,75 @@ def compare_with_random(n_random: int = 20, seed: int = 1, objective=None) -> di
             picks.append(pick)
     return {"se0": per_current_relative_se(fit), "held0": held_out_error(table), "plan": top, "plan_se": plan_se,
             "plan_held": plan_held, "random": picks, "random_se": random_se, "random_held": random_held}
+
+
+def brute_force_plan(table, records, candidates, budget: int = 3) -> list[tuple[int, float]]:
+    """The greedy D-optimal choice of ``budget`` of ``candidates`` recomputed from scratch: every
+    record and candidate simulated by the table's model (``torque``), differentiated by central
+    differences in every free value, the fit's weights and s^2 assembled by hand.
+
+    Returns [(candidate index, gain [nats])] in the order chosen.
+    """
+    from mrid.fitting.problem import prepare_records
+    from mrid.loops import LoopRecord
+    from mrid.planning import PRIOR_RELATIVE_SD, SIM_CYCLES, SIM_SAMPLES_PER_CYCLE
+
+    fit = table.metadata["fit"]
+    prepared, currents = prepare_records(records)
+    shared = [n for n in fit["shared"] if n not in fit["fixed"]]
+    per = [n for n in table.parameter_names if n not in fit["shared"] and n not in fit["fixed"]]
+    slots = [(n, None) for n in shared] + [(n, g) for n in per for g in range(currents.size)]
+    value = np.array([table.values[n][0 if g is None else g] for n, g in slots])
+    ref = np.fmax(np.abs(value), [table.stderr[n][0 if g is None else g] for n, g in slots])
+
+    def output(r, g, x):
+        params = {n: float(table.values[n][g]) for n in table.parameter_names}
+        params.update({n: v for (n, h), v in zip(slots, x, strict=True) if h is None or h == g})
+        return table.model_class(**params).torque(r.time, r.displacement, velocity=r.velocity)[r.used]
+
+    def jacobian(r, g):  # columns in relative units (d output / d value * reference)
+        cols = []
+        for k, (_, h) in enumerate(slots):
+            if h not in (None, g):
+                cols.append(np.zeros(r.n_used))
+                continue
+            up, down = value.copy(), value.copy()
+            up[k] += 1e-6 * ref[k]
+            down[k] -= 1e-6 * ref[k]
+            cols.append((output(r, g, up) - output(r, g, down)) / 2e-6)
+        return np.array(cols).T
+
+    matrix, ssr, n = np.zeros((len(slots), len(slots))), 0.0, 0
+    for r in prepared:
+        w = 1.0 / (np.ptp(r.load[r.used]) * math.sqrt(r.n_used))
+        j = w * jacobian(r, r.group)
+        matrix += j.T @ j
+        ssr += float(np.sum((w * (r.load[r.used] - output(r, r.group, value))) ** 2))
+        n += r.n_used
+    length = float(np.median([r.n_used for r in prepared]))
+    blocks = []
+    for c in candidates:
+        n_sim = int(math.ceil((0.75 + SIM_CYCLES + 0.25) * SIM_SAMPLES_PER_CYCLE)) + 1
+        t = np.arange(n_sim) / (c.frequency * SIM_SAMPLES_PER_CYCLE)
+        w0 = 2 * math.pi * c.frequency
+        rec = LoopRecord(t, c.amplitude * np.sin(w0 * t), np.sin(w0 * t), c.current, table.kind,
+                         c.amplitude * w0 * np.cos(w0 * t), frequency=c.frequency)
+        (r,), _ = prepare_records([rec])
+        g = int(np.flatnonzero(np.isclose(currents, c.current))[0])
+        ptp = float(np.ptp(output(r, g, value)))
+        j = jacobian(r, g) / (ptp * math.sqrt(r.n_used))
+        blocks.append((j.T @ j, (table.quality["rmse"][g] / ptp) ** 2))
+
+    def logdet(m, s, k):
+        info = m / (s / (k - len(slots))) + np.eye(len(slots)) / PRIOR_RELATIVE_SD**2
+        return np.linalg.slogdet(info)[1]
+
+    picked, left = [], list(range(len(candidates)))
+    for _ in range(budget):
+        now = logdet(matrix, ssr, n)
+        gains = {k: 0.5 * (logdet(matrix + blocks[k][0], ssr + blocks[k][1], n + length) - now) for k in left}
+        best = max(gains, key=gains.get)
+        picked.append((best, gains[best]))
+        matrix, ssr, n = matrix + blocks[best][0], ssr + blocks[best][1], n + length
+        left.remove(best)
+    return picked
