@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import ExtrapolationError, InputError, ModelError
+from .exceptions import ComputationError, ExtrapolationError, InputError, ModelError, MridError
 from .jsonsafe import json_safe
 from .units import DEG_PER_RAD, KIND_UNITS
 
@@ -61,10 +61,12 @@ PRIOR_RELATIVE_SD = 10.0
 SIM_SAMPLES_PER_CYCLE = 200
 #: cycles simulated after the burn-in
 SIM_CYCLES = 2
-#: quantities a target range may name, and their units by kind
+#: quantities a target range may name
 RANGE_QUANTITIES = ("velocity", "amplitude", "stroke", "frequency", "current")
-#: relative tolerance within which two candidates cover the target range equally
-COVERAGE_TIE = 1e-9
+#: relative tolerance within which two candidates cover the target range equally (the
+#: information decides between them): the fitted peak velocities of a rig's currents
+#: differ by a few per cent of noise, which should not choose the current
+COVERAGE_TIE = 0.02
 
 
 @dataclass(frozen=True)
@@ -219,7 +221,8 @@ def candidate_grid(table, records, grid: Mapping[str, Sequence[float]] | None = 
     base = default_grid(table, records, target=target) if not grid or len(grid) < 3 else {}
     grid = {**base, **dict(grid or {})}
     if max_velocity is None and base:
-        v_fit = max(float(np.max(np.abs(np.gradient(r.displacement, r.time)))) for r in records)
+        v_fit = (float(np.nanmax(table.envelope["envelope_velocity_peak"])) if table.envelope is not None else
+                 max(float(np.max(np.abs(np.gradient(r.displacement, r.time)))) for r in records))
         # a target velocity's own candidates are rounded up: 5 % room for that
         max_velocity = max(1.5 * v_fit, 1.05 * dict(target or {}).get("velocity", (0.0, 0.0))[1])
     freqs = {float(a): list(grid["frequency"]) for a in grid["amplitude"]}
@@ -286,7 +289,7 @@ def _layout(table, fit: Mapping[str, Any], currents: np.ndarray):
     fixed = {k: float(v) for k, v in (fit.get("fixed") or {}).items()} if "fixed" in fit else None
     shared = fit.get("shared")
     if shared is not None:
-        shared = [n for n in shared if n not in (fixed or table.model_class.gauge)]
+        shared = [n for n in shared if n not in (table.model_class.gauge if fixed is None else fixed)]
     return Layout.build(table.model_class, currents.size, shared, fixed, currents=currents)
 
 
@@ -416,9 +419,10 @@ def _candidate_records(info: _Information, candidates: Sequence[Candidate]):
     from .loops import LoopRecord
 
     burn_in = float(info.prepare.get("burn_in", 0.75))
-    extra = (info.filter_cycles or 0.0) + 0.25
     out = []
     for k, c in enumerate(candidates):
+        # room for the filter's ends (left out of the residual) and the samples that miss the peaks
+        extra = (info.filter_cycles or (info.filter_seconds or 0.0) * c.frequency) + 0.25
         n = int(math.ceil((burn_in + SIM_CYCLES + extra) * SIM_SAMPLES_PER_CYCLE)) + 1
         t = np.arange(n) / (c.frequency * SIM_SAMPLES_PER_CYCLE)
         w = 2.0 * math.pi * c.frequency
@@ -434,21 +438,14 @@ def _candidate_records(info: _Information, candidates: Sequence[Candidate]):
     return out
 
 
-def _candidate_information(info: _Information, candidates: Sequence[Candidate],
-                           extrapolate: bool) -> list[_CandidateInformation]:
-    """Each candidate simulated with the fitted model and differentiated (exact Jacobians)."""
-    from .exceptions import ComputationError
-    from .fitting.jacobian import free_value_jacobians
-    from .fitting.problem import VarProProblem, prepare_records
-
-    table = info.table
+def _values_at(table, candidates: Sequence[Candidate], extrapolate: bool):
+    """The table's currents and the candidates': (currents [A], name -> values there [SI], the table's rows)."""
     _check_currents(table, candidates, extrapolate)
-    fit = _fit_options(table)
     currents = np.unique(np.round(np.concatenate([table.currents, [c.current for c in candidates]]), 9))
     try:
         values = table.parameters_at(currents, out_of_range="extrapolate" if extrapolate else "refuse")
-    except ExtrapolationError as exc:
-        raise ExtrapolationError(f"candidates: {exc}") from None
+    except MridError as exc:  # an extrapolated value outside its bounds
+        raise type(exc)(f"candidates: {exc}") from None
     rows = np.searchsorted(currents, np.round(table.currents, 9))
     values = {n: np.array(v, dtype=float) for n, v in values.items()}
     for n in values:
@@ -459,26 +456,42 @@ def _candidate_information(info: _Information, candidates: Sequence[Candidate],
         except ModelError as exc:
             raise ExtrapolationError(f"candidates at {i:g} A: the table's law gives no admissible model ({exc})") \
                 from None
-    layout = _layout(table, fit, currents)
+    return currents, values, rows
+
+
+def _marginalised(j_a: np.ndarray, j_b: np.ndarray) -> np.ndarray:
+    """The information ``j_a`` carries once the values of ``j_b`` are fitted too (Schur complement)."""
+    m = j_a.T @ j_a
+    if j_b.shape[1] == 0:
+        return m
+    cross = j_a.T @ j_b
+    return m - cross @ np.linalg.pinv(j_b.T @ j_b) @ cross.T
+
+
+def _candidate_information(info: _Information, candidates: Sequence[Candidate],
+                           extrapolate: bool) -> list[_CandidateInformation]:
+    """Each candidate simulated with the fitted model and differentiated (exact Jacobians)."""
+    from .fitting.jacobian import free_value_jacobians
+    from .fitting.problem import VarProProblem, prepare_records
+
+    table = info.table
+    currents, values, rows = _values_at(table, candidates, extrapolate)
+    layout = _layout(table, _fit_options(table), currents)
     options = {k: v for k, v in info.prepare.items() if k != "samples_per_cycle"}
     prepared, _ = prepare_records(_candidate_records(info, candidates), **options)
-    for r in prepared:
+    for r in prepared:  # the group of the extended layout, not of the candidates alone
         r.group = int(np.searchsorted(currents, round(r.current, 9)))
     problem = VarProProblem(layout, prepared)
     theta, lam = _free_values(layout, problem, values)
     outputs, blocks = free_value_jacobians(problem, theta, lam)
-    ext_slots = list(problem.theta_slots) + list(problem.lambda_slots)
+    slots = list(problem.theta_slots) + list(problem.lambda_slots)
+    row_of = {int(r): g for g, r in enumerate(rows)}  # extended group -> the table's
     old_index = {s: k for k, s in enumerate(info.slots)}
-    to_old = {}
-    for k, (n, g) in enumerate(ext_slots):
-        old = (n, None) if g is None else (n, int(rows.tolist().index(g))) if g in rows else None
-        if old is not None:
-            to_old[k] = old_index[old]
-    own = [k for k in range(len(ext_slots)) if k not in to_old]
-    cols = list(to_old)
-    ref_old = info.reference[[to_old[k] for k in cols]]
+    to_old = {k: old_index[(n, None if g is None else row_of[g])] for k, (n, g) in enumerate(slots)
+              if g is None or g in row_of}
+    cols, idx = list(to_old), list(to_old.values())
     ext_values = np.array([theta[s] for s in problem.theta_slots] + list(lam))
-    ext_scale = np.array([abs(float(layout.specs[n].scale)) or 1.0 for n, _ in ext_slots])
+    ext_scale = np.array([abs(float(layout.specs[n].scale)) or 1.0 for n, _ in slots])
     ref_ext = np.where(np.abs(ext_values) > 1e-6 * ext_scale, np.abs(ext_values), ext_scale)
     out = []
     for c, r, y, block in zip(candidates, prepared, outputs, blocks, strict=True):
@@ -488,16 +501,9 @@ def _candidate_information(info: _Information, candidates: Sequence[Candidate],
         ptp = float(np.ptp(y[r.used])) or 1.0
         # the weight 1/(ptp sqrt(n)) the test will have once measured (its load was a placeholder)
         block = block / (r.weight * ptp * math.sqrt(r.n_used))
-        mine = [k for k in own if ext_slots[k][1] == r.group]
-        j_a = block[:, cols] * ref_old
+        mine = [k for k, (_, g) in enumerate(slots) if k not in to_old and g == r.group]  # its own new values
         m = np.zeros((info.p, info.p))
-        idx = [to_old[k] for k in cols]
-        m_aa = j_a.T @ j_a
-        if mine:
-            j_b = block[:, mine] * ref_ext[mine]
-            cross = j_a.T @ j_b
-            m_aa = m_aa - cross @ np.linalg.pinv(j_b.T @ j_b) @ cross.T
-        m[np.ix_(idx, idx)] = m_aa
+        m[np.ix_(idx, idx)] = _marginalised(block[:, cols] * info.reference[idx], block[:, mine] * ref_ext[mine])
         sigma = float(np.interp(c.current, table.currents, info.noise))
         out.append(_CandidateInformation(c, m, (sigma / ptp) ** 2, info.samples - len(mine), ptp))
     return out
@@ -515,13 +521,12 @@ def _display_length(kind: str) -> tuple[str, float]:
 
 # ---- coverage of a target range -------------------------------------------------------------
 
-def _envelope_rows(table, info: _Information) -> dict[str, np.ndarray]:
-    """The table's envelope per current (from the fitted records when the table has none)."""
-    env = table.envelope
-    if env is None:
+def _envelope_rows(table) -> dict[str, np.ndarray]:
+    """The table's envelope per current, as arrays to extend (a target range needs one)."""
+    if table.envelope is None:
         raise InputError("plan: the table carries no operating envelope (it was not written by a fit); "
                          "a target range needs one")
-    return {k: np.array(v, dtype=float) for k, v in env.items()}
+    return {k: np.array(v, dtype=float) for k, v in table.envelope.items()}
 
 
 def _shortfall(env: Mapping[str, np.ndarray], target: Mapping[str, tuple[float, float]],
@@ -619,35 +624,35 @@ class _State:
 
 def _select(info: _Information, cands: list[_CandidateInformation], budget: int, kind: str, slots: list[int],
             target, env, rows) -> list[dict[str, Any]]:
-    state = _State(info, info.matrix, info.ssr, info.n)
-    base = state
+    """The greedy choice: each step the best remaining candidate given the ones before."""
+    state = base = _State(info, info.matrix, info.ssr, info.n)
     short = _shortfall(env, target, rows) if target else None
     remaining = list(range(len(cands)))
     index = {round(float(i), 9): g for g, i in enumerate(info.table.currents)}
     chosen = []
     for rank in range(1, min(budget, len(cands)) + 1):
-        best = None
+        steps = []  # (k, state after, D gain, criterion, coverage gain, envelope after)
         for k in remaining:
             c = cands[k]
             new = state.plus(c)
             gain = 0.5 * (new.logdet - state.logdet)
             score = gain if kind != "names" else state.a_value(slots) - new.a_value(slots)
-            cov = None
+            covered, env_c = None, None
             if short is not None:
-                g = index.get(round(c.candidate.current, 9))
-                env_c = _with_test(env, g, c.candidate, float(np.interp(c.candidate.current, info.table.currents,
-                                                                        info.centre)))
-                cov = short - _shortfall(env_c, target, rows)
-            key = (round(cov / COVERAGE_TIE) if kind == "envelope" else 0, score)
-            if best is None or key > best[0]:
-                best = (key, k, new, gain, cov, env_c if short is not None else None)
-        _, k, new, gain, cov, env_c = best
+                centre = float(np.interp(c.candidate.current, info.table.currents, info.centre))
+                env_c = _with_test(env, index.get(round(c.candidate.current, 9)), c.candidate, centre)
+                covered = short - _shortfall(env_c, target, rows)
+            steps.append((k, new, gain, score, covered, env_c))
+        if kind == "envelope":  # the most coverage first; within COVERAGE_TIE of it, the information
+            top = max(st[4] for st in steps)
+            steps = [st for st in steps if st[4] >= top - COVERAGE_TIE * abs(top)]
+        k, new, gain, _, covered, env_c = max(steps, key=lambda st: st[3])
         remaining.remove(k)
-        chosen.append(_row(rank, cands[k], state, new, base, gain, kind, slots, cov,
-                           None if short is None else short - cov))
+        chosen.append(_row(rank, cands[k], state, new, base, gain, slots, covered,
+                           None if short is None else short - covered))
         state = new
         if short is not None:
-            env, short = env_c, short - cov
+            env, short = env_c, short - covered
     return chosen
 
 
@@ -658,7 +663,7 @@ def _by_value(info: _Information, scaled: np.ndarray) -> np.ndarray:
     return np.where(nonzero, scaled * info.reference / np.where(nonzero, np.abs(info.values), 1.0), np.nan)
 
 
-def _row(rank: int, c: _CandidateInformation, before: _State, after: _State, base: _State, gain: float, kind: str,
+def _row(rank: int, c: _CandidateInformation, before: _State, after: _State, base: _State, gain: float,
          slots: list[int], coverage: float | None, shortfall: float | None) -> dict[str, Any]:
     info = before.info
     se0, se1 = _by_value(info, before.relative_se()), _by_value(info, after.relative_se())
@@ -902,7 +907,7 @@ def make_plan(table, records, *, candidates: Sequence[Candidate] | Mapping[str, 
         if not cand_list or not all(isinstance(c, Candidate) for c in cand_list):
             raise InputError("candidates: give Candidate objects or a grid mapping")
     cands = _candidate_information(info, cand_list, extrapolate)
-    env = _envelope_rows(table, info) if target_d else None
+    env = _envelope_rows(table) if target_d else None
     rows = _target_rows(table, target_d) if target_d else []
     chosen = _select(info, cands, budget, kind, slots, target_d, env, rows)
     label = kind if kind != "names" else "names: " + ", ".join(dict.fromkeys(info.slots[j][0] for j in slots))
