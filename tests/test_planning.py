@@ -64,6 +64,22 @@ def test_todays_standard_errors_are_the_fits(seed):
     assert plan.rows[0]["se_ratio"] < 1.0
 
 
+def test_a_published_table_is_planned_with_its_gauge_as_tabulated(seed):
+    """The seed's Table 1 has no fit options and A = 5: the plan holds A at 5 (not the model's gauge 1)."""
+    _, records = seed
+    table = mrid.seed_table()
+    assert table.values["A"][0] != 1.0
+    plan = make_plan(table, records, candidates=SMALL_GRID, budget=1)
+    labels = [b["label"] for b in plan.baseline]
+    assert "A" not in labels and "n" not in labels and "beta" in labels
+    # the records came from Table 1 (with 1 % noise): its errors are the size of the fitted table's
+    fitted = make_plan(seed[0], records, candidates=SMALL_GRID, budget=1)
+    by_label = {b["label"]: b["relative_se"] for b in fitted.baseline}
+    for b in plan.baseline:
+        if b["label"].startswith(("alpha", "c@")):
+            assert b["relative_se"] == pytest.approx(by_label[b["label"]], rel=0.05), b["label"]
+
+
 def test_a_test_between_the_currents_counts_through_the_shared_values_only(seed):
     """At 0.3 A its own alpha and c are fitted with it (marginalised): it informs beta, gamma, f0 only."""
     from mrid.planning import _candidate_information, _information

@@ -284,12 +284,20 @@ def _fit_options(table) -> dict[str, Any]:
 
 
 def _layout(table, fit: Mapping[str, Any], currents: np.ndarray):
+    """The fit's layout (sharing, fixed values) over ``currents``; a table without fit options
+    (e.g. a published one) gets the model's default sharing and its gauge held at the table's values."""
     from .fitting.problem import Layout
 
-    fixed = {k: float(v) for k, v in (fit.get("fixed") or {}).items()} if "fixed" in fit else None
+    names = list(fit["fixed"]) if "fixed" in fit else list(table.model_class.gauge)
+    fixed = {}
+    for n in names:
+        v = np.asarray(table.values[n], dtype=float)
+        if np.ptp(v) > 0:
+            raise InputError(f"plan: {n} is fixed in the fit but varies with current in the table")
+        fixed[n] = float(v[0])
     shared = fit.get("shared")
     if shared is not None:
-        shared = [n for n in shared if n not in (table.model_class.gauge if fixed is None else fixed)]
+        shared = [n for n in shared if n not in fixed]
     return Layout.build(table.model_class, currents.size, shared, fixed, currents=currents)
 
 
@@ -834,7 +842,7 @@ def _notes(info: _Information, kind: str) -> list[str]:
         out.append("the linearisation will be wrong here: " + "; ".join(wrong)
                    + " (a refit may move these values far from where they were differentiated)")
     poor = [b["label"] for b in _baseline(info, _State(info, info.matrix, info.ssr, info.n))
-            if not b["relative_se"] < 1.0]
+            if b["relative_se"] >= 1.0]
     if poor:
         out.append(f"relative standard error at or above 100 % today ({', '.join(poor)}): far from linear, "
                    "the predicted reductions there are indications, not figures")
