@@ -927,7 +927,8 @@ def table_command(params: str, currents: tuple[float, ...], method: str | None, 
 @loop_input_options
 @click.option("--candidates", "grid", metavar="GRID",
               help="Candidate sines, SI: 'amplitude=0.005,0.01;frequency=1,2,4;current=0,0.5' (keys left out: "
-                   "the default grid, the fitted amplitudes x frequencies up to 1.5 x x the table's currents).")
+                   "the default grid's: the fitted amplitudes, the fitted frequencies up to 1.5 x the highest, "
+                   "the table's currents).")
 @click.option("--budget", type=click.IntRange(min=1), default=3, show_default=True, help="Tests to choose.")
 @click.option("--for", "objective", metavar="envelope|params|NAMES",
               help="What the tests are for: params (D-optimal on every free value), envelope (reach --range "
