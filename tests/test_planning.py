@@ -13,6 +13,7 @@ import mrid
 import planning_reference as damper
 from mrid.cli import main
 from mrid.exceptions import ExtrapolationError, InputError
+from mrid.loops import LoopRecord
 from mrid.planning import (
     Candidate,
     make_plan,
@@ -259,3 +260,22 @@ def test_report_section_lists_three_tests_and_draws_them(seed):
     drawn = planned_inputs(table, plan)
     assert [p.label for p in drawn] == ["plan 1", "plan 2", "plan 3"] and {p.source for p in drawn} == {"planned"}
     assert plan_section(table, "No test plan: why") == "<p>No test plan: why</p>"
+
+
+def test_the_rigs_moving_average_goes_into_the_candidates(poor_damper):
+    """Loops that declare the rig's filter (as the UTFSM files do: 0.1 of a period, in seconds) give
+    candidates filtered the same way, whatever their frequency."""
+    from mrid.planning import _candidate_information, _candidate_records, _information
+
+    _, table, records = poor_damper
+    declared = mrid.RecordSet([LoopRecord(r.time, r.displacement, r.load, r.current, r.kind, r.velocity, r.test,
+                                          r.frequency, r.amplitude, {"moving_average": f"{0.1 / r.frequency:g}s"})
+                               for r in records])
+    info, plain = _information(table, declared), _information(table, records)
+    assert info.filter_cycles == pytest.approx(0.1) and plain.filter_cycles is None
+    candidate = Candidate(0.008, 0.5, 0.5)
+    (rec,) = _candidate_records(info, [candidate])
+    assert rec.metadata["moving_average"] == "0.1cycle"
+    (filtered,), (unfiltered,) = (_candidate_information(i, [candidate], False) for i in (info, plain))
+    # a tenth of a period rounds the loop's corners: less information on the shape, not none
+    assert 0.0 < np.trace(filtered.matrix) < np.trace(unfiltered.matrix)
