@@ -1196,7 +1196,7 @@ def _check_outside_inputs(out_dir: str, devices: Sequence[str]) -> None:
 def _quiet_dask() -> None:
     """A local cluster's own INFO chatter on stderr only with -vv (set after distributed's
     import, which configures its loggers)."""
-    from .batch import dask_available
+    from .parallel import dask_available
 
     if dask_available():
         verbose = (click.get_current_context().obj or {}).get("verbose", 0)

@@ -369,7 +369,7 @@ def fold_map(workers: int | None, n_folds: int) -> Iterator[tuple[Callable[[Call
     a Dask local cluster (:func:`mrid.batch.local_client`), one fold per task
     (:func:`mrid.batch.dask_map`); otherwise the builtin :func:`map` in this process.
     """
-    from .batch import dask_available, dask_map, local_client
+    from .parallel import dask_available, dask_map, local_client
 
     n = (os.cpu_count() or 1) if workers is None else workers
     if n < 1:

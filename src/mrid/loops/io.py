@@ -182,7 +182,7 @@ def read_loops(path: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
 
         if "current" in options:
             raise LoopFormatError(f"{manifest}: give the current in the manifest, not as --current")
-        listed = read_manifest_loops(manifest, _read_one, combine_sets, **options)
+        listed = read_manifest_loops(manifest, _read_one, combine_sets, loop_format, **options)
         return listed if not given else combine_sets([listed, read_loops(given, **options)])
     paths = expand_paths(path)
     if len(paths) > 1 and "current" in options:

@@ -203,15 +203,14 @@ def _merged_units(given: Any, command_unit: str) -> Any:
 def read_manifest_loops(path: str | os.PathLike[str],
                         read_one: Callable[[Path, dict[str, Any]], RecordSet],
                         combine: Callable[[list[RecordSet]], RecordSet],
-                        **options: Any) -> RecordSet:
+                        format_of: Callable[[Path], str], **options: Any) -> RecordSet:
     """Records of every file of a manifest: ``read_one(file, options)`` per row, joined by ``combine``.
 
     ``options`` are the command line's loop options; a row's options replace them for
     its file, its command becomes the file's ``current`` (and ``current=V`` in its units
-    for a voltage), its frequency and amplitude the file's records'.
+    for a voltage), its frequency and amplitude the file's records'.  ``format_of`` names a
+    file's format (:func:`mrid.loops.io.loop_format`, handed in: io imports this module).
     """
-    from .io import loop_format
-
     where = str(path)
     sets = []
     for row in read_manifest(path):
@@ -221,7 +220,7 @@ def read_manifest_loops(path: str | os.PathLike[str],
             opts["units"] = _merged_units(opts.get("units"), command_unit)
         if not row.file.exists():
             raise LoopFormatError(f"{where}, line {row.line}: {row.file}: no such file or directory")
-        if "test" not in opts and loop_format(row.file) in ("csv", "mat"):
+        if "test" not in opts and format_of(row.file) in ("csv", "mat"):
             opts["test"] = row.file.stem
         try:
             records = read_one(row.file, opts)
