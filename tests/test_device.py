@@ -277,11 +277,11 @@ def test_table_current_for_tracks_a_load_along_a_trajectory():
 
 
 @njit
-def _users_loop(step, kind, state, scratch, knots, coef, vary, params, t, x, v, cur):
+def _users_loop(step, model_step, head, state, p_state, p_out, knots, coef, vary, eta, t, x, v, cur):
     out = np.empty(x.shape[0])
     for k in range(x.shape[0]):
         dt = t[k] - t[k - 1] if k > 0 else 0.0
-        out[k] = step(kind, state, scratch, knots, coef, vary, params, x[k], v[k], cur[k], dt)
+        out[k] = step(model_step, head, state, p_state, p_out, knots, coef, vary, x[k], v[k], cur[k], eta, dt)
     return out
 
 

@@ -36,16 +36,20 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from . import _device_kernels as K
 from .current_laws import OUT_OF_RANGE
 from .envelope import warn_history
-from .exceptions import ExtrapolationError, InputError
+from .exceptions import ExtrapolationError, InputError, ModelError
 from .models import velocity_from_displacement
 
-_KINDS = {"bouc-wen": K.BOUC_WEN, "dahl": K.DAHL, "spencer": K.SPENCER, "bingham": K.BINGHAM,
-          "tanh": K.TANH}
-#: internal states of each model, in ``MRDevice.state`` order
-STATE_NAMES = {"bouc-wen": ("z",), "dahl": ("z",), "spencer": ("y", "z"), "bingham": (), "tanh": ()}
+#: points per interval of the table's currents at which a law is checked against the
+#: model's admissible set (bounds and region) before a device evaluates it there
+LAW_CHECK_POINTS = 32
+
+
+def _kernels():
+    from .models import _stepping  # numba, imported on first use
+
+    return _stepping
 
 
 @dataclass(frozen=True)
@@ -63,7 +67,10 @@ class CoilLag:
     -----
     ``dI/dt = (I_cmd - I)/tau`` with the command held over each sampling interval, solved
     exactly: ``I[i] = I[i-1] + (I_cmd[i-1] - I[i-1])*(1 - exp(-(t[i] - t[i-1])/tau))``,
-    the discretisation of the seed-arm validator (``coil_time_constant``).
+    the discretisation of the seed-arm validator (``coil_time_constant``).  This is the
+    lag *before* the table's step convention (it shifts the command by one sample); the
+    model's own command filter (``command_filter``, Spencer's eta = 1/tau) is a state
+    of the device, of its python-control system and of a fit (:mod:`mrid.models._stepping`).
     """
 
     tau: float
@@ -77,13 +84,16 @@ class CoilLag:
         """Coil current [A] at the samples ``time`` [s] for the commanded current [A]."""
         out = np.empty_like(command)
         if out.size:
-            i0 = float(command[0]) if self.initial is None else float(self.initial)
-            K.coil_lag_into(out, time, command, float(self.tau), i0)
+            u0 = float(command[0]) if self.initial is None else float(self.initial)
+            # the command of sample i-1 held over the step to sample i (the validator's rule)
+            held = np.concatenate(([u0], command[:-1])).astype(float)
+            _kernels().filter_path_into(out, np.empty_like(out), np.ascontiguousarray(time, dtype=float), held,
+                                        1.0 / float(self.tau), u0)
         return out
 
 
 class LawArrays(NamedTuple):
-    """A table's current laws as piecewise cubics (see :mod:`mrid._device_kernels`)."""
+    """A table's current laws as piecewise cubics in the model's step order (:mod:`mrid.models._stepping`)."""
 
     knots: np.ndarray
     coef: np.ndarray
@@ -92,14 +102,16 @@ class LawArrays(NamedTuple):
 
 
 def law_arrays(table, method: str | None = None) -> LawArrays:
-    """Piecewise-cubic coefficients of every parameter's current law on the table's currents."""
+    """Piecewise-cubic coefficients of every parameter's current law on the table's currents.
+
+    Rows follow the model's ``step_order()``.  The laws are checked against the model's
+    admissible set (bounds and region) at :data:`LAW_CHECK_POINTS` points per interval,
+    so no device evaluates parameters that ``table.model`` would refuse (issue 20).
+    """
     method = method or table.method
     cur = table.currents
-    names = table.parameter_names
-    if cur.size == 1:
-        knots = np.array([cur[0], cur[0] + 1.0])
-    else:
-        knots = cur.copy()
+    names = table.model_class.step_order()
+    knots = np.array([cur[0], cur[0] + 1.0]) if cur.size == 1 else cur.copy()
     m = knots.size - 1
     coef = np.zeros((len(names), 4, m))
     vary = []
@@ -110,11 +122,32 @@ def law_arrays(table, method: str | None = None) -> LawArrays:
             continue
         vary.append(j)
         coef[j] = _piecewise_cubic(cur, v, method, name)
-    params = np.array([table.values[n][0] for n in names], dtype=float)
     vary_arr = np.array(vary, dtype=np.int64)
-    if vary:
-        K.law_values_into(params, knots, coef, vary_arr, float(cur[0]))
+    params = _values_at(knots, coef, np.array([cur[0]]))[0]
+    if vary and cur.size > 1:
+        check_laws(table, LawArrays(knots, coef, vary_arr, params), method,
+                   np.linspace(0.0, 1.0, LAW_CHECK_POINTS + 1)[:-1][None, :] * np.diff(knots)[:, None]
+                   + knots[:-1, None])
     return LawArrays(knots, coef, vary_arr, params)
+
+
+def _values_at(knots: np.ndarray, coef: np.ndarray, currents: np.ndarray) -> np.ndarray:
+    """(len(currents), P) parameter values of the piecewise cubics (ends continued)."""
+    k = np.clip(np.searchsorted(knots, currents, side="right") - 1, 0, coef.shape[2] - 1)
+    d = currents - knots[k]
+    c = coef[:, :, k]  # (P, 4, len)
+    return (((c[:, 0] * d + c[:, 1]) * d + c[:, 2]) * d + c[:, 3]).T
+
+
+def check_laws(table, laws: LawArrays, method: str, currents: np.ndarray) -> None:
+    """Check that every parameter set the laws give at ``currents`` [A] is admissible for the
+    model: ModelError naming the parameter and the current otherwise."""
+    currents = np.unique(np.ravel(currents))
+    names = table.model_class.step_order()
+    values = _values_at(laws.knots, laws.coef, currents)
+    for i, c in zip(range(values.shape[0]), currents, strict=True):
+        table.model_class.check_all(dict(zip(names, values[i].tolist(), strict=True)),
+                                    f"at {c:.6g} A (current law {method!r} between the table's currents)")
 
 
 def _piecewise_cubic(cur: np.ndarray, v: np.ndarray, method: str, name: str) -> np.ndarray:
@@ -148,12 +181,12 @@ def _policy(table, out_of_range: str | None, clamp: bool) -> str:
     return policy
 
 
-def _checked_currents(table, current: np.ndarray, policy: str, method: str | None) -> np.ndarray:
+def _checked_currents(table, laws: LawArrays, current: np.ndarray, policy: str, method: str) -> np.ndarray:
     """Apply the out-of-range policy to currents [A], as ``table.parameters_at`` does.
 
     Also for a table whose parameters do not vary with current (its range is still the
-    range it was measured over); extrapolated values must stay within the parameters'
-    bounds (ComputationError otherwise, as ``parameters_at``).
+    range it was measured over).  Extrapolated parameters must stay admissible
+    (:func:`check_laws` at the currents asked for, or a fine grid over their span).
     """
     if not np.all(np.isfinite(current)):
         bad = float(current[~np.isfinite(current)][0])
@@ -171,6 +204,7 @@ def _checked_currents(table, current: np.ndarray, policy: str, method: str | Non
         if policy == "clamp":
             return np.clip(current, lo, hi)
         table.parameters_at(_probe_currents(current[outside], lo, hi), method=method, out_of_range="extrapolate")
+        check_laws(table, laws, method, _probe_currents(current[outside], lo, hi))
     return current
 
 
@@ -185,16 +219,21 @@ def _probe_currents(outside: np.ndarray, lo: float, hi: float, points: int = 129
     return np.concatenate(grids)
 
 
-def _kind(table) -> int:
-    if table.model_name not in _KINDS:
-        raise InputError(f"mrid.device does not know model {table.model_name!r}")
-    return _KINDS[table.model_name]
+def _eta(table, command_filter: float | None) -> float:
+    """The command filter's rate [1/s] (inf: none): the argument, else the table's."""
+    eta = table.command_filter if command_filter is None else command_filter
+    if eta is None:
+        return math.inf
+    eta = float(eta)
+    if not eta > 0.0:
+        raise InputError(f"command_filter must be a rate eta > 0 [1/s] (or None for none), got {eta!r}")
+    return eta
 
 
 def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any = None,
-             coil: CoilLag | None = None, method: str | None = None, out_of_range: str | None = None,
-             clamp: bool = False, envelope: bool = True) -> np.ndarray:
-    """The load of a table's model along a displacement history under a current history.
+             coil: CoilLag | None = None, command_filter: float | None = None, method: str | None = None,
+             out_of_range: str | None = None, clamp: bool = False, envelope: bool = True) -> np.ndarray:
+    """The load of a table's model along a displacement history under a command history.
 
     Parameters
     ----------
@@ -205,18 +244,22 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     displacement : array_like
         Displacement at the samples [rad] (rotary) or [m] (linear); linear between samples.
     current : float or array_like
-        Commanded coil current [A], one value or one per sample (held over the step
-        that ends at the sample).
+        Command: coil current [A] (or command voltage [V] for a table fitted against
+        one), one value or one per sample (held over the step that ends at the sample).
     velocity : array_like, optional
         Velocity at the samples [rad/s] or [m/s]; finite differences of the
         displacement when None (as ``model.torque``).
     coil : CoilLag, optional
-        First-order coil between command and current; none (the current is the command)
-        when None.
+        First-order coil between command and current, applied before the model (a
+        one-sample-delayed command, the validator's convention); none when None.
+    command_filter : float, optional
+        Rate eta [1/s] of the model's first-order command filter ``du/dt = eta (c - u)``
+        (Spencer et al. 1997), a state of the device; the table's (``table.command_filter``,
+        None for a constant-current fit: no filter) when None.
     method : str, optional
         Current law; the table's default when omitted.
     out_of_range : {"refuse", "clamp", "extrapolate"}, optional
-        Policy for currents outside the table (the table's default when omitted).
+        Policy for commands outside the table (the table's default when omitted).
     clamp : bool
         Shorthand for ``out_of_range="clamp"``.
     envelope : bool
@@ -244,13 +287,15 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     ------
     ExtrapolationError
         A current outside the table under the ``"refuse"`` policy.
-    ComputationError
-        Extrapolated parameters outside their bounds (e.g. a negative alpha).
     ModelError
-        Time not strictly increasing, non-finite or mismatched arrays.
+        Parameters between or beyond the table's currents outside the model's admissible
+        set (the same rule as ``table.model``; e.g. a poly2 law with gamma < 0 at 0.7 A);
+        time not strictly increasing, non-finite or mismatched arrays.
 
     Notes
     -----
+    The model's own compiled step (:mod:`mrid.models._stepping`) advances its state
+    sample by sample, so stepping a :class:`MRDevice` through a record equals this.
     Where the shape parameters of Bouc-Wen (A, beta, gamma, n) vary with current, z
     carries over a current change as it is (the hysteretic state is physical, the
     parameters are not); a fast jump to parameters whose unloading fixed point
@@ -267,29 +312,23 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     i = command = np.ascontiguousarray(i)
     if coil is not None:
         i = coil.apply(t, i)
+    method = method or table.method
     laws = law_arrays(table, method)
-    i = _checked_currents(table, i, _policy(table, out_of_range, clamp), method)
+    i = np.ascontiguousarray(_checked_currents(table, laws, i, _policy(table, out_of_range, clamp), method))
     if envelope:  # after the checks that raise: a refused history is not also warned about
         warn_history(table, command, x, v)
-    kind = _kind(table)
     out = np.empty_like(x)
-    state = _initial_state(kind, float(x[0]) if x.size else 0.0)
     if x.size == 0:
         return out
-    if kind == K.BOUC_WEN:
-        K.bouc_wen_simulate_into(out, state, laws.knots, laws.coef, laws.vary, laws.params.copy(), x, v, i)
-    elif kind == K.SPENCER:
-        K.spencer_simulate_into(out, state, laws.knots, laws.coef, laws.vary, laws.params.copy(), t, x, v, i)
-    else:
-        K.simulate_into(out, kind, state, np.zeros(10), laws.knots, laws.coef, laws.vary, laws.params.copy(),
-                        t, x, v, i)
+    dev = MRDevice(table, method=method, out_of_range="extrapolate", displacement=float(x[0]),
+                   command_filter=command_filter, _laws=laws)
+    _kernels().device_run_into(out, dev._step_fn, dev._head, dev._state, dev._p_state, dev._p_out, laws.knots,
+                               laws.coef, laws.vary, t, x, v, i, dev._eta)
     return out
 
 
 def _inputs(time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Contiguous float arrays, checked in one compiled pass (finite; time strictly increasing)."""
-    from .exceptions import ModelError
-
     x = np.ascontiguousarray(displacement, dtype=float)
     t = np.ascontiguousarray(time, dtype=float)
     if x.ndim != 1 or t.shape != x.shape:
@@ -300,7 +339,7 @@ def _inputs(time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, np
         v = np.ascontiguousarray(velocity, dtype=float)
         if v.shape != x.shape:
             raise ModelError(f"velocity has shape {v.shape}, displacement {x.shape}")
-    bad = K.first_bad_sample(t, x, v)
+    bad = _kernels().first_bad_sample(t, x, v)
     if bad >= 0:
         if bad > 0 and math.isfinite(t[bad]) and not t[bad] > t[bad - 1]:
             raise ModelError(f"time must be strictly increasing (sample {bad})")
@@ -308,29 +347,24 @@ def _inputs(time: Any, displacement: Any, velocity: Any) -> tuple[np.ndarray, np
     return t, x, v
 
 
-def _initial_state(kind: int, displacement: float) -> np.ndarray:
-    """[last displacement, last current (none), y or z, z]: Spencer's y starts relaxed at x."""
-    state = np.array([displacement, math.nan, 0.0, 0.0])
-    if kind == K.SPENCER:
-        state[2] = displacement
-    return state
-
-
 class CompiledDevice(NamedTuple):
-    """A device's arrays for :func:`mrid._device_kernels.device_step` in users' numba loops.
+    """A device's compiled step and arrays, for users' numba loops.
 
-    Call ``step(kind, state, scratch, knots, coef, vary, params, x, v, current, dt)``
-    inside an ``@numba.njit`` function; ``state`` is updated in place.
+    Call ``step(model_step, head, state, p_state, p_out, knots, coef, vary, x, v, current,
+    eta, dt)`` inside an ``@numba.njit`` function (:func:`mrid.models._stepping.device_step`);
+    the arrays are the device's and are updated in place.
     """
 
     step: Any
-    kind: int
+    model_step: Any
+    head: np.ndarray
     state: np.ndarray
-    scratch: np.ndarray
+    p_state: np.ndarray
+    p_out: np.ndarray
     knots: np.ndarray
     coef: np.ndarray
     vary: np.ndarray
-    params: np.ndarray
+    eta: float
 
 
 class MRDevice:
@@ -348,60 +382,72 @@ class MRDevice:
         Shorthand for ``out_of_range="clamp"``.
     displacement : float
         Initial displacement [rad or m].
+    command_filter : float, optional
+        Rate eta [1/s] of the first-order command filter (a state of the device); the
+        table's when None (none for a constant-current fit).
 
     Notes
     -----
-    ``step`` is a thin Python wrapper around a numba function called with scalars and
-    preallocated arrays (no allocation per step).  For a loop that is itself compiled,
-    take :attr:`compiled` and call its ``step`` from ``numba.njit`` code.
+    ``step`` is a thin Python wrapper around the model's own compiled step
+    (:mod:`mrid.models._stepping`), called with scalars and preallocated arrays (no
+    allocation per step).  For a loop that is itself compiled, take :attr:`compiled`
+    and call its ``step`` from ``numba.njit`` code.
     """
 
     def __init__(self, table, *, method: str | None = None, out_of_range: str | None = None,
-                 clamp: bool = False, displacement: float = 0.0):
+                 clamp: bool = False, displacement: float = 0.0, command_filter: float | None = None,
+                 _laws: LawArrays | None = None):
         self.table = table
         self.model_name = table.model_name
-        self._kind = _kind(table)
-        self._laws = law_arrays(table, method)
+        self._model = table.model_class
+        self._method = method or table.method
+        self._step_fn = self._model.step_kernel()
+        self._laws = law_arrays(table, self._method) if _laws is None else _laws
         self._policy = _policy(table, out_of_range, clamp)
         self._lo, self._hi = table.current_range
         self._check = table.currents.size > 1  # constant laws too: the table's range is where it was measured
         self._one = table.currents.size == 1
-        self._params = self._laws.params.copy()
-        self._scratch = np.zeros(10)
-        self._state = _initial_state(self._kind, float(displacement))
-        self._step = K.device_step
+        self._eta = _eta(table, command_filter)
+        self._p_state = self._laws.params.copy()
+        self._p_out = self._laws.params.copy()
+        self.reset(displacement)
 
     # ---- state ------------------------------------------------------------------------
     def reset(self, displacement: float = 0.0) -> None:
-        """Back to the initial state at ``displacement`` [rad or m] (z = 0, Spencer's y relaxed)."""
-        self._state[:] = _initial_state(self._kind, float(displacement))
+        """Back to the initial state at ``displacement`` [rad or m] (the model's rest; no command yet)."""
+        lo = float(self.table.currents[0])
+        # [last displacement, filtered command (NaN: set by the first command), command of
+        #  p_state, of p_out, law interval]: the parameter arrays hold the values at lo
+        self._head = np.array([float(displacement), math.nan, lo, lo, 0.0])
+        self._state = np.ascontiguousarray(self._model.initial_state(float(displacement)), dtype=float)
 
     @property
     def state(self) -> dict[str, float]:
-        """Last displacement [rad or m], last current [A] (NaN before the first step), internal states."""
-        names = STATE_NAMES[self.model_name]
-        out = {"displacement": float(self._state[0]), "current": float(self._state[1])}
-        out.update({n: float(self._state[2 + k]) for k, n in enumerate(names)})
+        """Last displacement [rad or m], last filtered command [A or V] (NaN before the first
+        step), the model's internal states by name."""
+        out = {"displacement": float(self._head[0]), "current": float(self._head[1])}
+        out.update({n: float(self._state[k]) for k, n in enumerate(self._model.state_names)})
         return out
 
     def copy(self) -> MRDevice:
         """An independent device in the same state."""
         new = object.__new__(MRDevice)
         new.__dict__.update(self.__dict__)
-        new._params = self._params.copy()
-        new._scratch = self._scratch.copy()
-        new._state = self._state.copy()
+        for name in ("_head", "_state", "_p_state", "_p_out"):
+            setattr(new, name, getattr(self, name).copy())
         return new
 
     @property
     def compiled(self) -> CompiledDevice:
-        """The numba step and this device's arrays (shared: stepping them moves this device)."""
+        """The compiled step and this device's arrays (shared: stepping them moves this device)."""
         law = self._laws
-        return CompiledDevice(self._step, self._kind, self._state, self._scratch, law.knots, law.coef,
-                              law.vary, self._params)
+        return CompiledDevice(_kernels().device_step, self._step_fn, self._head, self._state, self._p_state,
+                              self._p_out, law.knots, law.coef, law.vary, self._eta)
 
     # ---- stepping ---------------------------------------------------------------------
     def _current(self, current: float) -> float:
+        if not math.isfinite(current):
+            raise InputError(f"current must be finite, got {current} A")
         if self._one:
             if self._policy == "refuse" and abs(current - self._lo) > 1e-12:
                 raise InputError(f"a one-current table ({self._lo:g} A) has no current law; "
@@ -414,8 +460,7 @@ class MRDevice:
                                          "(ask for clamping or extrapolation explicitly)")
             if self._policy == "clamp":
                 return min(max(current, self._lo), self._hi)
-        if not math.isfinite(current):
-            raise InputError(f"current must be finite, got {current} A")
+            check_laws(self.table, self._laws, self._method, np.array([current]))
         return current
 
     def step(self, displacement: float, velocity: float, current: float, dt: float) -> float:
@@ -428,7 +473,8 @@ class MRDevice:
         velocity : float
             Velocity at the end of the step [rad/s] or [m/s] (enters the viscous terms).
         current : float
-            Coil current held over the step [A].
+            Command held over the step [A] (or [V]); through the command filter when the
+            device has one.
         dt : float
             Length of the step [s], >= 0 (0: no time passes, e.g. the first sample).
 
@@ -448,8 +494,9 @@ class MRDevice:
             raise InputError(f"dt must be >= 0 [s], got {dt!r}")
         current = self._current(float(current))
         law = self._laws
-        return self._step(self._kind, self._state, self._scratch, law.knots, law.coef, law.vary, self._params,
-                          float(displacement), float(velocity), current, float(dt))
+        return _kernels().device_step(self._step_fn, self._head, self._state, self._p_state, self._p_out,
+                                      law.knots, law.coef, law.vary, float(displacement), float(velocity),
+                                      current, self._eta, float(dt))
 
     def loads_at(self, currents: Sequence[float] | np.ndarray, displacement: float, velocity: float,
                  dt: float) -> np.ndarray:
@@ -457,8 +504,9 @@ class MRDevice:
         cur = np.array([self._current(float(c)) for c in np.atleast_1d(currents)])
         out = np.empty(cur.size)
         law = self._laws
-        K.trial_loads_into(out, cur, self._kind, self._state, self._scratch, law.knots, law.coef, law.vary,
-                           self._params, float(displacement), float(velocity), float(dt))
+        _kernels().trial_loads_into(out, cur, self._step_fn, self._head, self._state, self._p_state, self._p_out,
+                                    law.knots, law.coef, law.vary, float(displacement), float(velocity),
+                                    self._eta, float(dt))
         return out
 
     def current_for(self, load: float, displacement: float, velocity: float, dt: float, *,
@@ -483,33 +531,45 @@ class MRDevice:
 
         Notes
         -----
-        Bouc-Wen with shared A, beta, gamma, n: z after the step does not depend on the
-        current, and the load ``c(I)*v + alpha(I)*z + f0(I)`` is a cubic in I on each interval of
-        the table, split into monotone pieces and solved to rounding (compiled).  Other
-        models: the load is tabulated on 16 points per interval and each sign change
+        When only parameters the load is linear in vary with current (Bouc-Wen with a
+        shared shape: alpha, c, f0) and the command is not filtered, the state after the
+        step does not depend on the current and the load is a cubic in I on each interval
+        of the table: it is found from the model's step (one trial per varying
+        parameter), split into monotone pieces and solved to rounding (compiled).
+        Otherwise the load is tabulated on 16 points per interval and each sign change
         refined by Brent's method (to 1e-12 A).
         """
         lo, hi = self._bounds(bounds)
         if lo == hi:
             return lo
-        last = self._state[1] if math.isfinite(self._state[1]) else lo
+        if self._policy == "refuse" and self.table.currents.size > 1:
+            self._current(lo), self._current(hi)  # bounds outside the table: refused as a step would be
+        elif self._policy == "clamp":
+            lo, hi = max(lo, self._lo), min(hi, self._hi)
+        last = self._head[1] if math.isfinite(self._head[1]) else lo
         law = self._laws
-        if self._kind == K.BOUC_WEN and set(law.vary.tolist()) <= {0, 1, 6}:  # alpha, c, f0 vary
-            p = self._params
-            z = K.bouc_wen_advance(self._state[2], displacement - self._state[0], p[2], p[3], p[4], p[5])
-            if self._policy == "refuse" and self.table.currents.size > 1:
-                self._current(lo), self._current(hi)  # bounds outside the table: refused as a step would be
-            elif self._policy == "clamp":
-                lo, hi = max(lo, self._lo), min(hi, self._hi)
-            f0_varies = 6 in law.vary.tolist()
-            target = float(load) - (0.0 if f0_varies else p[6])  # a shared offset f0 just shifts the load
-            return float(K.linear_in_laws_current_for(law.knots, law.coef, 0, 1, 6, z, float(velocity),
-                                                      1.0 if f0_varies else 0.0, target, lo, hi, last))
+        linear = set(self._model.linear)
+        order = self._model.step_order()
+        if math.isinf(self._eta) and law.vary.size and {order[j] for j in law.vary} <= linear:
+            weights, rest = self._linear_weights(float(displacement), float(velocity), float(dt))
+            return float(_linear_current_for(law.knots, law.coef, law.vary, weights, float(load) - rest, lo, hi,
+                                             last))
         roots, cands = self._bracketed_roots(load, displacement, velocity, dt, lo, hi)
         if roots:
             return float(min(roots, key=lambda r: (abs(r - last), r)))
         loads = self.loads_at(cands, displacement, velocity, dt)
         return float(cands[int(np.argmin(np.abs(loads - load)))])
+
+    def _linear_weights(self, x: float, v: float, dt: float) -> tuple[np.ndarray, float]:
+        """d load / d p_j of the varying (linear) parameters after the next step, and the rest."""
+        law = self._laws
+        run_one = _kernels().run_one_step
+        rows = np.repeat(self._p_out[None, :], law.vary.size + 1, axis=0)
+        rows[:, law.vary] = 0.0
+        rows[np.arange(1, law.vary.size + 1), law.vary] = 1.0
+        loads = np.array([run_one(self._step_fn, self._state.copy(), self._p_state, row, self._head[0], x, v, dt)
+                          for row in rows])
+        return loads[1:] - loads[0], float(loads[0])
 
     def _bounds(self, bounds: tuple[float, float] | None) -> tuple[float, float]:
         lo, hi = self.table.current_range if bounds is None else (float(bounds[0]), float(bounds[1]))
@@ -532,6 +592,10 @@ class MRDevice:
         return roots, grid
 
 
+def _linear_current_for(knots, coef, vary, weights, load, lo, hi, last):
+    return _kernels().linear_in_laws_current_for(knots, coef, vary, weights, load, lo, hi, last)
+
+
 def current_for(table, time: Any, displacement: Any, load: Any, *, velocity: Any = None,
                 bounds: tuple[float, float] | None = None, **options: Any) -> np.ndarray:
     """Currents [A] that make the device follow a desired load along a trajectory.
@@ -551,7 +615,7 @@ def current_for(table, time: Any, displacement: Any, load: Any, *, velocity: Any
     bounds : (float, float), optional
         Admissible currents [A]; the table's range when None.
     **options
-        ``method``, ``out_of_range``, ``clamp`` as in :class:`MRDevice`.
+        ``method``, ``out_of_range``, ``clamp``, ``command_filter`` as in :class:`MRDevice`.
 
     Returns
     -------
@@ -569,76 +633,109 @@ def current_for(table, time: Any, displacement: Any, load: Any, *, velocity: Any
     return out
 
 
-def _rates(kind: int, p: np.ndarray, s: np.ndarray, x: float, v: float) -> list[float]:
-    """Time derivatives of the internal states (seed Eq. 3, Spencer 1997, Dahl)."""
-    if kind == K.BOUC_WEN:
-        z = s[0]
-        zn = abs(z) ** p[5]
-        return [-p[4] * abs(v) * z * zn / abs(z) - p[3] * v * zn + p[2] * v if z != 0.0 else p[2] * v]
-    if kind == K.DAHL:
-        return [p[4] * (v - abs(v) * s[0])]
-    if kind == K.SPENCER:
-        y, z = s
-        ydot = (p[0] * z + p[1] * v + p[3] * (x - y)) / (p[1] + p[2])
-        r = v - ydot
-        zn = abs(z) ** p[9]
-        zdot = -p[8] * abs(r) * z * zn / abs(z) - p[7] * r * zn + p[6] * r if z != 0.0 else p[6] * r
-        return [ydot, zdot]
-    return []
-
-
-def to_iosys(table, name: str | None = None, **options: Any):
-    """The table's model as a python-control ``NonlinearIOSystem``.
+def to_iosys(table, name: str | None = None, *, dt: float | None = None, **options: Any):
+    """The table's model as a python-control ``NonlinearIOSystem``, continuous or discrete.
 
     Parameters
     ----------
     table : ParameterTable
     name : str, optional
         System name (python-control's default when None).
+    dt : float, optional
+        Sampling period [s] of a discrete-time system driven by the model's exact step
+        (the same numbers as :func:`simulate`, no integrator tolerance); None: a
+        continuous-time system of the model's state equations.
     **options
-        ``method``, ``out_of_range``, ``clamp`` as in :class:`MRDevice`.
+        ``method``, ``out_of_range``, ``clamp``, ``command_filter`` as in :class:`MRDevice`.
 
     Returns
     -------
     control.NonlinearIOSystem
-        Inputs ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``current`` [A];
-        output ``load`` [N*m or N]; states the model's internal variables
-        (:data:`STATE_NAMES`: Bouc-Wen and Dahl ``z``, Spencer ``y, z``; none for the
-        memoryless Bingham and tanh models).  Give displacement and velocity
-        consistently (velocity = d displacement/dt): the states follow the velocity,
-        the output uses both.
+        Inputs ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``current`` [A]
+        (the command); output ``load`` [N*m or N].  Continuous: states the model's
+        internal variables (its ``state_names``: Bouc-Wen and Dahl ``z``, Spencer ``y, z``;
+        none for the memoryless Bingham and tanh models) and, with a command filter, the
+        filtered command ``u``; the load then depends on ``u``, not on the current input,
+        so a force-feedback loop has no algebraic loop.  Discrete: the device's whole
+        stepping state (last displacement, filtered command, the model's step state).
 
     Notes
     -----
-    The continuous-time equations of the model, integrated by python-control's
+    Continuous: the model's ``state_rates``, integrated by python-control's
     ``solve_ivp``; Bouc-Wen with a large beta and Spencer's model are stiff (pass
-    ``solve_ivp_method="LSODA"`` or ``"Radau"`` to ``input_output_response``).  Requires
-    the optional dependency ``mrid[control]``.
+    ``solve_ivp_method="LSODA"`` or ``"Radau"`` and tight tolerances to
+    ``input_output_response``).  Discrete: sample k's output is the load after stepping
+    to sample k with the inputs of sample k, as :func:`simulate` (the state holds the
+    device before that step).  Requires the optional dependency ``mrid[control]``.
     """
     try:
         import control
     except ImportError:  # pragma: no cover - depends on the environment
         raise InputError("to_iosys needs python-control: pip install 'mrid[control]'") from None
-    dev = MRDevice(table, **options)
-    kind = dev._kind
-    law = dev._laws
-    params = law.params.copy()
+    dev = MRDevice(table, **{k: v for k, v in options.items() if k != "displacement"})
+    return (_discrete_iosys if dt is not None else _continuous_iosys)(control, dev, table, name, dt)
 
-    def at(current: float) -> np.ndarray:
-        K.law_values_into(params, law.knots, law.coef, law.vary, dev._current(float(current)))
-        return params
+
+def _continuous_iosys(control, dev: MRDevice, table, name, _dt):
+    model, law = dev._model, dev._laws
+    order = model.step_order()
+    n_states = len(model.state_names)
+    filtered = math.isfinite(dev._eta)
+    step_fn, run_one = dev._step_fn, _kernels().run_one_step
+
+    def params_at(command: float) -> np.ndarray:
+        return _values_at(law.knots, law.coef, np.array([dev._current(float(command))]))[0]
 
     def updfcn(t, s, u, _params):
-        return np.array(_rates(kind, at(u[2]), np.atleast_1d(s), float(u[0]), float(u[1])))
+        s = np.atleast_1d(s)
+        command = s[n_states] if filtered else u[2]
+        p = dict(zip(order, params_at(command).tolist(), strict=True))
+        rates = list(model.state_rates(p, s[:n_states], float(u[0]), float(u[1])))
+        if filtered:
+            rates.append(dev._eta * (dev._current(float(u[2])) - s[n_states]))
+        return np.array(rates)
 
     def outfcn(t, s, u, _params):
-        probe = _initial_state(kind, float(u[0]))
         s = np.atleast_1d(s)
-        probe[2:2 + s.size] = s
-        return K.device_step(kind, probe, np.zeros(10), law.knots, law.coef, law.vary, at(u[2]).copy(),
-                             float(u[0]), float(u[1]), dev._current(float(u[2])), 0.0)
+        p = params_at(s[n_states] if filtered else u[2])
+        state = model.initial_state(float(u[0]))
+        state[:n_states] = s[:n_states]
+        return run_one(step_fn, state, p, p, float(u[0]), float(u[0]), float(u[1]), 0.0)
 
-    states = list(STATE_NAMES[table.model_name])
+    states = list(model.state_names) + (["u"] if filtered else [])
     return control.NonlinearIOSystem(updfcn if states else None, outfcn, name=name,
                                      inputs=["displacement", "velocity", "current"], outputs=["load"],
                                      states=states or None)
+
+
+def _discrete_iosys(control, dev: MRDevice, table, name, dt):
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise InputError(f"to_iosys: dt must be a sampling period > 0 [s], got {dt!r}")
+    n_head, n_state = dev._head.size, dev._state.size
+    start = np.concatenate([dev._head, dev._state])
+
+    def _stepped(s, u, step_dt):
+        probe = dev.copy()
+        probe._head[:] = s[:n_head]
+        probe._state[:] = s[n_head:]
+        # the parameter arrays must match head[2:4]: re-evaluate them there
+        law = probe._laws
+        probe._p_state[:] = _values_at(law.knots, law.coef, np.array([probe._head[2]]))[0]
+        probe._p_out[:] = _values_at(law.knots, law.coef, np.array([probe._head[3]]))[0]
+        first = not math.isfinite(probe._head[1])
+        load = probe.step(float(u[0]), float(u[1]), float(u[2]), 0.0 if first else step_dt)
+        return load, np.concatenate([probe._head, probe._state])
+
+    def updfcn(t, s, u, _params):
+        return _stepped(np.asarray(s, dtype=float), u, dt)[1]
+
+    def outfcn(t, s, u, _params):
+        return _stepped(np.asarray(s, dtype=float), u, dt)[0]
+
+    labels = ["displacement_last", "command_filtered", "command_p_state", "command_p_out", "law_interval"]
+    labels += list(dev._model.state_names) + [f"work_{k}" for k in range(n_state - len(dev._model.state_names))]
+    sys = control.NonlinearIOSystem(updfcn, outfcn, name=name, inputs=["displacement", "velocity", "current"],
+                                    outputs=["load"], states=labels, dt=dt)
+    sys.initial_state = start
+    return sys

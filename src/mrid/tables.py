@@ -34,7 +34,7 @@ from . import __version__
 from ._atomic import atomic_path, write_text_atomic
 from .current_laws import METHODS, OUT_OF_RANGE, CurrentLaw, FittedLaw
 from .envelope import ENVELOPE_COLUMNS, ModelEnvelope, envelope_at, envelope_excess
-from .exceptions import ComputationError, InputError, TableError
+from .exceptions import ComputationError, InputError, ModelError, TableError
 from .limits import MAX_TABLE_BYTES, finite_number, hdf5_array, hdf5_members, json_loads, regular_file, samples_in_range
 from .units import KIND_UNITS
 
@@ -90,6 +90,17 @@ class ParameterTable:
         (coefficient suffixes of :class:`mrid.current_laws.LawForm`, SI).  Those
         parameters are evaluated by their law, exactly, whatever ``method``; the
         tabulated values must agree with the law at the tabulated currents.
+    command_filter : mapping, optional
+        The first-order filter between the command and the model, a state of the device
+        (Spencer et al. 1997, ``du/dt = eta*(c - u)``): ``{"eta": rate [1/s],
+        "eta_stderr": [1/s]}``; None: the command acts directly (a constant-current fit).
+
+    Raises
+    ------
+    TableError
+        A malformed table; also a default current law that leaves the model's admissible
+        set between the tabulated currents (e.g. a poly2 law with gamma < 0 at 0.7 A),
+        named by parameter and current.
     """
 
     def __init__(self, model: str, currents: Sequence[float] | np.ndarray,
@@ -100,7 +111,7 @@ class ParameterTable:
                  metadata: Mapping[str, Any] | None = None,
                  covariance: Mapping[str, Any] | None = None,
                  envelope: Mapping[str, Sequence[float] | np.ndarray] | None = None,
-                 laws: Mapping[str, Any] | None = None):
+                 laws: Mapping[str, Any] | None = None, command_filter: Mapping[str, Any] | None = None):
         cls = _model_class(model)
         self.model_name = model
         self.model_class = cls
@@ -153,6 +164,24 @@ class ParameterTable:
         self._laws: dict[tuple[str, str], CurrentLaw] = {}
         self.fitted_laws = {n: self._fitted_law(n, d) for n, d in (laws or {}).items()}
         self.covariance = self._checked_covariance(covariance)
+        self._command_filter = _checked_filter(command_filter)
+        if cur.size > 1 and method in ("linear", "pchip", "poly1", "poly2", "poly3"):
+            from .device import law_arrays  # the laws a device evaluates, checked between the currents
+
+            try:
+                law_arrays(self, method)
+            except ModelError as exc:
+                raise TableError(f"parameter table: {exc}") from None
+
+    @property
+    def command_filter(self) -> float | None:
+        """Rate eta of the first-order command filter [1/s]; None when the command acts directly."""
+        return None if self._command_filter is None else self._command_filter["eta"]
+
+    @property
+    def command_filter_stderr(self) -> float:
+        """Standard error of :attr:`command_filter` [1/s] (NaN when unknown or no filter)."""
+        return math.nan if self._command_filter is None else self._command_filter.get("eta_stderr", math.nan)
 
     def _fitted_law(self, name: str, d: Any) -> FittedLaw:
         """A stored law, checked against the tabulated values of its parameter."""
@@ -270,7 +299,7 @@ class ParameterTable:
             try:
                 out.append(ParameterTable(self.model_name, self.currents, values, kind=self.kind,
                                           method=self.method, out_of_range=self.out_of_range,
-                                          metadata=self.metadata))
+                                          metadata=self.metadata, command_filter=self._command_filter))
             except InputError:  # an inadmissible draw (outside bounds): rejected
                 continue
         if len(out) < n:
@@ -443,7 +472,7 @@ class ParameterTable:
             laws[n] = {"form": law.form.form, "coefficients": scaled}
         return ParameterTable(self.model_name, self.currents, values, stderr=stderr, quality=self.quality,
                               kind=self.kind, method=self.method, out_of_range=self.out_of_range, metadata=meta,
-                              envelope=self.envelope, laws=laws)
+                              envelope=self.envelope, laws=laws, command_filter=self._command_filter)
 
     def _gauge_factor(self, row: dict[str, float], new: dict[str, float], name: str, A: float) -> float:
         """d(new value)/d(old value) of one parameter under the gauge map (it is linear in each)."""
@@ -471,6 +500,8 @@ class ParameterTable:
                                           for row in self.covariance["matrix"]]}}
                if self.covariance is not None else {}),
             "laws": {n: law.to_dict() for n, law in self.fitted_laws.items()},
+            **({"command_filter": {k: (v if math.isfinite(v) else None) for k, v in self._command_filter.items()}}
+               if self._command_filter is not None else {}),
         }
 
     def _column_units(self) -> dict[str, str]:
@@ -552,7 +583,8 @@ class ParameterTable:
             return cls(model, column("current"), values, stderr=stderr, quality=quality,
                        kind=d.get("kind", "rotary"), method=d.get("interpolation", "pchip"),
                        out_of_range=d.get("out_of_range", "refuse"), metadata=d.get("metadata") or {},
-                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {})
+                       covariance=d.get("covariance"), envelope=envelope, laws=d.get("laws") or {},
+                       command_filter=d.get("command_filter"))
         except InputError as exc:  # TableError, or ModelError for an inadmissible row
             raise TableError(f"{source}: {exc}") from None
 
@@ -615,6 +647,9 @@ class ParameterTable:
         for n, law in self.fitted_laws.items():
             coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
             lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
+        if self.command_filter is not None:
+            lines.append(f"command filter (a state of the device): eta = {self.command_filter:.6g} 1/s "
+                         f"(+/- {self.command_filter_stderr:.3g})")
         lines.append("  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
         lines += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
         return "\n".join(lines)
@@ -625,6 +660,20 @@ class ParameterTable:
 
 
 _HEADER_TYPES = {"model": str, "kind": str, "interpolation": str, "out_of_range": str, "metadata": Mapping}
+
+
+def _checked_filter(command_filter: Mapping[str, Any] | None) -> dict[str, float] | None:
+    """``{"eta": rate > 0 [1/s], "eta_stderr": [1/s]}`` or None."""
+    if command_filter is None:
+        return None
+    if not isinstance(command_filter, Mapping) or "eta" not in command_filter:
+        raise TableError("parameter table: command_filter must be an object with 'eta' [1/s]")
+    eta = finite_number(command_filter["eta"], "parameter table: command_filter eta", TableError)
+    if not eta > 0.0:
+        raise TableError(f"parameter table: command_filter eta must be > 0 [1/s], got {eta!r}")
+    err = command_filter.get("eta_stderr")
+    err = math.nan if err is None else finite_number(err, "parameter table: command_filter eta_stderr", TableError)
+    return {"eta": eta, "eta_stderr": err}
 
 
 def _check_header_types(d: Mapping[str, Any], source: str) -> None:

@@ -11,7 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
+
+from ._stepping import step_cfunc
 
 
 @njit(cache=True, nogil=True)
@@ -52,3 +54,19 @@ def dahl_z_tangent_into(out: np.ndarray, dout: np.ndarray, x: np.ndarray, sigma:
                 z = s * w
         out[i] = z
         dout[i] = dz
+
+
+# Dahl.step_parameters = ("k", "c", "f_d", "f0", "sigma"); state (z,)
+def _dahl(sp, qs, qo, x_prev, x, v, dt):
+    s = carray(sp, 1)
+    ps = carray(qs, 5)
+    po = carray(qo, 5)
+    dx = x - x_prev
+    if dx != 0.0:
+        sg = 1.0 if dx > 0.0 else -1.0
+        w = sg * s[0]  # 1 - w_new = (1 - w)*exp(-sigma*|dx|), exactly (Dahl's kernel)
+        s[0] = sg * (w - (1.0 - w) * math.expm1(-ps[4] * abs(dx)))
+    return po[2] * s[0] + po[0] * x + po[1] * v + po[3]
+
+
+dahl_step = step_cfunc(_dahl)

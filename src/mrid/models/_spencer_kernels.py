@@ -32,7 +32,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
+
+from ._stepping import step_cfunc
 
 #: parameter order of the sensitivity kernels' ``wrt`` indices
 SENSITIVITY_PARAMETERS = ("alpha", "c0", "c1", "k0", "A", "beta", "gamma", "n")
@@ -123,6 +125,71 @@ def _tangent(pt, x: float, y: float, z: float, dy: float, dz: float, dp: np.ndar
     return dydot, dzdot, djyx, djyz, djzx, djzy, djzz
 
 
+@njit(cache=True, inline="always")
+def _trial(xx, y, z, v, h, alpha, c0, C, k0, A, beta, gamma, n):
+    """One Rosenbrock trial step of length h from (xx, y, z): the new (y, z), the embedded
+    error estimate and the stage values the tangent of the step needs."""
+    ig = 1.0 / C
+    # Jacobian of (ydot, zdot) with respect to (x, y, z)
+    ydot, zdot = _rhs(xx, y, z, v, alpha, c0, C, k0, A, beta, gamma, n)
+    r = v - ydot
+    zn = _pow(z, n)
+    zn1 = zn / abs(z) if z != 0.0 else (1.0 if n == 1.0 else 0.0)
+    sr = 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
+    sz = 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
+    dG_dr = A - beta * zn - gamma * sr * z * zn1
+    dG_dz = -(r * beta * sz + gamma * abs(r)) * n * zn1
+    jyx = k0 * ig
+    jyy = -k0 * ig
+    jyz = alpha * ig
+    jzx = -dG_dr * jyx
+    jzy = -dG_dr * jyy
+    jzz = dG_dz - dG_dr * jyz
+    # W = I/(gam h) - J on (y, z); the x row of J is zero
+    d = 1.0 / (_GAM * h)
+    w11 = d - jyy
+    w12 = -jyz
+    w21 = -jzy
+    w22 = d - jzz
+    det = w11 * w22 - w12 * w21
+    # stage 1
+    gx1 = v / d
+    b1 = ydot + jyx * gx1
+    b2 = zdot + jzx * gx1
+    gy1 = (b1 * w22 - w12 * b2) / det
+    gz1 = (w11 * b2 - w21 * b1) / det
+    # stage 2
+    x2, y2, z2 = xx + _A21 * gx1, y + _A21 * gy1, z + _A21 * gz1
+    fy, fz = _rhs(x2, y2, z2, v, alpha, c0, C, k0, A, beta, gamma, n)
+    gx2 = (v + _C21 * gx1 / h) / d
+    b1 = fy + _C21 * gy1 / h + jyx * gx2
+    b2 = fz + _C21 * gz1 / h + jzx * gx2
+    gy2 = (b1 * w22 - w12 * b2) / det
+    gz2 = (w11 * b2 - w21 * b1) / det
+    # stage 3
+    x3 = xx + _A31 * gx1 + _A32 * gx2
+    y3 = y + _A31 * gy1 + _A32 * gy2
+    z3 = z + _A31 * gz1 + _A32 * gz2
+    fy, fz = _rhs(x3, y3, z3, v, alpha, c0, C, k0, A, beta, gamma, n)
+    gx3 = (v + (_C31 * gx1 + _C32 * gx2) / h) / d
+    b1 = fy + (_C31 * gy1 + _C32 * gy2) / h + jyx * gx3
+    b2 = fz + (_C31 * gz1 + _C32 * gz2) / h + jzx * gx3
+    gy3 = (b1 * w22 - w12 * b2) / det
+    gz3 = (w11 * b2 - w21 * b1) / det
+    # stage 4 (same function value as stage 3)
+    gx4 = (v + (_C41 * gx1 + _C42 * gx2 + _C43 * gx3) / h) / d
+    b1 = fy + (_C41 * gy1 + _C42 * gy2 + _C43 * gy3) / h + jyx * gx4
+    b2 = fz + (_C41 * gz1 + _C42 * gz2 + _C43 * gz3) / h + jzx * gx4
+    gy4 = (b1 * w22 - w12 * b2) / det
+    gz4 = (w11 * b2 - w21 * b1) / det
+    yn = y + _B1 * gy1 + _B2 * gy2 + _B3 * gy3 + _B4 * gy4
+    zn_ = z + _B1 * gz1 + _B2 * gz2 + _B3 * gz3 + _B4 * gz4
+    ey = _E1 * gy1 + _E2 * gy2 + _E3 * gy3 + _E4 * gy4
+    ez = _E1 * gz1 + _E2 * gz2 + _E3 * gz3 + _E4 * gz4
+    return (yn, zn_, ey, ez, x2, y2, z2, x3, y3, z3, gx1, gx2, gx3, gx4, gy1, gz1, gy2, gz2, gy3, gz3,
+            gy4, gz4, w11, w12, w21, w22, det)
+
+
 @njit(cache=True, nogil=True)
 def spencer_path_into(
     out: np.ndarray, t: np.ndarray, x: np.ndarray, v_out: np.ndarray,
@@ -194,7 +261,6 @@ def _spencer_core(out, t, x, v_out, alpha, c0, c1, k0, k1, x0, A, beta, gamma, n
     steps = 0
     floor_steps = 0
     h = 0.0
-    ig = 1.0 / C
     for i in range(m):
         if i > 0:
             T = t[i] - t[i - 1]
@@ -207,62 +273,9 @@ def _spencer_core(out, t, x, v_out, alpha, c0, c1, k0, k1, x0, A, beta, gamma, n
                 if tau + h >= T * (1.0 - 1e-12):
                     h = T - tau
                 xx = xa + v * tau
-                # Jacobian of (ydot, zdot) with respect to (x, y, z)
-                ydot, zdot = _rhs(xx, y, z, v, alpha, c0, C, k0, A, beta, gamma, n)
-                r = v - ydot
-                zn = _pow(z, n)
-                zn1 = zn / abs(z) if z != 0.0 else (1.0 if n == 1.0 else 0.0)
-                sr = 1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0)
-                sz = 1.0 if z > 0.0 else (-1.0 if z < 0.0 else 0.0)
-                dG_dr = A - beta * zn - gamma * sr * z * zn1
-                dG_dz = -(r * beta * sz + gamma * abs(r)) * n * zn1
-                jyx = k0 * ig
-                jyy = -k0 * ig
-                jyz = alpha * ig
-                jzx = -dG_dr * jyx
-                jzy = -dG_dr * jyy
-                jzz = dG_dz - dG_dr * jyz
-                # W = I/(gam h) - J on (y, z); the x row of J is zero
-                d = 1.0 / (_GAM * h)
-                w11 = d - jyy
-                w12 = -jyz
-                w21 = -jzy
-                w22 = d - jzz
-                det = w11 * w22 - w12 * w21
-                # stage 1
-                gx1 = v / d
-                b1 = ydot + jyx * gx1
-                b2 = zdot + jzx * gx1
-                gy1 = (b1 * w22 - w12 * b2) / det
-                gz1 = (w11 * b2 - w21 * b1) / det
-                # stage 2
-                x2, y2, z2 = xx + _A21 * gx1, y + _A21 * gy1, z + _A21 * gz1
-                fy, fz = _rhs(x2, y2, z2, v, alpha, c0, C, k0, A, beta, gamma, n)
-                gx2 = (v + _C21 * gx1 / h) / d
-                b1 = fy + _C21 * gy1 / h + jyx * gx2
-                b2 = fz + _C21 * gz1 / h + jzx * gx2
-                gy2 = (b1 * w22 - w12 * b2) / det
-                gz2 = (w11 * b2 - w21 * b1) / det
-                # stage 3
-                x3 = xx + _A31 * gx1 + _A32 * gx2
-                y3 = y + _A31 * gy1 + _A32 * gy2
-                z3 = z + _A31 * gz1 + _A32 * gz2
-                fy, fz = _rhs(x3, y3, z3, v, alpha, c0, C, k0, A, beta, gamma, n)
-                gx3 = (v + (_C31 * gx1 + _C32 * gx2) / h) / d
-                b1 = fy + (_C31 * gy1 + _C32 * gy2) / h + jyx * gx3
-                b2 = fz + (_C31 * gz1 + _C32 * gz2) / h + jzx * gx3
-                gy3 = (b1 * w22 - w12 * b2) / det
-                gz3 = (w11 * b2 - w21 * b1) / det
-                # stage 4 (same function value as stage 3)
-                gx4 = (v + (_C41 * gx1 + _C42 * gx2 + _C43 * gx3) / h) / d
-                b1 = fy + (_C41 * gy1 + _C42 * gy2 + _C43 * gy3) / h + jyx * gx4
-                b2 = fz + (_C41 * gz1 + _C42 * gz2 + _C43 * gz3) / h + jzx * gx4
-                gy4 = (b1 * w22 - w12 * b2) / det
-                gz4 = (w11 * b2 - w21 * b1) / det
-                yn = y + _B1 * gy1 + _B2 * gy2 + _B3 * gy3 + _B4 * gy4
-                zn_ = z + _B1 * gz1 + _B2 * gz2 + _B3 * gz3 + _B4 * gz4
-                ey = _E1 * gy1 + _E2 * gy2 + _E3 * gy3 + _E4 * gy4
-                ez = _E1 * gz1 + _E2 * gz2 + _E3 * gz3 + _E4 * gz4
+                (yn, zn_, ey, ez, x2, y2, z2, x3, y3, z3, gx1, gx2, gx3, gx4, gy1, gz1, gy2, gz2, gy3,
+                 gz3, gy4, gz4, w11, w12, w21, w22, det) = _trial(xx, y, z, v, h, alpha, c0, C, k0, A, beta,
+                                                                  gamma, n)
                 sy = atol_y + tol * max(abs(y), abs(yn))
                 szc = atol_z + tol * max(abs(z), abs(zn_))
                 err = max(abs(ey) / sy, abs(ez) / szc)
@@ -348,3 +361,64 @@ def _step_tangent(S, dp_all, xx, y, z, x2, y2, z2, x3, y3, z3, gx1, gx2, gx3, gx
         dy4, dz4 = _solve2(b1, b2, w11, w12, w21, w22, det)
         S[j, 0] = sy + _B1 * dy1 + _B2 * dy2 + _B3 * dy3 + _B4 * dy4
         S[j, 1] = sz + _B1 * dz1 + _B2 * dz2 + _B3 * dz3 + _B4 * dz4
+
+
+@njit(cache=True)
+def spencer_interval(y, z, h, xa, xb, T, alpha, c0, c1, k0, A, beta, gamma, n, tol, xs):
+    """(y, z) after one sampling interval of length T [s] from displacement xa to xb (linear).
+
+    The adaptive Rosenbrock steps of :func:`spencer_path_into` on one interval: ``h`` is
+    the step size to try first (the last accepted one, carried between intervals as the
+    path kernel does; 0 or more than T: T), ``xs`` the displacement scale of the
+    absolute tolerance of y [m].  Returns (y, z, h, steps, steps at the floor).
+    """
+    C = c0 + c1
+    v = (xb - xa) / T
+    atol_y = tol * max(xs, 1e-12)
+    atol_z = tol * (A / (beta + gamma)) ** (1.0 / n) if beta + gamma > 0.0 else tol
+    tau = 0.0
+    steps = 0
+    floor_steps = 0
+    if h <= 0.0 or h > T:
+        h = T
+    while tau < T:
+        if tau + h >= T * (1.0 - 1e-12):
+            h = T - tau
+        (yn, zn_, ey, ez, x2, y2, z2, x3, y3, z3, gx1, gx2, gx3, gx4, gy1, gz1, gy2, gz2, gy3,
+         gz3, gy4, gz4, w11, w12, w21, w22, det) = _trial(xa + v * tau, y, z, v, h, alpha, c0, C, k0, A,
+                                                          beta, gamma, n)
+        sy = atol_y + tol * max(abs(y), abs(yn))
+        szc = atol_z + tol * max(abs(z), abs(zn_))
+        err = max(abs(ey) / sy, abs(ez) / szc)
+        steps += 1
+        if err <= 1.0 or h <= 1e-14 * T:
+            if err > 1.0:
+                floor_steps += 1
+            tau += h
+            y = yn
+            z = zn_
+            h *= 4.0 if err < 1e-8 else min(4.0, 0.9 * err**-0.25)
+        else:
+            h *= max(0.2, 0.9 * err ** (-1.0 / 3.0))
+        if not (math.isfinite(y) and math.isfinite(z)):
+            return math.nan, math.nan, h, steps, floor_steps
+    return y, z, h, steps, floor_steps
+
+
+# Spencer.step_parameters = ("alpha", "c0", "c1", "k0", "k1", "x0", "A", "beta", "gamma", "n");
+# state (y, z, h, tol): h is the integrator's last step size [s] (0: none yet), tol its tolerance
+def _step(sp, qs, qo, x_prev, x, v, dt):
+    s = carray(sp, 4)
+    p = carray(qs, 10)
+    q = carray(qo, 10)
+    if dt > 0.0:
+        y, z, h, _, _ = spencer_interval(s[0], s[1], s[2], x_prev, x, dt, p[0], p[1], p[2], p[3], p[6],
+                                         p[7], p[8], p[9], s[3], max(abs(x), abs(x_prev), 1e-3))
+        s[0] = y
+        s[1] = z
+        s[2] = h
+    ydot = (q[0] * s[1] + q[1] * v + q[3] * (x - s[0])) / (q[1] + q[2])
+    return q[2] * ydot + q[4] * (x - q[5])
+
+
+spencer_step = step_cfunc(_step)

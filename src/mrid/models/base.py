@@ -277,6 +277,14 @@ class HysteresisModel:
     #: exact derivatives of the design for the outer search: a classmethod with the
     #: contract of :mod:`mrid.models._sensitivities`, or None (central differences)
     design_sensitivities: ClassVar[Any] = None
+    # -- the one compiled step (issue 20; contract in mrid.models._stepping) ----------
+    #: parameter names in the order the model's compiled step reads them; empty: the
+    #: declared order
+    step_parameters: ClassVar[tuple[str, ...]] = ()
+    #: slots the step keeps after the states between calls (Spencer: the integrator's
+    #: last step size and its tolerance), not part of the physical state
+    step_work: ClassVar[int] = 0
+
     #: the operating envelope at this instance's current (:class:`mrid.envelope.ModelEnvelope`),
     #: set by :meth:`mrid.tables.ParameterTable.model`; None (a model built directly): no check
     envelope: Any = None
@@ -322,6 +330,61 @@ class HysteresisModel:
             displacement change between samples) [rad or m].
         """
         return []
+
+    # -- the compiled step (read by mrid.device, the fits of a varying command, python-control)
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """The model's compiled step, a numba ``cfunc`` (:mod:`mrid.models._stepping`).
+
+        Imported on first use (a fit at constant current needs no compiler).  A model
+        without one cannot be simulated under a current history, stepped or inverted.
+        """
+        raise ModelError(f"model {cls.name!r} declares no compiled step (HysteresisModel.step_kernel)")
+
+    @classmethod
+    def step_order(cls) -> tuple[str, ...]:
+        """:attr:`step_parameters`, or the declared order when the model gives none."""
+        return cls.step_parameters or cls.parameter_names()
+
+    @classmethod
+    def initial_state(cls, displacement: float, state0: Any = None) -> np.ndarray:
+        """The step's state array at rest at ``displacement`` [rad or m]: the internal states
+        (``state0``, zeros when None) followed by :attr:`step_work` work slots (zeros)."""
+        out = np.zeros(len(cls.state_names) + cls.step_work)
+        out[:len(cls.state_names)] = cls._state0(state0)
+        return out
+
+    @classmethod
+    def state_rates(cls, params: Mapping[str, float], state: np.ndarray, displacement: float,
+                    velocity: float) -> np.ndarray:
+        """Time derivatives of the internal states for continuous-time simulation (python-control).
+
+        Parameters
+        ----------
+        params : mapping
+            Parameter values by name [SI].
+        state : ndarray
+            The internal states, :attr:`state_names` order.
+        displacement, velocity : float
+            [rad or m], [rad/s or m/s].
+
+        Returns
+        -------
+        ndarray
+            d(state)/dt, same units per second.  A model without states returns an empty array.
+        """
+        if cls.state_names:
+            raise ModelError(f"model {cls.name!r} declares no continuous-time state equations (state_rates)")
+        return np.zeros(0)
+
+    @classmethod
+    def check_all(cls, params: Mapping[str, Any], where: str = "") -> dict[str, float]:
+        """Validate a complete parameter set (bounds and admissible region); ModelError naming
+        ``where`` (e.g. the current) otherwise."""
+        try:
+            return cls._validated(params)
+        except ModelError as exc:
+            raise ModelError(f"{exc}{' ' + where if where else ''}") from None
 
     def __init__(self, **params: float) -> None:
         self._params = self._validated(params)

@@ -56,6 +56,14 @@ class Bingham(HysteresisModel):
                       "velocity scale of the smoothed sign (0: exact sign)"),
     )
     linear: ClassVar[tuple[str, ...]] = ("f_c", "c0", "f0")
+    step_parameters: ClassVar[tuple[str, ...]] = ("f_c", "c0", "f0", "v_smooth")
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """The memoryless output (:mod:`mrid.models._bingham_kernels`)."""
+        from ._bingham_kernels import bingham_step
+
+        return bingham_step
     load_offset: ClassVar[str | None] = "f0"
 
     @classmethod

@@ -288,6 +288,22 @@ class BoucWen(HysteresisModel):
     linear: ClassVar[tuple[str, ...]] = ("c", "alpha", "f0")
     load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+    step_parameters: ClassVar[tuple[str, ...]] = ("alpha", "c", "A", "beta", "gamma", "n", "f0")
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """The exact step of z (:mod:`mrid.models._bouc_wen_step`) and the output c v + alpha z + f0."""
+        from ._bouc_wen_step import bouc_wen_step
+
+        return bouc_wen_step
+
+    @classmethod
+    def state_rates(cls, params: Any, state: Any, displacement: float, velocity: float) -> np.ndarray:
+        """Seed Eq. 3: dz/dt = -gamma |v| z |z|^(n-1) - beta v |z|^n + A v [1/s]."""
+        z, v, p = float(state[0]), float(velocity), params
+        zn = abs(z) ** p["n"]
+        rate = p["A"] * v - p["beta"] * v * zn - (p["gamma"] * abs(v) * zn * math.copysign(1.0, z) if z else 0.0)
+        return np.array([rate])
     #: the gauge A = 1 (Ma et al. 2004) and the seed's exponent n = 2, unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
     search: ClassVar[tuple[SearchTransform, ...]] = (BetaGammaSearch(),)

@@ -57,6 +57,20 @@ class Dahl(HysteresisModel):
     linear: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0")
     load_offset: ClassVar[str | None] = "f0"
     state_names: ClassVar[tuple[str, ...]] = ("z",)
+    step_parameters: ClassVar[tuple[str, ...]] = ("k", "c", "f_d", "f0", "sigma")
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """The exact exponential step of z (:mod:`mrid.models._dahl_kernels`)."""
+        from ._dahl_kernels import dahl_step
+
+        return dahl_step
+
+    @classmethod
+    def state_rates(cls, params: Any, state: Any, displacement: float, velocity: float) -> np.ndarray:
+        """dz/dt = sigma (v - |v| z) [1/s]."""
+        v = float(velocity)
+        return np.array([params["sigma"] * (v - abs(v) * float(state[0]))])
 
     @classmethod
     def fit_diagnostics(cls, values: Any, currents: np.ndarray, scales: Any) -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, ClassVar
 
@@ -191,6 +192,34 @@ class Spencer(HysteresisModel):
     #: k1*(x - x0) already holds the offset -k1*x0: no f0 is added on top of it
     load_offset: ClassVar[str | None] = "x0"
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
+    step_parameters: ClassVar[tuple[str, ...]] = ("alpha", "c0", "c1", "k0", "k1", "x0", "A", "beta", "gamma",
+                                                  "n")
+    #: the integrator's last step size [s] and its relative tolerance, after (y, z)
+    step_work: ClassVar[int] = 2
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """One sampling interval of the adaptive Rosenbrock integrator (:func:`~mrid.models.
+        _spencer_kernels.spencer_interval`), the step size carried from step to step."""
+        from ._spencer_kernels import spencer_step
+
+        return spencer_step
+
+    @classmethod
+    def initial_state(cls, displacement: float, state0: Any = None, *, tol: float = SPENCER_TOL) -> np.ndarray:
+        """(y, z, step size, tol): y relaxed at ``displacement`` [m] and z = 0 unless ``state0`` is given."""
+        y, z = (float(displacement), 0.0) if state0 is None else (float(s) for s in cls._state0(state0))
+        return np.array([y, z, 0.0, tol])
+
+    @classmethod
+    def state_rates(cls, params: Any, state: Any, displacement: float, velocity: float) -> np.ndarray:
+        """Spencer et al. (1997): dy/dt and dz/dt [m/s]."""
+        p, (y, z), x, v = params, (float(s) for s in state[:2]), float(displacement), float(velocity)
+        ydot = (p["alpha"] * z + p["c0"] * v + p["k0"] * (x - y)) / (p["c0"] + p["c1"])
+        r = v - ydot
+        zn = abs(z) ** p["n"]
+        zdot = p["A"] * r - p["beta"] * r * zn - (p["gamma"] * abs(r) * zn * math.copysign(1.0, z) if z else 0.0)
+        return np.array([ydot, zdot])
     #: the Bouc-Wen gauge of z: A = 1 and n = 2 unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
     search: ClassVar[tuple[SearchTransform, ...]] = (BetaGammaSearch(),)

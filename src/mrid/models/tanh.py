@@ -56,6 +56,14 @@ class HyperbolicTangent(HysteresisModel):
         ParameterSpec("f0", "N*m", 0.0, -1e9, 1e9, 1.0, False, "offset torque"),
     )
     linear: ClassVar[tuple[str, ...]] = ("c", "k", "alpha", "f0")
+    step_parameters: ClassVar[tuple[str, ...]] = ("c", "k", "alpha", "beta", "delta", "f0")
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """The memoryless output (:mod:`mrid.models._tanh_kernels`)."""
+        from ._tanh_kernels import tanh_step
+
+        return tanh_step
     load_offset: ClassVar[str | None] = "f0"
 
     @classmethod

@@ -1,0 +1,267 @@
+"""The one compiled step every model declares, and the loops that drive any model through it.
+
+A model's **step** (issue 20) is a numba ``cfunc`` of the signature :data:`STEP_SIGNATURE`::
+
+    load = step(state, p_state, p_out, x_prev, x, v, dt)
+
+* ``state`` (pointer to the model's ``state_size`` floats): its internal states
+  (``state_names``) followed by any work slots the step keeps between calls (Spencer:
+  the integrator's last step size); updated in place;
+* ``p_state``: the parameters, in the model's :attr:`~mrid.models.HysteresisModel.step_parameters`
+  order, that move the state over the step (for a filtered command, at the mean of the
+  filtered command over the step);
+* ``p_out``: the same parameters at the end of the step, for the output;
+* ``x_prev``, ``x``: displacement at the start and the end of the step, linear between
+  them [rad or m]; ``v``: the velocity at the end [rad/s or m/s]; ``dt``: the step's
+  length [s] (0 for the first sample);
+* returns the load at the end of the step [N*m or N].
+
+Because the step is a C function with one signature, a loop compiled once calls any
+model's step through a pointer: the loops below are compiled (and cached) once, and a
+model added with :func:`mrid.models.register_model` runs in them without new compiled
+code outside its own module.
+
+The **command** ``c`` of a sample is held over the step that ends at the sample (mrid's
+step convention).  It may pass through a first-order filter ``du/dt = eta*(c - u)``
+(Spencer et al. 1997's eta [1/s]; a coil's lag with tau = 1/eta), solved exactly for the
+held command: ``u1 = c + (u0 - c)*exp(-eta*dt)``; its mean over the step,
+``c + (u0 - c)*(1 - exp(-eta*dt))/(eta*dt)``, sets ``p_state``, ``u1`` sets ``p_out``.
+``eta = inf`` is no filter (``u`` is the command).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import carray, cfunc, njit, types  # noqa: F401  (carray/cfunc re-exported for the models)
+
+#: the C signature of every model's step (see the module docstring)
+STEP_SIGNATURE = types.float64(types.CPointer(types.float64), types.CPointer(types.float64),
+                               types.CPointer(types.float64), types.float64, types.float64,
+                               types.float64, types.float64)
+
+
+def step_cfunc(fn):
+    """Compile ``fn`` as a model step (a cached ``cfunc`` of :data:`STEP_SIGNATURE`)."""
+    return cfunc(STEP_SIGNATURE, cache=True)(fn)
+
+
+@njit(cache=True, inline="always")
+def filter_over_step(u0: float, command: float, eta: float, dt: float) -> tuple[float, float]:
+    """(filtered command at the end of the step, its mean over the step), exact for a held command."""
+    a = eta * dt
+    if not a > 0.0:  # dt = 0: nothing moves
+        return u0, u0
+    if a == math.inf:  # no filter
+        return command, command
+    e = -math.expm1(-a)  # 1 - exp(-a)
+    return command + (u0 - command) * (1.0 - e), command + (u0 - command) * e / a
+
+
+@njit(cache=True)
+def law_values_into(params, knots, coef, vary, command, hint=0):
+    """Evaluate the varying parameters' piecewise-cubic laws at ``command`` into ``params``.
+
+    ``knots`` (M + 1,) and ``coef`` (P, 4, M): ``p(c) = ((c0*d + c1)*d + c2)*d + c3`` with
+    ``d = c - knots[k]`` on interval k (the end intervals continue outside); ``vary``: the
+    rows whose law is not constant.  ``hint`` is where the interval search starts; the
+    interval found is returned.
+    """
+    m = coef.shape[2]
+    k = min(max(hint, 0), m - 1)
+    while k > 0 and command < knots[k]:
+        k -= 1
+    while k < m - 1 and command >= knots[k + 1]:
+        k += 1
+    d = command - knots[k]
+    for j in vary:
+        params[j] = ((coef[j, 0, k] * d + coef[j, 1, k]) * d + coef[j, 2, k]) * d + coef[j, 3, k]
+    return k
+
+
+@njit(cache=True, inline="always")
+def _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt):
+    """One step of a device: filter, laws, the model's step.
+
+    ``head`` = [last displacement, filtered command u, command of p_state, command of p_out,
+    law interval hint].
+    """
+    if head[1] != head[1]:  # no command yet: the filter starts at rest at the first command
+        head[1] = command
+    u1, um = filter_over_step(head[1], command, eta, dt)
+    hint = int(head[4])
+    if um != head[2]:
+        hint = law_values_into(p_state, knots, coef, vary, um, hint)
+        head[2] = um
+    if u1 != head[3]:
+        hint = law_values_into(p_out, knots, coef, vary, u1, hint)
+        head[3] = u1
+    head[4] = hint
+    out = step(state.ctypes, p_state.ctypes, p_out.ctypes, head[0], x, v, dt)
+    head[0] = x
+    head[1] = u1
+    return out
+
+
+@njit(cache=True)
+def device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt):
+    """One device step (see :func:`_device_step`); the load at its end [N*m or N]."""
+    return _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt)
+
+
+@njit(cache=True)
+def device_run_into(out, step, head, state, p_state, p_out, knots, coef, vary, t, x, v, command, eta):
+    """``out[i]`` = the load after stepping to sample i (sample 0: a step of length 0)."""
+    for i in range(x.shape[0]):
+        dt = t[i] - t[i - 1] if i > 0 else 0.0
+        out[i] = _device_step(step, head, state, p_state, p_out, knots, coef, vary, x[i], v[i], command[i],
+                              eta, dt)
+
+
+@njit(cache=True)
+def trial_loads_into(out, commands, step, head, state, p_state, p_out, knots, coef, vary, x, v, eta, dt):
+    """The load the next step would give at each trial command; the device is left as it was."""
+    for j in range(commands.shape[0]):
+        out[j] = _device_step(step, head.copy(), state.copy(), p_state.copy(), p_out.copy(), knots, coef,
+                              vary, x, v, commands[j], eta, dt)
+
+
+@njit(cache=True)
+def run_rows_into(out, step, state, p_state, p_out, t, x, v, x_start):
+    """A model along a record with its parameters given per sample (rows of ``p_state``/``p_out``).
+
+    For fits of a time-varying command: row i holds the parameters over the step that ends
+    at sample i (``p_state``) and at sample i (``p_out``), in step order.  A one-row array
+    is used for every sample.
+    """
+    xp = x_start
+    one_s = p_state.shape[0] == 1
+    one_o = p_out.shape[0] == 1
+    for i in range(x.shape[0]):
+        dt = t[i] - t[i - 1] if i > 0 else 0.0
+        ps = p_state[0] if one_s else p_state[i]
+        po = p_out[0] if one_o else p_out[i]
+        out[i] = step(state.ctypes, ps.ctypes, po.ctypes, xp, x[i], v[i], dt)
+        xp = x[i]
+
+
+@njit(cache=True)
+def run_one_step(step, state, p_state, p_out, x_prev, x, v, dt):
+    """One call of a model's step (``state`` updated in place); the load at its end."""
+    return step(state.ctypes, p_state.ctypes, p_out.ctypes, x_prev, x, v, dt)
+
+
+@njit(cache=True)
+def filter_path_into(u_end, u_mean, t, command, eta, u0):
+    """The filtered command at every sample and its mean over the step ending there."""
+    u = u0
+    for i in range(command.shape[0]):
+        dt = t[i] - t[i - 1] if i > 0 else 0.0
+        u1, um = filter_over_step(u, command[i], eta, dt)
+        u_end[i] = u1
+        u_mean[i] = um
+        u = u1
+
+
+@njit(cache=True)
+def first_bad_sample(t, x, v):
+    """Index of the first sample with a non-finite value or a time not after the last; -1 if none."""
+    for i in range(x.shape[0]):
+        if not (math.isfinite(t[i]) and math.isfinite(x[i]) and math.isfinite(v[i])):
+            return i
+        if i > 0 and not t[i] > t[i - 1]:
+            return i
+    return -1
+
+
+def as_state(values) -> np.ndarray:
+    """A contiguous float64 state array (what the steps receive a pointer to)."""
+    return np.ascontiguousarray(values, dtype=np.float64)
+
+
+@njit(cache=True, inline="always")
+def _cubic(c0, c1, c2, c3, d):
+    return ((c0 * d + c1) * d + c2) * d + c3
+
+
+@njit(cache=True)
+def linear_in_laws_current_for(knots, coef, rows, weights, load, lo, hi, last):
+    """The current in [lo, hi] where ``sum_j weights[j]*p_rows[j](I) = load``, exactly.
+
+    On each interval of the laws the left side is a cubic in I; it is split at its
+    stationary points into monotone pieces and every sign change is bisected to
+    rounding.  Of several roots the one nearest ``last`` [A] is returned; with none,
+    the candidate (piece end) whose value is nearest ``load``.
+    """
+    m = coef.shape[2]
+    pts = np.empty(4)
+    root, root_dist = math.nan, math.inf
+    near, near_err = lo, math.inf
+    for k in range(m):
+        a = max(knots[k] if k > 0 else -math.inf, lo)
+        b = min(knots[k + 1] if k < m - 1 else math.inf, hi)
+        if a > b:
+            continue
+        x0 = knots[k]
+        c0 = 0.0
+        for r in range(rows.shape[0]):
+            c0 += weights[r] * coef[rows[r], 0, k]
+        c1 = 0.0
+        for r in range(rows.shape[0]):
+            c1 += weights[r] * coef[rows[r], 1, k]
+        c2 = 0.0
+        for r in range(rows.shape[0]):
+            c2 += weights[r] * coef[rows[r], 2, k]
+        c3 = -load
+        for r in range(rows.shape[0]):
+            c3 += weights[r] * coef[rows[r], 3, k]
+        # stationary points of the cubic: 3 c0 d^2 + 2 c1 d + c2 = 0
+        npts = 0
+        pts[npts] = a
+        npts += 1
+        qa, qb, qc = 3.0 * c0, 2.0 * c1, c2
+        if qa != 0.0:
+            disc = qb * qb - 4.0 * qa * qc
+            if disc > 0.0:
+                s = math.sqrt(disc)
+                r1 = x0 + (-qb - s) / (2.0 * qa)
+                r2 = x0 + (-qb + s) / (2.0 * qa)
+                for r in (min(r1, r2), max(r1, r2)):
+                    if a < r < b:
+                        pts[npts] = r
+                        npts += 1
+        elif qb != 0.0:
+            r = x0 - qc / qb
+            if a < r < b:
+                pts[npts] = r
+                npts += 1
+        pts[npts] = b
+        npts += 1
+        for j in range(npts - 1):
+            p, q = pts[j], pts[j + 1]
+            gp = _cubic(c0, c1, c2, c3, p - x0)
+            gq = _cubic(c0, c1, c2, c3, q - x0)
+            for cand, g in ((p, gp), (q, gq)):
+                if abs(g) < near_err:
+                    near, near_err = cand, abs(g)
+            r = math.nan
+            if gp == 0.0:
+                r = p
+            elif gq == 0.0:
+                r = q
+            elif gp * gq < 0.0:
+                lo_, hi_, glo = p, q, gp
+                for _ in range(200):
+                    mid = 0.5 * (lo_ + hi_)
+                    if mid <= lo_ or mid >= hi_:
+                        break
+                    gm = _cubic(c0, c1, c2, c3, mid - x0)
+                    if (gm < 0.0) == (glo < 0.0):
+                        lo_, glo = mid, gm
+                    else:
+                        hi_ = mid
+                r = 0.5 * (lo_ + hi_)
+            if r == r and abs(r - last) < root_dist:
+                root, root_dist = r, abs(r - last)
+    return root if root == root else near
