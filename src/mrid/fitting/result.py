@@ -271,8 +271,10 @@ class FitResult:
             raise TableError(f"method must be one of {', '.join(METHODS)} and out_of_range one of "
                              f"{', '.join(OUT_OF_RANGE)}, got {method!r} and {out_of_range!r}")
         quality = {"nrmse": [], "r2": [], "rmse": [], "n_records": []}
+        varying = self.options.get("command") == "varying"  # rows are commands of one law (mrid.fitting.varying)
         for cur in self.currents:
-            rs = [r for r in self.records if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
+            rs = self.records if varying else [r for r in self.records
+                                               if np.isclose(r.current, cur, rtol=0, atol=1e-9)]
             quality["nrmse"].append(float(np.sqrt(np.mean([r.nrmse**2 for r in rs]))))
             quality["r2"].append(float(np.mean([r.r2 for r in rs])))
             quality["rmse"].append(float(np.sqrt(np.mean([r.rmse**2 for r in rs]))))
@@ -281,11 +283,23 @@ class FitResult:
                 "source": self.source, "source_checksum": self.checksum, "solver": json_safe(self.solver),
                 "fit": json_safe(self.options), "fit_nrmse": self.nrmse, "shared": self.shared,
                 "fit_success": self.success, "constraints": self.constraints or {}}
-        envelope = envelope_from_records(self.records, self.currents)  # what the fit saw, per current
+        if varying:  # every command row saw the whole excitation
+            xs = np.concatenate([r.displacement for r in self.records])
+            vs = np.concatenate([np.abs(r.velocity) for r in self.records])
+            pooled = {"envelope_displacement_min": xs.min(), "envelope_displacement_max": xs.max(),
+                      "envelope_velocity_peak": vs.max(), "envelope_frequency_min": np.nan,
+                      "envelope_frequency_max": np.nan}  # a random excitation has no one frequency
+            envelope = {k: np.full(self.currents.size, float(v)) for k, v in pooled.items()}
+            eta = self.options.get("eta")
+            command_filter = None if eta is None else {"eta": eta, "eta_stderr": self.options.get("eta_stderr")}
+        else:
+            envelope = envelope_from_records(self.records, self.currents)  # what the fit saw, per current
+            command_filter = None
         try:
             return ParameterTable(self.model, self.currents, self.values, stderr=self.stderr, quality=quality,
                                   kind=self.kind, method=method, out_of_range=out_of_range, metadata=meta,
-                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws)
+                                  covariance=self.covariance_table(), envelope=envelope, laws=self.laws,
+                                  command_filter=command_filter)
         except (ModelError, TableError) as exc:
             raise FitError(f"model {self.model!r}: the fit gives no admissible model ({exc}); "
                            "the model may not suit these loops") from None

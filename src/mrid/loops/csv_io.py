@@ -39,7 +39,10 @@ from .filenames import compile_pattern, name_conditions
 from .headers import Column
 from .layout import file_layout, kind_of, parse_rename, require_fields, used_columns
 from .record import UNITS, LoopRecord, RecordSet
-from .setpoints import default_tolerance, group_setpoints
+from .setpoints import command_varies, default_tolerance, group_setpoints
+
+#: how a test's command is read: "auto" (setpoints unless it varies), "setpoints", "varying"
+COMMAND_MODES = ("auto", "setpoints", "varying")
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -285,25 +288,36 @@ def _current_name(current: float, tolerance: float) -> str:
 
 
 def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float | None,
-                where: str, line0: int) -> list[tuple[np.ndarray | slice, str, float, str | None]]:
-    """(rows, test id, current [A], nominal test) of every record: test groups cut at setpoints."""
+                where: str, line0: int, *, time: np.ndarray | None = None, command: str = "auto",
+                measured: bool = True) -> list[tuple[np.ndarray | slice, str, float, str | None, bool]]:
+    """(rows, test id, current [A], nominal test, varying) of every record: test groups cut at
+    setpoints, or kept whole when their command varies (``command``: :data:`COMMAND_MODES`)."""
+    if command not in COMMAND_MODES:
+        raise LoopFormatError(f"{where}: command must be one of {', '.join(COMMAND_MODES)}, got {command!r}")
     tol = default_tolerance(current) if tolerance is None else float(tolerance)
     found = []
     for rows, test in _test_selections(tests, current.shape[0]):
         start = rows.start if isinstance(rows, slice) else 0
         rwhere = where if test is None else f"{where} (test {test!r})"
-        for sp in group_setpoints(current[rows], tol, where=rwhere, line0=line0 + start):
-            found.append((_sub(rows, sp.start, sp.stop), test, sp.current))
+        part = current[rows]
+        varying = measured and (command == "varying" or (
+            command == "auto" and command_varies(part, None if time is None else time[rows], tol, where=rwhere,
+                                                 line0=line0 + start)))
+        if varying:
+            found.append((rows, test, float(np.median(part)), True))
+            continue
+        for sp in group_setpoints(part, tol, where=rwhere, line0=line0 + start):
+            found.append((_sub(rows, sp.start, sp.stop), test, sp.current, False))
     counts: dict[str, int] = {}
     out = []
-    for rows, test, cur in found:
+    for rows, test, cur, varying in found:
         several = test is not None and sum(1 for f in found if f[1] == test) > 1
         name = test if test is not None and not several else (
-            f"{test}@{cur:g}A" if test is not None else _current_name(cur, tol))
+            f"{test}@{cur:g}A" if test is not None else ("varying" if varying else _current_name(cur, tol)))
         counts[name] = counts.get(name, 0) + 1
         # a test id run at several currents names a nominal test; a one-record id does not
         out.append((rows, name if counts[name] == 1 else f"{name}#{counts[name]}", cur,
-                    test if several else None))
+                    test if several else None, varying))
     return out
 
 
@@ -332,7 +346,7 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
              rename: str | Sequence[str] | Mapping[str, str] | None = None,
              current: float | None = None, current_tolerance: float | None = None,
              pattern: str | None = None, decimal_mark: str = ".",
-             test: str | None = None) -> RecordSet:
+             test: str | None = None, command: str = "auto") -> RecordSet:
     """Read a long-format delimited loop file (CSV, TSV, ``;`` with decimal comma, ...).
 
     Parameters
@@ -360,6 +374,12 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
         Conditions from the file name (:mod:`mrid.loops.filenames`).
     test : str, optional
         Test id of a file without a test column or ``test`` name group.
+    command : {"auto", "setpoints", "varying"}
+        How a test's current column is read: ``"setpoints"`` cuts it into one record per
+        setpoint; ``"varying"`` keeps each test whole with its command sample by sample
+        (a random or switching command, :attr:`LoopRecord.varying_command`); ``"auto"``
+        (default) is ``"varying"`` for a test whose command wanders or switches
+        (:func:`mrid.loops.setpoints.command_varies`) and ``"setpoints"`` otherwise.
 
     Returns
     -------
@@ -402,7 +422,7 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     trace = _file_current(data, n, current, conditions, where)
     records = _build_records(data, tests, trace, kind, current_tolerance, conditions,
                              {c.field: c.raw for c in used}, where, dialect.first_data_line,
-                             units_found, measured="current" in data)
+                             units_found, measured="current" in data, command=command)
     return RecordSet(records, metadata={"source": where, "format": "csv",
                                         "units": dict(units_found),
                                         "dialect": dialect.describe()})
@@ -411,14 +431,16 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
 def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace: np.ndarray,
                    kind: str, tolerance: float | None, conditions: Mapping[str, Any],
                    raw_names: Mapping[str, str], where: str, line0: int,
-                   units_found: Mapping[str, str], measured: bool = True) -> list[LoopRecord]:
+                   units_found: Mapping[str, str], measured: bool = True,
+                   command: str = "auto") -> list[LoopRecord]:
     """Records cut at test ids and current setpoints; ``measured``: the current is a column
     (kept as each record's ``current_trace``), not a constant from ``--current`` or a file name."""
     load_field = "torque" if kind == "rotary" else "force"
     if tests is None and "test" in conditions:
         tests = np.full(trace.shape[0], conditions["test"], dtype=object)
     records = []
-    for rows, name, cur, nominal in record_rows(trace, tests, tolerance, where, line0):
+    for rows, name, cur, nominal, varying in record_rows(trace, tests, tolerance, where, line0, time=data["time"],
+                                                          command=command, measured=measured):
         rwhere = f"{where} (record {name!r})"
         t = data["time"][rows]
         check_time(t, rows, rwhere, line0)
@@ -434,7 +456,8 @@ def _build_records(data: dict[str, np.ndarray], tests: np.ndarray | None, trace:
             time=t, displacement=data["displacement"][rows], load=data[load_field][rows],
             current=cur, kind=kind,  # type: ignore[arg-type]
             velocity=data["velocity"][rows] if "velocity" in data else None,
-            test=name, metadata=meta, current_trace=trace[rows] if measured else None, **fields))
+            test=name, metadata=meta, current_trace=trace[rows] if measured else None,
+            varying_command=varying, **fields))
     return records
 
 

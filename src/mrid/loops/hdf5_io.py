@@ -98,6 +98,8 @@ def write_hdf5(records: RecordSet | Sequence[LoopRecord], path: str | os.PathLik
             g.attrs["current"] = r.current
             g.attrs["kind"] = r.kind
             g.attrs["order"] = order
+            if r.varying_command:
+                g.attrs["varying_command"] = True
             if r.frequency is not None:
                 g.attrs["frequency"] = r.frequency
             if r.amplitude is not None:
@@ -251,5 +253,6 @@ def _record(g: Any, name: str, where: str, file_kind: str | None, kind: str | No
         time=arrays["time"], displacement=arrays["displacement"], load=arrays["load"],
         velocity=arrays.get("velocity"), current=_attr_number(g, "current", gwhere),
         current_trace=arrays.get("current"),
+        varying_command=bool(g.attrs.get("varying_command", False)),
         kind=rkind,  # type: ignore[arg-type]
         test=_attr_str(g.attrs.get("test", name), f"{gwhere}@test"), metadata=meta, **_conditions(g, rkind, gwhere))

@@ -18,7 +18,7 @@ from .record import RecordSet
 
 #: options of a delimited text file (also passed on by a folder of headed files)
 TEXT_OPTIONS = {"kind", "units", "sep", "decimal", "columns", "rename", "current",
-                "current_tolerance", "pattern", "decimal_mark"}
+                "current_tolerance", "pattern", "decimal_mark", "command"}
 #: options each format accepts
 _OPTIONS = {
     "csv": TEXT_OPTIONS,

@@ -71,6 +71,11 @@ class LoopRecord:
     current_trace : array_like, optional
         The coil current as measured, one value per sample [A], when the file logs
         it; ``current`` is its median (the setpoint).
+    varying_command : bool
+        True for a test whose command varies within the record (a random or switching
+        current or voltage, as control researchers identify dampers): ``current_trace``
+        is then the command sample by sample, which a fit follows, and ``current`` only
+        its median, for labels (issue 20).
     """
 
     time: np.ndarray
@@ -84,6 +89,7 @@ class LoopRecord:
     amplitude: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
     current_trace: np.ndarray | None = None
+    varying_command: bool = False
 
     def __post_init__(self) -> None:
         source = self.metadata.get("source", self.test or "record")
@@ -109,6 +115,10 @@ class LoopRecord:
         if self.current_trace is not None:
             object.__setattr__(self, "current_trace",
                                _as_1d("current_trace", self.current_trace, n, source))
+        if self.varying_command and self.current_trace is None:
+            raise LoopFormatError(f"{source}: a record with a varying command needs its command trace "
+                                  "(current_trace)")
+        object.__setattr__(self, "varying_command", bool(self.varying_command))
         cur = float(self.current)
         if not np.isfinite(cur):
             raise LoopFormatError(f"{source}: current is not finite ({cur!r})")
@@ -145,12 +155,21 @@ class LoopRecord:
         """Where the record came from (file and group/test), for messages."""
         return str(self.metadata.get("source", self.test or "record"))
 
+    @property
+    def command(self) -> np.ndarray:
+        """The command at every sample [A] (or [V]): the trace of a varying command, else the
+        constant ``current``."""
+        if self.varying_command:
+            return self.current_trace  # type: ignore[return-value]
+        return np.full(self.n_samples, self.current)
+
     def with_(self, **changes: Any) -> LoopRecord:
         """A copy with some fields replaced."""
         return replace(self, **changes)
 
     def __repr__(self) -> str:
-        return (f"LoopRecord(test={self.test!r}, current={self.current:g} A, kind={self.kind!r}, "
+        cmd = f"varying command (median {self.current:g} A)" if self.varying_command else f"current={self.current:g} A"
+        return (f"LoopRecord(test={self.test!r}, {cmd}, kind={self.kind!r}, "
                 f"n_samples={self.n_samples})")
 
 

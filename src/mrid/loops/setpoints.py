@@ -32,6 +32,15 @@ MIN_SAMPLES = 20
 PERSIST = 3
 #: largest share of samples allowed in ramps between setpoints
 MAX_TRANSITION_SHARE = 0.10
+#: a test whose command has more setpoint runs than this, or whose runs last less than
+#: MIN_SETPOINT_SECONDS in the median, is a varying-command test (``--command auto``)
+MAX_SETPOINT_RUNS = 32
+#: median duration of a setpoint run below which the command counts as varying [s]
+MIN_SETPOINT_SECONDS = 0.5
+
+
+class WanderingCurrent(LoopFormatError):
+    """The current has no setpoints to group by (it drifts or ramps within a record)."""
 
 
 @dataclass(frozen=True)
@@ -147,19 +156,20 @@ def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, wher
     starts, ramp_samples = _merge_ramps(setpoint_starts(current, tol, PERSIST), n,
                                         min(min_samples, max(2, n // 2)))
     if ramp_samples > MAX_TRANSITION_SHARE * n:
-        raise LoopFormatError(
+        raise WanderingCurrent(
             f"{where}: the current wanders between setpoints: {ramp_samples} of {n} samples "
             f"lie on no plateau within +/-{tol:.3g} A; give a test column, a wider "
-            "--current-tolerance, or one file per current")
+            "--current-tolerance, or one file per current (or --command varying to fit it as a varying command)")
     edges = np.append(starts, n)
     runs = [_describe(current, int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
     for s in runs:
         lines = f"lines {s.start + line0}-{s.stop - 1 + line0}"
         if abs(s.drift) > tol:
-            raise LoopFormatError(
+            raise WanderingCurrent(
                 f"{where}: the current wanders between setpoints: on {lines} it drifts "
                 f"{s.drift:+.3g} A (tolerance {tol:.3g} A); give a test column, a wider "
-                "--current-tolerance, or one file per current")
+                "--current-tolerance, or one file per current (or --command varying to fit it as a varying "
+                "command)")
         if abs(s.drift) > tol / 2:
             log.warning("%s: %s: the current drifts %+.3g A across the record (tolerance %.3g A)",
                         where, lines, s.drift, tol)
@@ -168,3 +178,25 @@ def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, wher
                         "%.3g A); its current is the median, %.6g A", where, lines, s.spread,
                         tol, s.current)
     return runs
+
+
+def command_varies(current: np.ndarray, time: np.ndarray | None, tolerance: float | None = None, *,
+                   where: str = "current", line0: int = 0) -> bool:
+    """True when a test's command is not a few setpoints (``--command auto``, issue 20).
+
+    Varying: the trace wanders (:func:`group_setpoints` refuses it), or it holds more than
+    :data:`MAX_SETPOINT_RUNS` runs, or its runs last less than
+    :data:`MIN_SETPOINT_SECONDS` in the median (a switching command, e.g. Spencer et al.'s
+    random 0-2.25 V every few milliseconds).  A setpoint test (one current per record, or
+    a few held for seconds each) is not.
+    """
+    try:
+        runs = group_setpoints(current, tolerance, where=where, line0=line0)
+    except WanderingCurrent:
+        return True
+    if len(runs) > MAX_SETPOINT_RUNS:
+        return True
+    if time is not None and len(runs) > 1:
+        held = np.median([time[r.stop - 1] - time[r.start] for r in runs])
+        return bool(held < MIN_SETPOINT_SECONDS)
+    return False

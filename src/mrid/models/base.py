@@ -284,6 +284,9 @@ class HysteresisModel:
     #: slots the step keeps after the states between calls (Spencer: the integrator's
     #: last step size and its tolerance), not part of the physical state
     step_work: ClassVar[int] = 0
+    #: parameters that take a law in the command in a fit of varying-command tests unless
+    #: the user says otherwise (mrid.fitting.varying); None: those declared per_current
+    command_laws: ClassVar[tuple[str, ...] | None] = None
 
     #: the operating envelope at this instance's current (:class:`mrid.envelope.ModelEnvelope`),
     #: set by :meth:`mrid.tables.ParameterTable.model`; None (a model built directly): no check
@@ -591,6 +594,59 @@ class HysteresisModel:
         Missing nonlinear parameters take their defaults; passing a linear one raises.
         """
         raise NotImplementedError
+
+    @classmethod
+    def design_rows(cls, time: Any, displacement: Any, velocity: Any, rows_state: Mapping[str, Any],
+                    rows_out: Mapping[str, Any], **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`design` with the nonlinear parameters given sample by sample (a varying command).
+
+        Parameters
+        ----------
+        time, displacement, velocity : array_like
+            [s], [rad or m], [rad/s or m/s] as in :meth:`torque`.
+        rows_state, rows_out : mapping of str to float or ndarray
+            Every nonlinear parameter: one value, or one per sample; ``rows_state`` over
+            the step that ends at each sample (moves the state), ``rows_out`` at the
+            sample (the output) [SI].
+        **options
+            ``state0`` and the model's keyword options of :meth:`initial_state` (Spencer: ``tol``).
+
+        Notes
+        -----
+        By default from the model's compiled step (:meth:`step_kernel`): one run with the
+        linear parameters at 0 gives the offset, one more per linear parameter (at 1) its
+        column.  A model may override it with a cheaper form.
+        """
+        from ._stepping import run_rows_into
+
+        t, x, v = cls._inputs(time, displacement, velocity)
+        order = cls.step_order()
+        n = max(x.shape[0], 1)
+        state0 = options.pop("state0", None)
+
+        def matrix(rows: Mapping[str, Any]) -> np.ndarray:
+            out = np.zeros((n, len(order)))
+            for j, name in enumerate(order):
+                if name not in cls.linear:
+                    out[:, j] = rows[name]
+            return out
+
+        ps, po = matrix(rows_state), matrix(rows_out)
+        step = cls.step_kernel()
+
+        def run(p_out: np.ndarray) -> np.ndarray:
+            out = np.empty_like(x)
+            state = np.ascontiguousarray(cls.initial_state(float(x[0]), state0, **options), dtype=float)
+            run_rows_into(out, step, state, ps, p_out, t, x, v, float(x[0]))
+            return out
+
+        offset = run(po)
+        columns = []
+        for name in cls.linear:
+            one = po.copy()
+            one[:, order.index(name)] = 1.0
+            columns.append(run(one) - offset)
+        return offset, np.column_stack(columns) if columns else np.zeros((x.shape[0], 0))
 
     @classmethod
     def designs_records_together(cls, params: Mapping[str, float]) -> bool:

@@ -196,6 +196,11 @@ class Spencer(HysteresisModel):
                                                   "n")
     #: the integrator's last step size [s] and its relative tolerance, after (y, z)
     step_work: ClassVar[int] = 2
+    #: Spencer et al. (1997)'s own form for tests with a varying command: alpha, c0 and c1
+    #: linear in the (filtered) command, the shape shared.  On the synthetic Spencer damper
+    #: (docs/varying_command.md) a law in beta and gamma too adds 4 free values that the
+    #: data fix poorly and predicts no better.
+    command_laws: ClassVar[tuple[str, ...] | None] = ("alpha", "c0", "c1")
 
     @classmethod
     def step_kernel(cls) -> Any:
@@ -340,6 +345,26 @@ class Spencer(HysteresisModel):
         *design, floor = spencer_sensitivities(t, x, v, y0, z0, p, tuple(wrt), tol)
         _warn_floor(floor, t)
         return tuple(design)
+
+    @classmethod
+    def design_rows(cls, time: Any, displacement: Any, velocity: Any, rows_state: Any, rows_out: Any,
+                    **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`design` with per-sample parameters (a varying command): one run of the compiled
+        step gives the offset ``c1*ydot``; the basis of ``k1`` is ``x - x0``."""
+        from ._stepping import run_rows_into
+
+        t, x, v = cls._inputs(time, displacement, velocity)
+        order = cls.step_order()
+        n = max(x.shape[0], 1)
+        ps, po = np.zeros((n, len(order))), np.zeros((n, len(order)))
+        for j, name in enumerate(order):
+            if name != "k1":
+                ps[:, j] = rows_state[name]
+                po[:, j] = rows_out[name]
+        out = np.empty_like(x)
+        state = cls.initial_state(float(x[0]), options.get("state0"), tol=options.get("tol", SPENCER_TOL))
+        run_rows_into(out, cls.step_kernel(), state, ps, po, t, x, v, float(x[0]))
+        return out, (x - po[:, order.index("x0")])[:, None]
 
     @classmethod
     def design(
