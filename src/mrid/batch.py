@@ -293,7 +293,7 @@ def check_fit_options(fit_options: Mapping[str, Any]) -> None:
     unknown = sorted(set(fit_options) - accepted)
     if unknown:
         raise InputError(f"fit_many: unknown fit option(s) {', '.join(unknown)}")
-    get_model(fit_options.get("model", "bouc-wen"))
+    get_model(fit_options.get("model") or "bouc-wen")
 
 
 def _one_line(exc: BaseException) -> str:

@@ -181,7 +181,7 @@ def main(ctx: click.Context, verbose: int, quiet: bool) -> None:
 # ``ceq`` command: the damping table of seed Eq. 1.
 
 _LOOP_OPTION_NAMES = ("pattern", "columns", "units", "kind", "decimal_mark", "sep", "decimal",
-                      "rename", "current", "current_tolerance")
+                      "rename", "current", "current_tolerance", "command")
 
 
 def loops_argument(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -226,6 +226,10 @@ def loop_input_options(func: Callable[..., Any]) -> Callable[..., Any]:
                      type=click.FloatRange(min=0, min_open=True), metavar="A",
                      help="Samples within this of a setpoint form one record [A] "
                           "(default: 2% of the current range, at least 0.005)."),
+        click.option("--command", "command", type=click.Choice(["auto", "setpoints", "varying"]),
+                     help="A current column held at setpoints (one record each) or varying within a test "
+                          "(random or switching, fitted sample by sample); default auto: varying when it "
+                          "wanders or switches."),
         click.option("--pattern", metavar="REGEX",
                      help="Regex matched against each file name, with named groups current, "
                           "amplitude, frequency, test (folders, files without a current column)."),
@@ -548,7 +552,7 @@ _LAWS = ("linear", "pchip", "poly1", "poly2", "poly3", "exp-sat")
 
 
 _FIT_OPTION_NAMES = ("model", "shared", "velocity", "burn_in", "moving_average", "n_starts", "samples_per_cycle",
-                     "max_nfev")
+                     "max_nfev", "form", "command_filter")
 
 
 def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -583,17 +587,42 @@ def fit_model_options(func: Callable[..., Any]) -> Callable[..., Any]:
                       help="Residual evaluations allowed per local search (default: 100 per searched parameter)."),
         click.option("--method", type=click.Choice(_LAWS), default="pchip", show_default=True,
                       help="Current law written into the table."),
+        click.option("--form", type=click.Choice(["spencer1997"]),
+                      help="A published form: spencer1997 is Spencer et al. (1997)'s model (alpha, c0, c1 "
+                           "linear in the command, the rest shared; eta with a varying command). Sets --model."),
+        click.option("--filter", "command_filter", metavar="fit|none|ETA", default="fit", show_default=True,
+                      help="Varying-command tests: the first-order filter between command and model, fitted, "
+                           "none, or a fixed rate eta [1/s]."),
     ]
     for opt in reversed(options):
         wrapper = opt(wrapper)
     return fit_shape_options(wrapper)
 
 
+def _filter_value(value: str) -> str | float:
+    """--filter: 'fit', 'none' or a rate > 0 [1/s]."""
+    if value in ("fit", "none"):
+        return value
+    try:
+        rate = float(value)
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not 'fit', 'none' or a rate [1/s]", param_hint="--filter") from None
+    if not (rate > 0 and rate < float("inf")):
+        raise click.BadParameter(f"the rate must be > 0 and finite [1/s], got {value}", param_hint="--filter")
+    return rate
+
+
 def _fit_options(model: str, shared: str | None, velocity: str, burn_in: float, moving_average: str,
-                 n_starts: int, samples_per_cycle: int | None, max_nfev: int | None) -> dict[str, Any]:
+                 n_starts: int, samples_per_cycle: int | None, max_nfev: int | None, form: str | None = None,
+                 command_filter: str = "fit") -> dict[str, Any]:
     """The fit command's search options as keyword arguments of :func:`mrid.fitting.fit_global`
     (what is fitted, --fix/--per-current/--constrain/--law, comes from :func:`fit_shape_options`)."""
-    return {"model": model, "shared": _name_list(shared), "velocity": velocity,
+    extra = {}
+    if form is not None:  # the form names its model (the --model default is not a choice)
+        extra["form"], model = form, None if model == "bouc-wen" else model
+    if command_filter != "fit":
+        extra["command_filter"] = _filter_value(command_filter)
+    return {**extra, "model": model, "shared": _name_list(shared), "velocity": velocity,
             "burn_in": burn_in, "moving_average": moving_average, "n_starts": n_starts,
             "samples_per_cycle": samples_per_cycle,
             "solver": None if max_nfev is None else {"max_nfev": max_nfev}}

@@ -249,7 +249,8 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
                moving_average: object = "auto", samples_per_cycle: int | None = None, n_starts: int = 3,
                starts: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
                solver: Mapping[str, Any] | None = None,
-               progress: Callable[[str], None] | None = None) -> FitResult:
+               progress: Callable[[str], None] | None = None, form: str | None = None,
+               command_filter: Any = "fit") -> FitResult:
     """Fit one model to loops at several currents at once (the seed's identification).
 
     Parameters
@@ -309,6 +310,16 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
         (defaults: :data:`DEFAULT_SOLVER`).
     progress : callable, optional
         Called with a short message at each stage (the CLI shows it on stderr).
+    form : str, optional
+        A published form by name: ``"spencer1997"`` is Spencer et al. (1997)'s model
+        (``model="spencer"``; alpha, c0, c1 linear in the command, the rest shared; with a
+        varying command also the filter rate eta), the 14 parameters of their Table 1.
+    command_filter : "fit", "none" or float
+        For records whose command varies (:attr:`~mrid.loops.LoopRecord.varying_command`):
+        the first-order filter between command and model fitted (default: on Spencer's
+        synthetic damper a fit without it misses the force by 17 % of its range), none,
+        or a fixed rate eta [1/s].  Such records are fitted by
+        :func:`mrid.fitting.varying.fit_command` (laws in the command, sample by sample).
 
     Returns
     -------
@@ -322,6 +333,17 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
     """
     from threadpoolctl import threadpool_limits
 
+    model, shared, laws = _form(form, model, shared, laws)
+    if any(getattr(r, "varying_command", False) for r in records):
+        from .varying import fit_command
+
+        if constraints or starts or samples_per_cycle:
+            raise InputError("a fit of varying-command records takes no constraints, starts or samples_per_cycle yet")
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fit_command(records, model, shared=shared, per_current=per_current, fixed=fixed, laws=laws,
+                               command_filter=command_filter, velocity=velocity, burn_in=burn_in, smooth=smooth,
+                               moving_average=moving_average,
+                               source=getattr(records, "metadata", {}).get("source"))
     # the fit's matrices are tall and thin (samples x a few parameters): threaded BLAS
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):
@@ -330,6 +352,23 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
                            smooth=smooth, moving_average=moving_average,
                            samples_per_cycle=samples_per_cycle, n_starts=n_starts,
                            starts=starts, solver=solver, progress=progress)
+
+
+#: published forms by name: (model, shared parameters, laws in the command)
+FORMS = {"spencer1997": ("spencer", ("k0", "k1", "x0", "A", "beta", "gamma", "n"),
+                         {"alpha": "poly1", "c0": "poly1", "c1": "poly1"})}
+
+
+def _form(form: str | None, model: str | None, shared, laws):
+    """(model, shared, laws) of a named published form; the arguments unchanged without one."""
+    if form is None:
+        return model, shared, laws
+    if form not in FORMS:
+        raise InputError(f"unknown form {form!r} (expected one of {', '.join(FORMS)})")
+    name, form_shared, form_laws = FORMS[form]
+    if model not in (None, name) or shared is not None or laws:
+        raise InputError(f"form {form!r} sets the model ({name}), its sharing and its laws: give none of them")
+    return name, list(form_shared), dict(form_laws)
 
 
 def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws, velocity, burn_in, smooth,

@@ -169,13 +169,18 @@ def predict(table, records: RecordSet | Sequence[LoopRecord], *, method: str | N
     prepared, _ = prepare_records(records, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                   moving_average=moving_average)
     out, ensembles, outside = [], [], []
-    for r in prepared:
+    for r, source in zip(prepared, records, strict=True):
         try:
-            # the record is checked below, with its frequency: the model need not warn too
-            model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
+            if getattr(source, "varying_command", False):  # the command sample by sample, through the filter
+                predicted = r.smooth(np.asarray(table.simulate(r.time, r.displacement, source.command,
+                                                               velocity=r.velocity, method=method,
+                                                               out_of_range=out_of_range, envelope=False)))
+            else:
+                # the record is checked below, with its frequency: the model need not warn too
+                model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
+                predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
             raise type(exc)(f"record {r.test!r}: {exc}") from None
-        predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         _check_finite(predicted, f"record {r.test!r}: the model's prediction")
         out.append(RecordFit.from_arrays(r, predicted))
         if draws:

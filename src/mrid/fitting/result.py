@@ -254,8 +254,13 @@ class FitResult:
         """Root mean square of the per-record NRMSE [-]."""
         return float(np.sqrt(np.mean([r.nrmse**2 for r in self.records])))
 
-    def table(self, method: str = "pchip", out_of_range: str = "refuse"):
+    def table(self, method: str = "pchip", out_of_range: str | None = None):
         """The fitted :class:`mrid.tables.ParameterTable` (one row per current).
+
+        ``out_of_range``: the table's policy outside its currents; None gives ``"refuse"``,
+        or ``"clamp"`` for a fit of varying-command tests (its rows span the commands the
+        fit saw, and another random test reaches a little beyond them: the command is then
+        held at the fitted range, never extrapolated silently).
 
         Raises
         ------
@@ -267,11 +272,13 @@ class FitResult:
         from ..envelope import envelope_from_records
         from ..tables import ParameterTable
 
+        varying = self.options.get("command") == "varying"  # rows are commands of one law (mrid.fitting.varying)
+        if out_of_range is None:
+            out_of_range = "clamp" if varying else "refuse"
         if method not in METHODS or out_of_range not in OUT_OF_RANGE:
             raise TableError(f"method must be one of {', '.join(METHODS)} and out_of_range one of "
                              f"{', '.join(OUT_OF_RANGE)}, got {method!r} and {out_of_range!r}")
         quality = {"nrmse": [], "r2": [], "rmse": [], "n_records": []}
-        varying = self.options.get("command") == "varying"  # rows are commands of one law (mrid.fitting.varying)
         for cur in self.currents:
             rs = self.records if varying else [r for r in self.records
                                                if np.isclose(r.current, cur, rtol=0, atol=1e-9)]

@@ -113,7 +113,7 @@ def _clean_steps(current: np.ndarray, tol: float) -> list[Setpoint] | None:
 
 
 def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, where: str = "current",
-                    line0: int = 0, min_samples: int = MIN_SAMPLES) -> list[Setpoint]:
+                    line0: int = 0, min_samples: int = MIN_SAMPLES, warn: bool = True) -> list[Setpoint]:
     """Cut a measured current trace into setpoint runs.
 
     Parameters
@@ -129,6 +129,8 @@ def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, wher
         File line of sample 0, for messages.
     min_samples : int
         Runs shorter than this are ramps between setpoints.
+    warn : bool
+        Log drift and spread warnings (False: a probe, :func:`command_varies`).
 
     Returns
     -------
@@ -170,6 +172,8 @@ def group_setpoints(current: np.ndarray, tolerance: float | None = None, *, wher
                 f"{s.drift:+.3g} A (tolerance {tol:.3g} A); give a test column, a wider "
                 "--current-tolerance, or one file per current (or --command varying to fit it as a varying "
                 "command)")
+        if not warn:
+            continue
         if abs(s.drift) > tol / 2:
             log.warning("%s: %s: the current drifts %+.3g A across the record (tolerance %.3g A)",
                         where, lines, s.drift, tol)
@@ -191,7 +195,7 @@ def command_varies(current: np.ndarray, time: np.ndarray | None, tolerance: floa
     a few held for seconds each) is not.
     """
     try:
-        runs = group_setpoints(current, tolerance, where=where, line0=line0)
+        runs = group_setpoints(current, tolerance, where=where, line0=line0, warn=False)
     except WanderingCurrent:
         return True
     if len(runs) > MAX_SETPOINT_RUNS:
