@@ -183,13 +183,18 @@ def test_measured_current_spread_beyond_tolerance_is_a_warning(tmp_path, caplog)
     assert len(spread) == 3 and "tolerance 0.012 A" in spread[0] and "lines 2-" in spread[0]
 
 
-def test_current_that_wanders_between_setpoints_is_refused(tmp_path):
+def test_current_that_wanders_between_setpoints_is_a_varying_command(tmp_path):
     df = frame()
     df["current"] = np.linspace(0, 1, len(df))  # a ramp, no plateau
     path = tmp_path / "ramp.csv"
     df.rename(columns={"load": "torque"}).to_csv(path, index=False)
+    # issue 20: a command that varies within a test is one record followed sample by sample ...
+    (record,) = read_loops(path)
+    assert record.varying_command
+    np.testing.assert_allclose(record.command, df["current"].to_numpy())
+    # ... and refused as setpoints only when setpoints are asked for
     with pytest.raises(LoopFormatError, match=r"ramp\.csv: the current wanders between setpoints"):
-        read_loops(path)
+        read_loops(path, command="setpoints")
 
 
 def test_one_file_per_current_together_glob_and_cli(tmp_path, canonical):

@@ -39,7 +39,7 @@ from .filenames import compile_pattern, name_conditions
 from .headers import Column
 from .layout import file_layout, kind_of, parse_rename, require_fields, used_columns
 from .record import UNITS, LoopRecord, RecordSet
-from .setpoints import command_varies, default_tolerance, group_setpoints
+from .setpoints import command_varies, default_tolerance, group_setpoints, switching
 
 #: how a test's command is read: "auto" (setpoints unless it varies), "setpoints", "varying"
 COMMAND_MODES = ("auto", "setpoints", "varying")
@@ -306,7 +306,13 @@ def record_rows(current: np.ndarray, tests: np.ndarray | None, tolerance: float 
         if varying:
             found.append((rows, test, float(np.median(part)), True))
             continue
-        for sp in group_setpoints(part, tol, where=rwhere, line0=line0 + start):
+        runs = group_setpoints(part, tol, where=rwhere, line0=line0 + start)
+        why = (switching(runs, None if time is None else time[rows], count=False)
+               if command == "setpoints" and measured else None)
+        if why is not None:
+            raise LoopFormatError(f"{rwhere}: the current switches: {why}; it is a varying command "
+                                  "(read it with --command varying or auto)")
+        for sp in runs:
             found.append((_sub(rows, sp.start, sp.stop), test, sp.current, False))
     counts: dict[str, int] = {}
     out = []

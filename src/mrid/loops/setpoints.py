@@ -188,19 +188,30 @@ def command_varies(current: np.ndarray, time: np.ndarray | None, tolerance: floa
                    where: str = "current", line0: int = 0) -> bool:
     """True when a test's command is not a few setpoints (``--command auto``, issue 20).
 
-    Varying: the trace wanders (:func:`group_setpoints` refuses it), or it holds more than
-    :data:`MAX_SETPOINT_RUNS` runs, or its runs last less than
-    :data:`MIN_SETPOINT_SECONDS` in the median (a switching command, e.g. Spencer et al.'s
-    random 0-2.25 V every few milliseconds).  A setpoint test (one current per record, or
-    a few held for seconds each) is not.
+    Varying: the trace wanders (:func:`group_setpoints` refuses it), or it switches
+    between more than :data:`MAX_SETPOINT_RUNS` setpoints along one continuous time axis
+    (e.g. Spencer et al.'s random 0-2.25 V every few milliseconds).  A setpoint test (one
+    current per record, a staircase of a few, or setpoints whose time restarts at each) is
+    not; a short telegraph command of a few switches reads as setpoints unless
+    ``--command varying`` says otherwise.
     """
     try:
         runs = group_setpoints(current, tolerance, where=where, line0=line0, warn=False)
     except WanderingCurrent:
         return True
-    if len(runs) > MAX_SETPOINT_RUNS:
-        return True
+    continuous = time is None or bool(np.all(np.diff(time) > 0))
+    return continuous and len(runs) > MAX_SETPOINT_RUNS
+
+
+def switching(runs: list[Setpoint], time: np.ndarray | None, *, count: bool = True) -> str | None:
+    """Why setpoint runs are a switching command (too many, or held too briefly), else None.
+
+    ``count=False`` judges the holds only (many long setpoints are a staircase a user may
+    ask to cut, ``--command setpoints``)."""
+    if count and len(runs) > MAX_SETPOINT_RUNS:
+        return f"it holds {len(runs)} setpoints (more than {MAX_SETPOINT_RUNS})"
     if time is not None and len(runs) > 1:
-        held = np.median([time[r.stop - 1] - time[r.start] for r in runs])
-        return bool(held < MIN_SETPOINT_SECONDS)
-    return False
+        held = float(np.median([time[r.stop - 1] - time[r.start] for r in runs]))
+        if held < MIN_SETPOINT_SECONDS:
+            return f"its setpoints last {held:.3g} s in the median (less than {MIN_SETPOINT_SECONDS:g} s)"
+    return None
