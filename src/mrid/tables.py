@@ -646,7 +646,7 @@ class ParameterTable:
                  f"outside [{self.current_range[0]:g}, {self.current_range[1]:g}] A: {self.out_of_range}"]
         for n, law in self.fitted_laws.items():
             coefs = ", ".join(f"{k} = {v:.6g}" for k, v in law.to_dict()["coefficients"].items())
-            lines.append(f"law of {n} (fitted, evaluated exactly): {law.form.form}; {coefs}")
+            lines.append(f"law of {n} (evaluated exactly): {law.form.form}; {coefs}")
         if self.command_filter is not None:
             lines.append(f"command filter (a state of the device): eta = {self.command_filter:.6g} 1/s "
                          f"(+/- {self.command_filter_stderr:.3g})")

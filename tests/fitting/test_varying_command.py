@@ -132,3 +132,22 @@ def test_a_fit_without_the_filter_is_available_and_worse():
     with_none = fit_global([rec], "spencer", command_filter="none")
     assert "eta" not in with_none.labels
     assert with_none.records[0].rmse > 2.0 * sigma  # the lag of the command is real
+
+
+def test_the_published_table_written_by_hand_scores_in_one_command(tmp_path):
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from mrid.cli import main
+    from mrid.loops.csv_io import write_csv
+
+    example = Path(__file__).resolve().parents[2] / "docs" / "examples" / "spencer1997.json"
+    rec, sigma = _record(3000, 13)
+    write_csv([rec], tmp_path / "test.csv")
+    res = CliRunner().invoke(main, ["predict", str(example), str(tmp_path / "test.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    import json
+
+    (row,) = json.loads(res.stdout)
+    assert row["rmse"] <= 1.05 * sigma  # the published device is the one that made the data
