@@ -309,6 +309,15 @@ def _window(r: CommandRecord, n: int) -> CommandRecord:
     return CommandRecord(q, r.command[:n])
 
 
+def _head(r: LoopRecord, n: int) -> LoopRecord:
+    """The first ``n`` samples of a loop record."""
+    if r.n_samples <= n:
+        return r
+    cut = {k: getattr(r, k)[:n] for k in ("time", "displacement", "load", "velocity", "current_trace")
+           if getattr(r, k) is not None}
+    return r.with_(**cut)
+
+
 def _bounds(layout: CommandLayout, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = [], []
     for n in names:
@@ -403,10 +412,11 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
                                   moving_average=moving_average)
     crecords = [CommandRecord(p, np.ascontiguousarray(r.command, dtype=float)) for p, r in zip(prepared, records,
                                                                                                strict=True)]
-    # 1. every parameter constant: the established fit gives the laws' intercepts
-    flat = [r.with_(varying_command=False, current=0.0) for r in records]
+    # 1. every parameter constant, on the window the start search uses: the established fit
+    #    (exact Jacobians) gives the laws' intercepts
+    flat = [_head(r, START_WINDOW).with_(varying_command=False, current=0.0) for r in records]
     base = fit_global(flat, model, shared=list(cls.parameter_names()), fixed=dict(layout.fixed), velocity=velocity,
-                      burn_in=burn_in, smooth=smooth, moving_average=moving_average)
+                      burn_in=burn_in, smooth=smooth, moving_average=moving_average, n_starts=1)
     start = {n: float(base.values[n][0]) for n in cls.parameter_names()}
     x0 = {n: start[n] for n in layout.constant}
     for n, law in layout.laws.items():
