@@ -689,6 +689,16 @@ def fit_command(ctx: click.Context, loops: tuple[str, ...], loop_options: dict[s
 
 # --- mrid cv / compare ---
 
+def _by_value(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    """--by: test, record, current or block:N (N >= 2)."""
+    if value in ("test", "record", "current"):
+        return value
+    head, _, n = value.partition(":")
+    if head == "block" and n.isdigit() and int(n) >= 2:
+        return value
+    raise click.BadParameter(f"{value!r} is not test, record, current or block:N (N >= 2)")
+
+
 def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """The fit options of ``mrid cv`` and ``mrid compare``; the command receives ``fit_options``."""
     names = ("shared", "velocity", "burn_in", "moving_average", "n_starts", "samples_per_cycle", "max_nfev")
@@ -701,9 +711,11 @@ def cv_fit_options(func: Callable[..., Any]) -> Callable[..., Any]:
         return func(*args, **kwargs)
 
     options = [
-        click.option("--by", type=click.Choice(["test", "record", "current"]), default="test", show_default=True,
+        click.option("--by", callback=_by_value, default="test", show_default=True,
+                     metavar="test|record|current|block:N",
                      help="Fold groups: test = one excitation (amplitude and frequency) at all its "
-                          "currents; record = one record; current = every test at one current."),
+                          "currents; record = one record; current = every test at one current; block:N = "
+                          "every record cut into N time blocks, one held out at a time (a long random test)."),
         click.option("--shared", metavar="NAMES", help="Parameters shared by all currents (as mrid fit)."),
         click.option("--velocity", type=click.Choice(["auto", "measured", "savgol"]), default="auto",
                      show_default=True),

@@ -46,6 +46,13 @@ from .loops import LoopRecord, RecordSet
 
 GROUPINGS = ("test", "record", "current")
 _BY_TEXT = {"test": "excitation (all its currents)", "group": "given group"}
+
+
+def _by_text(by: str) -> str:
+    """What one fold holds out, in words."""
+    if by.startswith("block:"):
+        return f"time block of {by.split(':', 1)[1]} per record"
+    return _BY_TEXT.get(by, by)
 #: options of :func:`mrid.fitting.predict` that must match the fit's
 _PREDICT_OPTIONS = ("velocity", "burn_in", "smooth", "moving_average")
 
@@ -59,6 +66,29 @@ def excitation_label(record: LoopRecord) -> str:
         return record.test
     unit = "rad" if record.kind == "rotary" else "m"
     return f"{float(f'{amp:.3g}'):g}{unit}@{float(f'{freq:.3g}'):g}Hz"
+
+
+def time_blocks(records: Sequence[LoopRecord], by: str) -> tuple[list[LoopRecord], str]:
+    """Records cut into N contiguous time blocks for ``by="block:N"`` (one long random test
+    held out a block at a time), and the grouping the folds then use (``"record"``);
+    other groupings pass through unchanged.
+    """
+    if not by.startswith("block:"):
+        return list(records), by
+    try:
+        n = int(by.split(":", 1)[1])
+    except ValueError:
+        n = 0
+    if n < 2:
+        raise InputError(f"by {by!r}: give block:N with N >= 2 blocks per record")
+    out = []
+    for r in records:
+        edges = np.linspace(0, r.n_samples, n + 1).astype(int)
+        for k, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            cut = {f: getattr(r, f)[a:b] for f in ("time", "displacement", "load", "velocity", "current_trace")
+                   if getattr(r, f) is not None}
+            out.append(r.with_(test=f"{r.test}#block{k + 1}", **cut))
+    return out, "record"
 
 
 def group_records(records: RecordSet, by: str) -> dict[str, list[str]]:
@@ -294,7 +324,7 @@ class CrossValidation:
         """Aligned text: one line per fold, then the means."""
         head = (f"{'held out':<22s} {'records':>7s} {'train NRMSE':>11s} {'NRMSE':>8s} "
                 f"{'RMSE/max':>8s} {'worst':>8s} {'fit[s]':>7s}")
-        lines = [f"cross-validation of {self.label or self.model} (leave one {_BY_TEXT.get(self.by, self.by)} out; "
+        lines = [f"cross-validation of {self.label or self.model} (leave one {_by_text(self.by)} out; "
                  f"{len(self.folds)} folds, {self.elapsed:.1f} s)", head]
         for f in self.folds:
             worst = max(r.rmse_over_max for r in f.prediction.records)
@@ -335,8 +365,10 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
         All loops.
     model : str
         Model name.
-    by : {"test", "record", "current"}
-        Grouping (see the module notes; ``"test"`` leaves one excitation out).
+    by : {"test", "record", "current", "block:N"}
+        Grouping (see the module notes; ``"test"`` leaves one excitation out;
+        ``"block:N"`` cuts every record into N contiguous time blocks and leaves one
+        block out: one long random-command test).
     groups : mapping of str to list of str, optional
         Explicit folds (label -> held-out test ids) instead of ``by``; they need not
         cover every record (e.g. only the hardest test held out).
@@ -355,8 +387,13 @@ def cross_validate(records: RecordSet | Sequence[LoopRecord], model: str = "bouc
     InputError
         Fewer than two groups, or a group naming an unknown test.
     """
+    if groups is None:
+        blocks, grouping = time_blocks(list(records), by)
+        records = RecordSet(blocks)
+    else:
+        grouping = by
     records = records if isinstance(records, RecordSet) else RecordSet(list(records))
-    folds = dict(groups) if groups is not None else group_records(records, by)
+    folds = dict(groups) if groups is not None else group_records(records, grouping)
     if groups is None and len(folds) < 2:
         raise InputError(f"cross-validation by {by}: the loops hold only one group ({next(iter(folds))})")
     known = {r.test for r in records}
@@ -470,7 +507,7 @@ class Comparison:
         test_head = f" {'test NRMSE':>10s} {'test RMSE/max':>13s}" if self.has_test else ""
         head = (f"{'model':<28s} {'params':>6s} {'train NRMSE':>11s} {'CV NRMSE':>9s} {'CV RMSE/max':>11s}"
                 f"{test_head} {'AIC':>12s} {'BIC':>12s} {'fit[s]':>7s} {'CV[s]':>7s}")
-        lines = [f"model comparison (cross-validated: leave one {_BY_TEXT.get(self.by, self.by)} out)", head]
+        lines = [f"model comparison (cross-validated: leave one {_by_text(self.by)} out)", head]
         for r in self.rows:
             test = f" {r['test_nrmse']:10.4%} {r['test_rmse_over_max']:13.4%}" if self.has_test else ""
             lines.append(f"{r['label']:<28s} {r['n_parameters']:6d} {r['train_nrmse']:11.4%} {r['cv_nrmse']:9.4%} "

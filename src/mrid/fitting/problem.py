@@ -28,7 +28,7 @@ from ..loops.cycles import estimate_frequency
 from .derived import Tie, law_coefficient_specs
 from .jacobian import map_records
 from .measurement_filter import METADATA_KEY, centred_moving_average, half_width, parse_moving_average
-from .velocity import is_quantised, savgol_displacement, savgol_velocity
+from .velocity import is_quantised, savgol_displacement, savgol_velocity, velocity_bandwidth
 
 
 @dataclass
@@ -174,7 +174,10 @@ def prepare_records(records: RecordSet | Sequence[LoopRecord], *, velocity: str 
             raise SegmentationError(f"{r.source}: zero displacement amplitude")
         if velocity == "measured" and r.velocity is None:
             raise InputError(f"{r.source}: velocity='measured' but the record has no velocity")
-        freq = r.frequency or estimate_frequency(r.time, x) or None  # sets filter windows and decimation
+        if getattr(r, "varying_command", False):  # a random test: its bandwidth sets the windows
+            freq = r.frequency or velocity_bandwidth(r.time, x)
+        else:
+            freq = r.frequency or estimate_frequency(r.time, x) or None  # sets filter windows and decimation
         if smooth == "always" or (smooth == "auto" and is_quantised(x)):
             x = savgol_displacement(r.time, x, freq)
         if r.velocity is not None and velocity != "savgol":

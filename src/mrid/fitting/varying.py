@@ -46,6 +46,7 @@ from ..loops import LoopRecord, RecordSet
 from ..models import get_model
 from .problem import PreparedRecord, prepare_records
 from .result import FitResult, RecordFit
+from .velocity import velocity_bandwidth
 
 #: the filter rate the start search begins at [1/s] (Spencer's damper: 190 1/s), and the
 #: factors of the rate tried around the sketch's optimum before the polish
@@ -414,7 +415,11 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
                                                                                                strict=True)]
     # 1. every parameter constant, on the window the start search uses: the established fit
     #    (exact Jacobians) gives the laws' intercepts
-    flat = [_head(r, START_WINDOW).with_(varying_command=False, current=0.0) for r in records]
+    flat = []
+    for r in records:
+        head = _head(r, START_WINDOW)  # as a constant test, windowed by the random test's bandwidth
+        flat.append(head.with_(varying_command=False, current=0.0,
+                               frequency=head.frequency or velocity_bandwidth(head.time, head.displacement)))
     base = fit_global(flat, model, shared=list(cls.parameter_names()), fixed=dict(layout.fixed), velocity=velocity,
                       burn_in=burn_in, smooth=smooth, moving_average=moving_average, n_starts=1)
     start = {n: float(base.values[n][0]) for n in cls.parameter_names()}

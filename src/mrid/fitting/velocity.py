@@ -39,6 +39,29 @@ def savgol_displacement(time: np.ndarray, displacement: np.ndarray, frequency: f
     return savgol_filter(x, window, polyorder, deriv=0, mode="interp")
 
 
+def velocity_bandwidth(time: np.ndarray, displacement: np.ndarray, share: float = 0.99) -> float | None:
+    """Frequency below which ``share`` of the velocity's power lies [Hz] (a random excitation's
+    highest frequency of note); None for a record too short or without motion.
+
+    A random test has no one frequency: its filter windows are set by this bandwidth, so a
+    0-20 Hz displacement is differentiated over a 20 Hz period, not over the period of its
+    largest (often slow) component.
+    """
+    t = np.asarray(time, dtype=float)
+    x = np.asarray(displacement, dtype=float)
+    if x.size < 16:
+        return None
+    dt = float(np.mean(np.diff(t)))
+    v = np.diff(x) / np.diff(t)  # the velocity's own spectrum: no leakage from a stroke that does not close
+    f = np.fft.rfftfreq(v.size, dt)
+    power = np.abs(np.fft.rfft((v - v.mean()) * np.hanning(v.size))) ** 2
+    total = float(power.sum())
+    if not total > 0:
+        return None
+    k = int(np.searchsorted(np.cumsum(power) / total, share))
+    return float(f[min(k, f.size - 1)]) or None
+
+
 def _window(time: np.ndarray, frequency: float | None, window: int | None, polyorder: int) -> int:
     if window is None:
         mean_dt = float(np.mean(np.diff(time)))
