@@ -205,6 +205,55 @@ def plot_fit(result: Any, path: str | os.PathLike[str] | None = None, *, max_col
     return _record_panels(result, path, max_columns=max_columns, x="displacement", kind=kind)
 
 
+def plot_time_history(result: Any, records: Any, path: str | os.PathLike[str] | None = None, *,
+                      window: float = 2.0) -> Any:
+    """Load against time, measured and modelled, with the command beneath, for varying-command tests.
+
+    Parameters
+    ----------
+    result : mrid.fitting.FitResult or mrid.fitting.Prediction
+        Its ``records`` (RecordFit) in the order of ``records``.
+    records : sequence of LoopRecord
+        The loops (their ``command`` is drawn); only those with ``varying_command``.
+    path : path-like, optional
+        Save there (atomically) and close; else return the figure.
+    window : float
+        Seconds of each record drawn, from the end of its burn-in [s] (a random test is
+        unreadable over minutes).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when ``path`` is None, else None.
+    """
+    import numpy as np
+
+    pairs = [(f, r) for f, r in zip(result.records, records, strict=False) if getattr(r, "varying_command", False)]
+    kind = getattr(result, "kind", "rotary")
+    _, _, load_name, load_unit = _units(kind)
+    unit = getattr(result, "command_unit", "A")
+    with _styled() as plt:
+        fig, axes = plt.subplots(2 * len(pairs), 1, figsize=(7.0, 3.2 * len(pairs)), squeeze=False,
+                                 gridspec_kw={"height_ratios": [3, 1] * len(pairs)}, sharex=False)
+        for k, (fitted, rec) in enumerate(pairs):
+            top, bottom = axes[2 * k, 0], axes[2 * k + 1, 0]
+            t = np.asarray(fitted.time)
+            first = int(np.argmax(fitted.mask))
+            keep = (t >= t[first]) & (t <= t[first] + window)
+            top.plot(t[keep], fitted.measured[keep], color=MEASURED_COLOUR, lw=0.6, label="measured")
+            top.plot(t[keep], fitted.predicted[keep], color=MODEL_COLOUR, lw=0.9,
+                     label=f"model (NRMSE {fitted.nrmse:.2%})")
+            top.set_ylabel(f"{load_name} [{load_unit}]")
+            top.set_title(fitted.test)
+            top.legend(loc="upper right")
+            command = np.asarray(rec.command)[:t.size]
+            bottom.step(t[keep], command[keep], where="pre", color="0.3", lw=0.8)
+            bottom.set_ylabel(f"command [{unit}]")
+            bottom.set_xlabel("time [s]")
+            bottom.sharex(top)
+    return _finish(fig, path)
+
+
 def plot_velocity_loops(result: Any, path: str | os.PathLike[str] | None = None, *,
                         max_columns: int = 4, kind: str | None = None) -> Any:
     """Torque (or force) against velocity, measured and modelled, one panel per current.

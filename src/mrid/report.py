@@ -669,11 +669,15 @@ def _closed_loop(table: Any, preset: str) -> tuple[Any, Any, Any, str, list[str]
     return results, reference, paper, "", beyond
 
 
-def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str]) -> str:
+def _figures_section(damping: Any, fit: Any, method: str, u: dict[str, str], records: Any = ()) -> str:
     """The embedded figures of the identification (PNG)."""
     from . import plotting as P
 
     figs = []
+    if any(getattr(r, "varying_command", False) for r in records):  # random tests are read in time
+        figs.append(_img(figure_png(P.plot_time_history(fit, records)), "force and command against time",
+                         f"Measured (grey) and fitted (red) {u['load']} against time, the command beneath it, "
+                         "for the tests whose command varies (a window of each)."))
     if damping is not None:
         figs.append(_img(figure_png(P.plot_damping(damping)), "loops, EDC and C_eq",
                          "Steady loops coloured by current; EDC and C_eq against current (error bars: "
@@ -722,7 +726,7 @@ def _from_results(cls: type, records: Any, fit: Any, table: Any, *, damping: Any
         Section("envelope", "Operating envelope",
                 envelope_section(table, _envelope_inputs(table, fit, tested, validation))),
         *([Section("comparison", "Model comparison", comparison_section(comparison))] if comparison else []),
-        Section("figures", "Figures", _figures_section(damping, fit, method, u)),
+        Section("figures", "Figures", _figures_section(damping, fit, method, u, records)),
         Section("validation", "Closed-loop validation",
                 "".join(f'<div class="note">{_e(m)}</div>' for m in validation_warnings)
                 + _closed_loop_html(validation, validation_reference, validation_paper, validation_note)),

@@ -55,3 +55,13 @@ def test_leave_one_block_out_predicts_at_the_noise_floor(tmp_path):
     assert "time block" in res.output
     bad = CliRunner().invoke(main, ["cv", str(tmp_path / "random.csv"), "--by", "block:x"])
     assert bad.exit_code == 2 and "block:N" in bad.output
+
+
+def test_the_report_draws_a_random_test_against_time(tmp_path):
+    from mrid.loops import RecordSet
+    from mrid.report import build_report
+
+    rec, _ = _bouc_wen_random(3000)
+    report = build_report(RecordSet([rec]), "bouc-wen")
+    html = report.to_html()
+    assert "force and command against time" in html or "torque and command against time" in html
