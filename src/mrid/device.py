@@ -643,7 +643,7 @@ def to_iosys(table, name: str | None = None, *, dt: float | None = None, **optio
         System name (python-control's default when None).
     dt : float, optional
         Sampling period [s] of a discrete-time system driven by the model's exact step
-        (the same numbers as :func:`simulate`, no integrator tolerance); None: a
+        (the numbers of :func:`simulate`, no integrator tolerance); None: a
         continuous-time system of the model's state equations.
     **options
         ``method``, ``out_of_range``, ``clamp``, ``command_filter`` as in :class:`MRDevice`.
@@ -652,44 +652,70 @@ def to_iosys(table, name: str | None = None, *, dt: float | None = None, **optio
     -------
     control.NonlinearIOSystem
         Inputs ``displacement`` [rad or m], ``velocity`` [rad/s or m/s], ``current`` [A]
-        (the command); output ``load`` [N*m or N].  Continuous: states the model's
-        internal variables (its ``state_names``: Bouc-Wen and Dahl ``z``, Spencer ``y, z``;
-        none for the memoryless Bingham and tanh models) and, with a command filter, the
-        filtered command ``u``; the load then depends on ``u``, not on the current input,
-        so a force-feedback loop has no algebraic loop.  Discrete: the device's whole
-        stepping state (last displacement, filtered command, the model's step state).
+        (the command; [V] for a table fitted against a voltage); output ``load`` [N*m or N].
 
     Notes
     -----
-    Continuous: the model's ``state_rates``, integrated by python-control's
-    ``solve_ivp``; Bouc-Wen with a large beta and Spencer's model are stiff (pass
-    ``solve_ivp_method="LSODA"`` or ``"Radau"`` and tight tolerances to
-    ``input_output_response``).  Discrete: sample k's output is the load after stepping
-    to sample k with the inputs of sample k, as :func:`simulate` (the state holds the
-    device before that step).  Requires the optional dependency ``mrid[control]``.
+    **Continuous** (``dt=None``): states the model's internal variables (its
+    ``state_names``: Bouc-Wen and Dahl ``z``, Spencer ``y, z``; none for the memoryless
+    Bingham and tanh models) and, with a command filter, ``command_filtered`` (u [A],
+    ``du/dt = eta (current - u)``); the parameters follow u, so the load does not depend on
+    the current input and a force-feedback loop closes without an algebraic loop.  Without
+    a filter the current acts directly (python-control then reports an algebraic loop for
+    force feedback).  Integrated by python-control's ``solve_ivp``, which interpolates the
+    inputs linearly between samples (mrid holds the command over each step): agreement
+    with :func:`simulate` within 1 % RMS of the load (tested for Bouc-Wen, Dahl, Bingham,
+    tanh and Spencer) needs ``solve_ivp_method="LSODA"`` (Spencer's model and Bouc-Wen
+    with a large beta are stiff) and ``solve_ivp_kwargs={"rtol": 1e-8, "atol": 1e-10,
+    "max_step": dt_samples}``.  X0 = 0: at rest at displacement 0 (Spencer's y = 0), the
+    filter at 0.
+
+    **Discrete** (``dt`` given), the sampled-data convention of a digital controller: the
+    current input of sample k is held over the step from sample k to k + 1, so the load of
+    sample k is the step to ``displacement[k]`` under the command of sample k - 1 (kept in
+    the state): no input feeds the load through, and force feedback never forms an
+    algebraic loop, with or without a filter.  The response equals :func:`simulate` (to
+    rounding) on the command delayed by one sample, with one step of length ``dt`` before
+    sample 0 from the initial state.  States: ``displacement_last`` [rad or m],
+    ``command_held`` [A], with a filter ``command_filtered`` [A], the model's states, then
+    its step's work slots (``work_k``, stored relative to their initial values).  X0 = 0:
+    at rest at displacement 0 with the command (and filter) at 0 A; a command state outside
+    the table is refused (or clamped) as a step's command is.
+
+    Requires the optional dependency ``mrid[control]``.
     """
     try:
         import control
     except ImportError:  # pragma: no cover - depends on the environment
         raise InputError("to_iosys needs python-control: pip install 'mrid[control]'") from None
     dev = MRDevice(table, **{k: v for k, v in options.items() if k != "displacement"})
-    return (_discrete_iosys if dt is not None else _continuous_iosys)(control, dev, table, name, dt)
+    if dt is not None:
+        return _discrete_iosys(control, dev, name, dt)
+    return _continuous_iosys(control, dev, name)
 
 
-def _continuous_iosys(control, dev: MRDevice, table, name, _dt):
+def _filtered_command(dev: MRDevice, u: float) -> float:
+    """The filter's state as a command: an integrator's excursion past the table is clipped
+    (the exact filter stays between the commands it was given)."""
+    if dev._policy != "extrapolate" and not dev._one:
+        u = min(max(u, dev._lo), dev._hi)
+    return dev._current(u)
+
+
+def _continuous_iosys(control, dev: MRDevice, name):
     model, law = dev._model, dev._laws
     order = model.step_order()
     n_states = len(model.state_names)
     filtered = math.isfinite(dev._eta)
     step_fn, run_one = dev._step_fn, _kernels().run_one_step
 
-    def params_at(command: float) -> np.ndarray:
-        return _values_at(law.knots, law.coef, np.array([dev._current(float(command))]))[0]
+    def params_at(s, u) -> np.ndarray:
+        command = _filtered_command(dev, float(s[n_states])) if filtered else dev._current(float(u[2]))
+        return _values_at(law.knots, law.coef, np.array([command]))[0]
 
     def updfcn(t, s, u, _params):
         s = np.atleast_1d(s)
-        command = s[n_states] if filtered else u[2]
-        p = dict(zip(order, params_at(command).tolist(), strict=True))
+        p = dict(zip(order, params_at(s, u).tolist(), strict=True))
         rates = list(model.state_rates(p, s[:n_states], float(u[0]), float(u[1])))
         if filtered:
             rates.append(dev._eta * (dev._current(float(u[2])) - s[n_states]))
@@ -697,45 +723,54 @@ def _continuous_iosys(control, dev: MRDevice, table, name, _dt):
 
     def outfcn(t, s, u, _params):
         s = np.atleast_1d(s)
-        p = params_at(s[n_states] if filtered else u[2])
+        p = params_at(s, u)
         state = model.initial_state(float(u[0]))
         state[:n_states] = s[:n_states]
+        # a step of length 0 at the present displacement: the model's output at this state
         return run_one(step_fn, state, p, p, float(u[0]), float(u[0]), float(u[1]), 0.0)
 
-    states = list(model.state_names) + (["u"] if filtered else [])
+    states = list(model.state_names) + (["command_filtered"] if filtered else [])
     return control.NonlinearIOSystem(updfcn if states else None, outfcn, name=name,
                                      inputs=["displacement", "velocity", "current"], outputs=["load"],
                                      states=states or None)
 
 
-def _discrete_iosys(control, dev: MRDevice, table, name, dt):
+def _discrete_iosys(control, dev: MRDevice, name, dt):
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0.0):
         raise InputError(f"to_iosys: dt must be a sampling period > 0 [s], got {dt!r}")
-    n_head, n_state = dev._head.size, dev._state.size
-    start = np.concatenate([dev._head, dev._state])
+    model = dev._model
+    filtered = math.isfinite(dev._eta)
+    n_phys = len(model.state_names)
+    work0 = model.initial_state(0.0)[n_phys:]  # work slots are stored relative to these: X0 = 0 is at rest
+    n_head = 3 if filtered else 2
+    last: list = [None, None]  # python-control asks for the output and the update at the same (s, u)
 
-    def _stepped(s, u, step_dt):
+    def stepped(s, u):
+        s, u = np.asarray(s, dtype=float), np.asarray(u, dtype=float)
+        key = (s.tobytes(), u.tobytes())
+        if last[0] == key:
+            return last[1]
         probe = dev.copy()
-        probe._head[:] = s[:n_head]
-        probe._state[:] = s[n_head:]
-        # the parameter arrays must match head[2:4]: re-evaluate them there
-        law = probe._laws
-        probe._p_state[:] = _values_at(law.knots, law.coef, np.array([probe._head[2]]))[0]
-        probe._p_out[:] = _values_at(law.knots, law.coef, np.array([probe._head[3]]))[0]
-        first = not math.isfinite(probe._head[1])
-        load = probe.step(float(u[0]), float(u[1]), float(u[2]), 0.0 if first else step_dt)
-        return load, np.concatenate([probe._head, probe._state])
+        held = probe._current(float(s[1]))
+        u0 = probe._current(float(s[2])) if filtered else held
+        # no parameter cached: the laws are evaluated afresh at the step's commands
+        probe._head[:] = [s[0], u0, math.nan, math.nan, 0.0]
+        probe._state[:n_phys] = s[n_head:n_head + n_phys]
+        probe._state[n_phys:] = s[n_head + n_phys:] + work0
+        load = probe.step(float(u[0]), float(u[1]), held, dt)
+        new = np.concatenate([[probe._head[0], probe._current(float(u[2]))], [probe._head[1]] if filtered else [],
+                              probe._state[:n_phys], probe._state[n_phys:] - work0])
+        last[:] = [key, (load, new)]
+        return load, new
 
     def updfcn(t, s, u, _params):
-        return _stepped(np.asarray(s, dtype=float), u, dt)[1]
+        return stepped(s, u)[1]
 
     def outfcn(t, s, u, _params):
-        return _stepped(np.asarray(s, dtype=float), u, dt)[0]
+        return stepped(s, u)[0]
 
-    labels = ["displacement_last", "command_filtered", "command_p_state", "command_p_out", "law_interval"]
-    labels += list(dev._model.state_names) + [f"work_{k}" for k in range(n_state - len(dev._model.state_names))]
-    sys = control.NonlinearIOSystem(updfcn, outfcn, name=name, inputs=["displacement", "velocity", "current"],
-                                    outputs=["load"], states=labels, dt=dt)
-    sys.initial_state = start
-    return sys
+    labels = ["displacement_last", "command_held"] + (["command_filtered"] if filtered else [])
+    labels += list(model.state_names) + [f"work_{k}" for k in range(work0.size)]
+    return control.NonlinearIOSystem(updfcn, outfcn, name=name, inputs=["displacement", "velocity", "current"],
+                                     outputs=["load"], states=labels, dt=dt)
