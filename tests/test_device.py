@@ -7,7 +7,7 @@ import pytest
 from numba import njit
 
 from mrid.device import CoilLag
-from mrid.exceptions import ExtrapolationError, InputError
+from mrid.exceptions import ComputationError, ExtrapolationError, InputError, ModelError, TableError
 from mrid.models import BoucWen, Dahl, spencer_1997_params
 from mrid.tables import ParameterTable, seed_table
 
@@ -139,13 +139,83 @@ def _step_through(device, t, x, v, cur):
     return out
 
 
+@pytest.mark.parametrize("eta", [None, 190.0])
 @pytest.mark.parametrize("model", MODELS)
-def test_stepping_sample_by_sample_equals_simulate(model):
+def test_stepping_sample_by_sample_equals_simulate(model, eta):
     table = _table(model)
     t, x, v = _record(model)
     cur = 0.5 + 0.45 * np.sin(3.0 * t)  # a new current every sample
-    device = table.device(displacement=x[0])
-    assert _rel(_step_through(device, t, x, v, cur), table.simulate(t, x, cur, velocity=v)) <= 1e-9
+    device = table.device(displacement=x[0], command_filter=eta)
+    ref = table.simulate(t, x, cur, velocity=v, command_filter=eta)
+    assert _rel(_step_through(device, t, x, v, cur), ref) <= 1e-9
+    if eta is not None:  # the filter's state is the device's: it lags the command
+        assert device.state["current"] != cur[-1]
+        assert _rel(ref, table.simulate(t, x, cur, velocity=v)) > 1e-3
+
+
+@pytest.mark.parametrize("model", ["bouc-wen-shape", "spencer", "dahl"])
+def test_a_table_filter_is_the_default_of_simulate_step_and_iosys(model):
+    base = _table(model)
+    table = ParameterTable.from_dict({**base.to_dict(), "command_filter": {"eta": 50.0, "eta_stderr": 2.0}})
+    assert table.command_filter == 50.0 and table.command_filter_stderr == 2.0
+    t, x, v = _record(model)
+    cur = _stepped(t)
+    ref = base.simulate(t, x, cur, velocity=v, command_filter=50.0)
+    np.testing.assert_array_equal(table.simulate(t, x, cur, velocity=v), ref)
+    assert _rel(_step_through(table.device(displacement=x[0]), t, x, v, cur), ref) <= 1e-9
+    assert table.to_iosys().state_labels[-1] == "command_filtered"
+    with pytest.raises(InputError, match="command_filter must be a rate eta > 0"):
+        table.simulate(t, x, cur, command_filter=0.0)
+    with pytest.raises(TableError, match="command_filter eta must be > 0"):
+        ParameterTable.from_dict({**base.to_dict(), "command_filter": {"eta": -1.0}})
+
+
+def test_the_filter_is_exact_for_a_step_command():
+    # Bingham is memoryless and its laws on two currents are linear: the load at sample i is
+    # f_c(u) sgn(v) + c0(u) v + f0 with u(t) = c (1 - exp(-eta (t - t_on))) exactly
+    g = np.array([1.0, 3.0])
+    table = ParameterTable("bingham", [0.0, 1.0], {"f_c": 2.0 * g, "c0": 0.3 * g, "f0": [0.05] * 2,
+                                                  "v_smooth": [0.0] * 2})
+    t = np.linspace(0.0, 0.2, 2001)
+    x, v = 0.01 * t + 0.001 * np.sin(30 * t), 0.01 + 0.03 * np.cos(30 * t)
+    eta, c, j = 40.0, 0.8, 500  # the command is c from sample j on: over the step from t[j - 1]
+    cmd = np.where(np.arange(t.size) >= j, c, 0.0)
+    u = np.where(t >= t[j], c * -np.expm1(-eta * (t - t[j - 1])), 0.0)
+    ref = (2.0 + 4.0 * u) * np.sign(v) + (0.3 + 0.6 * u) * v + 0.05
+    load = table.simulate(t, x, cmd, velocity=v, command_filter=eta)
+    np.testing.assert_allclose(load, ref, rtol=1e-13, atol=1e-13)
+    dev = table.device(command_filter=eta, displacement=x[0])
+    np.testing.assert_allclose(_step_through(dev, t, x, v, cmd), ref, rtol=1e-13, atol=1e-13)
+    assert dev.state["current"] == pytest.approx(c * -np.expm1(-eta * (t[-1] - t[j - 1])), rel=1e-13)
+
+
+def _spencer_with_a_dipping_gamma():
+    """A Spencer table whose gamma at its four currents is positive, but whose poly2 law of
+    gamma (a least-squares quadratic) goes below 0 between 1/3 and 2/3 A."""
+    cur = np.array([0.0, 1 / 3, 2 / 3, 1.0])
+    rows = [spencer_1997_params(u) for u in cur]
+    values = {k: [r[k] for r in rows] for k in rows[0]}
+    values["gamma"] = [3e6, 1e5, 1e5, 3e6]
+    return ParameterTable("spencer", cur, values, kind="linear"), values
+
+
+def test_a_poly2_law_leaving_the_admissible_set_is_refused_everywhere():
+    table, values = _spencer_with_a_dipping_gamma()  # pchip (the default) keeps gamma > 0
+    t, x, v = _record("spencer", 201)
+    message = r"parameter 'gamma' = -2\d{4}\.\d+ is outside its bounds \[0, .* at 0\.36\d* A \(current law 'poly2'"
+    with pytest.raises(ModelError, match=message):
+        table.simulate(t, x, 0.5, method="poly2")
+    with pytest.raises(ModelError, match=message):
+        table.simulate(t, x, np.full(t.size, 0.1), method="poly2")  # anywhere: the law is checked, not the samples
+    with pytest.raises(ModelError, match=message):
+        table.device(method="poly2").step(0.001, 0.01, 0.5, 1e-3)
+    with pytest.raises(ModelError, match=message):
+        table.to_iosys(method="poly2")
+    with pytest.raises(TableError, match=message):
+        ParameterTable("spencer", table.currents, values, kind="linear", method="poly2")
+    with pytest.raises(ComputationError, match="gamma at 0.5 A is -262500"):  # what table.model says
+        table.model(0.5, method="poly2")
+    assert np.all(np.isfinite(table.simulate(t, x, 0.5)))
 
 
 @pytest.mark.parametrize("model", ["bouc-wen", "dahl", "bingham", "tanh"])
