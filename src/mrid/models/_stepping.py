@@ -59,7 +59,7 @@ def filter_over_step(u0: float, command: float, eta: float, dt: float) -> tuple[
     return command + (u0 - command) * (1.0 - e), command + (u0 - command) * e / a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def law_values_into(params, knots, coef, vary, command, hint=0):
     """Evaluate the varying parameters' piecewise-cubic laws at ``command`` into ``params``.
 
@@ -81,26 +81,37 @@ def law_values_into(params, knots, coef, vary, command, hint=0):
 
 
 @njit(cache=True, inline="always")
-def _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt):
-    """One step of a device: filter, laws, the model's step.
+def _advance(step, state, p_state, p_out, knots, coef, vary, x_prev, u, cs, co, hint, x, v, command, eta, dt):
+    """One step of a device on scalars: filter, laws, the model's step.
 
-    ``head`` = [last displacement, filtered command u, command of p_state, command of p_out,
-    law interval hint].
+    ``u``: the filtered command before the step (NaN: none yet, the filter starts at rest at
+    this command); ``cs``, ``co``: the commands ``p_state`` and ``p_out`` hold the laws at;
+    ``hint``: the law interval to search from.  Returns (load, u, cs, co, hint) after the step.
     """
-    if head[1] != head[1]:  # no command yet: the filter starts at rest at the first command
-        head[1] = command
-    u1, um = filter_over_step(head[1], command, eta, dt)
-    hint = int(head[4])
-    if um != head[2]:
+    if u != u:
+        u = command
+    u1, um = filter_over_step(u, command, eta, dt)
+    if um != cs:
         hint = law_values_into(p_state, knots, coef, vary, um, hint)
-        head[2] = um
-    if u1 != head[3]:
+        cs = um
+    if u1 != co:
         hint = law_values_into(p_out, knots, coef, vary, u1, hint)
-        head[3] = u1
-    head[4] = hint
-    out = step(state.ctypes, p_state.ctypes, p_out.ctypes, head[0], x, v, dt)
+        co = u1
+    out = step(state.ctypes, p_state.ctypes, p_out.ctypes, x_prev, x, v, dt)
+    return out, u1, cs, co, hint
+
+
+@njit(cache=True, inline="always")
+def _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt):
+    """One step of a device (:func:`_advance`) on its ``head`` = [last displacement, filtered
+    command u, command of p_state, command of p_out, law interval hint]."""
+    out, u1, cs, co, hint = _advance(step, state, p_state, p_out, knots, coef, vary, head[0], head[1], head[2],
+                                     head[3], int(head[4]), x, v, command, eta, dt)
     head[0] = x
     head[1] = u1
+    head[2] = cs
+    head[3] = co
+    head[4] = hint
     return out
 
 
@@ -112,11 +123,32 @@ def device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, comm
 
 @njit(cache=True)
 def device_run_into(out, step, head, state, p_state, p_out, knots, coef, vary, t, x, v, command, eta):
-    """``out[i]`` = the load after stepping to sample i (sample 0: a step of length 0)."""
+    """``out[i]`` = the load after stepping to sample i (sample 0: a step of length 0).
+
+    The arithmetic of :func:`_advance`, sample by sample, written out: the head is kept in
+    registers over the loop, and the loop body is spelled here because a helper that takes
+    the model's step as an argument measured 1.4x slower (numba 0.68).
+    """
+    xp, u, cs, co, hint = head[0], head[1], head[2], head[3], int(head[4])
+    if u != u and x.shape[0] > 0:
+        u = command[0]
     for i in range(x.shape[0]):
         dt = t[i] - t[i - 1] if i > 0 else 0.0
-        out[i] = _device_step(step, head, state, p_state, p_out, knots, coef, vary, x[i], v[i], command[i],
-                              eta, dt)
+        u1, um = filter_over_step(u, command[i], eta, dt)
+        if um != cs:
+            hint = law_values_into(p_state, knots, coef, vary, um, hint)
+            cs = um
+        if u1 != co:
+            hint = law_values_into(p_out, knots, coef, vary, u1, hint)
+            co = u1
+        out[i] = step(state.ctypes, p_state.ctypes, p_out.ctypes, xp, x[i], v[i], dt)
+        xp = x[i]
+        u = u1
+    head[0] = xp
+    head[1] = u
+    head[2] = cs
+    head[3] = co
+    head[4] = hint
 
 
 @njit(cache=True)
