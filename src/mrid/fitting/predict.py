@@ -228,13 +228,18 @@ def predict(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
     samples = sample_count(samples, "samples", values_per_set=sum(r.time.size for r in prepared))
     draws = table.sample(samples, seed) if samples else []
     out, ensembles, outside, found = [], [], [], []
-    for r in prepared:
+    for r, source in zip(prepared, records, strict=True):
         try:
-            # the record is checked below, with its frequency: the model need not warn too
-            model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
+            if getattr(source, "varying_command", False):  # the command sample by sample, through the filter
+                predicted = r.smooth(np.asarray(table.simulate(r.time, r.displacement, source.command,
+                                                               velocity=r.velocity, method=method,
+                                                               out_of_range=out_of_range, envelope=False)))
+            else:
+                # the record is checked below, with its frequency: the model need not warn too
+                model = table.model(r.current, envelope=False, method=method, out_of_range=out_of_range)
+                predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         except (ExtrapolationError, ComputationError) as exc:  # say which record asked for that current
             raise type(exc)(f"record {r.test!r}: {exc}") from None
-        predicted = r.smooth(np.asarray(model.torque(r.time, r.displacement, velocity=r.velocity)))
         _check_finite(predicted, f"record {r.test!r}: the model's prediction")
         if estimate:
             found.append(estimate_load_zero(r.load, predicted, r.used))

@@ -19,7 +19,7 @@ from .record import RecordSet
 
 #: options of a delimited text file (also passed on by a folder of headed files)
 TEXT_OPTIONS = {"kind", "units", "sep", "decimal", "columns", "rename", "current",
-                "current_tolerance", "pattern", "decimal_mark"}
+                "current_tolerance", "pattern", "decimal_mark", "command"}
 #: options of every format, applied after reading (``flip``: negate force/torque or displacement)
 COMMON_OPTIONS = {"flip"}
 #: options each format accepts (``test``: the record's test id, a manifest's)

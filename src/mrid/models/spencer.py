@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import Any, ClassVar
 
@@ -192,6 +193,39 @@ class Spencer(HysteresisModel):
     load_offset: ClassVar[str | None] = "x0"
     displacement_zero: ClassVar[str] = "load"
     state_names: ClassVar[tuple[str, ...]] = ("y", "z")
+    step_parameters: ClassVar[tuple[str, ...]] = ("alpha", "c0", "c1", "k0", "k1", "x0", "A", "beta", "gamma",
+                                                  "n")
+    #: the integrator's last step size [s] and its relative tolerance, after (y, z)
+    step_work: ClassVar[int] = 2
+    #: Spencer et al. (1997)'s own form for tests with a varying command: alpha, c0 and c1
+    #: linear in the (filtered) command, the shape shared.  On the synthetic Spencer damper
+    #: (docs/varying_command.md) a law in beta and gamma too adds 4 free values that the
+    #: data fix poorly and predicts no better.
+    command_laws: ClassVar[tuple[str, ...] | None] = ("alpha", "c0", "c1")
+
+    @classmethod
+    def step_kernel(cls) -> Any:
+        """One sampling interval of the adaptive Rosenbrock integrator (:func:`~mrid.models.
+        _spencer_kernels.spencer_interval`), the step size carried from step to step."""
+        from ._spencer_kernels import spencer_step
+
+        return spencer_step
+
+    @classmethod
+    def initial_state(cls, displacement: float, state0: Any = None, *, tol: float = SPENCER_TOL) -> np.ndarray:
+        """(y, z, step size, tol): y relaxed at ``displacement`` [m] and z = 0 unless ``state0`` is given."""
+        y, z = (float(displacement), 0.0) if state0 is None else (float(s) for s in cls._state0(state0))
+        return np.array([y, z, 0.0, tol])
+
+    @classmethod
+    def state_rates(cls, params: Any, state: Any, displacement: float, velocity: float) -> np.ndarray:
+        """Spencer et al. (1997): dy/dt and dz/dt [m/s]."""
+        p, (y, z), x, v = params, (float(s) for s in state[:2]), float(displacement), float(velocity)
+        ydot = (p["alpha"] * z + p["c0"] * v + p["k0"] * (x - y)) / (p["c0"] + p["c1"])
+        r = v - ydot
+        zn = abs(z) ** p["n"]
+        zdot = p["A"] * r - p["beta"] * r * zn - (p["gamma"] * abs(r) * zn * math.copysign(1.0, z) if z else 0.0)
+        return np.array([ydot, zdot])
     #: the Bouc-Wen gauge of z: A = 1 and n = 2 unless freed
     gauge: ClassVar[dict[str, float]] = {"A": 1.0, "n": 2.0}
     search: ClassVar[tuple[SearchTransform, ...]] = (BetaGammaSearch(),)
@@ -313,6 +347,26 @@ class Spencer(HysteresisModel):
         *design, floor = spencer_sensitivities(t, x, v, y0, z0, p, tuple(wrt), tol)
         _warn_floor(floor, t)
         return tuple(design)
+
+    @classmethod
+    def design_rows(cls, time: Any, displacement: Any, velocity: Any, rows_state: Any, rows_out: Any,
+                    **options: Any) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`design` with per-sample parameters (a varying command): one run of the compiled
+        step gives the offset ``c1*ydot``; the basis of ``k1`` is ``x - x0``."""
+        from ._stepping import run_rows_into
+
+        t, x, v = cls._inputs(time, displacement, velocity)
+        order = cls.step_order()
+        n = max(x.shape[0], 1)
+        ps, po = np.zeros((n, len(order))), np.zeros((n, len(order)))
+        for j, name in enumerate(order):
+            if name != "k1":
+                ps[:, j] = rows_state[name]
+                po[:, j] = rows_out[name]
+        out = np.empty_like(x)
+        state = cls.initial_state(float(x[0]), options.get("state0"), tol=options.get("tol", SPENCER_TOL))
+        run_rows_into(out, cls.step_kernel(), state, ps, po, t, x, v, float(x[0]))
+        return out, (x - po[:, order.index("x0")])[:, None]
 
     @classmethod
     def design(
