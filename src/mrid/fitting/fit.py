@@ -365,7 +365,8 @@ def fit_global(records: RecordSet | Sequence[LoopRecord], model: str | None = No
             return fit_command(records, model, shared=shared, per_current=per_current, fixed=fixed, laws=laws,
                                command_filter=command_filter, velocity=velocity, burn_in=burn_in, smooth=smooth,
                                moving_average=moving_average,
-                               source=getattr(records, "metadata", {}).get("source"))
+                               source=getattr(records, "metadata", {}).get("source"), constant_fit=fit_global,
+                               checksum=_checksum(records))
     # the fit's matrices are tall and thin (samples x a few parameters): threaded BLAS
     # only adds synchronisation, and on a loaded 2-core machine made fits 3x slower
     with threadpool_limits(limits=1, user_api="blas"):

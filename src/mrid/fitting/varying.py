@@ -365,7 +365,7 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
                 fixed: Mapping[str, float | None] | None = None, laws: Mapping[str, str] | None = None,
                 command_filter: Any = "fit", velocity: str = "auto", burn_in: float = 0.75,
                 smooth: str = "auto", moving_average: object = "auto", source: str | None = None,
-                max_nfev: int | None = None) -> FitResult:
+                max_nfev: int | None = None, constant_fit: Any = None, checksum: str = "") -> FitResult:
     """Fit a model to records whose command varies within a record (and any constant ones).
 
     Parameters
@@ -391,6 +391,11 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
         Where the records came from.
     max_nfev : int, optional
         Cap on the polish's residual evaluations.
+    constant_fit : callable
+        The fit of constant parameters that gives the starts (:func:`mrid.fitting.fit_global`,
+        handed in by it: this module sits below it).
+    checksum : str
+        The records' checksum stamped into the table.
 
     Returns
     -------
@@ -399,8 +404,8 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
         lawed parameter evaluated by its law, exactly (``laws``), and the filter's rate
         (``command_filter``).
     """
-    from .fit import _checksum, fit_global
-
+    if constant_fit is None:
+        raise InputError("fit_command needs the constant fit (call mrid.fitting.fit_global)")
     started = _time.perf_counter()
     records = list(records)
     if not records:
@@ -420,7 +425,7 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
         head = _head(r, START_WINDOW)  # as a constant test, windowed by the random test's bandwidth
         flat.append(head.with_(varying_command=False, current=0.0,
                                frequency=head.frequency or velocity_bandwidth(head.time, head.displacement)))
-    base = fit_global(flat, model, shared=list(cls.parameter_names()), fixed=dict(layout.fixed), velocity=velocity,
+    base = constant_fit(flat, model, shared=list(cls.parameter_names()), fixed=dict(layout.fixed), velocity=velocity,
                       burn_in=burn_in, smooth=smooth, moving_average=moving_average, n_starts=1)
     start = {n: float(base.values[n][0]) for n in cls.parameter_names()}
     x0 = {n: start[n] for n in layout.constant}
@@ -462,7 +467,7 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
     cov_names = names + problem.lambda_names
     cov = _covariance(problem, res, theta, lam)
     return _result(cls, layout, problem, free, cov_names, cov, fits, records, res, attempts,
-                   _time.perf_counter() - started, _checksum(records), source,
+                   _time.perf_counter() - started, checksum, source,
                    {"velocity": velocity, "burn_in": burn_in, "smooth": smooth,
                     "moving_average": str(moving_average), "command": "varying",
                     "command_filter": "fit" if layout.fit_filter else

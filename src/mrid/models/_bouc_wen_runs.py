@@ -31,6 +31,10 @@ import math
 
 import numpy as np
 
+#: relative tolerance of the general-n integrator (per piece, on transformed variables); here, below
+#: both the model and its compiled step, which read it
+GENERAL_N_TOL = 1e-12
+
 # shared with the numba kernel, which compiles _gain and _distance_to_zero from here
 _SERIES = 1e-4  # |k^2 h^2| below which the series of tanh(x)/x is used
 _FIXED_POINT_SLACK = 1e-9  # relative band of b*w^2 - A treated as the unstable fixed point

@@ -13,8 +13,8 @@ from numba import carray, njit
 
 from ._bouc_wen_general import step_z_general
 from ._bouc_wen_kernels import step_z
+from ._bouc_wen_runs import GENERAL_N_TOL
 from ._stepping import step_cfunc
-from .bouc_wen import GENERAL_N_TOL
 
 
 @njit(cache=True, inline="always")

@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..exceptions import IntegrationWarning, ModelError
-from ._bouc_wen_runs import PathPlan
+from ._bouc_wen_runs import GENERAL_N_TOL, PathPlan
 from ._bouc_wen_runs import z_path as z_path_runs
 from ._bouc_wen_runs import z_paths as z_paths_runs
 from ._sensitivities import bouc_wen_sensitivities
@@ -30,8 +30,6 @@ def __getattr__(name: str):  # noqa: ANN202
         return step_z
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-#: relative tolerance of the general-n integrator (per piece, on transformed variables)
-GENERAL_N_TOL = 1e-12
 
 _INF = math.inf
 
