@@ -706,12 +706,12 @@ def _filter_value(value: str) -> str | float:
     return rate
 
 
-def _fit_options(model: str, shared: str | None, velocity: str, burn_in: float, moving_average: str,
+def _fit_options(model: str | None, shared: str | None, velocity: str, burn_in: float, moving_average: str,
                  n_starts: int, samples_per_cycle: int | None, max_nfev: int | None, form: str | None = None,
                  command_filter: str = "fit") -> dict[str, Any]:
     """The fit command's search options as keyword arguments of :func:`mrid.fitting.fit_global`
     (what is fitted, --fix/--per-current/--constrain/--law, comes from :func:`fit_shape_options`)."""
-    extra = {}
+    extra: dict[str, Any] = {}
     if form is not None:  # the form names its model (the --model default is not a choice)
         extra["form"], model = form, None if model == "bouc-wen" else model
     if command_filter != "fit":
@@ -943,7 +943,7 @@ def _naming(loops: Sequence[str]) -> Any:
         # an argument's error names its argument ("fixed: ...", "law: ...", "unknown model ..."), not a file
         if any(str(given) in text for given in loops) or _ARGUMENT_ERROR.match(text):
             raise
-        raise type(exc)(f"{_where(loops)}: {text}") from None
+        raise type(exc)(f"{_where(tuple(loops))}: {text}") from None
 
 
 def _load_unit(kind: str) -> str:

@@ -36,7 +36,7 @@ import math
 import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,6 +47,9 @@ from ..models import get_model
 from .problem import PreparedRecord, prepare_records
 from .result import FitResult, RecordFit
 from .velocity import velocity_bandwidth
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.base import HysteresisModel
 
 #: the filter rate the start search begins at [1/s] (Spencer's damper: 190 1/s), and the
 #: factors of the rate tried around the sketch's optimum before the polish
@@ -74,7 +77,7 @@ class CommandRecord:
 class CommandLayout:
     """Which model parameters are fixed, constant or a law in the command; the free vector."""
 
-    model_class: type
+    model_class: type[HysteresisModel]
     fixed: dict[str, float]
     constant: list[str]
     laws: dict[str, LawForm]
@@ -112,7 +115,7 @@ def has_varying_command(records: Sequence[LoopRecord]) -> bool:
     return any(getattr(r, "varying_command", False) for r in records)
 
 
-def _layout(model_class: type, records: Sequence[LoopRecord], *, shared: Sequence[str] | None,
+def _layout(model_class: type[HysteresisModel], records: Sequence[LoopRecord], *, shared: Sequence[str] | None,
             per_current: Sequence[str] | None, fixed: Mapping[str, float | None] | None,
             laws: Mapping[str, str] | None, command_filter: Any) -> CommandLayout:
     names = list(model_class.parameter_names())
@@ -130,19 +133,19 @@ def _layout(model_class: type, records: Sequence[LoopRecord], *, shared: Sequenc
             fixed_d[k] = model_class.spec(k).check(v, model_class.__name__)
     if shared is None:
         lawed = model_class.command_laws
-        constant = ({p.name for p in model_class.parameters if not p.per_current} if lawed is None
-                    else set(names) - set(lawed))
+        held = ({p.name for p in model_class.parameters if not p.per_current} if lawed is None
+                else set(names) - set(lawed))
     else:
-        constant = set(shared)
-    constant -= set(per_current or ())
+        held = set(shared)
+    held -= set(per_current or ())
     law_d = {n: LawForm(f) for n, f in (laws or {}).items()}
     for n in names:
-        if n not in fixed_d and n not in constant and n not in law_d:
+        if n not in fixed_d and n not in held and n not in law_d:
             law_d[n] = LawForm("poly1")  # Spencer et al. 1997's linear laws in the command
     for n in law_d:
         if n in fixed_d:
             raise InputError(f"law: {n!r} is fixed; a fixed parameter takes no law")
-    constant = [n for n in names if n in constant and n not in fixed_d and n not in law_d]
+    constant = [n for n in names if n in held and n not in fixed_d and n not in law_d]
     commands = np.concatenate([r.command for r in records])
     lo, hi = float(commands.min()), float(commands.max())
     if not hi > lo:
@@ -310,6 +313,27 @@ def _window(r: CommandRecord, n: int) -> CommandRecord:
     return CommandRecord(q, r.command[:n])
 
 
+def _screened_start(problem: CommandProblem, layout: CommandLayout, names: list[str], v0: np.ndarray,
+                    records: list[CommandRecord]) -> np.ndarray:
+    """The start, or a point of the model's own start grid (its search transforms over shared
+    parameters, e.g. Bouc-Wen's beta + gamma and gamma/(beta+gamma)) where the projected
+    cost is lower: a constant fit of a varying test can end at a shape on a bound."""
+    best, best_cost = v0, float(np.sum(problem.residual(v0) ** 2))
+    x_scale = float(np.median([r.prepared.amplitude for r in records])) or 1.0
+    specs = {p.name: p for p in layout.model_class.parameters}
+    for transform in layout.model_class.search:
+        if not all(n in layout.constant and n in names for n in transform.params):
+            continue
+        for u in transform.grid(transform.bounds(specs, x_scale)):
+            trial = v0.copy()
+            for n, value in zip(transform.params, transform.to_values(u, x_scale), strict=True):
+                trial[names.index(n)] = value
+            cost = float(np.sum(problem.residual(trial) ** 2))
+            if cost < best_cost:
+                best, best_cost = trial, cost
+    return best
+
+
 def _head(r: LoopRecord, n: int) -> LoopRecord:
     """The first ``n`` samples of a loop record."""
     if r.n_samples <= n:
@@ -441,6 +465,7 @@ def fit_command(records: RecordSet | Sequence[LoopRecord], model: str | None = N
     sketch = CommandProblem(layout, [_window(r, START_WINDOW) for r in crecords])
     attempts = []
     v0 = np.array([x0[n] for n in names if n != "eta"] + ([ETA_START] if layout.fit_filter else []), dtype=float)
+    v0 = _screened_start(sketch, layout, names, v0, crecords)
     best = _local(sketch, v0, lo, hi, scale, 40 * (len(names) + 1))
     attempts.append({"start": "intercepts of the constant fit", "cost": float(2 * best.cost),
                      "samples": sketch.n_residuals, "success": bool(best.success), "message": str(best.message)})
