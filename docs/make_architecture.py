@@ -1,7 +1,7 @@
 """Read the import graph of src/mrid and write the module list of docs/architecture.md.
 
-Run: ``python docs/make_architecture.py`` (rewrites the part of docs/architecture.md between
-the ``BEGIN``/``END generated`` markers; ``--check`` only says whether it is current).
+Run: ``python docs/make_architecture.py`` (rewrites the module list of docs/architecture.md,
+between the ``BEGIN``/``END generated`` markers; ``--check`` only says whether it is current).
 
 The graph is read with :mod:`ast`, not by importing: every ``import`` and ``from ... import``
 of an mrid module counts, at module level or deferred inside a function, except those under
@@ -209,25 +209,21 @@ def _summary(path: Path) -> str:
 
 
 def module_list(src: Path = SRC, page: Path = PAGE) -> str:
-    """The generated part of the page: every module by layer, what it says it does, and the
-    mrid modules it imports (deferred ones in italics)."""
+    """The generated part of the page: every module, by layer, with what it says it does.
+
+    The imports themselves are not listed (they change with most commits, and the test
+    checks them); a module added, removed or given another summary changes the page.
+    """
     table = layers(page)
-    edges = import_edges(src)
     mods = modules(src)
-    lines = [BEGIN, "", f"{len(mods)} modules, {len(edges)} imports between them "
-             "(read from the source by `docs/make_architecture.py`; *italic*: imported inside a function).", ""]
+    lines = [BEGIN, "", f"{len(mods)} modules (listed from the source by `docs/make_architecture.py`; "
+             "the first line of each module's docstring).", ""]
     for number, name, _ in table:
         members = [m for m in mods if layer_of(m, table) == number]
         if not members:
             continue
-        lines += [f"### Layer {number}: {name}", "", "| module | what it does | imports |", "|---|---|---|"]
-        for m in members:
-            deps: dict[str, bool] = {}
-            for e in edges:
-                if e.importer == m:
-                    deps[e.imported] = deps.get(e.imported, True) and e.deferred
-            cells = ", ".join(f"*{d}*" if deferred else d for d, deferred in sorted(deps.items()))
-            lines.append(f"| `{m}` | {_summary(mods[m])} | {cells} |")
+        lines += [f"### Layer {number}: {name}", "", "| module | what it does |", "|---|---|"]
+        lines += [f"| `{m}` | {_summary(mods[m])} |" for m in members]
         lines.append("")
     unplaced = [m for m in mods if layer_of(m, table) is None]
     if unplaced:

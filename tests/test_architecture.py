@@ -64,6 +64,6 @@ def test_the_checks_catch_a_cycle_and_an_upward_import(arch, tmp_path):
 
 
 def test_the_architecture_page_is_current(arch):
-    """docs/architecture.md's module list is the graph's (python docs/make_architecture.py rewrites it)."""
+    """docs/architecture.md lists every module by layer (python docs/make_architecture.py rewrites the list)."""
     assert arch.regenerated() == arch.PAGE.read_text(encoding="utf-8"), \
         "docs/architecture.md is out of date: run python docs/make_architecture.py"

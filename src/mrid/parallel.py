@@ -102,23 +102,28 @@ class WorkerSetup:
 
 
 #: ids of the clients whose workers already have the setup plugin
-_PREPARED: set[str] = set()
+_PREPARED: dict[str, tuple[bool, tuple[Callable[[], None], ...]]] = {}
 
 
-def prepare_client(client: Any, *, warm_up: bool = True) -> Any:
-    """Register :class:`WorkerSetup` on ``client``'s workers, once per client; returns the client.
+def prepare_client(client: Any, *, warm_up: bool | None = None) -> Any:
+    """Register :class:`WorkerSetup` on ``client``'s workers; returns the client.
 
     :func:`map_tasks` (hence :func:`mrid.batch.fit_many` and
-    :func:`mrid.validation.batch.sweep_on`) calls it on any client
-    it is given, so a Client made by hand (e.g. on a dask-jobqueue cluster) is set up too.
+    :func:`mrid.validation.batch.sweep_on`) calls it on any client it is given, so a Client
+    made by hand (e.g. on a dask-jobqueue cluster) is set up too.  ``warm_up`` None keeps a
+    known client's choice (True for a new one); a warm-up registered after the client was
+    prepared (its module imported later) registers the plugin again, so the workers run it.
     """
-    if client.id in _PREPARED:
+    known = _PREPARED.get(client.id)
+    flag = (known[0] if known is not None else True) if warm_up is None else warm_up
+    warm_ups = tuple(_WARM_UPS) if flag else ()
+    if known is not None and known == (flag, warm_ups):
         return client
     from distributed.diagnostics.plugin import WorkerPlugin
 
-    plugin = type("MridWorkerSetup", (WorkerSetup, WorkerPlugin), {})(tuple(_WARM_UPS) if warm_up else ())
+    plugin = type("MridWorkerSetup", (WorkerSetup, WorkerPlugin), {})(warm_ups)
     client.register_plugin(plugin, name=WorkerSetup.name)
-    _PREPARED.add(client.id)
+    _PREPARED[client.id] = (flag, warm_ups)
     return client
 
 

@@ -110,7 +110,7 @@ def test_toy_model_at_its_search_bound_is_reported_by_its_label(toy):
     y = 0.3 * v + 2.0 * np.tanh(v / 1e-4)
     rec = LoopRecord(t, x, y + np.random.default_rng(1).normal(0, 1e-3, t.size), 0.0, velocity=v, frequency=1.0)
     res = fit_global(RecordSet([rec]), toy.name)
-    assert res.at_bounds == ["v_s"]
+    assert res.at_bounds == ("v_s",)
     assert "v_s is at a bound of its search range" in res.warnings
 
 

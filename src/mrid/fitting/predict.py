@@ -11,6 +11,7 @@ import numpy as np
 
 from ..envelope import TestedInput, inputs_tested, tested_input, warn_outside
 from ..exceptions import ComputationError, ExtrapolationError, InputError
+from ..frozen import FrozenData
 from ..jsonsafe import json_safe
 from ..loops import LoopRecord, RecordSet
 from ..units import KIND_UNITS
@@ -26,23 +27,24 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 @dataclass(frozen=True)
-class Prediction:
-    """Per-record match of a table's model to measured loops.
+class Prediction(FrozenData):
+    """Per-record match of a table's model to measured loops (immutable all the way down:
+    tuples and read-only arrays, :mod:`mrid.frozen`).
 
     ``outside`` lists, per record, what its input does outside the table's fitted
     operating envelope (empty: inside; see :mod:`mrid.envelope`).
     """
 
-    records: list[RecordFit]
+    records: Sequence[RecordFit]
     out_of_range: str
     kind: str = "rotary"
     #: per record, the predicted load of every parameter set drawn from the fit's
     #: covariance, shape (samples, N) [N*m or N]; None without ``samples``
-    ensembles: list[np.ndarray] | None = None
+    ensembles: Sequence[np.ndarray] | None = None
     #: per record, what its input does outside the table's operating envelope (empty: inside)
-    outside: list[list[str]] = field(default_factory=list)
+    outside: Sequence[Sequence[str]] = field(default_factory=tuple)
     #: per record: its current lies outside the table's current range (clamped or extrapolated)
-    outside_range: list[bool] = field(default_factory=list)
+    outside_range: Sequence[bool] = field(default_factory=tuple)
 
     @property
     def in_envelope(self) -> list[bool]:
