@@ -35,35 +35,20 @@ def freeze(value: Any) -> Any:
     (:func:`readonly_array`); everything else (numbers, strings, None, frozen
     dataclasses) is returned as it is.
     """
-    if isinstance(value, MappingProxyType):
-        return value if all(_is_frozen(v) for v in value.values()) else MappingProxyType(
-            {k: freeze(v) for k, v in value.items()})
-    if isinstance(value, Mapping):
+    if isinstance(value, Mapping):  # a proxy too: whoever holds the dict under it could change it
         return MappingProxyType({k: freeze(v) for k, v in value.items()})
-    if isinstance(value, list | tuple) and not hasattr(value, "_fields"):  # a namedtuple stays itself
+    if type(value) in (list, tuple):  # exactly: a namedtuple (a tuple subclass) stays itself
         return tuple(freeze(v) for v in value)
     if isinstance(value, np.ndarray):
         return value if not value.flags.writeable and value.base is None else readonly_array(value)
     return value
 
 
-def _is_frozen(value: Any) -> bool:
-    if isinstance(value, np.ndarray):
-        return not value.flags.writeable and value.base is None
-    if isinstance(value, MappingProxyType):
-        return all(_is_frozen(v) for v in value.values())
-    if isinstance(value, Mapping | list):
-        return False
-    if isinstance(value, tuple):
-        return all(_is_frozen(v) for v in value)
-    return True
-
-
 def thaw(value: Any) -> Any:
     """The plain, mutable twin of :func:`freeze`'s output: dicts, lists, writeable copies."""
     if isinstance(value, Mapping):
         return {k: thaw(v) for k, v in value.items()}
-    if isinstance(value, tuple) and not hasattr(value, "_fields"):
+    if type(value) is tuple:
         return [thaw(v) for v in value]
     if isinstance(value, np.ndarray):
         return np.array(value)
@@ -74,7 +59,7 @@ def _unproxied(value: Any) -> Any:
     """``value`` with its read-only mappings as dicts (a mappingproxy cannot be pickled)."""
     if isinstance(value, Mapping):
         return {k: _unproxied(v) for k, v in value.items()}
-    if isinstance(value, tuple) and not hasattr(value, "_fields"):
+    if type(value) is tuple:
         return tuple(_unproxied(v) for v in value)
     return value
 

@@ -335,10 +335,9 @@ def _decided(holds: bool, *values: float) -> bool | None:
 def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, Any]]:
     out = []
     for scen in results.scenarios:
-        r = {m: results.responses.get((scen, m)) for m in MODES}
-        if any(v is None for v in r.values()):
+        if any((scen, mode) not in results.responses for mode in MODES):
             continue
-        m = {k: v.metrics for k, v in r.items()}
+        m = {k: results.responses[(scen, k)].metrics for k in MODES}
         os_pid, os_vd, os_ivd = (m[k].overshoot_deg for k in MODES)
         if scen != "disturbance":
             equal = abs(os_vd - os_ivd) <= rel_tol * max(abs(os_vd), 1e-12) and os_vd < os_pid
