@@ -9,10 +9,14 @@ from synthetic_bouc_wen import make_loops
 from mrid.fitting import fit_global, predict
 
 
+def _loops():
+    return make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=1000.0, seed=5, cycles=3.0,
+                      fs=400.0)[0]
+
+
 @pytest.fixture(scope="module")
 def result():
-    recs, _ = make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=1000.0, seed=5)
-    return fit_global(recs)
+    return fit_global(_loops(), n_starts=1)
 
 
 def test_no_container_of_a_result_can_be_changed(result):
@@ -64,7 +68,6 @@ def test_statistics_follow_lmfits_definitions(result):
 
 
 def test_a_prediction_of_the_fitted_records_has_the_fits_statistics(result):
-    recs, _ = make_loops([0.0, 1.0], [100.0, 250.0], [0.1, 0.2], beta=4000.0, gamma=1000.0, seed=5)
-    stats = predict(result.table(), recs).statistics(result.nvarys)
+    stats = predict(result.table(), _loops()).statistics(result.nvarys)
     assert stats.ndata == result.ndata
     assert stats.aic == pytest.approx(result.aic, rel=1e-9) and stats.bic == pytest.approx(result.bic, rel=1e-9)

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..frozen import FrozenData
 from ..jsonsafe import json_safe
 from ..units import DEG_PER_RAD
 from . import _kernel as K
@@ -250,8 +251,8 @@ class ArmMetrics:
 
 
 @dataclass(frozen=True)
-class ArmResponse:
-    """Time response of the arm (SI arrays, one value per recorded sample).
+class ArmResponse(FrozenData):
+    """Time response of the arm (SI arrays, one value per recorded sample; read-only).
 
     Attributes
     ----------

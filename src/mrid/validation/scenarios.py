@@ -19,6 +19,7 @@ import numpy as np
 from .. import seed
 from ..envelope import TestedInput, inputs_tested, tested_input
 from ..exceptions import InputError
+from ..frozen import FrozenData
 from ..jsonsafe import json_safe
 from .controllers import MODES, Controller, normalise_mode
 from .conventions import AUTO, choose_preset, preset_options, unit_scale
@@ -68,8 +69,9 @@ def _reduction(base: float, value: float) -> float:
 
 
 @dataclass(frozen=True)
-class ScenarioResults:
-    """Responses of scenario x mode, with the settings they were run under.
+class ScenarioResults(FrozenData):
+    """Responses of scenario x mode, with the settings they were run under (immutable:
+    read-only mappings, :mod:`mrid.frozen`).
 
     Attributes
     ----------
@@ -86,9 +88,9 @@ class ScenarioResults:
         does :func:`compare_paper` grade the seed's claims.
     """
 
-    responses: dict[tuple[str, str], ArmResponse]
+    responses: Mapping[tuple[str, str], ArmResponse]
     preset: str | None
-    options: dict[str, Any] = field(default_factory=dict)
+    options: Mapping[str, Any] = field(default_factory=dict)
     preset_reason: str = ""
     seed_gearbox: bool = False
 
