@@ -19,6 +19,7 @@ import numpy as np
 from .. import seed
 from ..envelope import TestedInput, inputs_tested, tested_input
 from ..exceptions import InputError
+from ..frozen import FrozenData
 from ..jsonsafe import json_safe
 from .controllers import MODES, Controller, normalise_mode
 from .conventions import AUTO, choose_preset, preset_options, unit_scale
@@ -68,8 +69,9 @@ def _reduction(base: float, value: float) -> float:
 
 
 @dataclass(frozen=True)
-class ScenarioResults:
-    """Responses of scenario x mode, with the settings they were run under.
+class ScenarioResults(FrozenData):
+    """Responses of scenario x mode, with the settings they were run under (immutable:
+    read-only mappings, :mod:`mrid.frozen`).
 
     Attributes
     ----------
@@ -86,9 +88,9 @@ class ScenarioResults:
         does :func:`compare_paper` grade the seed's claims.
     """
 
-    responses: dict[tuple[str, str], ArmResponse]
+    responses: Mapping[tuple[str, str], ArmResponse]
     preset: str | None
-    options: dict[str, Any] = field(default_factory=dict)
+    options: Mapping[str, Any] = field(default_factory=dict)
     preset_reason: str = ""
     seed_gearbox: bool = False
 
@@ -335,10 +337,9 @@ def _decided(holds: bool, *values: float) -> bool | None:
 def _claims(results: ScenarioResults, rel_tol: float = 0.01) -> list[dict[str, Any]]:
     out = []
     for scen in results.scenarios:
-        r = {m: results.responses.get((scen, m)) for m in MODES}
-        if any(v is None for v in r.values()):
+        if any((scen, mode) not in results.responses for mode in MODES):
             continue
-        m = {k: v.metrics for k, v in r.items()}
+        m = {k: results.responses[(scen, k)].metrics for k in MODES}
         os_pid, os_vd, os_ivd = (m[k].overshoot_deg for k in MODES)
         if scen != "disturbance":
             equal = abs(os_vd - os_ivd) <= rel_tol * max(abs(os_vd), 1e-12) and os_vd < os_pid
