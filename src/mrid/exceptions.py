@@ -21,6 +21,10 @@ class ComputationError(MridError, RuntimeError):
     """A computation that failed on valid input (exit status 1)."""
 
 
+class MemoryLimitError(ComputationError, MemoryError):
+    """An input needs more memory than this process may use (exit status 1)."""
+
+
 class LoopFormatError(InputError):
     """A loop file (CSV, HDF5, directory) cannot be read or holds invalid data."""
 

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - Python 3.10
     import sre_constants as _sre  # type: ignore[no-redef]
     import sre_parse as _sre_parser  # type: ignore[no-redef]
 
-from .exceptions import InputError
+from .exceptions import InputError, MemoryLimitError
 
 #: largest magnitude of any sample or table value in SI units [SI]
 MAX_ABS_SI = 1e12
@@ -45,7 +45,14 @@ MAX_TABLE_BYTES = 16 * 2**20
 MAX_DATASET_BYTES = 2**30
 #: most numbers one loop file may hold, as float64: the sum over every dataset an HDF5
 #: file declares (before anything is read), or every cell of a delimited file [bytes]
-MAX_FILE_VALUES_BYTES = 2**28
+MAX_FILE_VALUES_BYTES = 2**30
+#: memory reading one value (cell) of a delimited loop file costs at its peak [bytes]: by
+#: pandas' C engine (10 million rows x 4 columns peaked at 740 MB resident) and by its
+#: Arrow engine (2 million rows x 4 columns at 410 MB)
+CSV_BYTES_PER_VALUE = 24
+CSV_ARROW_BYTES_PER_VALUE = 52
+#: the same for an HDF5 dataset value (float64 read, converted to SI, kept in the record) [bytes]
+HDF5_BYTES_PER_VALUE = 24
 #: longest text attribute of an HDF5 file mrid reads (metadata, units, header, test) [bytes]
 MAX_ATTRIBUTE_BYTES = 2**20
 #: largest CSV header line [bytes] (the csv module stops at 128 KiB)
@@ -261,6 +268,65 @@ def time_steps(t: np.ndarray, where: str, error: type[InputError] = InputError) 
                     f"smallest time step {MIN_TIME_STEP:g} s (time in the wrong unit?)")
 
 
+def memory_available() -> int | None:
+    """Bytes this process may still allocate, from the tightest of its address-space and
+    data limits (``ulimit -v``/``-d``), the cgroup's memory limit and the machine's
+    available memory; None where none of them can be read (not Linux)."""
+    budgets = []
+    try:
+        import resource
+
+        status = Path("/proc/self/status").read_text()
+        used = {key: int(status.split(f"{key}:")[1].split()[0]) * 1024 for key in ("VmSize", "VmData")
+                if f"{key}:" in status}
+        for limit, key in ((resource.RLIMIT_AS, "VmSize"), (getattr(resource, "RLIMIT_DATA", None), "VmData")):
+            if limit is None:
+                continue
+            soft = resource.getrlimit(limit)[0]
+            if soft != resource.RLIM_INFINITY and key in used:
+                budgets.append(soft - used[key])
+    except (ImportError, OSError, ValueError, IndexError):
+        pass
+    try:
+        cgroup = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if cgroup != "max":
+            budgets.append(int(cgroup) - int(Path("/sys/fs/cgroup/memory.current").read_text()))
+    except (OSError, ValueError):
+        pass
+    try:
+        meminfo = Path("/proc/meminfo").read_text()
+        budgets.append(int(meminfo.split("MemAvailable:")[1].split()[0]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    return max(0, min(budgets)) if budgets else None
+
+
+def address_space_limited() -> bool:
+    """True under a finite ``ulimit -v`` (RLIMIT_AS), where multi-threaded allocators that
+    reserve address space per thread (Arrow's) abort instead of raising MemoryError."""
+    try:
+        import resource
+
+        return resource.getrlimit(resource.RLIMIT_AS)[0] != resource.RLIM_INFINITY
+    except (ImportError, OSError, ValueError):
+        return False
+
+
+def memory_for(need: int, where: str, what: str) -> None:
+    """Refuse to start reading ``what`` of ``where`` when it needs more than :func:`memory_available`.
+
+    Raises
+    ------
+    MemoryLimitError
+        Exit status 1: the file is fine, this process may not hold it.
+    """
+    available = memory_available()
+    if available is not None and need > available:
+        raise MemoryLimitError(f"{where}: reading {what} needs about {need / 2**20:.0f} MiB of memory, but this "
+                               f"process may use only {available / 2**20:.0f} MiB more (a memory limit, "
+                               "ulimit -v, or a small machine); split the file or allow more memory")
+
+
 def sample_count(samples: Any, where: str = "samples", values_per_set: int = 0,
                  error: type[InputError] = InputError) -> int:
     """``samples`` as an int in ``[0, MAX_SAMPLES]`` whose ensemble fits ``MAX_ENSEMBLE_BYTES``.
@@ -353,6 +419,7 @@ def hdf5_declared_within(fh: Any, where: str, error: type[InputError] = InputErr
     if total[0] * 8 > max_bytes:
         raise error(f"{where}: its {total[1]} datasets declare {total[0]} values ({total[0] * 8} bytes as "
                     f"float64), more than the {max_bytes} bytes mrid reads from one file (see docs/limits.md)")
+    memory_for(total[0] * HDF5_BYTES_PER_VALUE, where, f"its {total[0]} values")
 
 
 def hdf5_array(dataset: Any, where: str, error: type[InputError] = InputError,

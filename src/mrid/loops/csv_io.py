@@ -33,7 +33,17 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
-from ..limits import MAX_HEADER_BYTES, header_line_within, max_line_bytes, regular_file
+from ..limits import (
+    CSV_ARROW_BYTES_PER_VALUE,
+    CSV_BYTES_PER_VALUE,
+    MAX_FILE_VALUES_BYTES,
+    MAX_HEADER_BYTES,
+    address_space_limited,
+    header_line_within,
+    max_line_bytes,
+    memory_for,
+    regular_file,
+)
 from ._columns import parse_units_option, si_factor
 from .dialect import WHITESPACE, Dialect, detect_dialect, read_sample
 from .filenames import compile_pattern, name_conditions
@@ -155,6 +165,24 @@ def _read_small(path: Path, dialect: Dialect, used: list[Column]) -> dict[int, n
     return frame
 
 
+def _check_size(path: Path, sample: list[str], dialect: Dialect, where: str) -> None:
+    """Refuse, before parsing, a file with more cells than mrid reads or this process can hold.
+
+    Cells = rows x fields, rows estimated from the file size and the sample's mean
+    line length (a 10-million-row file is estimated in microseconds).
+    """
+    data = [ln for ln in sample[dialect.header_line + 1:] if ln.strip()] or sample
+    line_bytes = max(1.0, sum(len(ln.encode("utf-8", "replace")) + 1 for ln in data) / len(data))
+    rows = int(path.stat().st_size / line_bytes)
+    cells = rows * max(1, len(dialect.first_fields))
+    if cells * 8 > MAX_FILE_VALUES_BYTES:
+        raise LoopFormatError(f"{where}: about {rows} rows x {len(dialect.first_fields)} columns = {cells} values, "
+                              f"more than the {MAX_FILE_VALUES_BYTES // 8} values mrid reads from one file "
+                              "(see docs/limits.md)")
+    per_value = CSV_BYTES_PER_VALUE if address_space_limited() else CSV_ARROW_BYTES_PER_VALUE  # see _parse_frame
+    memory_for(cells * per_value, where, f"its about {rows} rows x {len(dialect.first_fields)} columns")
+
+
 def _fields_per_row_match(path: Path, dialect: Dialect) -> bool:
     """True when every non-blank row below the header has as many fields as the header.
 
@@ -200,7 +228,9 @@ def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -
         return small
     import pandas as pd
 
-    if dialect.has_header and dialect.sep != WHITESPACE and not dialect.comments:
+    # Arrow reserves address space per thread and aborts (SIGABRT) when a ulimit -v denies it:
+    # under such a limit the C engine reads, which raises MemoryError instead
+    if dialect.has_header and dialect.sep != WHITESPACE and not dialect.comments and not address_space_limited():
         try:
             return _read_fast(path, dialect, used)
         except Exception:  # noqa: BLE001  (comments further down, ragged rows): the C engine says what
@@ -421,8 +451,10 @@ def read_csv(path: str | os.PathLike[str], *, kind: str | None = None,
     """
     path = Path(path)
     where = str(path)
-    dialect = detect_dialect(open_sample(path, where), where, sep=sep, decimal=decimal)
+    sample = open_sample(path, where)
+    dialect = detect_dialect(sample, where, sep=sep, decimal=decimal)
     log.debug("%s: %s", where, dialect.describe())
+    _check_size(path, sample, dialect, where)
     layout = file_layout(dialect, where, columns=columns, rename=parse_rename(rename, where))
     conditions: dict[str, Any] = {}
     if pattern is not None:
