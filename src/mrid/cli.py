@@ -101,8 +101,7 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
 
 
 #: errors of a path given on the command line (bad input, exit 2), not of the run
-_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ENOTDIR, errno.ELOOP, errno.EISDIR, errno.ENOENT,
-                          errno.EACCES, errno.EPERM})
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ENOTDIR, errno.ELOOP, errno.ENOENT})
 
 
 def handle_errors(func: Callable[..., Any]) -> Callable[..., Any]:

@@ -1,7 +1,16 @@
-"""Run ``mrid`` in a subprocess under a wall-clock limit and measure its peak memory."""
+"""Run ``mrid`` in a subprocess under a wall-clock limit and measure its peak memory.
+
+:func:`run` forks each case from one warm server process (:mod:`hostile_server`: mrid
+and its dependencies imported once), in its own session, with its own resource limits
+(``address_space`` for memory bombs, ``cpu_seconds`` and the wall-clock ``timeout``
+for hangs); :func:`run_fresh` starts a new interpreter, for what happens at import or
+to a real process (signals).
+"""
 
 from __future__ import annotations
 
+import atexit
+import json
 import os
 import signal
 import subprocess
@@ -66,10 +75,59 @@ def finish(proc: subprocess.Popen, cwd: Path, t0: float, timeout: float = WALL_S
     return Run(proc.returncode, stdout, stderr, seconds, usage.ru_maxrss * 1024)
 
 
-def run(args: list[str], cwd: Path, timeout: float = WALL_S) -> Run:
-    """``mrid ARGS`` in ``cwd``, to completion within ``timeout`` seconds."""
+def run_fresh(args: list[str], cwd: Path, timeout: float = WALL_S) -> Run:
+    """``mrid ARGS`` in a new interpreter in ``cwd``, to completion within ``timeout`` seconds."""
     t0 = time.monotonic()
     return finish(start([str(a) for a in args], cwd), cwd, t0, timeout)
+
+
+#: address space a case may add to the warm server's (a bomb fails past it) [bytes]
+BOMB_BUDGET = 2**30
+
+_server: subprocess.Popen | None = None
+
+
+def _fork_server() -> subprocess.Popen:
+    """The warm fork server, started on first use and ended with the test session."""
+    global _server
+    if _server is None or _server.poll() is not None:
+        env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""),
+                   MPLBACKEND="Agg", PYTHONWARNINGS="")
+        _server = subprocess.Popen([sys.executable, str(Path(__file__).with_name("hostile_server.py"))],
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        assert _server.stdout.readline().strip() == "ready"
+        atexit.register(_server.kill)
+    return _server
+
+
+def _vm_size(pid: int) -> int:
+    """Virtual memory size of process ``pid`` [bytes]."""
+    status = Path(f"/proc/{pid}/status").read_text()
+    return int(status.split("VmSize:")[1].split()[0]) * 1024
+
+
+def run(args: list[str], cwd: Path, timeout: float = WALL_S, *, address_space: int | None = None,
+        cpu_seconds: int | None = None) -> Run:
+    """``mrid ARGS`` in ``cwd``, forked from the warm server, to completion within ``timeout`` s.
+
+    ``address_space``: the case's RLIMIT_AS, bytes beyond the server's own address space
+    (default :data:`BOMB_BUDGET`; 0 for none); ``cpu_seconds``: its RLIMIT_CPU.
+    """
+    server = _fork_server()
+    budget = BOMB_BUDGET if address_space is None else address_space
+    request = {"args": [str(a) for a in args], "cwd": str(cwd), "timeout": timeout,
+               "address_space": _vm_size(server.pid) + budget if budget else None,
+               "cpu_seconds": cpu_seconds or int(timeout) + 5}
+    server.stdin.write(json.dumps(request) + "\n")
+    server.stdin.flush()
+    answer = json.loads(server.stdout.readline())
+    stdout = (cwd / ".mrid_stdout").read_text(errors="replace")
+    stderr = (cwd / ".mrid_stderr").read_text(errors="replace")
+    (cwd / ".mrid_stdout").unlink()
+    (cwd / ".mrid_stderr").unlink()
+    if answer["timed_out"]:
+        raise AssertionError(f"mrid {request['args']} still running after {timeout} s (hang)")
+    return Run(answer["status"], stdout, stderr, answer["seconds"], answer["max_rss"])
 
 
 def assert_one_line_error(r: Run, status: int, *fragments: str) -> None:

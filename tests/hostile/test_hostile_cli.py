@@ -57,9 +57,9 @@ CASES = [
     ("nested-quantifier-regex", lambda d: _regex_case(d), 2, ["pattern", "exponential"]),
     # --- memory from small files ----------------------------------------------------------
     ("hdf5-loops-declares-1e9", lambda d: ["ceq", write_huge_declared_hdf5(d / "big.h5")],
-     2, ["big.h5", "1000000000 values"]),
+     2, ["big.h5", "datasets declare", "values"]),
     ("hdf5-table-declares-1e9", lambda d: ["table", write_huge_declared_hdf5(d / "bigt.h5", table=True),
-                                           "--current", "0.5"], 2, ["bigt.h5", "1000000000 values"]),
+                                           "--current", "0.5"], 2, ["bigt.h5", "datasets declare", "values"]),
     ("rig-file-one-10MB-line", lambda d: _long_line_dir(d), 2, ["run_1A.txt", "line 1", "bytes"]),
     ("dev-zero-params", lambda d: ["table", "/dev/zero", "--current", "0.5"], 2, ["/dev/zero", "character device"]),
     ("dev-zero-loops", lambda d: ["ceq", "/dev/zero"], 2, ["/dev/zero", "character device"]),
