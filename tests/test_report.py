@@ -182,6 +182,18 @@ def test_linear_bouc_wen_skips_closed_loop():
     assert "5 warning(s) about the loops" in report.section("summary").body
 
 
+def test_dollar_in_test_names_is_literal_text(tmp_path):
+    """Test ids with '$' (mathtext to matplotlib) draw and print literally (moved from the hostile
+    suite, issue 15, to keep that suite within its minute)."""
+    import dataclasses
+
+    rs = mrid.load_utfsm()
+    sub = mrid.RecordSet([dataclasses.replace(r, test=f"run $\\nosuch$ {r.test}") for r in rs
+                          if r.test.startswith("10mm1Hz")], rs.metadata)
+    html = build_report(sub, samples_per_cycle=100).to_html()
+    assert "run $\\nosuch$ 10mm1Hz" in html
+
+
 @pytest.mark.parametrize("args, message", [
     (["report", "missing.h5", "-o", "r.html"], "no such file"),
     (["report", "{seed}", "-o", "r.txt"], "must end in .html"),

@@ -30,6 +30,11 @@ import pandas  # noqa: E402, F401
 import scipy.interpolate  # noqa: E402, F401
 import scipy.optimize  # noqa: E402, F401
 
+try:  # mrid batch --scheduler imports it: a second per case otherwise
+    import distributed  # noqa: E402, F401
+except ImportError:  # pragma: no cover
+    pass
+
 import mrid.fitting  # noqa: E402, F401
 import mrid.loops  # noqa: E402, F401
 import mrid.tables  # noqa: E402, F401

@@ -2,7 +2,8 @@
 
 The contract: any input either reads (fits) to finite numbers or raises an
 :class:`mrid.exceptions.MridError` (which the CLI prints as one line); no other
-exception, no hang.  Budgets keep the three fuzzers to about a minute together.
+exception, no hang.  Budgets keep the three fuzzers to about 15 s together (the hostile
+suite runs within a minute).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def _records_are_sane(records) -> None:
         assert np.all(np.diff(r.time) >= 1e-9)
 
 
-@fuzz(300)
+@fuzz(150)
 @given(data=st.data())
 def test_fuzzed_csv_reads_or_fails_with_an_mrid_error(tmp_path, data):
     path = tmp_path / "fuzz.csv"
@@ -93,7 +94,7 @@ _KEYS = ["format", "format_version", "model", "kind", "interpolation", "out_of_r
          "rows", "units"]
 
 
-@fuzz(300)
+@fuzz(150)
 @given(data=st.data(), suffix=st.sampled_from([".json", ".csv", ".h5"]))
 def test_fuzzed_table_reads_or_fails_with_an_mrid_error(tmp_path, data, suffix):
     d = json.loads(json.dumps(_TABLE))
@@ -152,7 +153,7 @@ def _mutate_table_file(path, d, data):
     return True
 
 
-@fuzz(20)
+@fuzz(12)
 @given(scale=st.sampled_from([1.0, 1e-9, 1e6, -1.0]), column=st.sampled_from(["displacement", "torque", "time"]),
        poke=st.sampled_from([None, 0.0, 1e11, -1e11, 1e-11]), drop=st.integers(0, 60))
 def test_fuzzed_fit_gives_finite_numbers_or_an_mrid_error(scale, column, poke, drop):

@@ -235,15 +235,13 @@ def test_hostile_input_fails_in_one_line(tmp_path, build, status, fragments):
 
 
 def test_dollar_in_test_names_draws_literally(tmp_path):
-    """Test ids with '$' (mathtext to matplotlib) in fit figures and the report."""
+    """Test ids with '$' (mathtext to matplotlib) in fit figures (the report: tests/test_report.py)."""
     loops = write_loop_csv(tmp_path / "d.csv", test="run $\\nosuch$ ")  # invalid mathtext
-    r = run(["-q", "fit", loops, "--figures", tmp_path / "figs", "-o", tmp_path / "p.json"], tmp_path)
+    r = run(["-q", "fit", loops, "--figures", tmp_path / "figs", "-o", tmp_path / "p.json", "--starts", "1"],
+            tmp_path)
     assert r.status == 0, r.stderr
     assert sorted(p.name for p in (tmp_path / "figs").iterdir())[0] == "fit_loops.png"
     assert json.loads((tmp_path / "p.json").read_text())["model"] == "bouc-wen"
-    r = run(["-q", "report", loops, "-o", tmp_path / "r.html"], tmp_path, timeout=60)
-    assert r.status == 0, r.stderr
-    assert "run $\\nosuch$" in (tmp_path / "r.html").read_text()
     assert leftovers(tmp_path) == [] and leftovers(tmp_path / "figs") == []
 
 
