@@ -267,6 +267,13 @@ def test_an_unreadable_parent_is_not_writable(monkeypatch, tmp_path):
 
 
 # --- 10. tracebacks that became one line ---------------------------------------------------------------
+def _two_sample_record(f, g):
+    short = f.create_group("r1")
+    short.attrs.update(current=0.7, kind="rotary", test="r1")
+    for name in ("time", "displacement", "load"):
+        short.create_dataset(name, data=g[name][:2])
+
+
 def _currents_1e_300(t):
     for k, row in enumerate(t["rows"]):
         row["current"] = k * 1e-300
@@ -275,6 +282,11 @@ def _currents_1e_300(t):
 TRACEBACKS = [
     ("displacement-2e-12", lambda d, f: ["fit", write_loop_csv(d / "x.csv", scale={"displacement": 2e-12 / 0.1745})],
      2, ["x.csv", "no admissible beta + gamma"]),
+    ("record-of-2-samples-fit", lambda d, f: ["fit", write_loops_hdf5(d / "two.h5", _two_sample_record)],
+     2, ["two.h5:/r1", "no full cycle"]),
+    ("record-of-2-samples-predict", lambda d, f: ["predict", f["table"], write_loops_hdf5(d / "two.h5",
+                                                                                        _two_sample_record)],
+     2, ["two.h5:/r1", "no full cycle"]),
     ("tie-gamma-minus-beta", lambda d, f: ["fit", f["loops"], "--constrain", "gamma=-beta", "--starts", "1"],
      1, ["loops.csv", "not finite"]),
     ("seed-negative-predict", lambda d, f: ["predict", f["table"], f["loops"], "--samples", "2", "--seed", "-1"],

@@ -86,6 +86,6 @@ def savgol_velocity(time: np.ndarray, displacement: np.ndarray, frequency: float
     mean_dt = float(dt.mean())
     window = _window(t, frequency, window, polyorder)
     uniform = float(dt.std()) <= 0.01 * mean_dt
-    if x.size < window or not uniform:
-        return np.gradient(x, t, edge_order=2)
+    if x.size < window or not uniform:  # second-order ends need 3 samples: a 2-sample record gets first-order
+        return np.gradient(x, t, edge_order=2 if x.size > 2 else 1)
     return savgol_filter(x, window, polyorder, deriv=1, delta=mean_dt, mode="interp")
