@@ -212,7 +212,7 @@ def test_samples_are_bounded_by_the_memory_of_the_ensemble():
                                         "beta.__class__", "[beta][0]", "(lambda: beta)()", '"text"'])
 def test_ties_are_arithmetic_only(fitted, tmp_path, expression):
     r = run(["fit", fitted["loops"], "--constrain", f"gamma={expression}"], tmp_path, timeout=10)
-    assert_one_line_error(r, 2, "loops.csv", "constraint gamma=")
+    assert_one_line_error(r, 2, "constraint gamma=")
     assert "root:" not in r.stderr
 
 

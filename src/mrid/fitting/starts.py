@@ -15,7 +15,7 @@ from itertools import product
 
 import numpy as np
 
-from ..exceptions import InputError
+from ..exceptions import LoopFormatError
 from .problem import Layout, PreparedRecord
 
 Slot = tuple[str, int | None]
@@ -68,7 +68,7 @@ class Coordinates:
                 self.groups.append((tr, idx))
         for label, (lo, hi) in zip(self.labels, self.bounds, strict=True):
             if not lo < hi:  # the records' scale is beyond what the parameter bounds can fit
-                raise InputError(
+                raise LoopFormatError(
                     f"model {layout.model_class.name!r}: no admissible {label} for these records (search "
                     f"interval [{lo:.4g}, {hi:.4g}] is empty at the records' displacement amplitude "
                     f"{self.x_scale:.4g}, outside what the parameters' bounds can fit; wrong units?)")
