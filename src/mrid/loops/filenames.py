@@ -24,7 +24,7 @@ def compile_pattern(pattern: str | None, where: str) -> re.Pattern[str]:
         safe_pattern(pattern, where, LoopFormatError)
     try:
         regex = re.compile(pattern if pattern is not None else DEFAULT_PATTERN)
-    except re.error as exc:
+    except (re.error, OverflowError, RecursionError) as exc:  # e.g. a{1,99999999999}
         raise LoopFormatError(f"{where}: pattern {pattern!r} is not a regular expression "
                               f"({exc})") from None
     unknown = set(regex.groupindex) - set(NAME_GROUPS)
