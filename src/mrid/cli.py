@@ -825,14 +825,10 @@ def compare_command(ctx: click.Context, loops: tuple[str, ...], loop_options: di
 
 @contextlib.contextmanager
 def _naming(loops: Sequence[str]) -> Any:
-    """Prefix an error about the data (a failed computation, records a model cannot fit) raised
-    inside the block with the LOOPS it concerns, unless it names one; an option's error
-    (an unknown model, a bad --constrain) is about the option, not the files."""
-    from .exceptions import LoopFormatError
-
+    """Prefix an mrid error raised inside the block with the LOOPS it concerns, unless it names one."""
     try:
         yield
-    except (LoopFormatError, ComputationError) as exc:
+    except (InputError, ComputationError) as exc:
         text = str(exc)
         if any(str(given) in text for given in loops):
             raise
