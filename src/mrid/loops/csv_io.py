@@ -33,17 +33,7 @@ import numpy as np
 
 from .._atomic import atomic_path
 from ..exceptions import LoopFormatError
-from ..limits import (
-    CSV_ARROW_BYTES_PER_VALUE,
-    CSV_BYTES_PER_VALUE,
-    MAX_FILE_VALUES_BYTES,
-    MAX_HEADER_BYTES,
-    address_space_limited,
-    header_line_within,
-    max_line_bytes,
-    memory_for,
-    regular_file,
-)
+from ..limits import MAX_HEADER_BYTES, header_line_within, max_line_bytes, regular_file
 from ._columns import parse_units_option, si_factor
 from .dialect import WHITESPACE, Dialect, detect_dialect, read_sample
 from .filenames import compile_pattern, name_conditions
@@ -171,6 +161,14 @@ def _check_size(path: Path, sample: list[str], dialect: Dialect, where: str) -> 
     Cells = rows x fields, rows estimated from the file size and the sample's mean
     line length (a 10-million-row file is estimated in microseconds).
     """
+    from ..limits import (
+        CSV_ARROW_BYTES_PER_VALUE,
+        CSV_BYTES_PER_VALUE,
+        MAX_FILE_VALUES_BYTES,
+        address_space_limited,
+        memory_for,
+    )
+
     data = [ln for ln in sample[dialect.header_line + 1:] if ln.strip()] or sample
     line_bytes = max(1.0, sum(len(ln.encode("utf-8", "replace")) + 1 for ln in data) / len(data))
     rows = int(path.stat().st_size / line_bytes)
@@ -230,6 +228,8 @@ def _parse_frame(path: Path, dialect: Dialect, used: list[Column], where: str) -
 
     # Arrow reserves address space per thread and aborts (SIGABRT) when a ulimit -v denies it:
     # under such a limit the C engine reads, which raises MemoryError instead
+    from ..limits import address_space_limited
+
     if dialect.has_header and dialect.sep != WHITESPACE and not dialect.comments and not address_space_limited():
         try:
             return _read_fast(path, dialect, used)
