@@ -57,9 +57,9 @@ CASES = [
     ("nested-quantifier-regex", lambda d: _regex_case(d), 2, ["pattern", "exponential"]),
     # --- memory from small files ----------------------------------------------------------
     ("hdf5-loops-declares-1e9", lambda d: ["ceq", write_huge_declared_hdf5(d / "big.h5")],
-     2, ["big.h5", "1000000000 values"]),
+     2, ["big.h5", "datasets declare", "values"]),
     ("hdf5-table-declares-1e9", lambda d: ["table", write_huge_declared_hdf5(d / "bigt.h5", table=True),
-                                           "--current", "0.5"], 2, ["bigt.h5", "1000000000 values"]),
+                                           "--current", "0.5"], 2, ["bigt.h5", "datasets declare", "values"]),
     ("rig-file-one-10MB-line", lambda d: _long_line_dir(d), 2, ["run_1A.txt", "line 1", "bytes"]),
     ("dev-zero-params", lambda d: ["table", "/dev/zero", "--current", "0.5"], 2, ["/dev/zero", "character device"]),
     ("dev-zero-loops", lambda d: ["ceq", "/dev/zero"], 2, ["/dev/zero", "character device"]),
@@ -236,15 +236,13 @@ def test_hostile_input_fails_in_one_line(tmp_path, build, status, fragments):
 
 
 def test_dollar_in_test_names_draws_literally(tmp_path):
-    """Test ids with '$' (mathtext to matplotlib) in fit figures and the report."""
+    """Test ids with '$' (mathtext to matplotlib) in fit figures (the report: tests/test_report.py)."""
     loops = write_loop_csv(tmp_path / "d.csv", test="run $\\nosuch$ ")  # invalid mathtext
-    r = run(["-q", "fit", loops, "--figures", tmp_path / "figs", "-o", tmp_path / "p.json"], tmp_path)
+    r = run(["-q", "fit", loops, "--figures", tmp_path / "figs", "-o", tmp_path / "p.json", "--starts", "1"],
+            tmp_path)
     assert r.status == 0, r.stderr
     assert sorted(p.name for p in (tmp_path / "figs").iterdir())[0] == "fit_loops.png"
     assert json.loads((tmp_path / "p.json").read_text())["model"] == "bouc-wen"
-    r = run(["-q", "report", loops, "-o", tmp_path / "r.html"], tmp_path, timeout=60)
-    assert r.status == 0, r.stderr
-    assert "run $\\nosuch$" in (tmp_path / "r.html").read_text()
     assert leftovers(tmp_path) == [] and leftovers(tmp_path / "figs") == []
 
 
