@@ -106,3 +106,12 @@ def test_cli_start_and_starts(stiff_dahl, tmp_path):
     assert res.exit_code == 2 and "mrid: error:" in res.output and "--start" in res.output
     res = runner.invoke(main, ["-q", "fit", str(loops), "--model", "dahl", "--start", "k=1"])
     assert res.exit_code == 2 and "start: 'k' is solved by linear least squares" in res.output
+
+
+def test_more_starts_than_given_add_the_models_grid(stiff_dahl):
+    # one start given, at a poor sigma: with one search the fit keeps to it; asking for more
+    # searches than starts were given adds the model's grid (the decades of sigma)
+    given = fit_global(stiff_dahl, "dahl", starts={"sigma": 50.0}, n_starts=1)
+    more = fit_global(stiff_dahl, "dahl", starts={"sigma": 50.0}, n_starts=3)
+    assert given.nrmse > 0.1  # sigma = 50 1/m: a local optimum far from 20 000
+    assert more.nrmse < 0.0097 and more.values["sigma"][0] == pytest.approx(SIGMA, rel=0.01)

@@ -407,6 +407,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
         say(f"warm start from a {seed_name} fit")
         starts = _warm_starts(seed_name, model_class, prepared, currents, solver_opts, zero_tests)
     grid = candidate_starts(coords, prepared, starts)
+    if starts is not None and len(grid) < n_starts:  # more searches asked than given starts: the model's grid too
+        grid += candidate_starts(coords, prepared)
     say(f"start grid: {len(grid)} points")
     # the start grid and the multi-start searches run on a decimated path (z depends only
     # on the path, so it is a faithful sketch); one search then polishes on the full data

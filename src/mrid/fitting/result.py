@@ -220,7 +220,9 @@ class FitResult:
             invariant_values=_invariants(layout.model_class, values_at, slots, cov), source=source,
             laws=laws, constraints={n: t.expr for n, t in layout.ties.items()},
             coefficient_units={c: layout.specs[c].unit for cs in layout.law_coefficients.values() for c in cs})
-        warnings = _diagnose(**fields, relative_error=np.abs(sd) / np.maximum(np.abs(slot_values), 1e-300))
+        with np.errstate(over="ignore"):  # a value at 0 with a finite error: an infinite relative error
+            relative = np.abs(sd) / np.maximum(np.abs(slot_values), 1e-300)
+        warnings = _diagnose(**fields, relative_error=relative)
         warnings += value_warnings(values, stderr, layout.fixed, _linear_at_bounds(problem, lam, currents),
                                    layout.model_class.load_offset)
         warnings += layout.model_class.fit_diagnostics(values, currents, data_scales(records, currents))
