@@ -417,6 +417,8 @@ class VarProProblem:
         #: extra keywords of the model's ``design`` / ``design_sensitivities`` (a sketch's
         #: looser integrator tolerance, :attr:`~mrid.models.HysteresisModel.search_options`)
         self.design_options = dict(design_options or {})
+        if layout.record_zeros and len(layout.record_zeros) != len(records):
+            raise ValueError(f"the layout has {len(layout.record_zeros)} record zeros for {len(records)} records")
         self.theta_slots = layout.theta_slots()
         self.lambda_slots = layout.lambda_slots()
         self._lam_index = {s: k for k, s in enumerate(self.lambda_slots)}
