@@ -108,11 +108,11 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def time_cli_cv() -> tuple[float, float]:
-    """Wall time of ``mrid -q cv <utfsm> --model bouc-wen`` in a fresh interpreter [s] (imports included),
-    and the machine's 1-minute load average just after."""
+    """Wall time of ``mrid -q cv <utfsm> --model bouc-wen --workers 1`` in a fresh interpreter [s] (imports
+    included; the folds in that process, as the figure always was), and the 1-minute load average just after."""
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", "from mrid.cli import main; main()", "-q", "cv", str(utfsm_path()),
-                    "--model", "bouc-wen"], check=True, capture_output=True)
+                    "--model", "bouc-wen", "--workers", "1"], check=True, capture_output=True)
     return time.perf_counter() - t0, os.getloadavg()[0]
 
 
@@ -358,9 +358,9 @@ def reading_section(comparison, cli_seconds: tuple[float, float] | None) -> list
                      f"{_pct(s_fast['10mm2Hz'])} / {_pct(s_fast['5mm4Hz'])} (10mm2Hz / 5mm4Hz).")
     if cli_seconds is not None:
         seconds, load = cli_seconds
-        lines.append(f"- Speed: `mrid -q cv mr_damper_utfsm.h5 --model bouc-wen` (6 folds, a fresh process, "
-                     f"imports included) took {seconds:.1f} s here, with a 1-minute load average of {load:.1f} "
-                     "on 2 cores (other jobs running); the target is under 30 s.  `python "
+        lines.append("- Speed: `mrid -q cv mr_damper_utfsm.h5 --model bouc-wen --workers 1` (6 folds, a fresh "
+                     f"process, imports included) took {seconds:.1f} s here, with a 1-minute load average of "
+                     f"{load:.1f} on 2 cores (other jobs running); the target is under 30 s.  `python "
                      "benchmarks/bench_crossval.py` measures it against one fit in the same process.")
     return lines
 
