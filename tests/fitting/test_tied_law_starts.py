@@ -6,6 +6,8 @@ gamma as it was, so beta + gamma started 2000 times too large: a yield displacem
 saturates at once, a start at 28 % NRMSE, and a fit that ended there (27 %, against 4 % free).
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from synthetic_bouc_wen import make_loops
@@ -46,8 +48,9 @@ def degenerate_free_fit(monkeypatch):
         if kwargs.get("constraints") == {} and kwargs.get("laws") == {}:  # the start's free fit
             bsum = res.values["beta"] + res.values["gamma"]
             gamma = np.where(res.currents <= 0.25, 1000.0 * bsum, res.values["gamma"])
-            res.values["beta"], res.values["gamma"] = bsum - gamma, gamma
             seen["bsum"] = bsum
+            # a result is read-only: the degenerate one is a new result
+            return dataclasses.replace(res, values={**res.values, "beta": bsum - gamma, "gamma": gamma})
         return res
 
     monkeypatch.setattr(fit_module, "fit_global", free_fit)
