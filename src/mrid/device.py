@@ -401,7 +401,7 @@ class MRDevice:
         self.model_name = table.model_name
         self._model = table.model_class
         self._method = method or table.method
-        self._step_fn = self._model.step_kernel()
+        self._step_fn = _kernels().TypedStep(self._model.step_kernel())  # typed once: a fast step from Python
         self._laws = law_arrays(table, self._method) if _laws is None else _laws
         self._policy = _policy(table, out_of_range, clamp)
         self._lo, self._hi = table.current_range

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, cfunc, njit, types  # noqa: F401  (carray/cfunc re-exported for the models)
+from numba import carray, cfunc, njit, typeof, types  # noqa: F401  (carray/cfunc re-exported for the models)
 
 #: the C signature of every model's step (see the module docstring)
 STEP_SIGNATURE = types.float64(types.CPointer(types.float64), types.CPointer(types.float64),
@@ -45,6 +45,24 @@ STEP_SIGNATURE = types.float64(types.CPointer(types.float64), types.CPointer(typ
 def step_cfunc(fn):
     """Compile ``fn`` as a model step (a cached ``cfunc`` of :data:`STEP_SIGNATURE`)."""
     return cfunc(STEP_SIGNATURE, cache=True)(fn)
+
+
+class TypedStep:
+    """A model's step with its numba type worked out once, for calls from Python.
+
+    numba types a ``cfunc`` argument afresh at every call of a compiled function from
+    Python (about 20 us, most of the cost of one ``MRDevice.step``); this object carries
+    the type (``_numba_type_``) and hands numba the step's address (numba's wrapper-address
+    protocol), so such a call costs what its arrays cost.  Inside compiled code it is the
+    step itself.
+    """
+
+    def __init__(self, step) -> None:
+        self.cfunc = step
+        self._numba_type_ = typeof(step)
+
+    def __wrapper_address__(self, *_signature) -> int:
+        return self.cfunc.address
 
 
 @njit(cache=True, inline="always")
