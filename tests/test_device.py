@@ -301,12 +301,14 @@ def test_every_current_law_matches_the_table(method):
         seed_table().with_options(method="exp-sat").device()
 
 
-@pytest.mark.parametrize("model", ["bouc-wen", "bouc-wen-shape", "spencer", "dahl", "bingham", "tanh"])
-def test_current_for_recovers_the_current_that_produced_a_load(model):
+@pytest.mark.parametrize(("model", "eta"), [(m, None) for m in ("bouc-wen", "bouc-wen-shape", "spencer", "dahl",
+                                                                  "bingham", "tanh")]
+                         + [("bouc-wen", 190.0), ("spencer", 190.0)])
+def test_current_for_recovers_the_current_that_produced_a_load(model, eta):
     table = _table(model)
     t, x, v = _record(model, 401)
     cur = 0.5 + 0.45 * np.sin(5.0 * t)
-    dev = table.device(displacement=x[0])
+    dev = table.device(displacement=x[0], command_filter=eta)  # with a filter: the command, not u
     errors = []
     for k in range(1, x.size):
         dt = t[k] - t[k - 1]
