@@ -190,8 +190,8 @@ def test_the_filter_is_exact_for_a_step_command():
 
 
 def _spencer_with_a_dipping_gamma():
-    """A Spencer table whose gamma at its four currents is positive, but whose poly2 law of
-    gamma (a least-squares quadratic) goes below 0 between 1/3 and 2/3 A."""
+    """A Spencer table whose gamma at its four currents is positive, but whose poly2 and poly3
+    laws of gamma (the symmetric values lie on one parabola) go below 0 between 1/3 and 2/3 A."""
     cur = np.array([0.0, 1 / 3, 2 / 3, 1.0])
     rows = [spencer_1997_params(u) for u in cur]
     values = {k: [r[k] for r in rows] for k in rows[0]}
@@ -199,22 +199,24 @@ def _spencer_with_a_dipping_gamma():
     return ParameterTable("spencer", cur, values, kind="linear"), values
 
 
-def test_a_poly2_law_leaving_the_admissible_set_is_refused_everywhere():
+@pytest.mark.parametrize("method", ["poly2", "poly3"])
+def test_a_polynomial_law_leaving_the_admissible_set_is_refused_everywhere(method):
     table, values = _spencer_with_a_dipping_gamma()  # pchip (the default) keeps gamma > 0
     t, x, v = _record("spencer", 201)
-    message = r"parameter 'gamma' = -2\d{4}\.\d+ is outside its bounds \[0, .* at 0\.36\d* A \(current law 'poly2'"
+    message = (r"parameter 'gamma' = -2\d{4}\.\d+ is outside its bounds \[0, .* at 0\.36\d* A "
+               rf"\(current law '{method}'")
     with pytest.raises(ModelError, match=message):
-        table.simulate(t, x, 0.5, method="poly2")
+        table.simulate(t, x, 0.5, method=method)
     with pytest.raises(ModelError, match=message):
-        table.simulate(t, x, np.full(t.size, 0.1), method="poly2")  # anywhere: the law is checked, not the samples
+        table.simulate(t, x, np.full(t.size, 0.1), method=method)  # anywhere: the law is checked, not the samples
     with pytest.raises(ModelError, match=message):
-        table.device(method="poly2").step(0.001, 0.01, 0.5, 1e-3)
+        table.device(method=method).step(0.001, 0.01, 0.5, 1e-3)
     with pytest.raises(ModelError, match=message):
-        table.to_iosys(method="poly2")
+        table.to_iosys(method=method)
     with pytest.raises(TableError, match=message):
-        ParameterTable("spencer", table.currents, values, kind="linear", method="poly2")
+        ParameterTable("spencer", table.currents, values, kind="linear", method=method)
     with pytest.raises(ComputationError, match="gamma at 0.5 A is -262500"):  # what table.model says
-        table.model(0.5, method="poly2")
+        table.model(0.5, method=method)
     assert np.all(np.isfinite(table.simulate(t, x, 0.5)))
 
 
