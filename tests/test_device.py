@@ -164,6 +164,8 @@ def test_a_table_filter_is_the_default_of_simulate_step_and_iosys(model):
     np.testing.assert_array_equal(table.simulate(t, x, cur, velocity=v), ref)
     assert _rel(_step_through(table.device(displacement=x[0]), t, x, v, cur), ref) <= 1e-9
     assert table.to_iosys().state_labels[-1] == "command_filtered"
+    np.testing.assert_array_equal(table.simulate(t, x, cur, velocity=v, command_filter=math.inf),
+                                  base.simulate(t, x, cur, velocity=v))  # inf: no filter
     with pytest.raises(InputError, match="command_filter must be a rate eta > 0"):
         table.simulate(t, x, cur, command_filter=0.0)
     with pytest.raises(TableError, match="command_filter eta must be > 0"):

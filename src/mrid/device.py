@@ -255,7 +255,7 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     command_filter : float, optional
         Rate eta [1/s] of the model's first-order command filter ``du/dt = eta (c - u)``
         (Spencer et al. 1997), a state of the device; the table's (``table.command_filter``,
-        None for a constant-current fit: no filter) when None.
+        None for a constant-current fit: no filter) when None; ``math.inf``: no filter.
     method : str, optional
         Current law; the table's default when omitted.
     out_of_range : {"refuse", "clamp", "extrapolate"}, optional
@@ -384,7 +384,7 @@ class MRDevice:
         Initial displacement [rad or m].
     command_filter : float, optional
         Rate eta [1/s] of the first-order command filter (a state of the device); the
-        table's when None (none for a constant-current fit).
+        table's when None (none for a constant-current fit); ``math.inf``: no filter.
 
     Notes
     -----
