@@ -258,7 +258,7 @@ def simulate(table, time: Any, displacement: Any, current: Any, *, velocity: Any
     command_filter : float, optional
         Rate eta [1/s] of the model's first-order command filter ``du/dt = eta (c - u)``
         (Spencer et al. 1997), a state of the device; the table's (``table.command_filter``,
-        None for a constant-current fit: no filter) when None.
+        None for a constant-current fit: no filter) when None; ``math.inf``: no filter.
     method : str, optional
         Current law; the table's default when omitted.
     out_of_range : {"refuse", "clamp", "extrapolate"}, optional
@@ -387,7 +387,7 @@ class MRDevice:
         Initial displacement [rad or m].
     command_filter : float, optional
         Rate eta [1/s] of the first-order command filter (a state of the device); the
-        table's when None (none for a constant-current fit).
+        table's when None (none for a constant-current fit); ``math.inf``: no filter.
 
     Notes
     -----
@@ -404,7 +404,7 @@ class MRDevice:
         self.model_name = table.model_name
         self._model = table.model_class
         self._method = method or table.method
-        self._step_fn = self._model.step_kernel()
+        self._step_fn = _kernels().TypedStep(self._model.step_kernel())  # typed once: a fast step from Python
         self._laws = law_arrays(table, self._method) if _laws is None else _laws
         self._policy = _policy(table, out_of_range, clamp)
         self._lo, self._hi = table.current_range
