@@ -101,6 +101,77 @@ def throughput():
                   f"({n / dt / 1e6:6.1f} Msamples/s); velocity derived: {dt_v * 1e3:8.1f} ms")
 
 
+# The reference compiled kernel: Eq. 3 as one would write it with numba, classical RK4
+# in the displacement, REFERENCE_SUBSTEPS steps per sample (on the seed's 1 kHz sinusoid
+# its z is within 2e-7 of the exact step; 1 step: 5e-5, 8 steps: 1e-8).
+REFERENCE_SUBSTEPS = 4
+
+
+def _reference_kernel():
+    from numba import njit
+
+    @njit(cache=True)
+    def rk4_torque(out, x, v, alpha, c, A, beta, gamma, z0, m):
+        z = z0
+        out[0] = c * v[0] + alpha * z
+        for i in range(1, x.shape[0]):
+            h = (x[i] - x[i - 1]) / m
+            s = 1.0 if h > 0.0 else -1.0
+            for _ in range(m):
+                k1 = A - (gamma * s * z * abs(z) + beta * z * z)
+                y = z + 0.5 * h * k1
+                k2 = A - (gamma * s * y * abs(y) + beta * y * y)
+                y = z + 0.5 * h * k2
+                k3 = A - (gamma * s * y * abs(y) + beta * y * y)
+                y = z + h * k3
+                k4 = A - (gamma * s * y * abs(y) + beta * y * y)
+                z += h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            out[i] = c * v[i] + alpha * z
+
+    return rk4_torque
+
+
+def reference_ratio(n=1_000_000, rounds=5):
+    """BoucWen.torque (its automatic n = 2 path, and numpy forced) against the reference
+    compiled kernel, interleaved round by round in this process; best of the rounds."""
+    from mrid.models import bouc_wen
+
+    t, sine, _ = signals(n)
+    v = np.gradient(sine, t, edge_order=2)
+    p = MODEL.params
+    kern = _reference_kernel()
+    out = np.empty(n)
+
+    def ref(m=REFERENCE_SUBSTEPS):
+        kern(out, sine, v, p["alpha"], p["c"], p["A"], p["beta"], p["gamma"], 0.0, m)
+
+    chosen = bouc_wen.n2_path(n)
+    ref(1)  # compile or load both variants
+    ref()
+    err = float(np.max(np.abs(out - MODEL.torque(t, sine, velocity=v))) / np.max(np.abs(out)))
+    times = {"auto": np.inf, "numpy": np.inf, "reference": np.inf, "rk4_1": np.inf, "rk4_2": np.inf}
+    saved = bouc_wen.N2_PATH
+    try:
+        for _ in range(rounds):
+            for key, fn in (("auto", lambda: MODEL.torque(t, sine, velocity=v)),
+                            ("reference", ref), ("rk4_1", lambda: ref(1)), ("rk4_2", lambda: ref(2))):
+                times[key] = min(times[key], best(fn, 1))
+            bouc_wen.N2_PATH = "numpy"
+            times["numpy"] = min(times["numpy"], best(lambda: MODEL.torque(t, sine, velocity=v), 1))
+            bouc_wen.N2_PATH = saved
+    finally:
+        bouc_wen.N2_PATH = saved
+    r = times["reference"]
+    print(f"  {n:,d} samples, sinusoid: BoucWen.torque ({chosen} path) {times['auto'] * 1e3:7.1f} ms, "
+          f"reference compiled kernel (RK4, {REFERENCE_SUBSTEPS} steps/sample, rel. diff {err:.0e}) "
+          f"{r * 1e3:7.1f} ms: torque/reference {times['auto'] / r:.2f}x")
+    print(f"  numpy path forced {times['numpy'] * 1e3:7.1f} ms ({times['numpy'] / r:.2f}x the reference); "
+          f"RK4 one step/sample {times['rk4_1'] * 1e3:7.1f} ms, two {times['rk4_2'] * 1e3:7.1f} ms "
+          f"(torque/RK4 at 1 and 2 steps: {times['auto'] / times['rk4_1']:.2f}x, "
+          f"{times['auto'] / times['rk4_2']:.2f}x)")
+    return times
+
+
 def peak_memory():
     n = 10_000_000
     t, sine, _ = signals(n)
@@ -179,14 +250,29 @@ def scipy_ratio():
               f"max rel. error of z {err:.1e}, ratio {dt / dt_mrid:9.0f}x slower")
 
 
-def main():
+def main(argv=None):
+    import argparse
+
     import numba
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="only the 1e6-sample torque against the "
+                    "reference compiled kernel and solve_ivp")
+    quick = ap.parse_args(argv).quick
 
     print(f"mrid model benchmarks (numpy {np.__version__}, numba {numba.__version__}, "
           f"{os.cpu_count()} cpus)")
-    print("compile:")
-    compile_times()
+    if quick:
+        print("against scipy solve_ivp on Eq. 3 in time:")
+        scipy_ratio()
+    else:
+        print("compile:")
+        compile_times()
+    print(f"load average {os.getloadavg()[0]:.2f}")
     print("Bouc-Wen (exact n = 2 step, seed Table 1 text-order reading, 0 A):")
+    reference_ratio()
+    if quick:
+        return
     throughput()
     print("memory:")
     peak_memory()

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrid.models import BoucWen
+from mrid.models import BoucWen, bouc_wen
 from mrid.models._bouc_wen_kernels import z_path_into
 from mrid.models._bouc_wen_runs import monotone_runs, z_path
 
@@ -91,7 +91,8 @@ def test_a_diverging_run_is_left_to_the_stepped_kernel():
     assert z_path(x, 1.0, 3e3, 1e3, 0.0) is not None
 
 
-def test_boucwen_torque_uses_the_run_path():
+def test_boucwen_torque_uses_the_run_path(monkeypatch):
+    monkeypatch.setattr(bouc_wen, "N2_PATH", "numpy")
     t = np.linspace(0.0, 2.0, 2001)
     x = 0.05 * np.sin(2 * np.pi * t)
     v = np.gradient(x, t)
@@ -149,7 +150,8 @@ def test_z_paths_over_many_sets_equals_one_at_a_time():
     assert np.isnan(z_paths(x, [1.0], [3e3], [-1e3])[:, 1:]).all()  # diverges: NaN after the first move
 
 
-def test_design_many_equals_design_and_walls_inadmissible_sets():
+def test_design_many_equals_design_and_walls_inadmissible_sets(monkeypatch):
+    monkeypatch.setattr(bouc_wen, "N2_PATH", "numpy")  # the stacked passes are numpy's
     t = np.linspace(0.0, 2.0, 801)
     x = 0.05 * np.sin(2 * np.pi * t)
     v = np.gradient(x, t)
@@ -166,7 +168,8 @@ def test_design_many_equals_design_and_walls_inadmissible_sets():
         np.testing.assert_allclose(got[1], basis, rtol=1e-13, atol=1e-13 * np.abs(basis).max())
 
 
-def test_problem_costs_at_many_points_equal_cost_point_by_point():
+def test_problem_costs_at_many_points_equal_cost_point_by_point(monkeypatch):
+    monkeypatch.setattr(bouc_wen, "N2_PATH", "numpy")  # the stacked passes are numpy's
     from mrid.fitting.problem import Layout, VarProProblem, prepare_records
     from mrid.fitting.starts import Coordinates, candidate_starts
     from mrid.loops import read_loops
@@ -183,7 +186,8 @@ def test_problem_costs_at_many_points_equal_cost_point_by_point():
     assert np.argmin(together) == np.argmin(one_by_one)
 
 
-def test_design_records_equals_design_record_by_record():
+def test_design_records_equals_design_record_by_record(monkeypatch):
+    monkeypatch.setattr(bouc_wen, "N2_PATH", "numpy")  # the stacked passes are numpy's
     rng = np.random.default_rng(5)
     records, params = [], []
     for _ in range(6):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -12,11 +13,12 @@ from ..exceptions import IntegrationWarning, ModelError
 from ._bouc_wen_runs import PathPlan
 from ._bouc_wen_runs import z_path as z_path_runs
 from ._bouc_wen_runs import z_paths as z_paths_runs
+from ._kernel_state import kernels_cached, kernels_loaded
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
 
 __all__ = ["GRID_RATIOS", "RATIO_MAX", "BetaGammaSearch", "BoucWen", "bouc_wen_invariants",
-           "bouc_wen_torque_batch"]
+           "bouc_wen_torque_batch", "n2_path"]
 
 # step_z(z, dx, A, beta, gamma) -> z: the exact n = 2 step of z over a displacement
 # increment dx (a numba function, callable from other kernels such as the validator's);
@@ -29,6 +31,40 @@ def __getattr__(name: str):  # noqa: ANN202
 
         return step_z
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+#: which n = 2 path a whole-path evaluation takes: "auto" (:func:`n2_path`), "numpy", "compiled"
+N2_PATH = "auto"
+#: samples from which a first n = 2 evaluation loads numba and its cached kernel (about
+#: 1 s once per process) instead of running in numpy (2 to 4 times the kernel's time)
+N2_LOAD_MIN_SAMPLES = 1_000_000
+#: samples from which it compiles the kernel when numba's cache holds none (a few
+#: seconds once per machine, about what one numpy pass of this length costs)
+N2_COMPILE_MIN_SAMPLES = 10_000_000
+_KERNELS = "mrid.models._bouc_wen_kernels"
+_KERNEL_SOURCE = Path(__file__).with_name("_bouc_wen_kernels.py")
+
+
+def n2_path(samples: int, torque: bool = True) -> str:
+    """``"compiled"`` or ``"numpy"``: the n = 2 path for a whole-path evaluation of ``samples``.
+
+    Both are the exact step (they agree to rounding, ``tests/models/test_n2_paths.py``).
+    The compiled kernel (about 40 ns per sample) whenever it is loaded in this process;
+    for a long input (:data:`N2_LOAD_MIN_SAMPLES`) when numba's cache holds it, and for a
+    very long one (:data:`N2_COMPILE_MIN_SAMPLES`) even when it must be compiled.  numpy
+    otherwise: a short input or a first run on a machine without compiled code pays
+    neither numba's import nor a compile.  :data:`N2_PATH` forces one of the two.
+    """
+    if N2_PATH != "auto":
+        return N2_PATH
+    names = ("torque_path_into",) if torque else ("z_path_into",)
+    if kernels_loaded(_KERNELS, names):
+        return "compiled"
+    if samples >= N2_COMPILE_MIN_SAMPLES:
+        return "compiled"
+    if samples >= N2_LOAD_MIN_SAMPLES and kernels_cached(_KERNEL_SOURCE, names + ("_advance_unloading",)):
+        return "compiled"
+    return "numpy"
+
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
 GENERAL_N_TOL = 1e-12
@@ -366,11 +402,13 @@ class BoucWen(HysteresisModel):
               p: dict[str, float], *, torque: bool) -> np.ndarray:
         cls._check_z0(z0, p)
         if p["n"] == 2.0:
-            # numpy, run by run (no compiler); the stepped numba kernel where a run would
-            # start beyond the unstable fixed point (with gamma >= 0 only by rounding)
-            z = z_path_runs(x, p["A"], p["beta"], p["gamma"], z0)
-            if z is not None:
-                return c * v + alpha * z if torque else z
+            # numpy, run by run, unless the compiled kernel is ready or worth loading
+            # (n2_path); the stepped kernel also where a run would start beyond the
+            # unstable fixed point (with gamma >= 0 only by rounding)
+            if n2_path(x.shape[0], torque) == "numpy":
+                z = z_path_runs(x, p["A"], p["beta"], p["gamma"], z0)
+                if z is not None:
+                    return c * v + alpha * z if torque else z
             from ._bouc_wen_kernels import torque_path_into, z_path_into
 
             out = np.empty_like(x)
