@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mrid.loops import LoopRecord, RecordSet
+from mrid.models import get_model
 
 
 def make_loops(currents, alpha, c, *, A=1.0, beta, gamma, amplitude=0.17453292519943295, frequency=1.0,
@@ -53,3 +54,18 @@ def truth_nrmse(records, clean):
         err = r.load - y
         out.append(np.sqrt(np.mean(err**2)) / np.ptp(r.load))
     return float(np.sqrt(np.mean(np.square(out))))
+
+
+def make_spencer_loops():
+    """Two Spencer loops (0 and 1 A) at 2000 samples per cycle, 1 % noise [m], [N]."""
+    cls = get_model("spencer")
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 2.5, 5e-4)  # 2000 samples per cycle
+    x = 0.01 * np.sin(2 * np.pi * t)
+    recs = []
+    for k, (i, a, c0, c1) in enumerate([(0.0, 3e4, 1500.0, 2e4), (1.0, 1.5e5, 6000.0, 8e4)]):
+        m = cls(alpha=a, c0=c0, c1=c1, k0=500.0, k1=300.0, x0=0.0, A=1.0, beta=2e4, gamma=2e4, n=2.0)
+        y = m.torque(t, x)
+        recs.append(LoopRecord(t, x, y + rng.normal(0, 0.01 * np.max(np.abs(y)), y.size), i, kind="linear",
+                               test=f"s{k}", frequency=1.0))
+    return RecordSet(recs)

@@ -6,11 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from synthetic_bouc_wen import make_loops
+from synthetic_bouc_wen import make_loops, make_spencer_loops
 
 import mrid.fitting.fit as fit_module
 from mrid.fitting import fit_global
-from mrid.loops import LoopRecord, RecordSet
 from mrid.models import get_model
 
 
@@ -44,17 +43,7 @@ def test_bouc_wen_fit_on_a_sketch_lands_on_the_full_data_optimum(monkeypatch):
 
 @pytest.fixture(scope="module")
 def spencer_loops():
-    cls = get_model("spencer")
-    rng = np.random.default_rng(7)
-    t = np.arange(0.0, 2.5, 5e-4)  # 2000 samples per cycle
-    x = 0.01 * np.sin(2 * np.pi * t)
-    recs = []
-    for k, (i, a, c0, c1) in enumerate([(0.0, 3e4, 1500.0, 2e4), (1.0, 1.5e5, 6000.0, 8e4)]):
-        m = cls(alpha=a, c0=c0, c1=c1, k0=500.0, k1=300.0, x0=0.0, A=1.0, beta=2e4, gamma=2e4, n=2.0)
-        y = m.torque(t, x)
-        recs.append(LoopRecord(t, x, y + rng.normal(0, 0.01 * np.max(np.abs(y)), y.size), i, kind="linear",
-                               test=f"s{k}", frequency=1.0))
-    return RecordSet(recs)
+    return make_spencer_loops()
 
 
 def test_spencer_sketch_and_search_tolerance_do_not_move_the_optimum(spencer_loops, monkeypatch):

@@ -8,11 +8,10 @@ import os
 
 import numpy as np
 import pytest
+from test_bouc_wen_runs import _battery
 
 from mrid.models import BoucWen, bouc_wen
 from mrid.models._kernel_state import kernels_cached, kernels_loaded
-
-from test_bouc_wen_runs import _battery
 
 
 @pytest.mark.parametrize("torque", [True, False])

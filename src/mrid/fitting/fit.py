@@ -83,7 +83,7 @@ def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarr
     _, sketch = _search_problems(VarProProblem(layout, prepared), prepared, layout)
     coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
-    costs = [sketch.cost(coords.to_values(u)) for u in grid]
+    costs = sketch.costs([coords.to_values(u) for u in grid])  # the grid in one pass where the model can
     _, u = _local_fit(sketch, coords, grid[int(np.nanargmin(costs))], {**solver, "max_nfev": 100})
     theta = coords.to_values(u)
     lam, _ = sketch.solve(theta)
@@ -164,6 +164,38 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         u, ok, msg, reached = np.array(stop.u, dtype=float), False, stop.message, stop.reached
     params = {n: _Value(float(x)) for n, x in zip(coords.names, u, strict=True)}
     return SearchOutcome(ok, msg, params, nfev[0], reached), u
+
+
+#: the polish's certificate when it runs with the model's looser search options (Spencer's
+#: integrator at 1e-6): their error leaves the cost and the Jacobian noisy at about 1e-8
+#: of the cost (on the UTFSM tests the Gauss-Newton decrease predicted at fresh Jacobians
+#: stalls at 1-4e-8), so the polish certifies a predicted decrease below this instead
+POLISH_NOISE_RTOL = 1e-7
+
+
+def _polish(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any]):
+    """The last search, on every sample, from the sketch's best point: (outcome, u).
+
+    With the exact Jacobian and scipy's search, Gauss-Newton steps that reuse the
+    Jacobian and end with a certificate (:func:`mrid.fitting.polish.gauss_newton_polish`,
+    ``ftol`` as the search's); a trust-region search (:func:`_local_fit`) from where it
+    stopped when it cannot certify, and for every other setting.
+    """
+    jac = projected_jacobian(problem, coords, solver.get("jac", "auto")) if coords.names else None
+    if not isinstance(jac, ProjectedJacobian) or solver.get("method", "least_squares") != "least_squares":
+        return _local_fit(problem, coords, u0, solver)
+    from .polish import gauss_newton_polish
+
+    lo, hi = (np.array(b, dtype=float) for b in zip(*coords.bounds, strict=True))
+    budget = solver.get("max_nfev") or NFEV_PER_PARAMETER * (len(coords.names) + 1)
+    out = gauss_newton_polish(lambda u: problem.residual(coords.to_values(u)), jac, u0, lo, hi,
+                              ftol=float(solver.get("ftol", DEFAULT_SOLVER["ftol"])), max_residuals=budget,
+                              certify_rtol=POLISH_NOISE_RTOL if problem.design_options else 0.0)
+    log.debug("polish: %s (%d residuals, %d Jacobians)", out.message, out.n_residuals, out.n_jacobians)
+    if not out.certified:
+        return _local_fit(problem, coords, out.u, solver)
+    params = {n: _Value(float(x)) for n, x in zip(coords.names, out.u, strict=True)}
+    return SearchOutcome(True, out.message, params, out.n_residuals), out.u
 
 
 def _lmfit_fit(problem, coords, u0, solver, kws, jac):
@@ -384,7 +416,7 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
                                           CONFIRM_RTOL if sketch is full else BASIN_RTOL)
     if sketch is not full:
         say("polishing on the full data")
-        res, u = _local_fit(full, coords, u, solver_opts)
+        res, u = _polish(full, coords, u, solver_opts)
         attempts.append(_attempt("best of the above", full.cost(coords.to_values(u)), full.n_residuals, res))
     for searched in {id(p): p for p in (full, sketch) if p is not problem}.values():
         problem.n_evaluations += searched.n_evaluations
