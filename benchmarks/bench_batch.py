@@ -60,7 +60,9 @@ def bench_fleet(paths: list[Path], out: Path) -> None:
     from mrid import batch
 
     times = {}
+    loads = []
     for workers in (1, 2):
+        loads.append(os.getloadavg()[0])
         t0 = time.perf_counter()
         with batch.local_client(workers) as client:
             t_up = time.perf_counter() - t0
@@ -69,7 +71,11 @@ def bench_fleet(paths: list[Path], out: Path) -> None:
         ok = int((summary["status"] == "ok").sum())
         print(f"batch of {len(paths)} devices, {workers} worker(s): {times[workers]:7.2f} s "
               f"(cluster start {t_up:.1f} s; {ok} ok; median fit {summary['fit_time[s]'].median():.2f} s)")
-    print(f"  ratio 2 workers / 1 worker: {times[2] / times[1]:.3f}  (target <= 0.65)")
+    loads.append(os.getloadavg()[0])
+    print(f"  ratio 2 workers / 1 worker: {times[2] / times[1]:.3f}  (target <= 0.65); parallel efficiency "
+          f"T1 / (2 x T2) {times[1] / (2 * times[2]):.1%}; load average {loads[0]:.2f} before, "
+          f"{loads[1]:.2f} between, {loads[2]:.2f} after, on {os.cpu_count()} cores (other load takes cores "
+          "from the 2 workers, not from the 1)")
 
 
 def bench_sweep(n_cases: int, threads: bool = True) -> None:

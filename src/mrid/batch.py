@@ -62,11 +62,14 @@ def _require_dask(what: str) -> None:
 
 
 def _limit_threads() -> Any:
-    """One BLAS/OpenMP and one numba thread in this process; returns the threadpoolctl handle."""
+    """One BLAS/OpenMP, one numba and one record-pool thread in this process; returns the threadpoolctl handle."""
     import numba
     from threadpoolctl import threadpool_limits
 
+    from .fitting.jacobian import set_record_threads
+
     numba.set_num_threads(1)
+    set_record_threads(1)  # a fit's record pool too: the other workers use the other cores
     return threadpool_limits(limits=1)
 
 
@@ -194,6 +197,19 @@ def _run_chunk(func: Callable[..., Any], items: Sequence[Any], common: Mapping[s
     return [func(item, **common) for item in items]
 
 
+def task_size(n_items: int, workers: int, chunk: int | None = None) -> int:
+    """Items per task: ``chunk``, or enough tasks for at least :data:`TASKS_PER_WORKER` per worker.
+
+    Rounded down, so that the last round of tasks leaves a worker idle for at most a
+    quarter of its share: 13 devices on 2 workers go as 13 tasks (the ideal 7/13 of the
+    serial time), where tasks of 2 devices would leave one worker idle for two (8/13).
+    """
+    size = chunk if chunk is not None else max(1, n_items // (TASKS_PER_WORKER * max(1, workers)))
+    if size < 1:
+        raise InputError(f"chunk must be at least 1, got {size}")
+    return size
+
+
 def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = None, chunk: int | None = None,
               common: Mapping[str, Any] | None = None, retries: int = 2,
               on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
@@ -211,7 +227,8 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
     client : distributed.Client, optional
         Where to run; None runs serially in this process.
     chunk : int, optional
-        Items per task; default: about :data:`TASKS_PER_WORKER` tasks per worker.  Each
+        Items per task; default: at least :data:`TASKS_PER_WORKER` tasks per worker
+        (the load is then balanced to within a quarter of a worker's share).  Each
         task should run for a second or more, so that the scheduler's few milliseconds
         per task do not count.
     common : mapping, optional
@@ -242,9 +259,7 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
     from distributed import as_completed
 
     prepare_client(client)
-    size = chunk or max(1, math.ceil(len(items) / (TASKS_PER_WORKER * n_workers(client))))
-    if size < 1:
-        raise InputError(f"chunk must be at least 1, got {size}")
+    size = task_size(len(items), n_workers(client), chunk)
     starts = list(range(0, len(items), size))
     [shared] = client.scatter([common], broadcast=True, hash=False)
     futures = {client.submit(_run_chunk, func, items[s:s + size], shared, retries=retries, pure=False): s
@@ -549,4 +564,4 @@ def sweep_on(client: Any, table_or_model: Any, trajectory: Any, controller: Any 
 
 __all__ = ["INSTALL_HINT", "SUMMARY_NAME", "WORKER_ENV", "WorkerSetup", "check_fit_options", "connect", "dask_map",
            "check_devices", "dask_available", "device_name", "fit_device", "fit_many", "local_client", "map_tasks",
-           "n_workers", "pending", "prepare_client", "source_checksum", "sweep_on"]
+           "n_workers", "pending", "prepare_client", "source_checksum", "sweep_on", "task_size"]

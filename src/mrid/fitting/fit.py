@@ -411,10 +411,13 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     full, sketch = _search_problems(problem, prepared, layout, exact)
     # searches that a polish follows need only find the basin: the polish moves the
     # last digits anyway (to the full data's optimum)
-    rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
+    # with the exact Jacobian a Gauss-Newton polish follows even when the sketch kept every
+    # sample (100 Hz tests): the searches then also need only find the basin (issue 25)
+    polish = sketch is not full or (exact and solver_opts.get("method", "least_squares") == "least_squares")
+    rough = {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)} if polish else solver_opts
     cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say,
-                                          CONFIRM_RTOL if sketch is full else BASIN_RTOL)
-    if sketch is not full:
+                                          BASIN_RTOL if polish else CONFIRM_RTOL)
+    if polish:
         say("polishing on the full data")
         res, u = _polish(full, coords, u, solver_opts)
         attempts.append(_attempt("best of the above", full.cost(coords.to_values(u)), full.n_residuals, res))

@@ -59,9 +59,32 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pool)
 
 
+#: threads of the record pool; None: one per core this process may run on, at most 8
+_THREADS: list[int | None] = [None]
+
+
+def set_record_threads(n: int | None) -> None:
+    """Threads the fits of this process evaluate records on (None: one per usable core, at most 8).
+
+    A Dask worker runs one task at a time next to other workers on the same cores, so
+    :mod:`mrid.batch` sets 1: more threads there only oversubscribe the cores.
+    """
+    if n is not None and n < 1:
+        raise InputError(f"record threads must be at least 1, got {n}")
+    _THREADS[0] = n
+
+
 @cache
+def _cores() -> int:
+    """Cores this process may run on (its CPU affinity; cached: reading it costs ~40 us)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def _workers() -> int:
-    return max(1, min(os.cpu_count() or 1, 8))  # cached: os.cpu_count reads /sys (~40 us a call)
+    return _THREADS[0] if _THREADS[0] is not None else max(1, min(_cores(), 8))
 
 
 def map_records(fn: Callable, records, threads: int | None = None) -> list:

@@ -34,36 +34,70 @@ def __getattr__(name: str):  # noqa: ANN202
 
 #: which n = 2 path a whole-path evaluation takes: "auto" (:func:`n2_path`), "numpy", "compiled"
 N2_PATH = "auto"
-#: samples from which a first n = 2 evaluation loads numba and its cached kernel (about
+#: samples from which one n = 2 evaluation loads numba and its cached kernel (about
 #: 1 s once per process) instead of running in numpy (2 to 4 times the kernel's time)
 N2_LOAD_MIN_SAMPLES = 1_000_000
 #: samples from which it compiles the kernel when numba's cache holds none (a few
 #: seconds once per machine, about what one numpy pass of this length costs)
 N2_COMPILE_MIN_SAMPLES = 10_000_000
+#: numpy work [s, estimated] after which the process loads the cached kernel (about what
+#: loading costs), and after which it compiles one numba's cache does not hold: many
+#: shorter evaluations (a fit's start grid and searches on 100 Hz tests) pay for either,
+#: and a process never spends more than twice the better choice ("ski rental")
+N2_LOAD_SECONDS = 1.0
+N2_COMPILE_SECONDS = 5.0
+#: the numpy path's cost per sample and per monotone run of one parameter set [s]
+#: (measured on the shared 2-core machine; the compiled kernel: about 25 ns per sample)
+NUMPY_SECONDS_PER_SAMPLE = 70e-9
+NUMPY_SECONDS_PER_RUN = 12e-6
 _KERNELS = "mrid.models._bouc_wen_kernels"
 _KERNEL_SOURCE = Path(__file__).with_name("_bouc_wen_kernels.py")
+#: estimated seconds of numpy n = 2 work this process has done (deterministic: from sizes)
+_numpy_work = [0.0]
 
 
-def n2_path(samples: int, torque: bool = True) -> str:
-    """``"compiled"`` or ``"numpy"``: the n = 2 path for a whole-path evaluation of ``samples``.
+def n2_path(samples: int, torque: bool = True, runs: int = 0, sets: int = 1) -> str:
+    """``"compiled"`` or ``"numpy"``: the n = 2 path for ``sets`` whole-path evaluations of ``samples``.
 
     Both are the exact step (they agree to rounding, ``tests/models/test_n2_paths.py``).
-    The compiled kernel (about 40 ns per sample) whenever it is loaded in this process;
+    The compiled kernel (about 25 ns per sample) whenever it is loaded in this process;
     for a long input (:data:`N2_LOAD_MIN_SAMPLES`) when numba's cache holds it, and for a
-    very long one (:data:`N2_COMPILE_MIN_SAMPLES`) even when it must be compiled.  numpy
-    otherwise: a short input or a first run on a machine without compiled code pays
-    neither numba's import nor a compile.  :data:`N2_PATH` forces one of the two.
+    very long one (:data:`N2_COMPILE_MIN_SAMPLES`) even when it must be compiled; and
+    once the numpy work of this process (estimated from samples and monotone ``runs``:
+    the numpy path steps each run in sequence, so 100 Hz tests, with ten times more runs
+    per sample than 1 kHz tests, cost more per sample) reaches :data:`N2_LOAD_SECONDS`
+    (cached) or :data:`N2_COMPILE_SECONDS`.  numpy otherwise: a short input or a first
+    run on a machine without compiled code pays neither numba's import nor a compile
+    (the quick start).  :data:`N2_PATH` forces one of the two.
     """
     if N2_PATH != "auto":
         return N2_PATH
     names = ("torque_path_into",) if torque else ("z_path_into",)
     if kernels_loaded(_KERNELS, names):
         return "compiled"
-    if samples >= N2_COMPILE_MIN_SAMPLES:
+    work = _numpy_work[0] + sets * (samples * NUMPY_SECONDS_PER_SAMPLE + runs * NUMPY_SECONDS_PER_RUN)
+    if samples >= N2_COMPILE_MIN_SAMPLES or work >= N2_COMPILE_SECONDS:
         return "compiled"
-    if samples >= N2_LOAD_MIN_SAMPLES and kernels_cached(_KERNEL_SOURCE, names + ("_advance_unloading",)):
+    if ((samples >= N2_LOAD_MIN_SAMPLES or work >= N2_LOAD_SECONDS)
+            and kernels_cached(_KERNEL_SOURCE, names + ("_advance_unloading",))):
         return "compiled"
+    _numpy_work[0] = work
     return "numpy"
+
+
+def _runs(x: np.ndarray) -> int:
+    """Monotone runs of a path (reversals + 1), for :func:`n2_path`'s estimate."""
+    dx = np.diff(x)
+    s = np.sign(dx[dx != 0.0])
+    return int(np.count_nonzero(s[1:] != s[:-1])) + 1 if s.size else 0
+
+
+def _z_compiled(x: np.ndarray, A: float, beta: float, gamma: float, z0: float = 0.0) -> np.ndarray:
+    from ._bouc_wen_kernels import z_path_into
+
+    out = np.empty_like(x)
+    z_path_into(out, x, A, beta, gamma, z0)
+    return out
 
 
 #: relative tolerance of the general-n integrator (per piece, on transformed variables)
@@ -405,7 +439,7 @@ class BoucWen(HysteresisModel):
             # numpy, run by run, unless the compiled kernel is ready or worth loading
             # (n2_path); the stepped kernel also where a run would start beyond the
             # unstable fixed point (with gamma >= 0 only by rounding)
-            if n2_path(x.shape[0], torque) == "numpy":
+            if n2_path(x.shape[0], torque, _runs(x)) == "numpy":
                 z = z_path_runs(x, p["A"], p["beta"], p["gamma"], z0)
                 if z is not None:
                     return c * v + alpha * z if torque else z
@@ -488,7 +522,10 @@ class BoucWen(HysteresisModel):
                 inputs = [cls._inputs(*records[k]) for k in members]
                 cache[tuple(members)] = (inputs, PathPlan([x for _, x, _ in inputs]))
             inputs, plan = cache[tuple(members)]
-            paths = None if key is None else plan.z(*key, 0.0)
+            if key is not None and n2_path(plan.n, False, plan.n_runs) == "compiled":
+                paths = [_z_compiled(x, *key) for _, x, _ in inputs]
+            else:
+                paths = None if key is None else plan.z(*key, 0.0)
             for k, (t, x, v), z in zip(members, inputs, paths or [None] * len(members), strict=True):
                 if z is None:  # general n, or a run beyond the unstable fixed point
                     out[k] = _design_or_none(cls, t, x, v, params[k])
@@ -515,13 +552,15 @@ class BoucWen(HysteresisModel):
                 batch.append((j, p))
             else:
                 out[j] = _design_or_none(cls, time, x, v, nl)
-        if batch:
+        if batch and n2_path(x.shape[0], False, _runs(x), len(batch)) == "compiled":
+            Z = [_z_compiled(x, p["A"], p["beta"], p["gamma"]) for _, p in batch]
+        elif batch:
             Z = z_paths_runs(x, *(np.array([p[k] for _, p in batch]) for k in ("A", "beta", "gamma")))
-            for (j, p), z in zip(batch, Z, strict=True):
-                if not np.isfinite(z).all():  # a run beyond the unstable fixed point
-                    out[j] = _design_or_none(cls, time, x, v, p)
-                    continue
-                out[j] = _offset_and_basis(v, z)
+        for (j, p), z in zip(batch, Z if batch else [], strict=True):
+            if not np.isfinite(z).all():  # a run beyond the unstable fixed point
+                out[j] = _design_or_none(cls, time, x, v, p)
+                continue
+            out[j] = _offset_and_basis(v, z)
         return out
 
     @classmethod
