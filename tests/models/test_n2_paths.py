@@ -35,6 +35,7 @@ def test_the_choice_follows_input_size_and_kernel_state(monkeypatch):
     state = {"loaded": False, "cached": False}
     monkeypatch.setattr(bouc_wen, "kernels_loaded", lambda *a: state["loaded"])
     monkeypatch.setattr(bouc_wen, "kernels_cached", lambda *a: state["cached"])
+    monkeypatch.setattr(bouc_wen, "_numpy_work", [0.0])
     load, compile_ = bouc_wen.N2_LOAD_MIN_SAMPLES, bouc_wen.N2_COMPILE_MIN_SAMPLES
     # a first run without compiled code: numpy up to the compile threshold
     assert bouc_wen.n2_path(1000) == bouc_wen.n2_path(load) == bouc_wen.n2_path(compile_ - 1) == "numpy"
@@ -48,6 +49,27 @@ def test_the_choice_follows_input_size_and_kernel_state(monkeypatch):
     assert bouc_wen.n2_path(compile_) == "numpy"
 
 
+def test_many_short_evaluations_pay_for_the_compiled_path(monkeypatch):
+    """The numpy work of the process, estimated from samples and runs, decides: the cached
+    kernel once it reaches the load cost, compiling once it reaches the compile cost."""
+    monkeypatch.setattr(bouc_wen, "N2_PATH", "auto")
+    monkeypatch.setattr(bouc_wen, "kernels_loaded", lambda *a: False)
+    for cached, limit in ((True, bouc_wen.N2_LOAD_SECONDS), (False, bouc_wen.N2_COMPILE_SECONDS)):
+        monkeypatch.setattr(bouc_wen, "kernels_cached", lambda *a, c=cached: c)
+        monkeypatch.setattr(bouc_wen, "_numpy_work", [0.0])
+        one = 1000 * bouc_wen.NUMPY_SECONDS_PER_SAMPLE + 40 * bouc_wen.NUMPY_SECONDS_PER_RUN
+        calls = 0
+        while bouc_wen.n2_path(1000, False, runs=40) == "numpy":
+            calls += 1
+        assert calls == int(limit // one) - (limit % one == 0)
+    # more runs per sample (100 Hz tests against 1 kHz ones): more numpy work per sample
+    # (a start grid of 135 sets on 2000 samples: the numpy path steps each run in sequence)
+    monkeypatch.setattr(bouc_wen, "kernels_cached", lambda *a: True)
+    for runs, path in ((40, "numpy"), (1000, "compiled")):
+        monkeypatch.setattr(bouc_wen, "_numpy_work", [0.0])
+        assert bouc_wen.n2_path(2000, False, runs=runs, sets=135) == path
+
+
 def test_a_long_torque_takes_the_compiled_path_and_a_short_one_numpy(monkeypatch):
     calls = []
     real = bouc_wen.z_path_runs
@@ -55,6 +77,7 @@ def test_a_long_torque_takes_the_compiled_path_and_a_short_one_numpy(monkeypatch
     monkeypatch.setattr(bouc_wen, "kernels_loaded", lambda *a: False)
     monkeypatch.setattr(bouc_wen, "kernels_cached", lambda *a: True)
     monkeypatch.setattr(bouc_wen, "N2_LOAD_MIN_SAMPLES", 5000)
+    monkeypatch.setattr(bouc_wen, "_numpy_work", [0.0])
     m = BoucWen(alpha=10.0, c=0.1, beta=2e3, gamma=1e3)
     for n in (4999, 5000):
         t = np.linspace(0.0, 2.0, n)
