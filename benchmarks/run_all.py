@@ -3,6 +3,9 @@
 Run: ``python benchmarks/run_all.py`` (quick sizes, a few minutes on a loaded
 2-core machine) or ``python benchmarks/run_all.py --full`` (full sizes: the 10M-row
 CSV, every baseline current, three repeats of the 1e6-sample fit).
+``python benchmarks/run_all.py --quick`` prints issue 25's figures instead, each with the
+reference it is measured against in the same run (``bench_models.py --quick``,
+``bench_targets.py --quick``, ``bench_batch.py --quick --only fleet``).
 
 Each script runs in its own subprocess, unchanged, and measures mrid and its
 baseline in that same process:
@@ -121,6 +124,48 @@ def parse_loading(out: str, _: dict | None) -> list[Figure]:
             Figure("loading", f"peak RSS reading {label}", rss_mrid, rss_pd, "GiB")]
 
 
+def parse_models_quick(out: str, _: dict | None) -> list[Figure]:
+    m = re.search(r"BoucWen\.torque \((\w+) path\)\s+([\d.]+) ms, "
+                  r"reference compiled kernel \((.*?)\)\s+([\d.]+) ms", out)
+    if not m:
+        return [Figure("models", "1e6-sample BoucWen.torque vs reference kernel", None, None, "ms", "not found")]
+    return [Figure("models", f"1e6-sample BoucWen.torque ({m.group(1)} path) vs reference compiled kernel",
+                   float(m.group(2)), float(m.group(4)), "ms", "target: mrid <= 0.4x the reference")]
+
+
+def parse_targets(out: str, _: dict | None) -> list[Figure]:
+    figs = []
+    load = _float(r"load ([\d.]+)", out)
+    m = re.search(r"import mrid: ([\d.]+) s wall, python -c pass ([\d.]+) s", out)
+    if m:
+        figs.append(Figure("targets", "import mrid (process) vs python -c pass", float(m.group(1)),
+                           float(m.group(2)), "s", "target: difference <= 0.25 s"))
+    m = re.search(r"warm ([\d.]+) s wall .*? cold ([\d.]+) s; reference: numpy \+ scipy.optimize imports ([\d.]+) s",
+                  out)
+    if m:
+        figs.append(Figure("targets", "mrid fit seed (warm process) vs numpy+scipy.optimize imports",
+                           float(m.group(1)), float(m.group(3)), "s", "target 1.0 s quiet"))
+        figs.append(Figure("targets", "mrid fit seed (empty numba cache) vs the same imports", float(m.group(2)),
+                           float(m.group(3)), "s", "target 3 s quiet"))
+    for m in re.finditer(r"(\S+) fit, ([^:]+?): ([\d.]+) s wall \(([\d.]+) s CPU, target ([\d.]+) s\); reference "
+                         r"\(([^)]+)\) ([\d.]+) s .*?cost ([\d.e+-]+), ([+-][\d.e+-]+) relative", out):
+        figs.append(Figure("targets", f"{m.group(1)} fit, {m.group(2)} vs {m.group(6)}", float(m.group(3)),
+                           float(m.group(7)), "s", f"target {m.group(5)} s; cost {m.group(9)} vs reference"))
+    if load is not None and figs:
+        figs[-1].note += f"; load {load:.1f} at start"
+    return figs
+
+
+def parse_batch(out: str, _: dict | None) -> list[Figure]:
+    w1 = _float(r"13 devices, 1 worker\(s\):\s+([\d.]+) s", out)
+    w2 = _float(r"13 devices, 2 worker\(s\):\s+([\d.]+) s", out)
+    m = re.search(r"load average ([\d.]+) before, ([\d.]+) between, ([\d.]+) after", out)
+    note = "target: 2 workers <= 0.65x 1 worker"
+    if m:
+        note += f"; load {m.group(1)}/{m.group(2)}/{m.group(3)}"
+    return [Figure("batch", "batch of 13 devices, 2 workers vs 1 worker", w2, w1, "s", note)]
+
+
 @dataclass
 class Bench:
     name: str
@@ -129,6 +174,13 @@ class Bench:
     parse: Callable[[str, dict | None], list[Figure]]
     json_out: bool = False
 
+
+#: ``--quick``: every figure of issue 25 with its reference (a few minutes on a quiet machine)
+QUICK_BENCHES = [
+    Bench("models", "bench_models.py", lambda a, tmp: ["--quick"], parse_models_quick),
+    Bench("targets", "bench_targets.py", lambda a, tmp: ["--quick"], parse_targets),
+    Bench("batch", "bench_batch.py", lambda a, tmp: ["--quick", "--only", "fleet"], parse_batch),
+]
 
 BENCHES = [
     Bench("models", "bench_models.py", lambda a, tmp: [], parse_models),
@@ -161,17 +213,19 @@ def summary_table(figures: list[Figure]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="full sizes (10M-row CSV, every baseline current)")
+    ap.add_argument("--quick", action="store_true", help="issue 25's figures, each with its reference")
     ap.add_argument("--only", metavar="NAMES", help="comma-separated subset of: "
                     + ", ".join(b.name for b in BENCHES))
     ap.add_argument("--show-output", action="store_true", help="also print each script's own report")
     args = ap.parse_args(argv)
-    chosen = BENCHES
+    benches = QUICK_BENCHES if args.quick else BENCHES
+    chosen = benches
     if args.only:
         names = [n.strip() for n in args.only.split(",") if n.strip()]
-        unknown = sorted(set(names) - {b.name for b in BENCHES})
+        unknown = sorted(set(names) - {b.name for b in benches})
         if unknown:
             ap.error(f"unknown benchmark(s): {', '.join(unknown)}")
-        chosen = [b for b in BENCHES if b.name in names]
+        chosen = [b for b in benches if b.name in names]
     figures: list[Figure] = []
     failed = []
     with tempfile.TemporaryDirectory(prefix="mrid-bench-") as tmp_dir:
@@ -200,8 +254,9 @@ def main(argv: list[str] | None = None) -> int:
                 js = json.loads((tmp / "fit.json").read_text())
             figures += b.parse(proc.stdout, js)
     print()
-    print(f"mrid benchmarks ({'full' if args.full else 'quick'} sizes; ratio = baseline / mrid, "
-          "both measured in the same process)")
+    print(f"mrid benchmarks ({'issue 25 figures' if args.quick else 'full' if args.full else 'quick'} sizes; "
+          f"ratio = baseline / mrid, both measured in the same run; load average {os.getloadavg()[0]:.2f} "
+          f"on {os.cpu_count()} cores)")
     print(summary_table(figures))
     if failed:
         print(f"\nfailed or missing: {', '.join(failed)}")

@@ -166,6 +166,9 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
     return SearchOutcome(ok, msg, params, nfev[0], reached), u
 
 
+#: polish by Gauss-Newton steps (:mod:`mrid.fitting.polish`); False: by the trust-region
+#: search, after a sketch only (mrid before issue 25; benchmarks/bench_targets.py's reference)
+GAUSS_NEWTON_POLISH = True
 #: the polish's certificate when it runs with the model's looser search options (Spencer's
 #: integrator at 1e-6): their error leaves the cost and the Jacobian noisy at about 1e-8
 #: of the cost (on the UTFSM tests the Gauss-Newton decrease predicted at fresh Jacobians
@@ -182,7 +185,8 @@ def _polish(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver:
     stopped when it cannot certify, and for every other setting.
     """
     jac = projected_jacobian(problem, coords, solver.get("jac", "auto")) if coords.names else None
-    if not isinstance(jac, ProjectedJacobian) or solver.get("method", "least_squares") != "least_squares":
+    if (not GAUSS_NEWTON_POLISH or not isinstance(jac, ProjectedJacobian)
+            or solver.get("method", "least_squares") != "least_squares"):
         return _local_fit(problem, coords, u0, solver)
     from .polish import gauss_newton_polish
 
@@ -413,7 +417,8 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     # last digits anyway (to the full data's optimum)
     # with the exact Jacobian a Gauss-Newton polish follows even when the sketch kept every
     # sample (100 Hz tests): the searches then also need only find the basin (issue 25)
-    polish = sketch is not full or (exact and solver_opts.get("method", "least_squares") == "least_squares")
+    polish = sketch is not full or (GAUSS_NEWTON_POLISH and exact
+                                    and solver_opts.get("method", "least_squares") == "least_squares")
     rough = {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)} if polish else solver_opts
     cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say,
                                           BASIN_RTOL if polish else CONFIRM_RTOL)
