@@ -56,7 +56,8 @@ def test_spencer_sketch_and_search_tolerance_do_not_move_the_optimum(spencer_loo
     monkeypatch.setattr(cls, "sketch_samples_per_cycle", 10 ** 9)
     monkeypatch.setattr(cls, "search_options", {})
     reference = fit_global(spencer_loops, "spencer", n_starts=1)
-    assert [a["samples"] for a in reference.attempts] == [n_full]
+    # every search on every sample (the Gauss-Newton polish follows there too, issue 25)
+    assert {a["samples"] for a in reference.attempts} == {n_full}
     # the polish integrates at 1e-6: its optimum differs from the 1e-9 one by ~tolerance
     # (measured: cost 6e-13 relative, values 3e-6 relative except k0 and x0, which are near 0)
     _assert_same_fit(sketched, reference, cost_rtol=1e-8, value_rtol=1e-4, stderr_fraction=0.01)
@@ -73,3 +74,18 @@ def test_a_later_start_stops_when_it_reaches_the_best_cost():
     rtol = fit_module.BASIN_RTOL if sketched else fit_module.CONFIRM_RTOL
     assert f"(cost within {rtol:g})" in stopped[0]["message"]
     assert stopped and all(a["cost"] <= res.attempts[0]["cost"] * (1 + rtol) for a in stopped)
+
+
+def test_a_long_periodic_test_is_sketched_on_a_few_cycles_and_polished_on_all(monkeypatch):
+    # 20 cycles per record at 400 samples per cycle: the sketch keeps the burn-in and
+    # SKETCH_CYCLES cycles (at 50 samples per cycle), the polish every cycle
+    recs, _ = make_loops([0.0, 0.5, 1.0], [40.0, 120.0, 260.0], [2.0, 4.0, 7.0], beta=300.0, gamma=400.0,
+                         fs=400.0, cycles=20.0, noise=0.02, seed=4)
+    sketched = fit_global(recs, "bouc-wen", n_starts=2)
+    # 4.75 of 20 cycles, then every 3rd sample (600 per record at least): under a tenth
+    assert sketched.attempts[0]["samples"] < 0.1 * 3 * 20 * 400
+    monkeypatch.setattr(fit_module, "SKETCH_CYCLES", None)
+    monkeypatch.setattr(fit_module, "SKETCH_SAMPLES", 10 ** 9)  # no sketch at all
+    full = fit_global(recs, "bouc-wen", n_starts=2)
+    assert sketched.attempts[0]["samples"] * 5 < full.attempts[0]["samples"]
+    _assert_same_fit(sketched, full, cost_rtol=1e-10, value_rtol=1e-6, stderr_fraction=0.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -39,6 +40,10 @@ def _checksum(records: Sequence[LoopRecord]) -> str:
 
 #: samples per record a sketch keeps at least (fewer only if the record has fewer)
 SKETCH_SAMPLES = 600
+#: cycles of each periodic test (known frequency) the sketch keeps after the burn-in: the
+#: loop repeats, so the searches find the basin on these and the polish uses every cycle
+#: (issue 25: 100 Hz tests of 15-30 s hold 7-45 cycles; None keeps every cycle)
+SKETCH_CYCLES: float | None = 4.0
 #: relative cost change at which the sketch's searches stop when a polish follows
 SKETCH_FTOL = 1e-7
 
@@ -60,13 +65,19 @@ def _search_problems(problem: VarProProblem, prepared, layout: Layout,
     model = layout.model_class
     options = model.search_options if exact else {}
     full = VarProProblem(layout, prepared, options) if options else problem
-    steps = []
+    steps, stops = [], []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
-        steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
-    if max(steps) == 1:
+        # a periodic test repeats its loop: the sketch keeps SKETCH_CYCLES after the burn-in
+        stop = r.first + int(math.ceil(SKETCH_CYCLES * per_cycle)) if r.frequency and SKETCH_CYCLES else None
+        stop = None if stop is None or stop + per_cycle >= r.time.size else stop
+        n = r.time.size if stop is None else stop
+        steps.append(max(1, min(n // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
+        stops.append(stop)
+    if max(steps) == 1 and all(s is None for s in stops):
         return full, full
-    return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)], options)
+    return full, VarProProblem(layout, [r.decimated(k, s) for r, k, s in zip(prepared, steps, stops, strict=True)],
+                               options)
 
 
 def _warm_starts(seed_name: str, model_class: type, prepared, currents: np.ndarray,

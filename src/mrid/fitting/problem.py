@@ -89,12 +89,12 @@ class PreparedRecord:
                 at += f.shape[1]
         return out[0] if len(out) == 1 else tuple(out)
 
-    def decimated(self, step: int) -> PreparedRecord:
+    def decimated(self, step: int, stop: int | None = None) -> PreparedRecord:
         """Every ``step``-th sample (z depends only on the path, so a coarse path is a
-        faithful sketch of the loop for a start grid)."""
-        if step <= 1:
+        faithful sketch of the loop for a start grid), up to sample ``stop`` (None: all)."""
+        if step <= 1 and (stop is None or stop >= self.time.size):
             return self
-        return _with_samples(self, slice(None, None, step), self.smoothing / step)
+        return _with_samples(self, slice(None, stop, step), self.smoothing / step)
 
 
 def _residual_span(n: int, first: int, smoothing: float) -> tuple[int, int | None]:
