@@ -58,8 +58,12 @@ SUMMARY_NAME = "summary.csv"
 
 @warm_up_on_workers
 def _warm_up() -> None:
-    """Load the numba kernels of a Bouc-Wen fit (from the cache) on a worker."""
+    """Load the numba kernels of a Bouc-Wen fit (from the cache) on a worker; one record thread
+    in its fits (the other workers use the other cores)."""
     from .fitting import fit_global
+    from .fitting.jacobian import set_record_threads
+
+    set_record_threads(1)
     from .loops import LoopRecord, RecordSet
     from .models import BoucWen
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import math
 import os
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -220,6 +219,19 @@ def _run_chunk(func: Callable[..., Any], items: Sequence[Any], common: Mapping[s
     return [func(item, **common) for item in items]
 
 
+def task_size(n_items: int, workers: int, chunk: int | None = None) -> int:
+    """Items per task: ``chunk``, or enough tasks for at least :data:`TASKS_PER_WORKER` per worker.
+
+    Rounded down, so that the last round of tasks leaves a worker idle for at most a
+    quarter of its share: 13 devices on 2 workers go as 13 tasks (the ideal 7/13 of the
+    serial time), where tasks of 2 devices would leave one worker idle for two (8/13).
+    """
+    size = chunk if chunk is not None else max(1, n_items // (TASKS_PER_WORKER * max(1, workers)))
+    if size < 1:
+        raise InputError(f"chunk must be at least 1, got {size}")
+    return size
+
+
 def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = None, chunk: int | None = None,
               common: Mapping[str, Any] | None = None, retries: int = 2,
               on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
@@ -238,7 +250,8 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
     client : distributed.Client, optional
         Where to run; None runs serially in this process.
     chunk : int, optional
-        Items per task; default: about :data:`TASKS_PER_WORKER` tasks per worker.  Each
+        Items per task; default: at least :data:`TASKS_PER_WORKER` tasks per worker
+        (the load is then balanced to within a quarter of a worker's share).  Each
         task should run for a second or more, so that the scheduler's few milliseconds
         per task do not count.
     common : mapping, optional
@@ -269,9 +282,7 @@ def map_tasks(func: Callable[..., Any], items: Sequence[Any], *, client: Any = N
     from distributed import as_completed
 
     prepare_client(client)
-    size = chunk or max(1, math.ceil(len(items) / (TASKS_PER_WORKER * n_workers(client))))
-    if size < 1:
-        raise InputError(f"chunk must be at least 1, got {size}")
+    size = task_size(len(items), n_workers(client), chunk)
     starts = list(range(0, len(items), size))
     [shared] = client.scatter([common], broadcast=True, hash=False)
     futures = {client.submit(_run_chunk, func, items[s:s + size], shared, retries=retries, pure=False): s
@@ -296,4 +307,4 @@ def dask_map(client: Any = None, chunk: int | None = 1) -> Callable[[Callable[..
 
 
 __all__ = ["INSTALL_HINT", "TASKS_PER_WORKER", "WORKER_ENV", "WorkerSetup", "connect", "dask_available", "dask_map",
-           "local_client", "map_tasks", "n_workers", "prepare_client", "warm_up_on_workers"]
+           "local_client", "map_tasks", "n_workers", "prepare_client", "task_size", "warm_up_on_workers"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import time as _time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -44,6 +45,10 @@ def _checksum(records: Sequence[LoopRecord]) -> str:
 
 #: samples per record a sketch keeps at least (fewer only if the record has fewer)
 SKETCH_SAMPLES = 600
+#: cycles of each periodic test (known frequency) the sketch keeps after the burn-in: the
+#: loop repeats, so the searches find the basin on these and the polish uses every cycle
+#: (issue 25: 100 Hz tests of 15-30 s hold 7-45 cycles; None keeps every cycle)
+SKETCH_CYCLES: float | None = 4.0
 #: relative cost change at which the sketch's searches stop when a polish follows
 SKETCH_FTOL = 1e-7
 
@@ -65,13 +70,19 @@ def _search_problems(problem: VarProProblem, prepared, layout: Layout,
     model = layout.model_class
     options = model.search_options if exact else {}
     full = VarProProblem(layout, prepared, options) if options else problem
-    steps = []
+    steps, stops = [], []
     for r in prepared:
         per_cycle = 1.0 / (r.frequency * float(np.mean(np.diff(r.time)))) if r.frequency else r.time.size
-        steps.append(max(1, min(r.time.size // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
-    if max(steps) == 1:
+        # a periodic test repeats its loop: the sketch keeps SKETCH_CYCLES after the burn-in
+        stop = r.first + int(math.ceil(SKETCH_CYCLES * per_cycle)) if r.frequency and SKETCH_CYCLES else None
+        stop = None if stop is None or stop + per_cycle >= r.time.size else stop
+        n = r.time.size if stop is None else stop
+        steps.append(max(1, min(n // SKETCH_SAMPLES, int(per_cycle // model.sketch_samples_per_cycle))))
+        stops.append(stop)
+    if max(steps) == 1 and all(s is None for s in stops):
         return full, full
-    return full, VarProProblem(layout, [r.decimated(k) for r, k in zip(prepared, steps, strict=True)], options)
+    return full, VarProProblem(layout, [r.decimated(k, s) for r, k, s in zip(prepared, steps, stops, strict=True)],
+                               options)
 
 
 def _warm_starts(seed_name: str, model_class: type[HysteresisModel], prepared, currents: np.ndarray,
@@ -88,7 +99,7 @@ def _warm_starts(seed_name: str, model_class: type[HysteresisModel], prepared, c
     _, sketch = _search_problems(VarProProblem(layout, prepared), prepared, layout)
     coords = Coordinates(layout, sketch.theta_slots, sketch.records)
     grid = candidate_starts(coords, sketch.records)
-    costs = [sketch.cost(coords.to_values(u)) for u in grid]
+    costs = sketch.costs([coords.to_values(u) for u in grid])  # the grid in one pass where the model can
     _, u = _local_fit(sketch, coords, grid[int(np.nanargmin(costs))], {**solver, "max_nfev": 100})
     theta = coords.to_values(u)
     lam, _ = sketch.solve(theta)
@@ -169,6 +180,42 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
         u, ok, msg, reached = np.array(stop.u, dtype=float), False, stop.message, stop.reached
     params = {n: _Value(float(x)) for n, x in zip(coords.names, u, strict=True)}
     return SearchOutcome(ok, msg, params, nfev[0], reached), u
+
+
+#: polish by Gauss-Newton steps (:mod:`mrid.fitting.polish`); False: by the trust-region
+#: search, after a sketch only (mrid before issue 25; benchmarks/bench_targets.py's reference)
+GAUSS_NEWTON_POLISH = True
+#: the polish's certificate when it runs with the model's looser search options (Spencer's
+#: integrator at 1e-6): their error leaves the cost and the Jacobian noisy at about 1e-8
+#: of the cost (on the UTFSM tests the Gauss-Newton decrease predicted at fresh Jacobians
+#: stalls at 1-4e-8), so the polish certifies a predicted decrease below this instead
+POLISH_NOISE_RTOL = 1e-7
+
+
+def _polish(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver: Mapping[str, Any]):
+    """The last search, on every sample, from the sketch's best point: (outcome, u).
+
+    With the exact Jacobian and scipy's search, Gauss-Newton steps that reuse the
+    Jacobian and end with a certificate (:func:`mrid.fitting.polish.gauss_newton_polish`,
+    ``ftol`` as the search's); a trust-region search (:func:`_local_fit`) from where it
+    stopped when it cannot certify, and for every other setting.
+    """
+    jac = projected_jacobian(problem, coords, solver.get("jac", "auto")) if coords.names else None
+    if (not GAUSS_NEWTON_POLISH or not isinstance(jac, ProjectedJacobian)
+            or solver.get("method", "least_squares") != "least_squares"):
+        return _local_fit(problem, coords, u0, solver)
+    from .polish import gauss_newton_polish
+
+    lo, hi = (np.array(b, dtype=float) for b in zip(*coords.bounds, strict=True))
+    budget = solver.get("max_nfev") or NFEV_PER_PARAMETER * (len(coords.names) + 1)
+    out = gauss_newton_polish(lambda u: problem.residual(coords.to_values(u)), jac, u0, lo, hi,
+                              ftol=float(solver.get("ftol", DEFAULT_SOLVER["ftol"])), max_residuals=budget,
+                              certify_rtol=POLISH_NOISE_RTOL if problem.design_options else 0.0)
+    log.debug("polish: %s (%d residuals, %d Jacobians)", out.message, out.n_residuals, out.n_jacobians)
+    if not out.certified:
+        return _local_fit(problem, coords, out.u, solver)
+    params = {n: _Value(float(x)) for n, x in zip(coords.names, out.u, strict=True)}
+    return SearchOutcome(True, out.message, params, out.n_residuals), out.u
 
 
 def _lmfit_fit(problem, coords, u0, solver, kws, jac):
@@ -459,12 +506,16 @@ def _fit_global(records, model, *, shared, fixed, per_current, constraints, laws
     full, sketch = _search_problems(problem, prepared, layout, exact)
     # searches that a polish follows need only find the basin: the polish moves the
     # last digits anyway (to the full data's optimum)
-    rough = solver_opts if sketch is full else {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)}
+    # with the exact Jacobian a Gauss-Newton polish follows even when the sketch kept every
+    # sample (100 Hz tests): the searches then also need only find the basin (issue 25)
+    polish = sketch is not full or (GAUSS_NEWTON_POLISH and exact
+                                    and solver_opts.get("method", "least_squares") == "least_squares")
+    rough = {**solver_opts, "ftol": max(solver_opts["ftol"], SKETCH_FTOL)} if polish else solver_opts
     cost, u, res, attempts = _multi_start(sketch, coords, grid, n_starts, rough, currents, model, say,
-                                          CONFIRM_RTOL if sketch is full else BASIN_RTOL, nested)
-    if sketch is not full:
+                                          BASIN_RTOL if polish else CONFIRM_RTOL, nested)
+    if polish:
         say("polishing on the full data")
-        res, u = _local_fit(full, coords, u, solver_opts)
+        res, u = _polish(full, coords, u, solver_opts)
         attempts.append(_attempt("best of the above", full.cost(coords.to_values(u)), full.n_residuals, res))
     for searched in {id(p): p for p in (full, sketch) if p is not problem}.values():
         problem.n_evaluations += searched.n_evaluations
