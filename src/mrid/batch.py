@@ -44,6 +44,7 @@ from .parallel import (
     map_tasks,
     n_workers,
     prepare_client,
+    task_size,
     warm_up_on_workers,
 )
 
@@ -350,4 +351,4 @@ def __getattr__(name: str) -> Any:
 
 __all__ = ["INSTALL_HINT", "SUMMARY_NAME", "TASKS_PER_WORKER", "WORKER_ENV", "WorkerSetup", "check_fit_options",
            "connect", "dask_map", "check_devices", "dask_available", "device_name", "fit_device", "fit_many",
-           "local_client", "map_tasks", "n_workers", "pending", "prepare_client", "source_checksum"]
+           "local_client", "map_tasks", "n_workers", "pending", "prepare_client", "source_checksum", "task_size"]
