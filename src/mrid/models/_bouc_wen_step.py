@@ -25,7 +25,7 @@ def saturation(A, beta, gamma, n):
     return math.sqrt(A / (beta + gamma)) if n == 2.0 else (A / (beta + gamma)) ** (1.0 / n)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def bouc_wen_advance(z, dx, A, beta, gamma, n):
     """Seed Eq. 3: z after a displacement increment dx, as ``BoucWen.torque`` steps it.
 
