@@ -180,10 +180,11 @@ def _local_fit(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solv
 #: polish by Gauss-Newton steps (:mod:`mrid.fitting.polish`); False: by the trust-region
 #: search, after a sketch only (mrid before issue 25; benchmarks/bench_targets.py's reference)
 GAUSS_NEWTON_POLISH = True
-#: the polish's certificate when it runs with the model's looser search options (Spencer's
+#: the noise floor of the polish with the model's looser search options (Spencer's
 #: integrator at 1e-6): their error leaves the cost and the Jacobian noisy at about 1e-8
 #: of the cost (on the UTFSM tests the Gauss-Newton decrease predicted at fresh Jacobians
-#: stalls at 1-4e-8), so the polish certifies a predicted decrease below this instead
+#: stalls at 1-4e-8 and is not delivered); a step that predicts less than this and does
+#: not deliver it ends the polish (mrid.fitting.polish)
 POLISH_NOISE_RTOL = 1e-7
 
 
@@ -205,7 +206,7 @@ def _polish(problem: VarProProblem, coords: Coordinates, u0: np.ndarray, solver:
     budget = solver.get("max_nfev") or NFEV_PER_PARAMETER * (len(coords.names) + 1)
     out = gauss_newton_polish(lambda u: problem.residual(coords.to_values(u)), jac, u0, lo, hi,
                               ftol=float(solver.get("ftol", DEFAULT_SOLVER["ftol"])), max_residuals=budget,
-                              certify_rtol=POLISH_NOISE_RTOL if problem.design_options else 0.0)
+                              noise_rtol=POLISH_NOISE_RTOL if problem.design_options else 0.0)
     log.debug("polish: %s (%d residuals, %d Jacobians)", out.message, out.n_residuals, out.n_jacobians)
     if not out.certified:
         return _local_fit(problem, coords, out.u, solver)

@@ -14,12 +14,13 @@ optimum the Gauss-Newton model is good, so this polish:
 * computes a fresh Jacobian when a chord step falls short, and damps a step that does
   not lower the cost at a fresh Jacobian (Levenberg-Marquardt);
 * stops with a **certificate**: at a fresh Jacobian, the Gauss-Newton step (bounds
-  respected) predicts a relative decrease of the cost below ``max(ftol, certify_rtol)``
-  (``ftol`` is the test ``least_squares`` applies to the decrease it achieved).  Near the
-  optimum the predicted decrease is about the distance in cost to it, so the point is
-  the full data's optimum to that tolerance.  A model evaluated at a looser tolerance
-  for the searches (Spencer's integrator) has a cost that is noisy at about 1e-8, which
-  no step can resolve; the caller then certifies at a looser ``certify_rtol``.
+  respected) predicts a relative decrease of the cost below ``ftol`` (the test
+  ``least_squares`` applies to the decrease it achieved).  Near the optimum the
+  predicted decrease is about the distance in cost to it, so the point is the full
+  data's optimum to that tolerance.  A model evaluated at a looser tolerance for the
+  searches (Spencer's integrator) has a cost and a Jacobian that are noisy at about
+  1e-8 of the cost; there a fresh step that predicts less than ``noise_rtol`` and does
+  not deliver it certifies the point as well (the noise floor).
 
 Bounds: coordinates on a bound whose gradient pushes outwards are held; a step that
 would cross a bound is clipped to it.  The polish gives up (the caller then runs the
@@ -86,7 +87,7 @@ def _step(q: np.ndarray, rr: np.ndarray, scale: np.ndarray, free: np.ndarray, r:
 def gauss_newton_polish(residual: Callable[[np.ndarray], np.ndarray],
                         jacobian: Callable[[np.ndarray], np.ndarray], u0: np.ndarray,
                         lower: np.ndarray, upper: np.ndarray, ftol: float = 1e-10,
-                        certify_rtol: float = 0.0,
+                        noise_rtol: float = 0.0,
                         max_jacobians: int = 30, max_residuals: int = 200) -> PolishResult:
     """Minimise ``||residual(u)||^2`` from ``u0`` near an optimum, within ``[lower, upper]``.
 
@@ -101,6 +102,9 @@ def gauss_newton_polish(residual: Callable[[np.ndarray], np.ndarray],
     ftol : float
         Certificate: a Gauss-Newton step at a fresh Jacobian predicts a relative
         decrease of the cost below this [1].
+    noise_rtol : float
+        The evaluation's noise [1, relative to the cost]: a fresh Gauss-Newton step that
+        predicts less than this and fails to deliver it also certifies the point.
     max_jacobians, max_residuals : int
         Budgets; when one runs out the result is not certified.
     """
@@ -128,7 +132,7 @@ def gauss_newton_polish(residual: Callable[[np.ndarray], np.ndarray],
         step, predicted = _step(*factors, r)
         _log.debug("polish: cost %.15g, predicted decrease %.2e (%s Jacobian)", cost, predicted / cost,
                    "fresh" if fresh else "old")
-        if predicted <= max(ftol, certify_rtol) * cost:
+        if predicted <= ftol * cost:
             if not fresh:  # converged by the old Jacobian's model: certify with a fresh one
                 factors = None
                 continue
@@ -150,6 +154,10 @@ def gauss_newton_polish(residual: Callable[[np.ndarray], np.ndarray],
                 u, r, cost, accepted = trial, r_new, cost_new, True
                 break
         if fresh and (not accepted or attempt > 0 or gain < POOR_RATIO * gn_predicted):
+            if gn_predicted <= noise_rtol * cost:  # nothing left above the evaluation's noise
+                return PolishResult(u, cost, True, f"certified to the noise floor: the Gauss-Newton step "
+                                    f"predicts a relative decrease of {gn_predicted / cost:.1e} (at most "
+                                    f"{noise_rtol:g}) and does not deliver it", n_res, n_jac)
             poor += 1  # the Gauss-Newton step fails even at a fresh Jacobian
         if not accepted:
             if fresh:
