@@ -1,7 +1,8 @@
 """Issue 25's figures, each next to its reference measured in the same run.
 
-Run: ``python benchmarks/bench_targets.py [--quick] [--json OUT]`` (``--quick``: the fits'
-references on a third of the tests; the figures themselves on every test).  On a shared
+Run: ``python benchmarks/bench_targets.py [--quick] [--json OUT]`` (``--quick``: one round
+of each pair of fits and two of the processes, about 3 minutes on a quiet 2-core
+machine, most of it the references; without it two rounds, alternating, best of each).  On a shared
 machine wall times grow with the load, so every figure is printed with its reference,
 measured interleaved in this process (or, for whole processes, in alternating
 subprocesses), and the load average (``os.getloadavg``) is printed with them.
@@ -100,24 +101,27 @@ def _cost(res) -> float:
     return float(sum(r.nrmse ** 2 for r in res.records))
 
 
-def _fit_pair(records, model: str, reference: str) -> dict:
-    """The default fit and its reference, interleaved (reference first)."""
-    from mrid.fitting import fit as fit_module
+def _fit_pair(records, model: str, reference: str, rounds: int) -> dict:
+    """The default fit and its reference, interleaved (reference first, then alternating); best of ``rounds``."""
     from mrid.fitting import fit_global
+    from mrid.fitting import fit as fit_module
     from mrid.models import bouc_wen
 
-    out = {}
-    for mode in ("reference", "mrid"):
-        if mode == "reference" and reference == "trust-region polish":
-            fit_module.GAUSS_NEWTON_POLISH = False
-        if mode == "reference" and reference == "numpy path":
-            bouc_wen.N2_PATH = "numpy"
-        try:
-            res, wall, cpu = _timed(lambda: fit_global(records, model))
-        finally:
-            fit_module.GAUSS_NEWTON_POLISH = True
-            bouc_wen.N2_PATH = "auto"
-        out[mode] = {"wall_s": wall, "cpu_s": cpu, "cost": _cost(res), "load": os.getloadavg()[0]}
+    out: dict = {}
+    order = [("reference", "mrid"), ("mrid", "reference")]
+    for k in range(rounds):
+        for mode in order[k % 2]:
+            if mode == "reference" and reference == "trust-region polish":
+                fit_module.GAUSS_NEWTON_POLISH = False
+            if mode == "reference" and reference == "numpy path":
+                bouc_wen.N2_PATH = "numpy"
+            try:
+                res, wall, cpu = _timed(lambda: fit_global(records, model))
+            finally:
+                fit_module.GAUSS_NEWTON_POLISH = True
+                bouc_wen.N2_PATH = "auto"
+            if mode not in out or wall < out[mode]["wall_s"]:
+                out[mode] = {"wall_s": wall, "cpu_s": cpu, "cost": _cost(res), "load": os.getloadavg()[0]}
     out["cost_rel_diff"] = (out["mrid"]["cost"] - out["reference"]["cost"]) / out["reference"]["cost"]
     return out
 
@@ -130,7 +134,7 @@ def _print_pair(label: str, target: float, reference: str, p: dict) -> None:
           f"{p['cost_rel_diff']:+.1e} relative to the reference's; load {r['load']:.2f}, {m['load']:.2f}")
 
 
-def bench_fits(quick: bool) -> dict:
+def bench_fits(rounds: int) -> dict:
     """Figures 3-5, after a warm-up fit of each model (kernels loaded)."""
     from lab100hz import make_lab100hz
 
@@ -144,19 +148,16 @@ def bench_fits(quick: bool) -> dict:
     out = {}
     sets = (("utfsm", utfsm, "30 UTFSM tests", 5.0, 1.5), ("lab", lab, "38 synthetic 100 Hz tests", 10.0, 3.0))
     for key, records, label, t_spencer, t_bw in sets:
-        if quick:
-            records = records[::3]
-            label += f" (quick, {len(records)} of them)"
         for model, target, reference in (("spencer", t_spencer, "trust-region polish"),
                                          ("bouc-wen", t_bw, "numpy path")):
-            out[f"{key}_{model}"] = p = _fit_pair(records, model, reference)
+            out[f"{key}_{model}"] = p = _fit_pair(records, model, reference, rounds)
             _print_pair(f"{model} fit, {label}", target, reference, p)
     return out
 
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a third of the tests for the fits, 2 process rounds")
+    ap.add_argument("--quick", action="store_true", help="one round of each fit pair, 2 process rounds")
     ap.add_argument("--json", help="write the figures to this file")
     ap.add_argument("--only", choices=["processes", "fits"], action="append")
     args = ap.parse_args(argv)
@@ -166,7 +167,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "processes" in only:
         figures["processes"] = bench_processes(2 if args.quick else 5)
     if "fits" in only:
-        figures["fits"] = bench_fits(args.quick)
+        figures["fits"] = bench_fits(1 if args.quick else 2)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1))
     return figures
