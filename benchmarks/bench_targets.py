@@ -103,8 +103,8 @@ def _cost(res) -> float:
 
 def _fit_pair(records, model: str, reference: str, rounds: int) -> dict:
     """The default fit and its reference, interleaved (reference first, then alternating); best of ``rounds``."""
-    from mrid.fitting import fit_global
     from mrid.fitting import fit as fit_module
+    from mrid.fitting import fit_global
     from mrid.models import bouc_wen
 
     out: dict = {}
