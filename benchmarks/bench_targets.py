@@ -15,8 +15,9 @@ Figures (target in brackets):
    needs) [warm 1.0 s, cold 3 s].  Python's bytecode cache is on (a user's install has
    one; this machine's ``PYTHONDONTWRITEBYTECODE=1`` would recompile mrid every run).
 3. The default Spencer fit of the 30 UTFSM tests in process [5 s wall], against the same
-   fit polished by the trust-region search (what mrid did before issue 25): wall, CPU,
-   the relative difference of the reported costs [same optimum: at most 1e-8 worse].
+   fit as mrid made it before issue 25 (the polish by the trust-region search, after a
+   sketch only, and every cycle of each test in the sketch): wall, CPU, the relative
+   difference of the reported costs [the same optimum: equal to 1e-8].
 4. The Bouc-Wen fit of the same tests [1.5 s], against the numpy n = 2 path forced.
 5. Spencer [10 s] and Bouc-Wen [3 s] on the synthetic 100 Hz lab set
    (``benchmarks/lab100hz.py``), against the same references.
@@ -101,6 +102,10 @@ def _cost(res) -> float:
     return float(sum(r.nrmse ** 2 for r in res.records))
 
 
+#: mrid before issue 25: the trust-region polish, after a sketch only, and every cycle in the sketch
+REFERENCE_SPENCER = "trust-region polish, every cycle in the sketch"
+
+
 def _fit_pair(records, model: str, reference: str, rounds: int) -> dict:
     """The default fit and its reference, interleaved (reference first, then alternating); best of ``rounds``."""
     from mrid.fitting import fit as fit_module
@@ -108,17 +113,18 @@ def _fit_pair(records, model: str, reference: str, rounds: int) -> dict:
     from mrid.models import bouc_wen
 
     out: dict = {}
+    cycles = fit_module.SKETCH_CYCLES
     order = [("reference", "mrid"), ("mrid", "reference")]
     for k in range(rounds):
         for mode in order[k % 2]:
-            if mode == "reference" and reference == "trust-region polish":
-                fit_module.GAUSS_NEWTON_POLISH = False
+            if mode == "reference" and reference == REFERENCE_SPENCER:
+                fit_module.GAUSS_NEWTON_POLISH, fit_module.SKETCH_CYCLES = False, None
             if mode == "reference" and reference == "numpy path":
                 bouc_wen.N2_PATH = "numpy"
             try:
                 res, wall, cpu = _timed(lambda: fit_global(records, model))
             finally:
-                fit_module.GAUSS_NEWTON_POLISH = True
+                fit_module.GAUSS_NEWTON_POLISH, fit_module.SKETCH_CYCLES = True, cycles
                 bouc_wen.N2_PATH = "auto"
             if mode not in out or wall < out[mode]["wall_s"]:
                 out[mode] = {"wall_s": wall, "cpu_s": cpu, "cost": _cost(res), "load": os.getloadavg()[0]}
@@ -148,7 +154,7 @@ def bench_fits(rounds: int) -> dict:
     out = {}
     sets = (("utfsm", utfsm, "30 UTFSM tests", 5.0, 1.5), ("lab", lab, "38 synthetic 100 Hz tests", 10.0, 3.0))
     for key, records, label, t_spencer, t_bw in sets:
-        for model, target, reference in (("spencer", t_spencer, "trust-region polish"),
+        for model, target, reference in (("spencer", t_spencer, REFERENCE_SPENCER),
                                          ("bouc-wen", t_bw, "numpy path")):
             out[f"{key}_{model}"] = p = _fit_pair(records, model, reference, rounds)
             _print_pair(f"{model} fit, {label}", target, reference, p)
