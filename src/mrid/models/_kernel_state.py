@@ -1,10 +1,9 @@
-"""Whether a numba kernel is ready without compiling: loaded in this process, or in numba's cache.
+"""Whether numba's on-disk cache holds a kernel, checked without importing numba.
 
 A model with two exact implementations (numpy and a compiled kernel, e.g. the
-n = 2 Bouc-Wen path) picks the compiled one when it costs nothing to get (already
-loaded here) or little against the work (cached on disk, a long input).  These
-checks import no numba: a first run without compiled code must not pay numba's
-import to find out that it has none.
+n = 2 Bouc-Wen path) picks the compiled one when it costs little against the work
+(cached on disk, a long input).  The check imports no numba: a first run without
+compiled code must not pay numba's import to find out that it has none.
 
 numba's cache (``numba.core.caching``) holds, per function, an index
 ``<module>.<qualname>-<line>.py<XY>.nbi`` in the first usable of:
@@ -23,14 +22,6 @@ import sys
 from pathlib import Path
 
 from .._numba_cache import numba_user_cache_dir
-
-
-def kernels_loaded(module: str, names: tuple[str, ...]) -> bool:
-    """True when ``module`` is imported and each of its dispatchers ``names`` has compiled code."""
-    mod = sys.modules.get(module)
-    if mod is None:
-        return False
-    return all(getattr(getattr(mod, name, None), "signatures", None) for name in names)
 
 
 def _cache_dir(source: Path) -> Path | None:

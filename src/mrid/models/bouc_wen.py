@@ -13,7 +13,7 @@ from ..exceptions import IntegrationWarning, ModelError
 from ._bouc_wen_runs import PathPlan
 from ._bouc_wen_runs import z_path as z_path_runs
 from ._bouc_wen_runs import z_paths as z_paths_runs
-from ._kernel_state import kernels_cached, kernels_loaded
+from ._kernel_state import kernels_cached
 from ._sensitivities import bouc_wen_sensitivities
 from .base import HysteresisModel, ParameterSpec, SearchTransform, _as_series
 
@@ -40,48 +40,45 @@ N2_LOAD_MIN_SAMPLES = 1_000_000
 #: samples from which it compiles the kernel when numba's cache holds none (a few
 #: seconds once per machine, about what one numpy pass of this length costs)
 N2_COMPILE_MIN_SAMPLES = 10_000_000
-#: numpy work [s, estimated] after which the process loads the cached kernel (about what
-#: loading costs), and after which it compiles one numba's cache does not hold: many
-#: shorter evaluations (a fit's start grid and searches on 100 Hz tests) pay for either,
-#: and a process never spends more than twice the better choice ("ski rental")
-N2_LOAD_SECONDS = 1.0
-N2_COMPILE_SECONDS = 5.0
+#: a start grid (``design_many``) or a fit's evaluation of its records (``design_records``)
+#: whose numpy time, estimated from samples and monotone runs, reaches this takes the
+#: cached kernel [s]: a fit makes dozens of such calls, which pay for loading it once
+#: (about 1 s).  100 Hz tests have ten times the runs per sample of 1 kHz tests, and the
+#: numpy path steps each run in sequence.  (The quick start's grid: about 0.02 s per
+#: record, its evaluations 3 ms: numpy.)
+N2_GRID_SECONDS = 0.04
+N2_EVALUATION_SECONDS = 0.008
 #: the numpy path's cost per sample and per monotone run of one parameter set [s]
 #: (measured on the shared 2-core machine; the compiled kernel: about 25 ns per sample)
 NUMPY_SECONDS_PER_SAMPLE = 70e-9
 NUMPY_SECONDS_PER_RUN = 12e-6
-_KERNELS = "mrid.models._bouc_wen_kernels"
 _KERNEL_SOURCE = Path(__file__).with_name("_bouc_wen_kernels.py")
-#: estimated seconds of numpy n = 2 work this process has done (deterministic: from sizes)
-_numpy_work = [0.0]
 
 
-def n2_path(samples: int, torque: bool = True, runs: int = 0, sets: int = 1) -> str:
+def n2_path(samples: int, torque: bool = True, runs: int = 0, sets: int = 1,
+            min_seconds: float | None = None) -> str:
     """``"compiled"`` or ``"numpy"``: the n = 2 path for ``sets`` whole-path evaluations of ``samples``.
 
     Both are the exact step (they agree to rounding, ``tests/models/test_n2_paths.py``).
-    The compiled kernel (about 25 ns per sample) whenever it is loaded in this process;
-    for a long input (:data:`N2_LOAD_MIN_SAMPLES`) when numba's cache holds it, and for a
-    very long one (:data:`N2_COMPILE_MIN_SAMPLES`) even when it must be compiled; and
-    once the numpy work of this process (estimated from samples and monotone ``runs``:
-    the numpy path steps each run in sequence, so 100 Hz tests, with ten times more runs
-    per sample than 1 kHz tests, cost more per sample) reaches :data:`N2_LOAD_SECONDS`
-    (cached) or :data:`N2_COMPILE_SECONDS`.  numpy otherwise: a short input or a first
-    run on a machine without compiled code pays neither numba's import nor a compile
-    (the quick start).  :data:`N2_PATH` forces one of the two.
+    The compiled kernel (about 25 ns per sample) for a long input
+    (:data:`N2_LOAD_MIN_SAMPLES`) when numba's cache holds it, and for a very long one
+    (:data:`N2_COMPILE_MIN_SAMPLES`) even when it must be compiled; also, when cached,
+    for a call whose numpy time (estimated from the samples and the monotone ``runs``)
+    reaches ``min_seconds`` (:data:`N2_GRID_SECONDS`, :data:`N2_EVALUATION_SECONDS`).
+    numpy otherwise: a short input or a first run on a machine without compiled code
+    pays neither numba's import nor a compile (the quick start).  The choice depends on
+    the call and numba's cache only, not on what this process ran before, so the same
+    fit gives the same result in any process on the machine.  :data:`N2_PATH` forces one.
     """
     if N2_PATH != "auto":
         return N2_PATH
+    if samples >= N2_COMPILE_MIN_SAMPLES:
+        return "compiled"
+    seconds = sets * (samples * NUMPY_SECONDS_PER_SAMPLE + runs * NUMPY_SECONDS_PER_RUN)
+    heavy = samples >= N2_LOAD_MIN_SAMPLES or (min_seconds is not None and seconds >= min_seconds)
     names = ("torque_path_into",) if torque else ("z_path_into",)
-    if kernels_loaded(_KERNELS, names):
+    if heavy and kernels_cached(_KERNEL_SOURCE, names + ("_advance_unloading",)):
         return "compiled"
-    work = _numpy_work[0] + sets * (samples * NUMPY_SECONDS_PER_SAMPLE + runs * NUMPY_SECONDS_PER_RUN)
-    if samples >= N2_COMPILE_MIN_SAMPLES or work >= N2_COMPILE_SECONDS:
-        return "compiled"
-    if ((samples >= N2_LOAD_MIN_SAMPLES or work >= N2_LOAD_SECONDS)
-            and kernels_cached(_KERNEL_SOURCE, names + ("_advance_unloading",))):
-        return "compiled"
-    _numpy_work[0] = work
     return "numpy"
 
 
@@ -439,7 +436,7 @@ class BoucWen(HysteresisModel):
             # numpy, run by run, unless the compiled kernel is ready or worth loading
             # (n2_path); the stepped kernel also where a run would start beyond the
             # unstable fixed point (with gamma >= 0 only by rounding)
-            if n2_path(x.shape[0], torque, _runs(x)) == "numpy":
+            if n2_path(x.shape[0], torque) == "numpy":
                 z = z_path_runs(x, p["A"], p["beta"], p["gamma"], z0)
                 if z is not None:
                     return c * v + alpha * z if torque else z
@@ -522,7 +519,7 @@ class BoucWen(HysteresisModel):
                 inputs = [cls._inputs(*records[k]) for k in members]
                 cache[tuple(members)] = (inputs, PathPlan([x for _, x, _ in inputs]))
             inputs, plan = cache[tuple(members)]
-            if key is not None and n2_path(plan.n, False, plan.n_runs) == "compiled":
+            if key is not None and n2_path(plan.n, False, plan.n_runs, min_seconds=N2_EVALUATION_SECONDS) == "compiled":
                 paths = [_z_compiled(x, *key) for _, x, _ in inputs]
             else:
                 paths = None if key is None else plan.z(*key, 0.0)
@@ -552,7 +549,7 @@ class BoucWen(HysteresisModel):
                 batch.append((j, p))
             else:
                 out[j] = _design_or_none(cls, time, x, v, nl)
-        if batch and n2_path(x.shape[0], False, _runs(x), len(batch)) == "compiled":
+        if batch and n2_path(x.shape[0], False, _runs(x), len(batch), N2_GRID_SECONDS) == "compiled":
             Z = [_z_compiled(x, p["A"], p["beta"], p["gamma"]) for _, p in batch]
         elif batch:
             Z = z_paths_runs(x, *(np.array([p[k] for _, p in batch]) for k in ("A", "beta", "gamma")))
