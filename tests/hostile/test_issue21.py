@@ -349,16 +349,19 @@ def test_a_scheduler_address_that_never_answers_fails_within_its_timeout():
 
 
 # --- 11. the lesser ones -------------------------------------------------------------------------------
-def test_sigint_ends_the_run_by_the_signal_and_leaves_no_temporary(fitted, tmp_path):
-    (tmp_path / "p.json").write_text("old")
+def test_sigint_ends_the_run_by_the_signal(fitted, tmp_path):
+    """Ctrl-C in a long run (an ensemble of 3000 closed-loop runs): the process ends by SIGINT."""
     t0 = time.monotonic()
-    proc = start(["fit", str(fitted["loops"]), "-o", str(tmp_path / "p.json")], tmp_path)
-    time.sleep(1.5)  # inside the fit
+    proc = start(["-v", "validate", str(fitted["table"]), "--samples", "3000", "--scenario", "step"], tmp_path)
+    log = tmp_path / ".mrid_stderr"
+    while "parameter sets" not in log.read_text() and time.monotonic() - t0 < 20:  # inside the ensemble
+        assert proc.poll() is None, log.read_text()
+        time.sleep(0.05)
     os.kill(proc.pid, signal.SIGINT)
     r = finish(proc, tmp_path, t0)
     assert r.status in (-signal.SIGINT, 130), r.stderr  # a shell shows 130 either way
+    assert "mrid: interrupted" in r.stderr
     assert "Aborted" not in r.stderr and "Traceback" not in r.stderr
-    assert (tmp_path / "p.json").read_text() == "old"
     assert leftovers(tmp_path) == []
 
 
