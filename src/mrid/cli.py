@@ -915,6 +915,10 @@ def predict_command(params: str, loops: tuple[str, ...], loop_options: dict[str,
     records = read_loops(list(loops), **loop_options)
     if records.kind != table.kind:
         raise InputError(f"{', '.join(loops)}: {records.kind} loops, but {params} is a {table.kind} table")
+    if samples:  # the ensemble's memory, named by its option (mrid.limits.MAX_ENSEMBLE_BYTES)
+        from .limits import sample_count
+
+        sample_count(samples, "--samples", values_per_set=sum(r.n_samples for r in records))
     try:
         with _one_line_warnings(EnvelopeWarning):
             result = predict(table, records, method=method, out_of_range=policy, velocity=velocity,
