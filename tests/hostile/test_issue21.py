@@ -376,7 +376,7 @@ def _many_rows(path: Path, rows: int) -> Path:
 
 def test_a_csv_larger_than_the_memory_limit_is_refused_before_parsing(tmp_path):
     path = _many_rows(tmp_path / "big.csv", 400_000)
-    r = run(["ceq", path], tmp_path, address_space=24 * 2**20)
+    r = run(["ceq", path], tmp_path, address_space=32 * 2**20)  # 1.6 million cells need ~38 MB
     assert_one_line_error(r, 1, "big.csv", "needs about", "MiB")
 
 
