@@ -42,16 +42,23 @@ current outside the table's range is refused unless ``extrapolate=True``.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .exceptions import ComputationError, ExtrapolationError, InputError, ModelError, MridError
 from .jsonsafe import json_safe
 from .units import DEG_PER_RAD, KIND_UNITS
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
+    from .loops import LoopRecord, RecordSet
+    from .tables import ParameterTable
 
 #: prior standard deviation of every value, relative to its magnitude [1]: weak enough
 #: not to matter where the data fix a value, finite where they do not
@@ -750,7 +757,7 @@ class TestPlan:
                           "n_candidates": self.n_candidates, "target": {k: list(v) for k, v in self.target.items()},
                           "units": self.units, "notes": self.notes, "baseline": self.baseline, "rows": self.rows})
 
-    def to_pandas(self):
+    def to_pandas(self) -> pd.DataFrame:
         """One row per proposed test: the scalar fields of :attr:`rows` (SI), effects as text."""
         import pandas as pd
 
@@ -772,8 +779,9 @@ class TestPlan:
         return "; ".join(f"{k} {fmt(d['relative_se_before'])} -> {fmt(d['relative_se_after'])}"
                          for k, d in row["effects"].items())
 
-    def write_csv(self, path) -> None:
-        """One row per proposed test, SI, units in the header, atomically; the notes as ``#`` lines."""
+    def write_csv(self, path: str | os.PathLike[str]) -> None:
+        """One row per proposed test, SI, units in the header, atomically (a plain table: the
+        notes are in :meth:`to_dict` and the text report)."""
         from ._atomic import atomic_path
 
         header = {"rank": "1", "amplitude": self.units["amplitude"], "frequency": "Hz", "current": "A",
@@ -862,7 +870,8 @@ def _baseline(info: _Information, state: _State) -> list[dict[str, Any]]:
     return out
 
 
-def make_plan(table, records, *, candidates: Sequence[Candidate] | Mapping[str, Sequence[float]] | None = None,
+def make_plan(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
+              candidates: Sequence[Candidate] | Mapping[str, Sequence[float]] | None = None,
               budget: int = 3, objective: str | Sequence[str] | None = None,
               target: str | Mapping[str, Any] | None = None, extrapolate: bool = False) -> TestPlan:
     """Rank candidate tests by what they add to a fitted table's identification.
@@ -929,8 +938,10 @@ def make_plan(table, records, *, candidates: Sequence[Candidate] | Mapping[str, 
                                          "load_ptp": units["load"]})
 
 
-def plan_tests(table, records, *, candidates=None, budget: int = 3, objective=None, target=None,
-               extrapolate: bool = False):
+def plan_tests(table: ParameterTable, records: RecordSet | Sequence[LoopRecord], *,
+               candidates: Sequence[Candidate] | Mapping[str, Sequence[float]] | None = None, budget: int = 3,
+               objective: str | Sequence[str] | None = None, target: str | Mapping[str, Any] | None = None,
+               extrapolate: bool = False) -> pd.DataFrame:
     """:func:`make_plan` as a DataFrame: one row per proposed test, SI (amplitude [m or rad],
     frequency [Hz], current [A], peak_velocity [m/s or rad/s], predicted effects); the
     notes and units in ``frame.attrs``."""
