@@ -279,3 +279,13 @@ def test_the_rigs_moving_average_goes_into_the_candidates(poor_damper):
     (filtered,), (unfiltered,) = (_candidate_information(i, [candidate], False) for i in (info, plain))
     # a tenth of a period rounds the loop's corners: less information on the shape, not none
     assert 0.0 < np.trace(filtered.matrix) < np.trace(unfiltered.matrix)
+
+
+def test_a_huge_candidate_grid_is_refused_before_it_is_built():
+    from mrid.planning import MAX_CANDIDATES, candidate_grid
+
+    side = int(MAX_CANDIDATES ** 0.5) + 2
+    grid = {"amplitude": list(np.linspace(1e-3, 1e-2, side)), "frequency": list(np.linspace(0.5, 5, side)),
+            "current": [0.0]}
+    with pytest.raises(InputError, match="more than"):
+        candidate_grid(None, [], grid)

@@ -134,6 +134,11 @@ def parse_range(text: str | Mapping[str, Any] | None) -> dict[str, tuple[float, 
     return out
 
 
+#: most candidate tests one plan ranks (each is simulated with its sensitivities: about
+#: 3 ms for the seed gearbox, so 20 000 take about a minute)
+MAX_CANDIDATES = 20_000
+
+
 def parse_candidates(text: str) -> dict[str, list[float]]:
     """A candidate grid: ``"amplitude=0.005,0.01;frequency=1,2,4;current=0,1"`` (SI) -> lists.
 
@@ -232,6 +237,10 @@ def candidate_grid(table, records, grid: Mapping[str, Sequence[float]] | None = 
                  max(float(np.max(np.abs(np.gradient(r.displacement, r.time)))) for r in records))
         # a target velocity's own candidates are rounded up: 5 % room for that
         max_velocity = max(1.5 * v_fit, 1.05 * dict(target or {}).get("velocity", (0.0, 0.0))[1])
+    size = len(grid["amplitude"]) * len(grid["frequency"]) * len(grid["current"])
+    if size > MAX_CANDIDATES:  # checked before any candidate is built (a 3000 x 3000 grid took 4.5 GB)
+        raise InputError(f"candidates: the grid holds {size} tests, more than the {MAX_CANDIDATES} mrid ranks "
+                         "(docs/limits.md); give fewer amplitudes, frequencies or currents")
     freqs = {float(a): list(grid["frequency"]) for a in grid["amplitude"]}
     v_target = dict(target or {}).get("velocity", (0.0, 0.0))[1]
     if v_target > 0 and base:  # each amplitude also at the frequency that just reaches the target velocity

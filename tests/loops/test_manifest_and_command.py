@@ -219,3 +219,11 @@ def test_plain_fit_of_rig_files_and_a_voltage_manifest(lab, tmp_path, caplog):
     assert "read data_1, data_2, data_3 as displacement, velocity" in caplog.text
     rows = json.loads(out.read_text())["rows"]
     np.testing.assert_allclose([row["f_c"] for row in rows], [f_c(v) for v in VOLTS], rtol=1e-3)
+
+
+def test_a_manifest_of_one_column_is_read(tmp_path):
+    from mrid.loops.manifest import read_manifest
+
+    (tmp_path / "m.csv").write_text("file\na.csv\nb.csv\n")
+    rows = read_manifest(tmp_path / "m.csv")
+    assert [r.file.name for r in rows] == ["a.csv", "b.csv"]

@@ -78,7 +78,12 @@ def _frame(path: Path, where: str):
                                       f"(pip install mrid[spreadsheet], or save the sheet as CSV)") from None
             df = pd.read_excel(path, engine=engine, dtype=str, sheet_name=0)
         else:
-            df = pd.read_csv(path, sep=None, engine="python", dtype=str, encoding="utf-8-sig",
+            with open(path, encoding="utf-8-sig", errors="replace") as fh:
+                head = fh.readline()
+            # the sniffer guesses a letter as the separator of a one-column manifest ("file"):
+            # a header without any usual separator is one column
+            sep = None if any(c in head for c in ",;\t|") else ","
+            df = pd.read_csv(path, sep=sep, engine="python", dtype=str, encoding="utf-8-sig",
                              skip_blank_lines=True)
     except LoopFormatError:
         raise
