@@ -46,6 +46,10 @@ FD_STEP = 1e-6
 #: total samples from which records are evaluated on the thread pool (below, the pool's
 #: overhead, ~0.1 ms per call, is more than the work)
 PARALLEL_MIN_SAMPLES = 20_000
+#: the same for tangent runs, which cost microseconds per sample (Spencer: about 3 us per
+#: sample and Jacobian): a sketch of 17 000 samples (100 Hz tests cut to 4 cycles) ran
+#: serially under PARALLEL_MIN_SAMPLES, its wall time equal to its CPU time
+PARALLEL_MIN_TANGENT_SAMPLES = 2_000
 
 _POOL: ThreadPoolExecutor | None = None
 
@@ -87,7 +91,8 @@ def _workers() -> int:
     return _THREADS[0] if _THREADS[0] is not None else max(1, min(_cores(), 8))
 
 
-def map_records(fn: Callable, records, threads: int | None = None) -> list:
+def map_records(fn: Callable, records, threads: int | None = None,
+                min_samples: int = PARALLEL_MIN_SAMPLES) -> list:
     """``[fn(r) for r in records]``, on a persistent thread pool when it pays.
 
     The model kernels are compiled ``nogil=True``, so records run in parallel; the
@@ -95,7 +100,7 @@ def map_records(fn: Callable, records, threads: int | None = None) -> list:
     """
     global _POOL
     threads = _workers() if threads is None else threads
-    if threads <= 1 or len(records) < 2 or sum(r.time.size for r in records) < PARALLEL_MIN_SAMPLES:
+    if threads <= 1 or len(records) < 2 or sum(r.time.size for r in records) < min_samples:
         return [fn(r) for r in records]
     if _POOL is None or _POOL._max_workers != threads:
         _POOL = ThreadPoolExecutor(threads, thread_name_prefix="mrid-records")
@@ -157,7 +162,8 @@ class ProjectedJacobian:
         return np.broadcast_to(np.asarray(offset, dtype=float), (r.time.size,)), basis, d_off, d_bas
 
     def _records(self, theta):
-        return map_records(lambda r: self._record(r, theta), self.problem.records, self.threads)
+        return map_records(lambda r: self._record(r, theta), self.problem.records, self.threads,
+                           PARALLEL_MIN_TANGENT_SAMPLES)
 
     # -- the projected Jacobian --------------------------------------------------------
     def theta_jacobian(self, theta) -> np.ndarray | None:
