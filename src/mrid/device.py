@@ -405,6 +405,7 @@ class MRDevice:
         self._model = table.model_class
         self._method = method or table.method
         self._step_fn = _kernels().TypedStep(self._model.step_kernel())  # typed once: a fast step from Python
+        self._step_address = int(self._step_fn.cfunc.address)  # what a call from Python passes (matched at once)
         self._laws = law_arrays(table, self._method) if _laws is None else _laws
         self._policy = _policy(table, out_of_range, clamp)
         self._lo, self._hi = table.current_range
@@ -497,7 +498,7 @@ class MRDevice:
             raise InputError(f"dt must be >= 0 [s], got {dt!r}")
         current = self._current(float(current))
         law = self._laws
-        return _kernels().device_step(self._step_fn, self._head, self._state, self._p_state, self._p_out,
+        return _kernels().device_step(self._step_address, self._head, self._state, self._p_state, self._p_out,
                                       law.knots, law.coef, law.vary, float(displacement), float(velocity),
                                       current, self._eta, float(dt))
 

@@ -34,7 +34,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import carray, cfunc, njit, typeof, types  # noqa: F401  (carray/cfunc re-exported for the models)
+from numba.extending import intrinsic, overload
 
 #: the C signature of every model's step (see the module docstring)
 STEP_SIGNATURE = types.float64(types.CPointer(types.float64), types.CPointer(types.float64),
@@ -98,6 +100,35 @@ def law_values_into(params, knots, coef, vary, command, hint=0):
     return k
 
 
+@intrinsic
+def _call_at(typingctx, address, sp, qs, qo, x_prev, x, v, dt):
+    """Call the step whose C address is the integer ``address`` (a cfunc's ``.address``)."""
+    sig = types.float64(types.intp, types.voidptr, types.voidptr, types.voidptr, types.float64, types.float64,
+                        types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fnty = ir.FunctionType(d, [d.as_pointer()] * 3 + [d] * 4)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(fn, [builder.bitcast(a, d.as_pointer()) for a in args[1:4]] + list(args[4:]))
+
+    return sig, codegen
+
+
+def call_step(step, sp, qs, qo, x_prev, x, v, dt):  # pragma: no cover - compiled only (overload below)
+    """``step(sp, qs, qo, x_prev, x, v, dt)``, the step given as a function or as its address."""
+    raise NotImplementedError("call_step runs in compiled code only")
+
+
+@overload(call_step, inline="always")
+def _call_step(step, sp, qs, qo, x_prev, x, v, dt):
+    # an integer address is matched at once by a call from Python; a function-typed argument is
+    # matched slowly (about 5 us a call), which was most of MRDevice.step's cost
+    if isinstance(step, types.Integer):
+        return lambda step, sp, qs, qo, x_prev, x, v, dt: _call_at(step, sp, qs, qo, x_prev, x, v, dt)
+    return lambda step, sp, qs, qo, x_prev, x, v, dt: step(sp, qs, qo, x_prev, x, v, dt)
+
+
 @njit(cache=True, inline="always")
 def _advance(step, state, p_state, p_out, knots, coef, vary, x_prev, u, cs, co, hint, x, v, command, eta, dt):
     """One step of a device on scalars: filter, laws, the model's step.
@@ -115,7 +146,7 @@ def _advance(step, state, p_state, p_out, knots, coef, vary, x_prev, u, cs, co, 
     if u1 != co:
         hint = law_values_into(p_out, knots, coef, vary, u1, hint)
         co = u1
-    out = step(state.ctypes, p_state.ctypes, p_out.ctypes, x_prev, x, v, dt)
+    out = call_step(step, state.ctypes, p_state.ctypes, p_out.ctypes, x_prev, x, v, dt)
     return out, u1, cs, co, hint
 
 
@@ -135,7 +166,11 @@ def _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, com
 
 @njit(cache=True)
 def device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt):
-    """One device step (see :func:`_device_step`); the load at its end [N*m or N]."""
+    """One device step (see :func:`_device_step`); the load at its end [N*m or N].
+
+    ``step``: the model's step (a cfunc or :class:`TypedStep`, from compiled code) or its
+    address as an integer (from Python: :class:`mrid.device.MRDevice` passes that).
+    """
     return _device_step(step, head, state, p_state, p_out, knots, coef, vary, x, v, command, eta, dt)
 
 
